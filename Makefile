@@ -1,0 +1,20 @@
+# The two commands of the README: `make demo` and `make test`. Both install what is missing first.
+VENV := .venv
+export MUJOCO_GL ?= osmesa
+
+.PHONY: setup demo test bench clean
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: requirements.lock requirements-bootstrap.lock pyproject.toml scripts/setup.sh
+	bash scripts/setup.sh
+
+demo: setup
+	$(VENV)/bin/compose synth --out data/demo --videos 3 --seed 0
+	$(VENV)/bin/compose run configs/local.yaml
+
+test: setup
+	$(VENV)/bin/python -m pytest -q
+
+clean:
+	rm -rf runs data/demo

@@ -1,0 +1,120 @@
+"""The ``compose`` command line.
+
+Heavy libraries (PyAV, OpenCV, torch, Ray, ...) are imported only inside the commands that need
+them, so ``compose --help`` is instant.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from typing import Annotated, Optional
+
+import typer
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="Turn videos of hands handling objects into robot demonstration datasets.")
+
+ConfigArg = Annotated[str, typer.Argument(help="run config YAML, e.g. configs/local.yaml")]
+
+
+def _setup_logging(verbose: bool) -> None:
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    logger = logging.getLogger("compose")
+    logger.handlers[:] = [handler]
+    logger.setLevel(logging.DEBUG if verbose else logging.INFO)
+    logger.propagate = False
+
+
+def _load(config_path: str):
+    from pipeline.config import ConfigError, load_config
+
+    try:
+        return load_config(config_path)
+    except ConfigError as exc:
+        _die(str(exc))
+
+
+def _die(message: str) -> None:
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(2)
+
+
+@app.command()
+def run(
+    config: ConfigArg,
+    stage: Annotated[Optional[list[str]], typer.Option("--stage", help="run only this stage and what it needs; with --force, recompute it and everything downstream")] = None,
+    force: Annotated[bool, typer.Option(help="recompute instead of using cached results (all stages, or --stage and its downstream)")] = False,
+    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress", help="progress bar (default: when stderr is a terminal)")] = None,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
+) -> None:
+    """Run the configured stages over the corpus; cached results are reused."""
+    from pipeline.corpus import CorpusError
+    from pipeline.executor import InProcessExecutor
+    from pipeline.graph import GraphError
+
+    _setup_logging(verbose)
+    loaded = _load(config)
+    selected = set(stage or [])
+    try:
+        if force:
+            forced = selected or {s.name for s in loaded.stages}
+            executor = InProcessExecutor(loaded, force=forced, progress=progress)
+        else:
+            executor = InProcessExecutor(loaded, only=selected or None, progress=progress)
+    except (CorpusError, GraphError) as exc:
+        _die(str(exc))
+    summary = executor.run()
+    typer.echo(summary.render())
+    if summary.failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def status(config: ConfigArg) -> None:
+    """Per stage, how many videos are done / failed / pending, and why each failed video failed."""
+    from pipeline.corpus import CorpusError
+    from pipeline.graph import GraphError
+    from pipeline.status import collect_status
+
+    loaded = _load(config)
+    try:
+        report = collect_status(loaded)
+    except (CorpusError, GraphError) as exc:
+        _die(str(exc))
+    typer.echo(report.render())
+
+
+@app.command()
+def synth(
+    out: Annotated[str, typer.Option(help="output directory (videos + manifest.csv)")],
+    videos: Annotated[int, typer.Option(min=1, help="number of clips")] = 3,
+    seed: Annotated[int, typer.Option(help="random seed; the same seed gives the same bytes")] = 0,
+    frames: Annotated[int, typer.Option(min=2, help="frames per clip")] = 48,
+    size: Annotated[str, typer.Option(help="frame size WxH")] = "320x240",
+    fps: Annotated[float, typer.Option(min=1, help="frame rate")] = 24.0,
+) -> None:
+    """Write a small synthetic corpus of videos and its manifest, ready for `compose run`."""
+    from workers.synth import SynthSpec, write_corpus
+
+    try:
+        width, height = (int(v) for v in size.lower().split("x"))
+    except ValueError:
+        _die(f"--size must look like 320x240, got {size!r}")
+    manifest = write_corpus(out, SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps))
+    typer.echo(f"wrote {videos} videos and {manifest}")
+
+
+@app.command()
+def stages() -> None:
+    """List the stages this installation provides."""
+    from pipeline import registry
+
+    for name in registry.available():
+        cls = registry.get(name)
+        typer.echo(f"{name:<14}{cls.scope:<8}v{cls.version:<4}inputs: {', '.join(cls.inputs) or '(source video)'}")
+
+
+if __name__ == "__main__":
+    app()

@@ -1,0 +1,118 @@
+"""Run configuration: a YAML file validated into frozen, typed objects.
+
+Top-level keys::
+
+    store: ../runs/local        # artifact store root: a directory or any pyarrow.fs URI (s3://...)
+    corpus: ../data/demo/manifest.csv   # a directory of videos, a glob, or a manifest file
+    seed: 0                     # the seed every stage derives its randomness from
+    plugins: []                 # extra modules to import; they may register stages
+    executor: {kind: inprocess}
+    stages:                     # the stages to run, each with its own parameters
+      decode: {max_frames: 300, long_side: 640}
+
+Relative paths in ``store`` and ``corpus`` are relative to the directory of the config file.
+An unknown or mistyped key anywhere is an error that names the key and the file.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from pipeline import registry
+from pipeline.stage import StageSpec
+
+
+class ConfigError(ValueError):
+    """The config file is missing, malformed, or holds an invalid value."""
+
+
+class ExecutorConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    kind: Literal["inprocess"] = Field("inprocess", description="where stages run")
+
+
+class RunConfig(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    store: str = Field(description="artifact store root: a directory or a pyarrow.fs URI")
+    corpus: str = Field(description="a directory of videos, a glob pattern, or a manifest file")
+    seed: int = Field(0, description="seed from which every stage derives its randomness")
+    plugins: tuple[str, ...] = Field((), description="modules to import before building stages")
+    executor: ExecutorConfig = ExecutorConfig()
+    stages: dict[str, dict[str, Any] | None] = Field(description="stage name -> its parameters, in run order")
+
+
+@dataclass(frozen=True)
+class LoadedConfig:
+    """A validated config, its file, and its stages with validated parameters."""
+
+    path: str
+    run: RunConfig
+    stages: tuple[StageSpec, ...]
+
+    def resolved(self) -> dict[str, Any]:
+        """The config as it runs: every stage's parameters with defaults filled in."""
+        data = self.run.model_dump(mode="json")
+        data["stages"] = {s.name: s.params.model_dump(mode="json") for s in self.stages}
+        return data
+
+
+def _format_errors(path: str, prefix: str, error: ValidationError) -> str:
+    lines = []
+    for item in error.errors():
+        parts = [*(prefix.split(".") if prefix else []), *(str(p) for p in item["loc"])]
+        loc = ".".join(parts)
+        if item["type"] == "extra_forbidden":
+            lines.append(f"{path}: {loc}: unknown key")
+        else:
+            lines.append(f"{path}: {loc}: {item['msg']} (got {item.get('input')!r})")
+    return "\n".join(lines)
+
+
+def _resolve_path(value: str, base: str) -> str:
+    if "://" in value or os.path.isabs(value):
+        return value
+    return os.path.normpath(os.path.join(base, value))
+
+
+def load_config(path: str) -> LoadedConfig:
+    """Read, validate and resolve a run config; raise ConfigError naming the file and the key."""
+    try:
+        with open(path) as f:
+            raw = yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path!r} does not exist") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: the top level must be a mapping of keys (store, corpus, stages, ...)")
+    try:
+        run = RunConfig.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(_format_errors(path, "", exc)) from None
+    base = os.path.dirname(os.path.abspath(path))
+    run = run.model_copy(update={"store": _resolve_path(run.store, base), "corpus": _resolve_path(run.corpus, base)})
+    for module in run.plugins:
+        try:
+            importlib.import_module(module)
+        except ImportError as exc:
+            raise ConfigError(f"{path}: plugins: cannot import {module!r}: {exc}") from None
+    if not run.stages:
+        raise ConfigError(f"{path}: stages: list at least one stage")
+    specs = []
+    for name, params in run.stages.items():
+        try:
+            cls = registry.get(name)
+        except KeyError as exc:
+            raise ConfigError(f"{path}: stages.{name}: {exc.args[0]}") from None
+        try:
+            validated = cls.Params.model_validate(params or {})
+        except ValidationError as exc:
+            raise ConfigError(_format_errors(path, f"stages.{name}", exc)) from None
+        specs.append(StageSpec(cls=cls, params=validated))
+    return LoadedConfig(path=os.path.abspath(path), run=run, stages=tuple(specs))

@@ -1,0 +1,214 @@
+"""Corpus input: which videos a run processes, with their ids, URIs and per-video metadata.
+
+A corpus is either a directory (every video file in it), a glob pattern, or a manifest file
+(``.csv``, ``.jsonl`` or ``.parquet``) with a ``uri`` column and the optional columns in
+``MANIFEST_COLUMNS``. Relative URIs in a manifest are relative to the manifest's directory.
+
+Video ids become store path components, so they are restricted to ``[A-Za-z0-9._-]``, may not
+start with ``.`` or ``_`` and must be unique. Ids derived from file names are sanitised; ids given
+explicitly in a manifest are checked and rejected with a clear error.
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import math
+import os
+import re
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.fs as pafs
+import pyarrow.json as pajson
+import pyarrow.parquet as pq
+
+VIDEO_EXTENSIONS = (".mp4", ".mov", ".m4v", ".mkv", ".webm", ".avi")
+INTRINSICS_COLUMNS = ("fx", "fy", "cx", "cy")
+MANIFEST_COLUMNS = ("uri", "video_id", "prompt", "fps", *INTRINSICS_COLUMNS, "depth_uri")
+_ID_OK = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
+_ID_BAD_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+class CorpusError(ValueError):
+    """The corpus specification itself is unusable (as opposed to one bad video in it)."""
+
+
+@dataclass(frozen=True)
+class VideoItem:
+    """One video of the corpus. Small: this is what travels between stages and workers."""
+
+    video_id: str
+    uri: str
+    prompt: str | None = None
+    fps: float | None = None
+    fx: float | None = None
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    depth_uri: str | None = None
+
+    @property
+    def intrinsics(self) -> tuple[float, float, float, float] | None:
+        """(fx, fy, cx, cy) in source pixels, when the manifest gives them."""
+        if self.fx is None:
+            return None
+        return (self.fx, self.fy, self.cx, self.cy)  # type: ignore[return-value]
+
+    def fingerprint(self) -> dict[str, Any]:
+        """Everything about the source that can change a root stage's output: the manifest fields
+        plus the size and modification time of the video (and depth) file."""
+        return {**asdict(self), "file": file_stamp(self.uri), "depth_file": file_stamp(self.depth_uri)}
+
+
+def file_stamp(uri: str | None) -> dict[str, Any] | None:
+    """Size and mtime of a file, or a marker when it is absent; cheap on local disks and object stores."""
+    if uri is None:
+        return None
+    try:
+        fs, path = pafs.FileSystem.from_uri(uri if "://" in uri else os.path.abspath(uri))
+        info = fs.get_file_info(path)
+    except (OSError, ValueError) as exc:
+        return {"error": str(exc)}
+    if info.type == pafs.FileType.NotFound:
+        return {"missing": True}
+    return {"type": info.type.name, "size": info.size, "mtime_ns": info.mtime_ns}
+
+
+def sanitise_id(raw: str) -> str:
+    """Turn a file stem into a valid video id (``"my clip (1)"`` -> ``"my_clip_1"``)."""
+    cleaned = _ID_BAD_CHARS.sub("_", raw).strip("._-")
+    return cleaned
+
+
+def check_id(video_id: str, where: str) -> None:
+    if not video_id or not _ID_OK.match(video_id) or video_id in (".", ".."):
+        raise CorpusError(
+            f"{where}: video_id {video_id!r} is not allowed: ids become store paths, so use only "
+            "letters, digits, '.', '_' and '-', starting with a letter or digit"
+        )
+
+
+def load_corpus(spec: str) -> list[VideoItem]:
+    """Read a corpus from a directory, a glob pattern or a manifest file; sorted by video id."""
+    if os.path.isdir(spec):
+        paths = [os.path.join(spec, n) for n in os.listdir(spec) if n.lower().endswith(VIDEO_EXTENSIONS)]
+        items = _items_from_paths(sorted(paths), spec)
+    elif any(ch in spec for ch in "*?["):
+        items = _items_from_paths(sorted(glob.glob(spec, recursive=True)), spec)
+    elif os.path.isfile(spec):
+        items = _items_from_manifest(spec)
+    else:
+        raise CorpusError(
+            f"corpus {spec!r} does not exist: give a directory of videos, a glob pattern, or a "
+            "manifest (.csv, .jsonl, .parquet) with a 'uri' column"
+        )
+    if not items:
+        raise CorpusError(f"corpus {spec!r} holds no videos")
+    _check_unique(items, spec)
+    return sorted(items, key=lambda v: v.video_id)
+
+
+def _items_from_paths(paths: list[str], spec: str) -> list[VideoItem]:
+    items = []
+    for path in paths:
+        stem = os.path.splitext(os.path.basename(path))[0]
+        video_id = sanitise_id(stem)
+        check_id(video_id, f"corpus {spec!r}, file {path!r}")
+        items.append(VideoItem(video_id=video_id, uri=os.path.abspath(path)))
+    return items
+
+
+def _read_manifest_table(path: str) -> pa.Table:
+    ext = os.path.splitext(path)[1].lower()
+    try:
+        if ext == ".csv":
+            return pacsv.read_csv(path)
+        if ext in (".jsonl", ".ndjson"):
+            return pajson.read_json(path)
+        if ext == ".parquet":
+            return pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
+    raise CorpusError(f"manifest {path!r}: unknown manifest type {ext!r}; use .csv, .jsonl or .parquet")
+
+
+def _clean(value: Any) -> Any:
+    if value is None or (isinstance(value, float) and math.isnan(value)) or value == "":
+        return None
+    return value
+
+
+def _items_from_manifest(path: str) -> list[VideoItem]:
+    table = _read_manifest_table(path)
+    columns = set(table.column_names)
+    unknown = sorted(columns - set(MANIFEST_COLUMNS))
+    if unknown:
+        raise CorpusError(f"manifest {path!r}: unknown column(s) {unknown}; allowed: {list(MANIFEST_COLUMNS)}")
+    if "uri" not in columns:
+        raise CorpusError(f"manifest {path!r} has no 'uri' column")
+    base = os.path.dirname(os.path.abspath(path))
+    items = []
+    for row_number, row in enumerate(table.to_pylist(), start=1):
+        where = f"manifest {path!r}, row {row_number}"
+        row = {k: _clean(v) for k, v in row.items()}
+        uri = row.get("uri")
+        if not uri:
+            raise CorpusError(f"{where}: empty 'uri'")
+        uri = _resolve(str(uri), base)
+        if row.get("video_id") is not None:
+            video_id = str(row["video_id"])
+        else:
+            video_id = sanitise_id(os.path.splitext(os.path.basename(uri))[0])
+        check_id(video_id, where)
+        given = [c for c in INTRINSICS_COLUMNS if row.get(c) is not None]
+        if given and len(given) != len(INTRINSICS_COLUMNS):
+            raise CorpusError(f"{where}: intrinsics need all of {list(INTRINSICS_COLUMNS)}, got only {given}")
+        items.append(
+            VideoItem(
+                video_id=video_id,
+                uri=uri,
+                prompt=None if row.get("prompt") is None else str(row["prompt"]),
+                fps=_positive(row.get("fps"), "fps", where),
+                **{c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS},
+                depth_uri=None if row.get("depth_uri") is None else _resolve(str(row["depth_uri"]), base),
+            )
+        )
+    return items
+
+
+def _positive(value: Any, column: str, where: str) -> float | None:
+    if value is None:
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise CorpusError(f"{where}: {column} must be a number, got {value!r}") from None
+    if not number > 0 or not math.isfinite(number):
+        raise CorpusError(f"{where}: {column} must be a positive number, got {value!r}")
+    return number
+
+
+def _resolve(uri: str, base: str) -> str:
+    if "://" in uri or os.path.isabs(uri):
+        return uri
+    return os.path.normpath(os.path.join(base, uri))
+
+
+def _check_unique(items: list[VideoItem], spec: str) -> None:
+    seen: dict[str, str] = {}
+    for item in items:
+        if item.video_id in seen:
+            raise CorpusError(
+                f"corpus {spec!r}: duplicate video_id {item.video_id!r} (from {seen[item.video_id]!r} and "
+                f"{item.uri!r}); give each video a unique video_id in a manifest"
+            )
+        seen[item.video_id] = item.uri
+
+
+def corpus_digest(items: list[VideoItem]) -> str:
+    """A short digest of the corpus listing, for run records."""
+    return hashlib.sha256(json.dumps([asdict(i) for i in items], sort_keys=True).encode()).hexdigest()[:16]

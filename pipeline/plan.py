@@ -1,0 +1,88 @@
+"""Cache keys and the per-(stage, video) state that both the executor and ``compose status`` read.
+
+A key is the hash of (stage name, stage version, the stage's own parameters, its identity, the
+keys of its inputs); a root stage's input is the source video's fingerprint. Changing a stage's
+parameters therefore changes its key and every key downstream of it, and nothing upstream.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from pipeline import layout
+from pipeline.config import LoadedConfig
+from pipeline.corpus import VideoItem, load_corpus
+from pipeline.graph import StageGraph
+from pipeline.stage import Stage, StageSpec
+from pipeline.store import ArtifactDir, Store
+
+State = Literal["done", "failed", "pending"]
+KEY_LENGTH = 20
+
+
+def cache_key(spec: StageSpec, identity: dict[str, Any], inputs: dict[str, Any]) -> str:
+    payload = {
+        "stage": spec.name,
+        "version": spec.cls.version,
+        "params": spec.params.model_dump(mode="json"),
+        "identity": identity,
+        "inputs": inputs,
+    }
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":"), default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:KEY_LENGTH]
+
+
+@dataclass(frozen=True)
+class Slot:
+    """Where one stage's output for one video (or for the corpus) lives, and under which key."""
+
+    spec: StageSpec
+    key: str
+    path: str
+    video_id: str | None
+
+
+class Plan:
+    """A loaded config bound to its store, corpus and stage graph."""
+
+    def __init__(self, config: LoadedConfig):
+        self.config = config
+        self.store = Store(config.run.store)
+        self.graph = StageGraph(config.stages, where=config.path)
+        self.videos: list[VideoItem] = load_corpus(config.run.corpus)
+        self.stages: dict[str, Stage] = {spec.name: spec.build() for spec in self.graph.order}
+        self.identities = {name: stage.identity() for name, stage in self.stages.items()}
+
+    def video_slot(self, spec: StageSpec, video: VideoItem, upstream_keys: dict[str, str]) -> Slot:
+        if spec.cls.inputs:
+            inputs: dict[str, Any] = {u: upstream_keys[u] for u in spec.cls.inputs}
+        else:
+            inputs = {"source": video.fingerprint()}
+        return self.slot_at(spec, video.video_id, cache_key(spec, self.identities[spec.name], inputs))
+
+    def slot_at(self, spec: StageSpec, video_id: str, key: str) -> Slot:
+        return Slot(spec, key, layout.artifact_dir(self.store.root, spec.name, video_id, key), video_id)
+
+    def corpus_slot(self, spec: StageSpec, inputs: dict[str, dict[str, str]]) -> Slot:
+        key = cache_key(spec, self.identities[spec.name], inputs)
+        return Slot(spec, key, layout.corpus_artifact_dir(self.store.root, spec.name, key), None)
+
+    def artifacts(self, slot: Slot) -> ArtifactDir:
+        return ArtifactDir(self.store, slot.path, slot.spec.name, slot.spec.cls.outputs)
+
+    def completion(self, slot: Slot) -> dict[str, Any] | None:
+        record = self.store.read_json(layout.join(slot.path, layout.COMPLETE_RECORD))
+        return record if record is not None and record.get("key") == slot.key else None
+
+    def failure(self, slot: Slot) -> dict[str, Any] | None:
+        return self.store.read_json(layout.join(slot.path, layout.FAILED_RECORD))
+
+    def state(self, slot: Slot) -> State:
+        if self.completion(slot) is not None:
+            return "done"
+        if self.failure(slot) is not None:
+            return "failed"
+        return "pending"

@@ -1,0 +1,61 @@
+"""Per-stage counters and timings of one run, and how they are printed."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class StageCounters:
+    done: int = 0
+    cached: int = 0
+    failed: int = 0
+    blocked: int = 0
+    seconds: float = 0.0
+    frames: int = 0
+    failures_by_code: dict[str, int] = field(default_factory=dict)
+
+    def add_failure(self, code: str) -> None:
+        self.failed += 1
+        self.failures_by_code[code] = self.failures_by_code.get(code, 0) + 1
+
+
+@dataclass
+class Failure:
+    stage: str
+    video_id: str | None
+    code: str
+    message: str
+
+
+@dataclass
+class RunSummary:
+    run_id: str
+    videos: int
+    stages: dict[str, StageCounters]
+    failures: list[Failure] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def all_cached(self) -> bool:
+        return all(c.done == 0 and c.failed == 0 and c.blocked == 0 for c in self.stages.values())
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.failures)
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+    def render(self) -> str:
+        if self.all_cached:
+            return f"{self.videos} videos, all cached ({self.seconds:.2f} s)"
+        header = f"{'stage':<14}{'done':>6}{'cached':>8}{'failed':>8}{'blocked':>9}{'s/video':>10}{'frames/s':>10}"
+        lines = [f"run {self.run_id}: {self.videos} videos in {self.seconds:.1f} s", header]
+        for name, c in self.stages.items():
+            per_video = f"{c.seconds / c.done:.2f}" if c.done else "-"
+            fps = f"{c.frames / c.seconds:.1f}" if c.frames and c.seconds > 0 else "-"
+            lines.append(f"{name:<14}{c.done:>6}{c.cached:>8}{c.failed:>8}{c.blocked:>9}{per_video:>10}{fps:>10}")
+        for f in self.failures:
+            lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
+        return "\n".join(lines)

@@ -1,0 +1,1 @@
+"""Pipeline stages, one module each; registered under the ``compose.stages`` entry point."""

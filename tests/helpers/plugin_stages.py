@@ -1,0 +1,83 @@
+"""Stages used only by the tests: they count their calls and can fail or die mid-write on demand.
+
+Environment variables (read at call time, so a subprocess run can be steered too):
+``COMPOSE_TEST_CALLS``  a directory; every call appends one line ``<stage> <video_id>`` to ``calls.log``
+``COMPOSE_TEST_CRASH``  ``<mode>:<video_id>`` with mode ``raise`` (exception) or ``kill`` (SIGKILL of the
+                        process), triggered after half of the output was written
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pyarrow as pa
+import pyarrow.compute as pc
+from pydantic import Field
+
+from pipeline.registry import register_stage
+from pipeline.stage import CorpusContext, Stage, StageParams, VideoContext
+
+TALLY_SCHEMA = pa.schema([("frame_index", pa.int32()), ("value", pa.float64())])
+SUMMARY_SCHEMA = pa.schema([("video_id", pa.string()), ("total", pa.float64())])
+
+
+def record_call(stage: str, video_id: str) -> None:
+    folder = os.environ.get("COMPOSE_TEST_CALLS")
+    if folder:
+        with open(os.path.join(folder, "calls.log"), "a") as f:
+            f.write(f"{stage} {video_id}\n")
+
+
+def read_calls(folder) -> list[tuple[str, str]]:
+    path = os.path.join(folder, "calls.log")
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [tuple(line.split()) for line in f if line.strip()]
+
+
+class TallyParams(StageParams):
+    scale: float = Field(1.0, description="multiplier on every value")
+
+
+@register_stage
+class Tally(Stage):
+    """Per-video: one value per decoded frame (its timestamp times ``scale``), written in two files."""
+
+    name = "tally"
+    inputs = ("decode",)
+    outputs = {"part1.parquet": TALLY_SCHEMA, "part2.parquet": TALLY_SCHEMA}
+    Params = TallyParams
+
+    def process(self, ctx: VideoContext) -> None:
+        record_call(self.name, ctx.video.video_id)
+        frames = ctx.inputs["decode"].read_table("frames.parquet", columns=["frame_index", "timestamp_s"])
+        values = pc.multiply(frames.column("timestamp_s"), self.params.scale)
+        table = pa.table({"frame_index": frames.column("frame_index"), "value": values}, schema=TALLY_SCHEMA)
+        ctx.output.write_table("part1.parquet", table)
+        crash = os.environ.get("COMPOSE_TEST_CRASH", "")
+        if crash in (f"raise:{ctx.video.video_id}", f"kill:{ctx.video.video_id}"):
+            if crash.startswith("kill:"):
+                os.kill(os.getpid(), signal.SIGKILL)
+            raise RuntimeError(f"injected failure for {ctx.video.video_id}")
+        ctx.output.write_table("part2.parquet", table)
+        ctx.frames = table.num_rows
+
+
+@register_stage
+class TallySummary(Stage):
+    """Corpus-level: the total of every video's tally."""
+
+    name = "tally_summary"
+    scope = "corpus"
+    inputs = ("tally",)
+    outputs = {"summary.parquet": SUMMARY_SCHEMA}
+
+    def process_corpus(self, ctx: CorpusContext) -> None:
+        record_call(self.name, "_corpus")
+        rows = []
+        for video_id, artifacts in sorted(ctx.inputs["tally"].items()):
+            total = pc.sum(artifacts.read_table("part2.parquet").column("value")).as_py() or 0.0
+            rows.append({"video_id": video_id, "total": total})
+        ctx.output.write_table("summary.parquet", pa.Table.from_pylist(rows, schema=SUMMARY_SCHEMA))

@@ -1,0 +1,91 @@
+"""Caching: a rerun does no stage work; forcing or changing a stage reruns it and its downstream only."""
+
+from __future__ import annotations
+
+import yaml
+
+from conftest import write_config
+from helpers.plugin_stages import read_calls
+from pipeline.config import load_config
+from pipeline.executor import InProcessExecutor
+
+STAGES = {"decode": {"max_frames": 300}, "tally": {"scale": 1.0}, "tally_summary": {}}
+
+
+def run(config_path, **kwargs):
+    return InProcessExecutor(load_config(str(config_path)), progress=False, **kwargs).run()
+
+
+def calls_by_stage(calls_dir) -> dict[str, int]:
+    counts: dict[str, int] = {}
+    for stage, _ in read_calls(calls_dir):
+        counts[stage] = counts.get(stage, 0) + 1
+    return counts
+
+
+def reset_calls(calls_dir) -> None:
+    (calls_dir / "calls.log").unlink(missing_ok=True)
+
+
+def test_second_run_does_no_stage_work(tmp_path, small_corpus, calls_dir):
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    first = run(config)
+    assert first.stages["decode"].done == 3 and first.stages["tally"].done == 3
+    assert calls_by_stage(calls_dir) == {"tally": 3, "tally_summary": 1}
+    reset_calls(calls_dir)
+    second = run(config)
+    assert read_calls(calls_dir) == []
+    assert all(c.done == 0 and c.cached > 0 for c in second.stages.values())
+    assert second.all_cached
+    assert second.render().startswith("3 videos, all cached")
+
+
+def test_force_reruns_stage_and_downstream_only(tmp_path, small_corpus, calls_dir):
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    run(config)
+    reset_calls(calls_dir)
+    forced = run(config, force={"tally"})
+    assert forced.stages["decode"].done == 0 and forced.stages["decode"].cached == 3
+    assert calls_by_stage(calls_dir) == {"tally": 3, "tally_summary": 1}
+    reset_calls(calls_dir)
+    forced = run(config, force={"decode"})
+    assert forced.stages["decode"].done == 3
+    assert calls_by_stage(calls_dir) == {"tally": 3, "tally_summary": 1}
+
+
+def _edit_stage(config, stage, **params):
+    data = yaml.safe_load(config.read_text())
+    data["stages"][stage].update(params)
+    config.write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def test_parameter_change_invalidates_stage_and_downstream(tmp_path, small_corpus, calls_dir):
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    run(config)
+    reset_calls(calls_dir)
+    _edit_stage(config, "tally", scale=2.0)
+    changed = run(config)
+    assert changed.stages["decode"].cached == 3 and changed.stages["decode"].done == 0
+    assert calls_by_stage(calls_dir) == {"tally": 3, "tally_summary": 1}
+    reset_calls(calls_dir)
+    _edit_stage(config, "decode", long_side=32)
+    changed = run(config)
+    assert changed.stages["decode"].done == 3
+    assert calls_by_stage(calls_dir) == {"tally": 3, "tally_summary": 1}
+    reset_calls(calls_dir)
+    _edit_stage(config, "decode", long_side=640)
+    _edit_stage(config, "tally", scale=1.0)
+    back = run(config)
+    assert back.all_cached, "returning to the first parameters finds the first results again"
+
+
+def test_changed_source_file_reruns_that_video_only(tmp_path, small_corpus, calls_dir):
+    from helpers.media import write_clip
+
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    run(config)
+    reset_calls(calls_dir)
+    write_clip(small_corpus.parent / "clip1.mp4", frames=12)
+    rerun = run(config)
+    assert rerun.stages["decode"].done == 1 and rerun.stages["decode"].cached == 2
+    assert sorted(read_calls(calls_dir)) == [("tally", "clip1"), ("tally_summary", "_corpus")]

@@ -1,0 +1,83 @@
+"""The README's flow through the real CLI: generate the demo corpus, run, rerun, force, status."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli, write_config
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _digests(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+
+
+@pytest.fixture(scope="module")
+def demo_corpus(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo")
+    run_cli("synth", "--out", str(out), "--videos", "2", "--seed", "3", "--frames", "12", check=True)
+    return out
+
+
+def test_synth_is_deterministic(demo_corpus, tmp_path):
+    again = tmp_path / "again"
+    run_cli("synth", "--out", str(again), "--videos", "2", "--seed", "3", "--frames", "12", check=True)
+    assert _digests(again) == _digests(demo_corpus)
+    other = tmp_path / "other"
+    run_cli("synth", "--out", str(other), "--videos", "2", "--seed", "4", "--frames", "12", check=True)
+    assert _digests(other)["manifest.csv"] != _digests(demo_corpus)["manifest.csv"]
+
+
+def test_run_rerun_force_and_status(demo_corpus, tmp_path):
+    config = write_config(tmp_path / "run.yaml", demo_corpus / "manifest.csv", {"decode": {}, "catalog": {}})
+    first = run_cli("run", str(config), "--no-progress", check=True)
+    assert "decode             2       0       0" in first.stdout
+    second = run_cli("run", str(config), "--no-progress", check=True)
+    assert second.stdout.startswith("2 videos, all cached")
+
+    forced = run_cli("run", str(config), "--stage", "catalog", "--force", "--no-progress", check=True)
+    assert "decode             0       2       0" in forced.stdout
+    assert "catalog            1       0       0" in forced.stdout
+    forced = run_cli("run", str(config), "--stage", "decode", "--force", "--no-progress", check=True)
+    assert "decode             2       0       0" in forced.stdout
+    assert "catalog            1       0       0" in forced.stdout
+
+    status = run_cli("status", str(config), check=True).stdout
+    assert "decode             2       0        0" in status and "catalog            1       0        0" in status
+
+    runs = sorted((tmp_path / "store" / "_runs").iterdir())
+    assert len(runs) == 4
+    saved = json.loads((runs[0] / "config.json").read_text())
+    assert saved["stages"]["decode"]["max_frames"] == 300, "the resolved config is saved with every run"
+
+
+def test_stage_option_limits_the_run_to_its_upstream(demo_corpus, tmp_path):
+    config = write_config(tmp_path / "run.yaml", demo_corpus / "manifest.csv", {"decode": {}, "catalog": {}})
+    result = run_cli("run", str(config), "--stage", "decode", "--no-progress", check=True)
+    assert "catalog" not in result.stdout
+    status = run_cli("status", str(config), check=True).stdout
+    assert "catalog            0       0        1" in status
+
+
+def test_unknown_stage_option(demo_corpus, tmp_path):
+    config = write_config(tmp_path / "run.yaml", demo_corpus / "manifest.csv", {"decode": {}})
+    result = run_cli("run", str(config), "--stage", "mask", "--force")
+    assert result.returncode == 2 and "unknown stage(s) ['mask']" in result.stderr
+
+
+def test_shipped_configs_load(tmp_path):
+    for path in sorted((REPO / "configs").glob("*.yaml")):
+        from pipeline.config import load_config
+
+        loaded = load_config(str(path))
+        assert loaded.stages, path
+
+
+def test_stages_command_lists_installed_stages():
+    out = run_cli("stages", check=True).stdout
+    assert "decode" in out and "catalog" in out

@@ -1,0 +1,72 @@
+"""Bad config values give errors that name the file and the key."""
+
+from __future__ import annotations
+
+import pytest
+
+from conftest import run_cli, write_config
+from pipeline.config import ConfigError, load_config
+from pipeline.executor import InProcessExecutor
+from pipeline.graph import GraphError
+
+
+def _config(tmp_path, text: str):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    return path
+
+
+BASE = "store: store\ncorpus: corpus\n"
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (BASE + "stages: {decode: {}}\nstgaes: {}\n", "bad.yaml: stgaes: unknown key"),
+        (BASE + "stages: {decode: {max_frame: 10}}\n", "bad.yaml: stages.decode.max_frame: unknown key"),
+        (BASE + "stages: {decode: {max_frames: lots}}\n", "bad.yaml: stages.decode.max_frames: Input should be a valid integer"),
+        (BASE + "stages: {decode: {max_frames: 0}}\n", "bad.yaml: stages.decode.max_frames: Input should be greater than or equal to 1"),
+        (BASE + "stages: {decode: {default_hfov_deg: 200}}\n", "bad.yaml: stages.decode.default_hfov_deg"),
+        (BASE + "stages: {decod: {}}\n", "bad.yaml: stages.decod: no stage named 'decod'"),
+        (BASE + "stages: {}\n", "bad.yaml: stages: list at least one stage"),
+        ("corpus: c\nstages: {decode: {}}\n", "bad.yaml: store: Field required"),
+        (BASE + "seed: one\nstages: {decode: {}}\n", "bad.yaml: seed: Input should be a valid integer"),
+        (BASE + "executor: {kind: slurm}\nstages: {decode: {}}\n", "bad.yaml: executor.kind"),
+        (BASE + "plugins: [no_such_module_here]\nstages: {decode: {}}\n", "bad.yaml: plugins: cannot import 'no_such_module_here'"),
+        ("store: [unclosed\n", "bad.yaml: not valid YAML"),
+        ("- a list\n", "bad.yaml: the top level must be a mapping"),
+    ],
+)
+def test_bad_config_names_file_and_key(tmp_path, text, expected):
+    with pytest.raises(ConfigError) as info:
+        load_config(str(_config(tmp_path, text)))
+    assert expected in str(info.value)
+
+
+def test_missing_config_file(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_config(str(tmp_path / "nope.yaml"))
+
+
+def test_stage_without_its_input_is_a_graph_error(tmp_path, small_corpus):
+    config = write_config(tmp_path / "run.yaml", small_corpus, {"catalog": {}})
+    with pytest.raises(GraphError, match="stage 'catalog' reads 'decode', which is not listed"):
+        InProcessExecutor(load_config(str(config)))
+
+
+def test_relative_paths_resolve_against_the_config_file(tmp_path, small_corpus):
+    folder = tmp_path / "configs"
+    folder.mkdir()
+    path = folder / "run.yaml"
+    path.write_text(f"store: ../store\ncorpus: {small_corpus}\nstages: {{decode: {{}}}}\n")
+    loaded = load_config(str(path))
+    assert loaded.run.store == str(tmp_path / "store")
+    assert loaded.resolved()["stages"]["decode"]["max_frames"] == 300
+
+
+def test_cli_reports_config_error_without_traceback(tmp_path):
+    path = _config(tmp_path, BASE + "stages: {decode: {max_frame: 1}}\n")
+    result = run_cli("run", str(path))
+    assert result.returncode == 2
+    assert "error: " in result.stderr and "stages.decode.max_frame: unknown key" in result.stderr
+    assert "Traceback" not in result.stderr

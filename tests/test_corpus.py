@@ -1,0 +1,91 @@
+"""Corpus input: directories, globs and manifests; ids that could escape the store are refused."""
+
+from __future__ import annotations
+
+import json
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import write_manifest
+from pipeline.corpus import CorpusError, load_corpus, sanitise_id
+
+
+def test_directory_corpus_sanitises_file_names(tmp_path):
+    (tmp_path / "my clip (1).mp4").write_bytes(b"x")
+    (tmp_path / "b.MOV").write_bytes(b"x")
+    (tmp_path / "notes.txt").write_text("ignored")
+    items = load_corpus(str(tmp_path))
+    assert [i.video_id for i in items] == ["b", "my_clip_1"]
+
+
+def test_glob_corpus(tmp_path):
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        (tmp_path / sub / f"{sub}1.mp4").write_bytes(b"x")
+    assert [i.video_id for i in load_corpus(str(tmp_path / "*" / "*.mp4"))] == ["a1", "b1"]
+
+
+@pytest.mark.parametrize("video_id", ["..", "../escape", "a/b", "/abs", "_corpus", ".hidden", "sp ace"])
+def test_manifest_ids_that_could_escape_the_store_are_rejected(tmp_path, video_id):
+    manifest = write_manifest(tmp_path / "m.csv", [{"uri": "x.mp4", "video_id": video_id}])
+    with pytest.raises(CorpusError, match="is not allowed"):
+        load_corpus(str(manifest))
+
+
+def test_empty_id_from_a_file_name_is_rejected(tmp_path):
+    (tmp_path / "___.mp4").write_bytes(b"x")
+    with pytest.raises(CorpusError, match="is not allowed"):
+        load_corpus(str(tmp_path))
+
+
+def test_duplicate_ids_are_rejected(tmp_path):
+    manifest = write_manifest(tmp_path / "m.csv", [{"uri": "a/x.mp4"}, {"uri": "b/x.mp4"}])
+    with pytest.raises(CorpusError, match="duplicate video_id 'x'"):
+        load_corpus(str(manifest))
+
+
+def test_manifest_formats_agree(tmp_path):
+    rows = [
+        {"uri": "clips/a.mp4", "video_id": "a", "prompt": "pick up the mug", "fps": 30.0,
+         "fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0},
+        {"uri": "s3://bucket/b.mp4", "video_id": "b", "prompt": None, "fps": None,
+         "fx": None, "fy": None, "cx": None, "cy": None},
+    ]
+    csv_path = write_manifest(tmp_path / "m.csv", [{k: ("" if v is None else v) for k, v in r.items()} for r in rows])
+    jsonl = tmp_path / "m.jsonl"
+    jsonl.write_text("\n".join(json.dumps(r) for r in rows) + "\n")
+    parquet = tmp_path / "m.parquet"
+    pq.write_table(pa.Table.from_pylist(rows), parquet)
+    loaded = [load_corpus(str(p)) for p in (csv_path, jsonl, parquet)]
+    assert loaded[0] == loaded[1] == loaded[2]
+    a, b = loaded[0]
+    assert a.uri == str(tmp_path / "clips" / "a.mp4") and a.intrinsics == (500.0, 500.0, 320.0, 240.0)
+    assert a.prompt == "pick up the mug" and a.fps == 30.0
+    assert b.uri == "s3://bucket/b.mp4" and b.intrinsics is None and b.prompt is None
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [
+        ({"uri": "a.mp4", "promt": "typo"}, r"unknown column\(s\) \['promt'\]"),
+        ({"uri": "a.mp4", "fx": 500.0}, "intrinsics need all of"),
+        ({"uri": "a.mp4", "fps": -3}, "fps must be a positive number"),
+        ({"uri": "a.mp4", "fps": "fast"}, "fps must be a number"),
+        ({"uri": ""}, "empty 'uri'"),
+    ],
+)
+def test_bad_manifest_rows(tmp_path, row, message):
+    manifest = write_manifest(tmp_path / "m.csv", [row])
+    with pytest.raises(CorpusError, match=message):
+        load_corpus(str(manifest))
+
+
+def test_missing_corpus(tmp_path):
+    with pytest.raises(CorpusError, match="does not exist"):
+        load_corpus(str(tmp_path / "nothing_here"))
+
+
+def test_sanitise_id():
+    assert sanitise_id("  Hello World!.v2 ") == "Hello_World_.v2"

@@ -1,0 +1,59 @@
+"""A failure or a kill in the middle of writing a stage output leaves no completion record,
+and the next run redoes that video only."""
+
+from __future__ import annotations
+
+import glob
+import os
+
+from conftest import run_cli, write_config
+from helpers.plugin_stages import read_calls
+from pipeline import layout
+from pipeline.config import load_config
+from pipeline.executor import InProcessExecutor
+from pipeline.status import collect_status
+
+STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
+
+
+def _tally_dirs(store, video_id):
+    return glob.glob(os.path.join(store, "tally", video_id, "*"))
+
+
+def test_exception_mid_write_fails_that_video_only(tmp_path, small_corpus, calls_dir, monkeypatch):
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    monkeypatch.setenv("COMPOSE_TEST_CRASH", "raise:clip1")
+    summary = InProcessExecutor(load_config(str(config)), progress=False).run()
+    assert summary.stages["tally"].done == 2 and summary.stages["tally"].failed == 1
+    [failure] = summary.failures
+    assert (failure.stage, failure.video_id, failure.code) == ("tally", "clip1", "error")
+    assert "injected failure for clip1" in failure.message
+    [slot_dir] = _tally_dirs(tmp_path / "store", "clip1")
+    assert sorted(os.listdir(slot_dir)) == [layout.FAILED_RECORD], "partial outputs are removed, no completion record"
+
+    report = collect_status(load_config(str(config)))
+    assert (report.stages["tally"].done, report.stages["tally"].failed) == (2, 1)
+    assert "injected failure" in report.render()
+
+    monkeypatch.delenv("COMPOSE_TEST_CRASH")
+    (calls_dir / "calls.log").unlink()
+    rerun = InProcessExecutor(load_config(str(config)), progress=False).run()
+    assert read_calls(calls_dir) == [("tally", "clip1"), ("tally_summary", "_corpus")]
+    assert rerun.stages["decode"].cached == 3 and not rerun.failures
+    assert sorted(os.listdir(slot_dir)) == sorted([layout.COMPLETE_RECORD, "part1.parquet", "part2.parquet"])
+
+
+def test_kill_mid_write_leaves_no_record_and_resumes(tmp_path, small_corpus, calls_dir):
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    killed = run_cli("run", str(config), "--no-progress", env={"COMPOSE_TEST_CRASH": "kill:clip1"})
+    assert killed.returncode == -9, killed.stderr
+    assert read_calls(calls_dir) == [("tally", "clip0"), ("tally", "clip1")]
+    [slot_dir] = _tally_dirs(tmp_path / "store", "clip1")
+    assert os.listdir(slot_dir) == ["part1.parquet"], "the half-written output has no completion record"
+
+    (calls_dir / "calls.log").unlink()
+    resumed = run_cli("run", str(config), "--no-progress", check=True)
+    assert read_calls(calls_dir) == [("tally", "clip1"), ("tally", "clip2"), ("tally_summary", "_corpus")]
+    assert "FAILED" not in resumed.stdout
+    status = run_cli("status", str(config), check=True).stdout
+    assert "tally              3       0        0" in status
