@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from pipeline import layout
 from pipeline.config import LoadedConfig
 from pipeline.plan import Plan
-from pipeline.summary import Failure
+from pipeline.summary import Failure, plural
 
 
 @dataclass
@@ -28,7 +28,7 @@ class StatusReport:
     failures: list[Failure] = field(default_factory=list)
 
     def render(self) -> str:
-        lines = [f"{self.videos} videos", f"{'stage':<14}{'done':>6}{'failed':>8}{'pending':>9}"]
+        lines = [plural(self.videos, "video"), f"{'stage':<14}{'done':>6}{'failed':>8}{'pending':>9}"]
         for name, s in self.stages.items():
             lines.append(f"{name:<14}{s.done:>6}{s.failed:>8}{s.pending:>9}")
         for f in self.failures:

@@ -5,6 +5,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 
+def plural(count: int, noun: str) -> str:
+    return f"{count} {noun}{'' if count == 1 else 's'}"
+
+
 @dataclass
 class StageCounters:
     done: int = 0
@@ -49,9 +53,9 @@ class RunSummary:
 
     def render(self) -> str:
         if self.all_cached:
-            return f"{self.videos} videos, all cached ({self.seconds:.2f} s)"
+            return f"{plural(self.videos, 'video')}, all cached ({self.seconds:.2f} s)"
         header = f"{'stage':<14}{'done':>6}{'cached':>8}{'failed':>8}{'blocked':>9}{'s/video':>10}{'frames/s':>10}"
-        lines = [f"run {self.run_id}: {self.videos} videos in {self.seconds:.1f} s", header]
+        lines = [f"run {self.run_id}: {plural(self.videos, 'video')} in {self.seconds:.1f} s", header]
         for name, c in self.stages.items():
             per_video = f"{c.seconds / c.done:.2f}" if c.done else "-"
             fps = f"{c.frames / c.seconds:.1f}" if c.frames and c.seconds > 0 else "-"

@@ -81,3 +81,13 @@ def test_shipped_configs_load(tmp_path):
 def test_stages_command_lists_installed_stages():
     out = run_cli("stages", check=True).stdout
     assert "decode" in out and "catalog" in out
+
+
+def test_regenerating_the_same_corpus_keeps_the_run_cached(tmp_path):
+    out = tmp_path / "demo"
+    args = ("synth", "--out", str(out), "--videos", "1", "--frames", "6")
+    run_cli(*args, check=True)
+    config = write_config(tmp_path / "run.yaml", out / "manifest.csv", {"decode": {}})
+    run_cli("run", str(config), "--no-progress", check=True)
+    run_cli(*args, check=True)
+    assert run_cli("run", str(config), "--no-progress", check=True).stdout.startswith("1 video, all cached")

@@ -93,6 +93,20 @@ def encode_mp4(path: str, frames: np.ndarray, fps: float) -> None:
             container.mux(packet)
 
 
+def _replace_if_changed(tmp_path: str, path: str) -> None:
+    """Move ``tmp_path`` to ``path`` unless ``path`` already holds the same bytes.
+
+    Regenerating an unchanged corpus then leaves file times alone, so a pipeline run over it
+    stays fully cached.
+    """
+    if os.path.exists(path):
+        with open(tmp_path, "rb") as new, open(path, "rb") as old:
+            if new.read() == old.read():
+                os.remove(tmp_path)
+                return
+    os.replace(tmp_path, path)
+
+
 def write_corpus(out_dir: str, spec: SynthSpec) -> str:
     """Render and encode ``spec.videos`` clips into ``out_dir`` and write ``manifest.csv``; returns its path."""
     os.makedirs(out_dir, exist_ok=True)
@@ -100,12 +114,15 @@ def write_corpus(out_dir: str, spec: SynthSpec) -> str:
     for index in range(spec.videos):
         video_id = f"synth_{spec.seed:03d}_{index:03d}"
         frames, (fx, fy, cx, cy) = render_clip(spec, index)
-        encode_mp4(os.path.join(out_dir, f"{video_id}.mp4"), frames, spec.fps)
+        path = os.path.join(out_dir, f"{video_id}.mp4")
+        encode_mp4(path + ".tmp.mp4", frames, spec.fps)
+        _replace_if_changed(path + ".tmp.mp4", path)
         rows.append({"uri": f"{video_id}.mp4", "video_id": video_id, "prompt": PROMPTS[index % len(PROMPTS)],
                      "fps": spec.fps, "fx": round(fx, 4), "fy": round(fy, 4), "cx": cx, "cy": cy})
     manifest = os.path.join(out_dir, "manifest.csv")
-    with open(manifest, "w", newline="") as f:
+    with open(manifest + ".tmp", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    _replace_if_changed(manifest + ".tmp", manifest)
     return manifest
