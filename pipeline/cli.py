@@ -106,6 +106,59 @@ def synth(
     typer.echo(f"wrote {videos} videos and {manifest}")
 
 
+@app.command("eval")
+def evaluate(
+    pred: Annotated[str, typer.Option(help="a run config (.yaml) or a directory of <video_id>/trajectory.parquet")],
+    gt: Annotated[list[str], typer.Option(help="a ground-truth corpus directory; repeat for one column group per dataset")],
+    out: Annotated[Optional[str], typer.Option(help="write the results as JSON here")] = None,
+) -> None:
+    """Score trajectories against ground truth: RRE, RTE, ARE, ATE, TCC per method variant and dataset."""
+    import json
+
+    from workers.evaluation.predictions import load_predictions
+    from workers.evaluation.report import evaluate as run_evaluation
+
+    try:
+        predictions = load_predictions(pred)
+        report = run_evaluation(predictions, gt)
+    except (FileNotFoundError, ValueError) as exc:
+        _die(str(exc))
+    typer.echo(report.render())
+    if out:
+        with open(out, "w") as f:
+            json.dump(report.to_json(), f, indent=2)
+        typer.echo(f"wrote {out}")
+    if not report.datasets:
+        raise typer.Exit(1)
+
+
+DATASET_FORMATS = ("dexycb", "ho3d", "oakink")
+
+
+@app.command("import")
+def import_dataset(
+    dataset: Annotated[str, typer.Argument(help="dexycb, ho3d or oakink")],
+    src: Annotated[str, typer.Option(help="the dataset's root directory, in its official layout")],
+    out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
+    limit: Annotated[Optional[int], typer.Option(min=1, help="convert at most this many videos")] = None,
+    split: Annotated[str, typer.Option(help="HO-3D split: train or evaluation")] = "train",
+) -> None:
+    """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
+    import importlib
+
+    from workers.datasets.gt_corpus import write_gt_corpus
+
+    if dataset not in DATASET_FORMATS:
+        _die(f"unknown dataset {dataset!r}; choose one of {', '.join(DATASET_FORMATS)}")
+    loader = importlib.import_module(f"workers.datasets.{dataset}")
+    options = {"limit": limit, **({"split": split} if dataset == "ho3d" else {})}
+    try:
+        manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
+    except (FileNotFoundError, ValueError) as exc:
+        _die(str(exc))
+    typer.echo(f"wrote {manifest}")
+
+
 @app.command()
 def stages() -> None:
     """List the stages this installation provides."""

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.video_io import encode_mp4
+
 PROMPTS = ("pick up the box", "move the box to the left", "rotate the box", "lift the box")
 
 
@@ -73,24 +75,6 @@ def render_clip(spec: SynthSpec, index: int) -> tuple[np.ndarray, tuple[float, f
         frames[t] = frame
     focal = (w / 2) / math.tan(math.radians(rng.uniform(55.0, 75.0)) / 2)
     return frames, (focal, focal, (w - 1) / 2, (h - 1) / 2)
-
-
-def encode_mp4(path: str, frames: np.ndarray, fps: float) -> None:
-    """Encode (F, H, W, 3) uint8 RGB frames as H.264 MP4, deterministically (single-threaded x264)."""
-    import fractions
-
-    import av
-
-    rate = fractions.Fraction(fps).limit_denominator(1001)
-    with av.open(path, mode="w") as container:
-        stream = container.add_stream("libx264", rate=rate, options={"crf": "20", "preset": "veryfast", "threads": "1"})
-        stream.width, stream.height, stream.pix_fmt = frames.shape[2], frames.shape[1], "yuv420p"
-        stream.thread_count = 1
-        for frame in frames:
-            for packet in stream.encode(av.VideoFrame.from_ndarray(frame, format="rgb24")):
-                container.mux(packet)
-        for packet in stream.encode():
-            container.mux(packet)
 
 
 def _replace_if_changed(tmp_path: str, path: str) -> None:

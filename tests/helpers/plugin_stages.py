@@ -81,3 +81,33 @@ class TallySummary(Stage):
             total = pc.sum(artifacts.read_table("part2.parquet").column("value")).as_py() or 0.0
             rows.append({"video_id": video_id, "total": total})
         ctx.output.write_table("summary.parquet", pa.Table.from_pylist(rows, schema=SUMMARY_SCHEMA))
+
+
+class GTReplayParams(StageParams):
+    gt_corpus: str = Field(description="ground-truth corpus whose object poses are replayed")
+
+
+@register_stage
+class GTReplay(Stage):
+    """Per-video: writes the ground-truth trajectory at the decoded frames, as a perfect tracker would."""
+
+    name = "gt_replay"
+    inputs = ("decode",)
+    Params = GTReplayParams
+
+    from workers.tables import TRAJECTORY_SCHEMA as _schema
+
+    outputs = {"trajectory.parquet": _schema}
+
+    def process(self, ctx: VideoContext) -> None:
+        import numpy as np
+
+        from workers.datasets.gt_corpus import read_gt_poses
+        from workers.tables import trajectory_table
+
+        frames = ctx.inputs["decode"].read_table("frames.parquet", columns=["frame_index", "source_frame_index", "timestamp_s"])
+        gt = read_gt_poses(self.params.gt_corpus, ctx.video.video_id)
+        source = frames.column("source_frame_index").to_numpy()
+        table = trajectory_table(frames.column("frame_index").to_numpy(), source, frames.column("timestamp_s").to_numpy(),
+                                 gt.quat_xyzw[source], gt.t_xyz_m[source], np.ones(len(source), bool))
+        ctx.output.write_table("trajectory.parquet", table)

@@ -1,0 +1,177 @@
+"""Dataset loaders on tiny fixtures written in each dataset's official on-disk layout."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import yaml
+from scipy.spatial.transform import Rotation
+
+from pipeline.corpus import load_corpus
+from workers.datasets import dexycb, ho3d, oakink
+from workers.datasets.common import MANO_TO_OPENPOSE
+from workers.datasets.gt_corpus import decode_depth_png, decode_mask_png, project, read_gt_poses, write_gt_corpus
+from workers.tables import column_array
+
+W, H, FRAMES = 64, 48, 3
+K = np.array([[60.0, 0, 31.5], [0, 62.0, 23.5], [0, 0, 1]])
+
+
+def _image(i: int) -> np.ndarray:
+    return np.full((H, W, 3), 40 + 50 * i, np.uint8)
+
+
+def _pose(i: int) -> tuple[np.ndarray, np.ndarray]:
+    return Rotation.from_euler("xyz", [10 * i, 5, -3 * i], degrees=True).as_matrix(), np.array([0.02 * i, -0.01, 0.5])
+
+
+def _joints(i: int) -> np.ndarray:
+    return np.random.default_rng(i).normal(scale=0.03, size=(21, 3)) + np.array([0, 0, 0.45])
+
+
+def make_dexycb(root):
+    (root / "calibration" / "intrinsics").mkdir(parents=True)
+    (root / "calibration" / "intrinsics" / "836212060125_640x480.yml").write_text(
+        yaml.safe_dump({"color": {"fx": 60.0, "fy": 62.0, "ppx": 31.5, "ppy": 23.5}}))
+    seq = root / "20200709-subject-01" / "20200709_141754"
+    cam = seq / "836212060125"
+    cam.mkdir(parents=True)
+    (seq / "meta.yml").write_text(yaml.safe_dump({"ycb_ids": [4, 14], "ycb_grasp_ind": 1, "mano_sides": ["right"],
+                                                  "num_frames": FRAMES}))
+    for i in range(FRAMES):
+        cv2.imwrite(str(cam / f"color_{i:06d}.jpg"), _image(i))
+        cv2.imwrite(str(cam / f"aligned_depth_to_color_{i:06d}.png"), np.full((H, W), 500 + i, np.uint16))
+        r, t = _pose(i)
+        pose_y = np.zeros((2, 3, 4))
+        if i != 1:
+            pose_y[1] = np.hstack([r, t[:, None]])
+        seg = np.zeros((H, W), np.uint8)
+        seg[10:20, 10:20] = 14
+        seg[30:40, 30:40] = 255
+        seg[0:5, 0:5] = 4
+        joints = _joints(i) if i != 2 else np.full((21, 3), -1.0)
+        np.savez(cam / f"labels_{i:06d}.npz", seg=seg, pose_y=pose_y, joint_3d=joints[None], joint_2d=np.zeros((1, 21, 2)),
+                 pose_m=np.zeros((1, 51)))
+
+
+def test_dexycb(tmp_path):
+    make_dexycb(tmp_path / "dexycb")
+    out = tmp_path / "corpus"
+    write_gt_corpus(str(out), dexycb.iter_videos(str(tmp_path / "dexycb")), "dexycb", "test fixture")
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert video.video_id == "20200709-subject-01_20200709_141754_836212060125"
+    assert video.prompt == "pick up the mug" and video.intrinsics == (60.0, 62.0, 31.5, 23.5)
+    poses = read_gt_poses(str(out), video.video_id)
+    assert poses.valid.tolist() == [True, False, True], "an all-zero pose_y is 'not annotated'"
+    for i in (0, 2):
+        r, t = _pose(i)
+        assert np.allclose(Rotation.from_quat(poses.quat_xyzw[i]).as_matrix(), r) and np.allclose(poses.t_xyz_m[i], t)
+    hands = pq.read_table(out / "gt" / video.video_id / "hand_joints.parquet")
+    assert hands.column("valid").to_pylist() == [True, True, False]
+    joints = column_array(hands, "joints_cam_m", (21, 3))
+    assert np.allclose(joints[0], _joints(0))
+    assert np.allclose(column_array(hands, "joints_px", (21, 2))[0], project(_joints(0), (60.0, 62.0, 31.5, 23.5)))
+    depth = pq.read_table(out / "gt" / video.video_id / "depth.parquet").to_pylist()
+    assert decode_depth_png(depth[1]["depth_png"], depth[1]["depth_scale_m"])[0, 0] == pytest.approx(0.501)
+    mask = decode_mask_png(pq.read_table(out / "gt" / video.video_id / "masks.parquet").to_pylist()[0]["mask_png"])
+    assert mask[15, 15] == 1 and mask[35, 35] == 2 and mask[2, 2] == 0, "only the grasped object is label 1"
+
+
+def make_ho3d(root, version: str):
+    seq = root / "train" / "ABF10"
+    for sub in ("rgb", "depth", "meta"):
+        (seq / sub).mkdir(parents=True)
+    for i in range(FRAMES):
+        fid = f"{i:04d}"
+        cv2.imwrite(str(seq / "rgb" / (fid + (".jpg" if version == "v3" else ".png"))), _image(i))
+        depth_units = np.full((H, W), 4000 + i, np.int64)
+        bgr = np.zeros((H, W, 3), np.uint8)
+        bgr[:, :, 2] = depth_units % 256
+        bgr[:, :, 1] = depth_units // 256
+        cv2.imwrite(str(seq / "depth" / (fid + ".png")), bgr)
+        r, t = _pose(i)
+        gl = np.diag([1.0, -1.0, -1.0])
+        meta = {"objRot": Rotation.from_matrix(gl @ r).as_rotvec().reshape(3, 1) if i != 1 else None,
+                "objTrans": gl @ t, "objName": "006_mustard_bottle", "camMat": K,
+                "handJoints3D": (_joints(i) @ gl)[np.argsort(MANO_TO_OPENPOSE)]}
+        with open(seq / "meta" / (fid + ".pkl"), "wb") as f:
+            pickle.dump(meta, f, protocol=2)
+
+
+@pytest.mark.parametrize("version", ["v2", "v3"])
+def test_ho3d_converts_opengl_to_opencv(tmp_path, version):
+    make_ho3d(tmp_path / "ho3d", version)
+    out = tmp_path / "corpus"
+    write_gt_corpus(str(out), ho3d.iter_videos(str(tmp_path / "ho3d")), "ho3d", "test fixture")
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert video.video_id == "ho3d_train_ABF10" and video.prompt == "pick up the mustard bottle"
+    poses = read_gt_poses(str(out), video.video_id)
+    assert poses.valid.tolist() == [True, False, True], "objRot None is invalid"
+    r, t = _pose(2)
+    assert np.allclose(Rotation.from_quat(poses.quat_xyzw[2]).as_matrix(), r) and np.allclose(poses.t_xyz_m[2], t)
+    # HO-3D's own projection: flip to OpenCV, then camMat. Ours must land on the same pixel.
+    corner_obj = np.array([0.03, -0.02, 0.05])
+    corner_gl = (np.diag([1.0, -1, -1]) @ r) @ corner_obj + np.diag([1.0, -1, -1]) @ t
+    ho3d_pixel = (K @ (np.diag([1.0, -1, -1]) @ corner_gl))
+    ho3d_pixel = ho3d_pixel[:2] / ho3d_pixel[2]
+    ours = project(Rotation.from_quat(poses.quat_xyzw[2]).as_matrix() @ corner_obj + poses.t_xyz_m[2], video.intrinsics)
+    assert np.allclose(ours, ho3d_pixel)
+    assert ours[1] > 0 and poses.t_xyz_m[2][2] > 0, "object in front of the camera"
+    hands = pq.read_table(out / "gt" / video.video_id / "hand_joints.parquet")
+    assert np.allclose(column_array(hands, "joints_cam_m", (21, 3))[0], _joints(0)), "MANO order -> OpenPose order"
+    depth = pq.read_table(out / "gt" / video.video_id / "depth.parquet").to_pylist()[2]
+    assert decode_depth_png(depth["depth_png"], depth["depth_scale_m"])[0, 0] == pytest.approx(4002 * ho3d.DEPTH_SCALE_M, abs=1e-4)
+
+
+def make_oakink(root):
+    anno = root / "image" / "anno"
+    for sub in ("cam_intr", "hand_j", "obj_transf"):
+        (anno / sub).mkdir(parents=True)
+    entries = []
+    for seq_id in ("A01001_0001_0000/2021-09-26-19-59-58", "A01001_0004_0001_0002/2021-09-27-10-00-00"):
+        (root / "image" / "stream_release_v2" / seq_id).mkdir(parents=True)
+        for frame in (12, 10, 11):
+            entries.append([seq_id, 0, frame, 1])
+    (anno / "seq_all.json").write_text(json.dumps(entries))
+    (anno / "seq_status.json").write_text(json.dumps({e[0]: 1 for e in entries}))
+    for entry in entries:
+        seq_id, _, frame, view = entry
+        key = "__".join(str(x) for x in entry).replace("/", "__")
+        i = frame - 10
+        r, t = _pose(i)
+        transform = np.eye(4)
+        transform[:3, :3], transform[:3, 3] = r, t
+        for sub, value in (("cam_intr", K), ("hand_j", _joints(i)), ("obj_transf", transform.astype(np.float32))):
+            with open(anno / sub / f"{key}.pkl", "wb") as f:
+                pickle.dump(value, f)
+        cv2.imwrite(str(root / "image" / "stream_release_v2" / seq_id / f"{oakink.VIEWS[view]}_{frame}.png"), _image(i))
+
+
+def test_oakink_orders_frames_and_skips_handover(tmp_path):
+    make_oakink(tmp_path / "oakink")
+    out = tmp_path / "corpus"
+    write_gt_corpus(str(out), oakink.iter_videos(str(tmp_path / "oakink")), "oakink", "test fixture")
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert video.video_id == "oakink_A01001_0001_0000_2021-09-26-19-59-58_south_east"
+    assert video.prompt == "use the object"
+    poses = read_gt_poses(str(out), video.video_id)
+    for i in range(FRAMES):
+        r, t = _pose(i)
+        assert np.allclose(Rotation.from_quat(poses.quat_xyzw[i]).as_matrix(), r, atol=1e-6), "frames sorted by index"
+        assert np.allclose(poses.t_xyz_m[i], t, atol=1e-6)
+    with_handover = list(oakink.iter_videos(str(tmp_path / "oakink"), include_handover=True))
+    assert len(with_handover) == 2
+
+
+def test_loaders_say_what_is_missing(tmp_path):
+    with pytest.raises(FileNotFoundError, match="DexYCB root"):
+        next(dexycb.iter_videos(str(tmp_path)))
+    with pytest.raises(FileNotFoundError, match="HO-3D root"):
+        next(ho3d.iter_videos(str(tmp_path)))
+    with pytest.raises(FileNotFoundError, match="OakInk root"):
+        next(oakink.iter_videos(str(tmp_path)))

@@ -1,0 +1,102 @@
+"""``compose eval``: variants rebuilt from per-pair cues, the table, the JSON, and run lookup."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from scipy.spatial.transform import Rotation
+
+from conftest import run_cli, write_config, write_manifest
+from helpers.media import write_clip
+from workers.datasets.gt_corpus import GTVideo, write_gt_corpus
+from workers.geometry.rotations import matrix_to_quat
+from workers.tables import NUM_JOINTS, PAIRS_SCHEMA, QUAT, fixed_list, trajectory_table
+
+FRAMES = 20
+
+
+def gt_motion(seed: int):
+    rng = np.random.default_rng(seed)
+    rotvecs = np.cumsum(rng.normal(scale=0.06, size=(FRAMES, 3)), axis=0)
+    rotations = Rotation.from_rotvec(rotvecs).as_matrix()
+    translations = np.cumsum(rng.normal(scale=0.01, size=(FRAMES, 3)), axis=0) + [0, 0, 0.5]
+    return rotations, translations
+
+
+def write_gt(folder, video_ids):
+    def videos():
+        for seed, video_id in enumerate(video_ids):
+            r, t = gt_motion(seed)
+            yield GTVideo(video_id=video_id, frames=(np.zeros((16, 16, 3), np.uint8) for _ in range(FRAMES)), fps=10.0,
+                          intrinsics=(20.0, 20.0, 7.5, 7.5), prompt="pick up the box", quat_xyzw=matrix_to_quat(r),
+                          t_xyz_m=t, pose_valid=np.ones(FRAMES, bool))
+    write_gt_corpus(str(folder), videos(), "toyset", "test")
+
+
+def write_prediction(folder, video_id, seed):
+    """Object cue exact, hand cue off by a constant 3 degrees a step, full output = object cue."""
+    r, t = gt_motion(seed)
+    relative = r[1:] @ np.swapaxes(r[:-1], -1, -2)
+    bias = Rotation.from_euler("z", 3, degrees=True).as_matrix()
+    q_obj = matrix_to_quat(relative)
+    q_hand = matrix_to_quat(bias @ relative)
+    start = Rotation.from_euler("x", 50, degrees=True).as_matrix() @ r[0]
+    chained = [start]
+    for step in relative:
+        chained.append(step @ chained[-1])
+    trajectory = trajectory_table(np.arange(FRAMES), np.arange(FRAMES), np.arange(FRAMES) / 10.0,
+                                  matrix_to_quat(np.stack(chained)), 2.0 * t, np.ones(FRAMES, bool))
+    pairs = pa.Table.from_arrays(
+        [pa.array(np.arange(FRAMES - 1, dtype=np.int32)), pa.array(np.arange(1, FRAMES, dtype=np.int32)),
+         fixed_list(q_obj, QUAT), fixed_list(q_hand, QUAT), pa.array(np.full(FRAMES - 1, 0.2)),
+         fixed_list(q_obj, QUAT), pa.array(np.ones(FRAMES - 1, bool)),
+         fixed_list(np.full((FRAMES - 1, NUM_JOINTS), 1 / NUM_JOINTS), PAIRS_SCHEMA.field("joint_weights").type)],
+        schema=PAIRS_SCHEMA)
+    (folder / video_id).mkdir(parents=True)
+    pq.write_table(trajectory, folder / video_id / "trajectory.parquet")
+    pq.write_table(pairs, folder / video_id / "pairs.parquet")
+
+
+def test_eval_builds_all_variants_and_writes_table_and_json(tmp_path):
+    write_gt(tmp_path / "gt", ["a", "b"])
+    for seed, video_id in enumerate(["a", "b"]):
+        write_prediction(tmp_path / "pred", video_id, seed)
+    out = tmp_path / "eval.json"
+    result = run_cli("eval", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--out", str(out), check=True)
+    assert "== toyset ==" in result.stdout and "object only (alpha=0)" in result.stdout
+    report = json.loads(out.read_text())
+    rows = report["datasets"]["toyset"]
+    assert set(rows) == {"object_only", "hand_only", "fixed_alpha_0.5", "full"}
+    assert rows["object_only"]["videos"] == 2
+    assert rows["object_only"]["are_deg"] == pytest.approx(0.0, abs=1e-6), "exact cue, start offset aligned away"
+    assert rows["object_only"]["ate"] == pytest.approx(0.0, abs=1e-9), "translation scale absorbed by Umeyama"
+    assert rows["full"]["rre_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert 2.5 < rows["hand_only"]["rre_deg"] < 6.0, "3 degrees of camera-frame bias per step, seen through the drift"
+    assert 0.5 < rows["fixed_alpha_0.5"]["rre_deg"] < rows["hand_only"]["rre_deg"]
+    assert rows["hand_only"]["are_deg"] > rows["fixed_alpha_0.5"]["are_deg"] > 1.0
+    assert "full vs best other" in result.stdout
+    assert len(report["videos"]) == 8
+
+
+def test_eval_of_a_run_config_reads_the_store(tmp_path):
+    folder = tmp_path / "corpus"
+    folder.mkdir()
+    write_clip(folder / "a.mp4", frames=FRAMES, width=16, height=16, fps=10)
+    manifest = write_manifest(folder / "manifest.csv", [{"uri": "a.mp4", "video_id": "a"}])
+    write_gt(tmp_path / "gt", ["a"])
+    config = write_config(tmp_path / "run.yaml", manifest, {"decode": {}, "gt_replay": {"gt_corpus": str(tmp_path / "gt")}},
+                          plugins=["helpers.plugin_stages"])
+    run_cli("run", str(config), "--no-progress", check=True)
+    result = run_cli("eval", "--pred", str(config), "--gt", str(tmp_path / "gt"), check=True)
+    assert "full pipeline" in result.stdout and "object only" not in result.stdout
+    line = next(l for l in result.stdout.splitlines() if l.startswith("full pipeline"))
+    assert [float(v) for v in line.split()[2:6]] == pytest.approx([0, 0, 0, 0], abs=1e-6)
+
+
+def test_eval_errors_are_clear(tmp_path):
+    result = run_cli("eval", "--pred", str(tmp_path / "nothing"), "--gt", str(tmp_path))
+    assert result.returncode == 2 and "neither a run config" in result.stderr

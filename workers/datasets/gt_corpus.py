@@ -1,0 +1,197 @@
+"""A corpus with ground truth: what the synthetic generator and the dataset loaders write.
+
+Layout (``<corpus>`` is what ``compose run`` and ``compose eval --gt`` take)::
+
+    <corpus>/manifest.csv                  uri, video_id, prompt, fps, fx, fy, cx, cy, depth_uri
+    <corpus>/dataset.json                  {"name": ..., "format": "compose-gt/1", "source": ...}
+    <corpus>/videos/<video_id>.mp4         the RGB frames, H.264
+    <corpus>/gt/<video_id>/object_pose.parquet   GT_POSE_SCHEMA  (T_cam_obj, OpenCV camera frame)
+    <corpus>/gt/<video_id>/hand_joints.parquet   GT_HAND_SCHEMA  (21 joints, MediaPipe / OpenPose order)
+    <corpus>/gt/<video_id>/depth.parquet         GT_DEPTH_SCHEMA (16-bit PNG, lossless at its scale)
+    <corpus>/gt/<video_id>/masks.parquet         GT_MASK_SCHEMA  (0 background, 1 object, 2 hand)
+
+Ground truth is indexed by ``frame_index`` = the frame's ordinal in the video, the same number
+decode stores as ``source_frame_index``. Depth and masks are optional.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from workers.video_io import encode_mp4
+from workers.tables import (
+    GT_DEPTH_SCHEMA, GT_HAND_SCHEMA, GT_MASK_SCHEMA, GT_POSE_SCHEMA, JOINTS_2D, JOINTS_3D, QUAT, VEC3,
+    column_array, fixed_list,
+)
+
+FORMAT = "compose-gt/1"
+MANIFEST_FIELDS = ("uri", "video_id", "prompt", "fps", "fx", "fy", "cx", "cy", "depth_uri")
+DEFAULT_DEPTH_SCALE_M = 1e-4
+
+
+@dataclass
+class GTVideo:
+    """One video with ground truth, as the loaders hand it to ``write_gt_video``.
+
+    ``frames`` yields (H, W, 3) uint8 RGB images; ``depth_m`` (optional) yields (H, W) float depth in
+    metres (0 or NaN: no depth); ``masks`` (optional) yields (H, W) uint8 labels.
+    """
+
+    video_id: str
+    frames: Iterable[np.ndarray]
+    fps: float
+    intrinsics: tuple[float, float, float, float]
+    prompt: str | None
+    quat_xyzw: np.ndarray  # (T, 4)
+    t_xyz_m: np.ndarray  # (T, 3)
+    pose_valid: np.ndarray  # (T,)
+    joints_cam_m: np.ndarray | None = None  # (T, 21, 3)
+    joints_valid: np.ndarray | None = None  # (T,)
+    handedness: str = "right"
+    depth_m: Iterable[np.ndarray] | None = None
+    depth_scale_m: float = DEFAULT_DEPTH_SCALE_M
+    masks: Iterable[np.ndarray] | None = None
+    extra_pose_columns: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def project(points_cam: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
+    """Pinhole projection of (..., 3) camera-frame points to (..., 2) pixels."""
+    fx, fy, cx, cy = intrinsics
+    z = np.where(np.abs(points_cam[..., 2]) < 1e-9, np.nan, points_cam[..., 2])
+    return np.stack([fx * points_cam[..., 0] / z + cx, fy * points_cam[..., 1] / z + cy], axis=-1)
+
+
+def _png(image: np.ndarray) -> bytes:
+    import cv2
+
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def encode_depth_png(depth_m: np.ndarray, scale_m: float) -> bytes:
+    depth = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
+    units = np.clip(np.round(depth / scale_m), 0, 65535).astype(np.uint16)
+    return _png(units)
+
+
+def decode_depth_png(data: bytes, scale_m: float) -> np.ndarray:
+    """(H, W) float32 depth in metres; 0 where there is none."""
+    import cv2
+
+    units = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    return units.astype(np.float32) * np.float32(scale_m)
+
+
+def decode_mask_png(data: bytes) -> np.ndarray:
+    import cv2
+
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
+    """Write one video and its ground truth; returns its manifest row (relative URIs)."""
+    gt_dir = os.path.join(corpus_dir, "gt", video.video_id)
+    os.makedirs(gt_dir, exist_ok=True)
+    os.makedirs(os.path.join(corpus_dir, "videos"), exist_ok=True)
+    uri = f"videos/{video.video_id}.mp4"
+    frames = encode_mp4(os.path.join(corpus_dir, uri), video.frames, video.fps)
+    if len(video.quat_xyzw) != frames:
+        raise ValueError(f"{video.video_id}: {frames} frames but {len(video.quat_xyzw)} poses")
+    index = np.arange(frames, dtype=np.int32)
+    columns = {
+        "frame_index": pa.array(index),
+        "timestamp_s": pa.array(index / video.fps),
+        "quat_xyzw": fixed_list(video.quat_xyzw, QUAT),
+        "t_xyz_m": fixed_list(video.t_xyz_m, VEC3),
+        "valid": pa.array(np.asarray(video.pose_valid, dtype=bool)),
+    }
+    pose = pa.Table.from_pydict(columns, schema=GT_POSE_SCHEMA)
+    for name, values in video.extra_pose_columns.items():
+        pose = pose.append_column(name, pa.array(values))
+    pq.write_table(pose, os.path.join(gt_dir, "object_pose.parquet"))
+    if video.joints_cam_m is not None:
+        joints = np.asarray(video.joints_cam_m, dtype=np.float64)
+        valid = np.ones(frames, bool) if video.joints_valid is None else np.asarray(video.joints_valid, bool)
+        hands = pa.Table.from_pydict(
+            {
+                "frame_index": pa.array(index),
+                "joints_cam_m": fixed_list(joints, JOINTS_3D),
+                "joints_px": fixed_list(np.nan_to_num(project(joints, video.intrinsics)), JOINTS_2D),
+                "valid": pa.array(valid),
+                "handedness": pa.array([video.handedness] * frames),
+            },
+            schema=GT_HAND_SCHEMA,
+        )
+        pq.write_table(hands, os.path.join(gt_dir, "hand_joints.parquet"))
+    depth_uri = None
+    if video.depth_m is not None:
+        blobs = [encode_depth_png(d, video.depth_scale_m) for d in video.depth_m]
+        table = pa.Table.from_pydict(
+            {"frame_index": pa.array(np.arange(len(blobs), dtype=np.int32)), "depth_png": blobs,
+             "depth_scale_m": [video.depth_scale_m] * len(blobs)},
+            schema=GT_DEPTH_SCHEMA,
+        )
+        pq.write_table(table, os.path.join(gt_dir, "depth.parquet"))
+        depth_uri = f"gt/{video.video_id}/depth.parquet"
+    if video.masks is not None:
+        blobs = [_png(np.asarray(m, np.uint8)) for m in video.masks]
+        table = pa.Table.from_pydict(
+            {"frame_index": pa.array(np.arange(len(blobs), dtype=np.int32)), "mask_png": blobs}, schema=GT_MASK_SCHEMA
+        )
+        pq.write_table(table, os.path.join(gt_dir, "masks.parquet"))
+    fx, fy, cx, cy = video.intrinsics
+    return {"uri": uri, "video_id": video.video_id, "prompt": video.prompt, "fps": video.fps,
+            "fx": fx, "fy": fy, "cx": cx, "cy": cy, "depth_uri": depth_uri}
+
+
+def write_gt_corpus(corpus_dir: str, videos: Iterator[GTVideo], name: str, source: str) -> str:
+    """Write every video, then the manifest and ``dataset.json``; returns the manifest path."""
+    os.makedirs(corpus_dir, exist_ok=True)
+    rows = [write_gt_video(corpus_dir, video) for video in videos]
+    if not rows:
+        raise ValueError(f"no videos to write into {corpus_dir!r}")
+    manifest = os.path.join(corpus_dir, "manifest.csv")
+    with open(manifest, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(MANIFEST_FIELDS))
+        writer.writeheader()
+        writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
+    with open(os.path.join(corpus_dir, "dataset.json"), "w") as f:
+        json.dump({"name": name, "format": FORMAT, "source": source, "videos": len(rows)}, f, indent=2)
+    return manifest
+
+
+@dataclass(frozen=True)
+class GTPoses:
+    frame_index: np.ndarray  # (T,)
+    quat_xyzw: np.ndarray  # (T, 4)
+    t_xyz_m: np.ndarray  # (T, 3)
+    valid: np.ndarray  # (T,)
+
+
+def dataset_name(corpus_dir: str) -> str:
+    """The corpus's dataset name from ``dataset.json``, or its folder name."""
+    try:
+        with open(os.path.join(corpus_dir, "dataset.json")) as f:
+            return str(json.load(f)["name"])
+    except (OSError, KeyError, json.JSONDecodeError):
+        return os.path.basename(os.path.normpath(corpus_dir))
+
+
+def read_gt_poses(corpus_dir: str, video_id: str) -> GTPoses:
+    table = pq.read_table(os.path.join(corpus_dir, "gt", video_id, "object_pose.parquet"))
+    return GTPoses(
+        frame_index=table.column("frame_index").to_numpy(),
+        quat_xyzw=column_array(table, "quat_xyzw", (4,)),
+        t_xyz_m=column_array(table, "t_xyz_m", (3,)),
+        valid=table.column("valid").to_numpy(zero_copy_only=False),
+    )

@@ -1,0 +1,81 @@
+"""OakInk-Image (v1) in its official layout (``oakink/OakInk``, ``oikit/oi_image``) -> a ground-truth corpus.
+
+Layout read::
+
+    <root>/image/anno/seq_all.json          entries [seq_id, hand_index, frame_index, view_index]
+    <root>/image/stream_release_v2/<seq_id>/<view>_color_<frame>.png   views north_east, south_east, north_west, south_west
+    <root>/image/anno/{cam_intr,hand_j,obj_transf}/<entry joined by "__", "/" -> "__">.pkl
+
+One video per (sequence, view), frames in OakInk's own order (hand_index * 1000 + frame_index).
+``obj_transf`` maps object to camera (OpenCV) and ``hand_j`` is (21, 3) in the camera frame.
+The joints' order is not documented by OakInk; manotorch, which produced them, emits the
+OpenPose order, which is the default here (``joint_order="mano"`` reorders from MANO instead).
+Sequence category ``<object>_<intent>_<subject>``: intent 0004 is the bimanual hand-over, which
+the paper excludes and so do we unless ``include_handover``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from typing import Iterator, Literal
+
+import numpy as np
+
+from workers.datasets.common import MANO_TO_OPENPOSE, load_dataset_pickle, pose_to_quat_t, read_rgb, safe_id
+from workers.datasets.gt_corpus import GTVideo
+
+FPS = 30.0
+VIEWS = ("north_east_color", "south_east_color", "north_west_color", "south_west_color")
+INTENTS = {"0001": "use", "0002": "hold", "0003": "lift up", "0004": "hand over"}
+HANDOVER = "0004"
+
+
+def iter_videos(root: str, include_handover: bool = False, joint_order: Literal["openpose", "mano"] = "openpose",
+                limit: int | None = None) -> Iterator[GTVideo]:
+    index_path = os.path.join(root, "image", "anno", "seq_all.json")
+    if not os.path.exists(index_path):
+        raise FileNotFoundError(f"{index_path!r} does not exist: is {root!r} the OakInk root?")
+    with open(index_path) as f:
+        entries = json.load(f)
+    groups: dict[tuple[str, int], list[list]] = defaultdict(list)
+    for entry in entries:
+        groups[(entry[0], int(entry[3]))].append(entry)
+    produced = 0
+    for (seq_id, view), members in sorted(groups.items()):
+        intent = seq_id.split("/")[0].split("_")[1]
+        if intent == HANDOVER and not include_handover:
+            continue
+        if limit is not None and produced >= limit:
+            return
+        produced += 1
+        members.sort(key=lambda e: int(e[1]) * 1000 + int(e[2]))
+        yield _video(root, seq_id, view, members, intent, joint_order)
+
+
+def _video(root, seq_id, view, members, intent, joint_order) -> GTVideo:
+    anno = os.path.join(root, "image", "anno")
+    keys = ["__".join(str(x) for x in entry).replace("/", "__") for entry in members]
+    quats, trans, joints = [], [], []
+    for key in keys:
+        transform = np.asarray(load_dataset_pickle(os.path.join(anno, "obj_transf", key + ".pkl")), np.float64)
+        q, t = pose_to_quat_t(transform[:3, :3], transform[:3, 3])
+        quats.append(q)
+        trans.append(t)
+        hand = np.asarray(load_dataset_pickle(os.path.join(anno, "hand_j", key + ".pkl")), np.float64)
+        joints.append(hand[MANO_TO_OPENPOSE] if joint_order == "mano" else hand)
+    cam = np.asarray(load_dataset_pickle(os.path.join(anno, "cam_intr", keys[0] + ".pkl")), np.float64)
+
+    def frames():
+        for entry in members:
+            yield read_rgb(os.path.join(root, "image", "stream_release_v2", seq_id, f"{VIEWS[view]}_{entry[2]}.png"))
+
+    count = len(members)
+    return GTVideo(
+        video_id=safe_id("oakink", seq_id, VIEWS[view].removesuffix("_color")), frames=frames(), fps=FPS,
+        intrinsics=(cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]),
+        prompt=f"{INTENTS.get(intent, 'use')} the object",
+        quat_xyzw=np.array(quats), t_xyz_m=np.array(trans), pose_valid=np.ones(count, bool),
+        joints_cam_m=np.array(joints), joints_valid=np.ones(count, bool), handedness="right",
+    )

@@ -1,0 +1,1 @@
+"""Trajectory metrics of the ComPose paper and the ``compose eval`` report."""

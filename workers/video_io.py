@@ -1,0 +1,49 @@
+"""Writing RGB frames to H.264 MP4 files with PyAV, deterministically."""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Iterable
+
+import numpy as np
+
+
+@contextlib.contextmanager
+def open_mp4_writer(path: str, fps: float):
+    """Yield ``write(frame)`` that appends (H, W, 3) uint8 RGB frames to an H.264 MP4.
+
+    Deterministic (single-threaded x264); the size comes from the first frame and odd sizes are
+    cropped by one pixel, since yuv420p needs even dimensions.
+    """
+    import fractions
+
+    import av
+
+    rate = fractions.Fraction(fps).limit_denominator(1001)
+    with av.open(path, mode="w") as container:
+        stream = container.add_stream("libx264", rate=rate, options={"crf": "20", "preset": "veryfast", "threads": "1"})
+        stream.pix_fmt = "yuv420p"
+        stream.thread_count = 1
+        size: list[int] = []
+
+        def write(frame: np.ndarray) -> None:
+            if not size:
+                size.extend((frame.shape[1] // 2 * 2, frame.shape[0] // 2 * 2))
+                stream.width, stream.height = size
+            image = np.ascontiguousarray(frame[: size[1], : size[0], :3])
+            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+                container.mux(packet)
+
+        yield write
+        for packet in stream.encode():
+            container.mux(packet)
+
+
+def encode_mp4(path: str, frames: Iterable[np.ndarray], fps: float) -> int:
+    """Encode (H, W, 3) uint8 RGB frames as an H.264 MP4; returns the number of frames written."""
+    count = 0
+    with open_mp4_writer(path, fps) as write:
+        for frame in frames:
+            write(frame)
+            count += 1
+    return count
