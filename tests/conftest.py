@@ -55,9 +55,8 @@ def write_config(path: Path, corpus: Path, stages: dict, store: Path | None = No
 def run_cli(*args: str, env: dict | None = None, check: bool = False) -> subprocess.CompletedProcess:
     """Run ``compose`` as a user would, in a fresh process."""
     full_env = {**os.environ, "PYTHONPATH": str(TESTS_DIR), **(env or {})}
-    result = subprocess.run(
-        [sys.executable, "-m", "pipeline.cli", *args], capture_output=True, text=True, env=full_env, timeout=300
-    )
+    compose = os.path.join(os.path.dirname(sys.executable), "compose")
+    result = subprocess.run([compose, *args], capture_output=True, text=True, env=full_env, timeout=300)
     if check and result.returncode != 0:
         raise AssertionError(f"compose {' '.join(args)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}")
     return result

@@ -11,25 +11,27 @@ import pytest
 from conftest import run_cli, write_config
 
 REPO = Path(__file__).resolve().parents[1]
+SMALL = ("--videos", "2", "--seed", "3", "--frames", "12", "--size", "96x72")
 
 
 def _digests(folder: Path) -> dict[str, str]:
-    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
 def demo_corpus(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("demo")
-    run_cli("synth", "--out", str(out), "--videos", "2", "--seed", "3", "--frames", "12", check=True)
+    run_cli("synth", "--out", str(out), *SMALL, check=True)
     return out
 
 
 def test_synth_is_deterministic(demo_corpus, tmp_path):
     again = tmp_path / "again"
-    run_cli("synth", "--out", str(again), "--videos", "2", "--seed", "3", "--frames", "12", check=True)
+    run_cli("synth", "--out", str(again), *SMALL, check=True)
     assert _digests(again) == _digests(demo_corpus)
     other = tmp_path / "other"
-    run_cli("synth", "--out", str(other), "--videos", "2", "--seed", "4", "--frames", "12", check=True)
+    run_cli("synth", "--out", str(other), "--videos", "2", "--seed", "4", "--frames", "12", "--size", "96x72", check=True)
     assert _digests(other)["manifest.csv"] != _digests(demo_corpus)["manifest.csv"]
 
 
@@ -85,7 +87,7 @@ def test_stages_command_lists_installed_stages():
 
 def test_regenerating_the_same_corpus_keeps_the_run_cached(tmp_path):
     out = tmp_path / "demo"
-    args = ("synth", "--out", str(out), "--videos", "1", "--frames", "6")
+    args = ("synth", "--out", str(out), "--videos", "1", "--frames", "6", "--size", "64x48")
     run_cli(*args, check=True)
     config = write_config(tmp_path / "run.yaml", out / "manifest.csv", {"decode": {}})
     run_cli("run", str(config), "--no-progress", check=True)

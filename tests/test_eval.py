@@ -31,7 +31,7 @@ def write_gt(folder, video_ids):
     def videos():
         for seed, video_id in enumerate(video_ids):
             r, t = gt_motion(seed)
-            yield GTVideo(video_id=video_id, frames=(np.zeros((16, 16, 3), np.uint8) for _ in range(FRAMES)), fps=10.0,
+            yield GTVideo(video_id=video_id, frames=((np.zeros((16, 16, 3), np.uint8), None, None) for _ in range(FRAMES)), fps=10.0,
                           intrinsics=(20.0, 20.0, 7.5, 7.5), prompt="pick up the box", quat_xyzw=matrix_to_quat(r),
                           t_xyz_m=t, pose_valid=np.ones(FRAMES, bool))
     write_gt_corpus(str(folder), videos(), "toyset", "test")

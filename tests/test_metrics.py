@@ -74,7 +74,7 @@ def test_metrics_are_invariant_to_a_global_transform_and_scale(seed, seed_g, sca
     t_pred = t_gt + rng.normal(scale=0.005, size=t_gt.shape)
     reference = trajectory_errors(r_pred, t_pred, r_gt, t_gt)
     object_frame = Rotation.random(random_state=seed_g).as_matrix()
-    camera = Rotation.random(random_state=seed_g + 1).as_matrix()
+    camera = Rotation.random(random_state=(seed_g + 1) % 2**32).as_matrix()
     moved = trajectory_errors(r_pred @ object_frame, scale * t_pred @ camera.T + rng.normal(size=3), r_gt, t_gt)
     for name in ("rre_deg", "are_deg", "rte", "ate", "tcc_r", "tcc_t"):
         assert getattr(moved, name) == pytest.approx(getattr(reference, name), rel=1e-6, abs=1e-8), name

@@ -12,8 +12,11 @@ import numpy as np
 def open_mp4_writer(path: str, fps: float):
     """Yield ``write(frame)`` that appends (H, W, 3) uint8 RGB frames to an H.264 MP4.
 
-    Deterministic (single-threaded x264); the size comes from the first frame and odd sizes are
-    cropped by one pixel, since yuv420p needs even dimensions.
+    Deterministic: x264 runs single-threaded and without its assembly kernels (``no-asm``). With
+    them, identical frames encoded right after process start-up gave different bytes from run to
+    run on this machine (threads=1 included); the C paths are repeatable, at a cost in encoding
+    speed that is small for the clip sizes this project writes. The size comes from the first
+    frame; odd sizes are cropped by one pixel, since yuv420p needs even dimensions.
     """
     import fractions
 
@@ -21,17 +24,22 @@ def open_mp4_writer(path: str, fps: float):
 
     rate = fractions.Fraction(fps).limit_denominator(1001)
     with av.open(path, mode="w") as container:
-        stream = container.add_stream("libx264", rate=rate, options={"crf": "20", "preset": "veryfast", "threads": "1"})
+        options = {"crf": "20", "preset": "veryfast", "threads": "1", "x264opts": "no-asm"}
+        stream = container.add_stream("libx264", rate=rate, options=options)
         stream.pix_fmt = "yuv420p"
         stream.thread_count = 1
         size: list[int] = []
+        written = [0]
 
         def write(frame: np.ndarray) -> None:
             if not size:
                 size.extend((frame.shape[1] // 2 * 2, frame.shape[0] // 2 * 2))
                 stream.width, stream.height = size
             image = np.ascontiguousarray(frame[: size[1], : size[0], :3])
-            for packet in stream.encode(av.VideoFrame.from_ndarray(image, format="rgb24")):
+            video_frame = av.VideoFrame.from_ndarray(image, format="rgb24")
+            video_frame.pts = written[0]
+            written[0] += 1
+            for packet in stream.encode(video_frame):
                 container.mux(packet)
 
         yield write

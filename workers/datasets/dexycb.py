@@ -89,9 +89,9 @@ def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta) -> GTVid
     side = (meta.get("mano_sides") or ["right"])[0]
     return GTVideo(
         video_id=safe_id(subject, os.path.basename(sequence_dir), serial),
-        frames=frames(), fps=FPS, intrinsics=_intrinsics(root, serial),
+        frames=zip(frames(), depth(), masks()), fps=FPS, intrinsics=_intrinsics(root, serial),
         prompt=object_prompt(YCB_CLASSES.get(ycb_id, f"object_{ycb_id}")),
         quat_xyzw=np.array(quats), t_xyz_m=np.array(trans), pose_valid=np.array(pose_valid),
         joints_cam_m=np.array(joints), joints_valid=np.array(joints_valid), handedness=side,
-        depth_m=depth(), depth_scale_m=1e-3, masks=masks(),
+        depth_scale_m=1e-3,
     )

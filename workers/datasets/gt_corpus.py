@@ -9,6 +9,7 @@ Layout (``<corpus>`` is what ``compose run`` and ``compose eval --gt`` take)::
     <corpus>/gt/<video_id>/hand_joints.parquet   GT_HAND_SCHEMA  (21 joints, MediaPipe / OpenPose order)
     <corpus>/gt/<video_id>/depth.parquet         GT_DEPTH_SCHEMA (16-bit PNG, lossless at its scale)
     <corpus>/gt/<video_id>/masks.parquet         GT_MASK_SCHEMA  (0 background, 1 object, 2 hand)
+    <corpus>/gt/<video_id>/object_mesh.ply       the object's mesh in its own frame, when known
 
 Ground truth is indexed by ``frame_index`` = the frame's ordinal in the video, the same number
 decode stores as ``source_frame_index``. Depth and masks are optional.
@@ -17,8 +18,10 @@ decode stores as ``source_frame_index``. Depth and masks are optional.
 from __future__ import annotations
 
 import csv
+import filecmp
 import json
 import os
+import tempfile
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator
 
@@ -39,14 +42,15 @@ DEFAULT_DEPTH_SCALE_M = 1e-4
 
 @dataclass
 class GTVideo:
-    """One video with ground truth, as the loaders hand it to ``write_gt_video``.
+    """One video with ground truth, as the loaders and the generator hand it to ``write_gt_video``.
 
-    ``frames`` yields (H, W, 3) uint8 RGB images; ``depth_m`` (optional) yields (H, W) float depth in
-    metres (0 or NaN: no depth); ``masks`` (optional) yields (H, W) uint8 labels.
+    ``frames`` yields, per frame, ``(rgb, depth_m, mask)``: (H, W, 3) uint8 RGB; (H, W) float depth
+    in metres (0 or NaN: no depth) or None; (H, W) uint8 labels or None. Frames are consumed
+    once, in order, so a loader or renderer never holds a whole video in memory.
     """
 
     video_id: str
-    frames: Iterable[np.ndarray]
+    frames: Iterable[tuple[np.ndarray, np.ndarray | None, np.ndarray | None]]
     fps: float
     intrinsics: tuple[float, float, float, float]
     prompt: str | None
@@ -56,10 +60,12 @@ class GTVideo:
     joints_cam_m: np.ndarray | None = None  # (T, 21, 3)
     joints_valid: np.ndarray | None = None  # (T,)
     handedness: str = "right"
-    depth_m: Iterable[np.ndarray] | None = None
     depth_scale_m: float = DEFAULT_DEPTH_SCALE_M
-    masks: Iterable[np.ndarray] | None = None
     extra_pose_columns: dict[str, np.ndarray] = field(default_factory=dict)
+    """More per-frame columns for object_pose.parquet: 1-D arrays, or (T, k) arrays as fixed-size lists.
+    They are read after every frame was consumed, so a renderer may fill them in while it renders."""
+    mesh: tuple[np.ndarray, np.ndarray] | None = None
+    """The object's (V, 3) vertices and (F, 3) triangles in its own frame, written as object_mesh.ply."""
 
 
 def project(points_cam: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
@@ -84,6 +90,15 @@ def encode_depth_png(depth_m: np.ndarray, scale_m: float) -> bytes:
     return _png(units)
 
 
+def write_ply(path: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
+    """ASCII PLY of a triangle mesh (metres, object frame): readable by open3d, trimesh, MeshLab."""
+    with open(path, "w") as f:
+        f.write(f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
+                f"property float z\nelement face {len(triangles)}\nproperty list uchar int vertex_indices\nend_header\n")
+        f.writelines(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in vertices)
+        f.writelines(f"3 {a} {b} {c}\n" for a, b, c in triangles)
+
+
 def decode_depth_png(data: bytes, scale_m: float) -> np.ndarray:
     """(H, W) float32 depth in metres; 0 where there is none."""
     import cv2
@@ -104,7 +119,21 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
     os.makedirs(gt_dir, exist_ok=True)
     os.makedirs(os.path.join(corpus_dir, "videos"), exist_ok=True)
     uri = f"videos/{video.video_id}.mp4"
-    frames = encode_mp4(os.path.join(corpus_dir, uri), video.frames, video.fps)
+    depth_blobs: list[bytes] = []
+    mask_blobs: list[bytes] = []
+
+    def rgb_frames():
+        for rgb, depth, mask in video.frames:
+            if depth is not None:
+                depth_blobs.append(encode_depth_png(depth, video.depth_scale_m))
+            if mask is not None:
+                mask_blobs.append(_png(np.asarray(mask, np.uint8)))
+            yield rgb
+
+    frames = encode_mp4(os.path.join(corpus_dir, uri), rgb_frames(), video.fps)
+    for name, blobs in (("depth", depth_blobs), ("masks", mask_blobs)):
+        if blobs and len(blobs) != frames:
+            raise ValueError(f"{video.video_id}: {frames} frames but {len(blobs)} {name} images")
     if len(video.quat_xyzw) != frames:
         raise ValueError(f"{video.video_id}: {frames} frames but {len(video.quat_xyzw)} poses")
     index = np.arange(frames, dtype=np.int32)
@@ -117,7 +146,9 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
     }
     pose = pa.Table.from_pydict(columns, schema=GT_POSE_SCHEMA)
     for name, values in video.extra_pose_columns.items():
-        pose = pose.append_column(name, pa.array(values))
+        values = np.asarray(values)
+        column = pa.array(values) if values.ndim == 1 else fixed_list(values, pa.list_(pa.float64(), values.shape[1]))
+        pose = pose.append_column(name, column)
     pq.write_table(pose, os.path.join(gt_dir, "object_pose.parquet"))
     if video.joints_cam_m is not None:
         joints = np.asarray(video.joints_cam_m, dtype=np.float64)
@@ -134,40 +165,54 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
         )
         pq.write_table(hands, os.path.join(gt_dir, "hand_joints.parquet"))
     depth_uri = None
-    if video.depth_m is not None:
-        blobs = [encode_depth_png(d, video.depth_scale_m) for d in video.depth_m]
+    if depth_blobs:
         table = pa.Table.from_pydict(
-            {"frame_index": pa.array(np.arange(len(blobs), dtype=np.int32)), "depth_png": blobs,
-             "depth_scale_m": [video.depth_scale_m] * len(blobs)},
+            {"frame_index": pa.array(index), "depth_png": depth_blobs, "depth_scale_m": [video.depth_scale_m] * frames},
             schema=GT_DEPTH_SCHEMA,
         )
         pq.write_table(table, os.path.join(gt_dir, "depth.parquet"))
         depth_uri = f"gt/{video.video_id}/depth.parquet"
-    if video.masks is not None:
-        blobs = [_png(np.asarray(m, np.uint8)) for m in video.masks]
-        table = pa.Table.from_pydict(
-            {"frame_index": pa.array(np.arange(len(blobs), dtype=np.int32)), "mask_png": blobs}, schema=GT_MASK_SCHEMA
-        )
+    if mask_blobs:
+        table = pa.Table.from_pydict({"frame_index": pa.array(index), "mask_png": mask_blobs}, schema=GT_MASK_SCHEMA)
         pq.write_table(table, os.path.join(gt_dir, "masks.parquet"))
+    if video.mesh is not None:
+        write_ply(os.path.join(gt_dir, "object_mesh.ply"), *video.mesh)
     fx, fy, cx, cy = video.intrinsics
     return {"uri": uri, "video_id": video.video_id, "prompt": video.prompt, "fps": video.fps,
             "fx": fx, "fy": fy, "cx": cx, "cy": cy, "depth_uri": depth_uri}
 
 
 def write_gt_corpus(corpus_dir: str, videos: Iterator[GTVideo], name: str, source: str) -> str:
-    """Write every video, then the manifest and ``dataset.json``; returns the manifest path."""
+    """Write every video, then the manifest and ``dataset.json``; returns the manifest path.
+
+    Everything is built in a staging folder first and then moved into ``corpus_dir`` file by file,
+    leaving files whose bytes did not change untouched, so regenerating the same corpus keeps a
+    pipeline run over it fully cached.
+    """
     os.makedirs(corpus_dir, exist_ok=True)
-    rows = [write_gt_video(corpus_dir, video) for video in videos]
-    if not rows:
-        raise ValueError(f"no videos to write into {corpus_dir!r}")
-    manifest = os.path.join(corpus_dir, "manifest.csv")
-    with open(manifest, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(MANIFEST_FIELDS))
-        writer.writeheader()
-        writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
-    with open(os.path.join(corpus_dir, "dataset.json"), "w") as f:
-        json.dump({"name": name, "format": FORMAT, "source": source, "videos": len(rows)}, f, indent=2)
-    return manifest
+    with tempfile.TemporaryDirectory(dir=corpus_dir, prefix=".staging-") as staging:
+        rows = [write_gt_video(staging, video) for video in videos]
+        if not rows:
+            raise ValueError(f"no videos to write into {corpus_dir!r}")
+        with open(os.path.join(staging, "manifest.csv"), "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(MANIFEST_FIELDS))
+            writer.writeheader()
+            writer.writerows({k: ("" if v is None else v) for k, v in row.items()} for row in rows)
+        with open(os.path.join(staging, "dataset.json"), "w") as f:
+            json.dump({"name": name, "format": FORMAT, "source": source, "videos": len(rows)}, f, indent=2)
+        _move_changed_files(staging, corpus_dir)
+    return os.path.join(corpus_dir, "manifest.csv")
+
+
+def _move_changed_files(source_dir: str, target_dir: str) -> None:
+    for folder, _, names in os.walk(source_dir):
+        relative = os.path.relpath(folder, source_dir)
+        os.makedirs(os.path.join(target_dir, relative), exist_ok=True)
+        for name in names:
+            new, old = os.path.join(folder, name), os.path.join(target_dir, relative, name)
+            if os.path.exists(old) and filecmp.cmp(new, old, shallow=False):
+                continue
+            os.replace(new, old)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import glob
 import os
+from itertools import repeat
 from typing import Iterator
 
 import numpy as np
@@ -83,16 +84,18 @@ def _video(sequence_dir: str, split: str) -> GTVideo:
         for frame_id in ids:
             yield read_rgb(os.path.join(rgb_dir, frame_id + extension))
 
+    has_depth = os.path.isdir(os.path.join(sequence_dir, "depth"))
+
     def depth():
         for frame_id in ids:
-            yield decode_depth(read_image_raw(os.path.join(sequence_dir, "depth", frame_id + ".png")))
+            yield decode_depth(read_image_raw(os.path.join(sequence_dir, "depth", frame_id + ".png"))) if has_depth else None
 
     sequence = os.path.basename(sequence_dir)
     return GTVideo(
-        video_id=safe_id("ho3d", split, sequence), frames=frames(), fps=FPS,
+        video_id=safe_id("ho3d", split, sequence), frames=zip(frames(), depth(), repeat(None)), fps=FPS,
         intrinsics=(cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]),
         prompt=object_prompt(name) if name else None,
         quat_xyzw=np.array(quats), t_xyz_m=np.array(trans), pose_valid=np.array(pose_valid),
         joints_cam_m=np.array(joints), joints_valid=np.array(joints_valid), handedness="right",
-        depth_m=depth() if os.path.isdir(os.path.join(sequence_dir, "depth")) else None, depth_scale_m=1e-4,
+        depth_scale_m=1e-4,
     )

@@ -69,7 +69,7 @@ def _video(root, seq_id, view, members, intent, joint_order) -> GTVideo:
 
     def frames():
         for entry in members:
-            yield read_rgb(os.path.join(root, "image", "stream_release_v2", seq_id, f"{VIEWS[view]}_{entry[2]}.png"))
+            yield read_rgb(os.path.join(root, "image", "stream_release_v2", seq_id, f"{VIEWS[view]}_{entry[2]}.png")), None, None
 
     count = len(members)
     return GTVideo(

@@ -1,0 +1,159 @@
+"""The synthetic corpus: ground truth consistent with the render, determinism, and a full run."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from scipy.spatial.transform import Rotation
+
+from conftest import run_cli, write_config
+from workers.datasets.gt_corpus import decode_depth_png, decode_mask_png, read_gt_poses
+from workers.synth import SynthSpec, write_corpus
+from workers.synth.motion import PHASES
+from workers.tables import column_array
+
+SPEC = SynthSpec(videos=3, seed=5, frames=20, width=96, height=72)
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("synth")
+    write_corpus(str(out), SPEC)
+    return out
+
+
+def _video_ids(corpus: Path) -> list[str]:
+    return sorted(p.name for p in (corpus / "gt").iterdir())
+
+
+def _mesh_surface_points(path: Path, count: int = 3000) -> np.ndarray:
+    """Points spread over the mesh's surface (area-weighted), read from its PLY file."""
+    lines = path.read_text().splitlines()
+    vertices_n = int(next(l for l in lines if l.startswith("element vertex")).split()[-1])
+    start = lines.index("end_header") + 1
+    vertices = np.array([[float(v) for v in l.split()] for l in lines[start : start + vertices_n]])
+    faces = np.array([[int(v) for v in l.split()[1:]] for l in lines[start + vertices_n :] if l.strip()])
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    rng = np.random.default_rng(0)
+    pick = rng.choice(len(faces), count, p=area / area.sum())
+    u, v = rng.uniform(size=(2, count))
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    return a[pick] + u[:, None] * (b - a)[pick] + v[:, None] * (c - a)[pick]
+
+
+def test_projected_ground_truth_lands_on_the_right_pixels(corpus):
+    for video_id in _video_ids(corpus):
+        gt = corpus / "gt" / video_id
+        poses = read_gt_poses(str(corpus), video_id)
+        manifest = {row.split(",")[1]: row.split(",") for row in (corpus / "manifest.csv").read_text().splitlines()[1:]}
+        fx, fy, cx, cy = (float(v) for v in manifest[video_id][4:8])
+        masks = [decode_mask_png(b) for b in pq.read_table(gt / "masks.parquet").column("mask_png").to_pylist()]
+        depth_rows = pq.read_table(gt / "depth.parquet").to_pylist()
+        hands = pq.read_table(gt / "hand_joints.parquet")
+        joints_px = column_array(hands, "joints_px", (21, 2))
+        joints_cam = column_array(hands, "joints_cam_m", (21, 3))
+        vertices = _mesh_surface_points(gt / "object_mesh.ply")
+        object_hits = hand_hits = total_object = total_hand = depth_checked = 0
+        for t in range(SPEC.frames):
+            labels = masks[t]
+            depth = decode_depth_png(depth_rows[t]["depth_png"], depth_rows[t]["depth_scale_m"])
+            rotation = Rotation.from_quat(poses.quat_xyzw[t]).as_matrix()
+            points = vertices @ rotation.T + poses.t_xyz_m[t]
+            u = np.round(fx * points[:, 0] / points[:, 2] + cx).astype(int)
+            v = np.round(fy * points[:, 1] / points[:, 2] + cy).astype(int)
+            inside = (u >= 0) & (u < SPEC.width) & (v >= 0) & (v < SPEC.height)
+            u, v, z = u[inside], v[inside], points[inside, 2]
+            front = np.abs(depth[v, u] - z) < 0.002
+            object_hits += np.count_nonzero(labels[v[front], u[front]] == 1)
+            total_object += np.count_nonzero(front)
+            depth_checked += np.count_nonzero(labels[v, u] == 1)
+            ju = np.round(joints_px[t, :, 0]).astype(int)
+            jv = np.round(joints_px[t, :, 1]).astype(int)
+            ok = (ju >= 0) & (ju < SPEC.width) & (jv >= 0) & (jv < SPEC.height)
+            reprojected = np.stack([fx * joints_cam[t, :, 0] / joints_cam[t, :, 2] + cx, fy * joints_cam[t, :, 1] / joints_cam[t, :, 2] + cy], 1)
+            assert np.allclose(reprojected, joints_px[t])
+            for k in np.nonzero(ok)[0]:
+                window = (slice(max(0, jv[k] - 1), jv[k] + 2), slice(max(0, ju[k] - 1), ju[k] + 2))
+                unoccluded = np.any(np.abs(depth[window] - joints_cam[t, k, 2]) < 0.012)
+                if unoccluded:
+                    total_hand += 1
+                    hand_hits += np.any(labels[window] == 2)
+        assert total_object > 200 and object_hits / total_object > 0.97, (video_id, object_hits, total_object)
+        assert depth_checked > 0
+        # Fingertips pressed on the object share its depth there, so a few land on object pixels.
+        assert total_hand > 20 and hand_hits / total_hand > 0.93, (video_id, hand_hits, total_hand)
+
+
+def test_ground_truth_tables_carry_labels(corpus):
+    video_id = _video_ids(corpus)[0]
+    pose = pq.read_table(corpus / "gt" / video_id / "object_pose.parquet")
+    phases = set(pose.column("phase").to_pylist())
+    assert phases <= {name for name, _ in PHASES} and "carry" in phases
+    visible = pose.column("visible_fraction").to_numpy()
+    assert np.all((visible >= 0) & (visible <= 1)) and visible.min() < visible.max()
+    assert pose.column("contact").to_pylist()[0] is False, "the approach phase has no contact"
+
+
+def test_same_seed_same_bytes(corpus, tmp_path):
+    again = tmp_path / "again"
+    write_corpus(str(again), SPEC)
+    digest = lambda root: {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+                           for p in sorted(root.rglob("*")) if p.is_file()}
+    assert digest(again) == digest(corpus)
+
+
+def test_rotation_speed_reaches_tens_of_degrees_per_second(tmp_path):
+    fast = []
+    for seed in range(4):
+        spec = SynthSpec(videos=1, seed=seed, frames=48, width=32, height=24, fps=24.0)
+        from workers.synth.motion import script
+        from workers.synth.objects import SHAPES
+
+        motion = script(np.random.default_rng([seed, 0]), spec.frames, 0.05, False)
+        rotations = Rotation.from_matrix(motion.world_obj[:, :3, :3])
+        steps = (rotations[:-1].inv() * rotations[1:]).magnitude()
+        fast.append(np.degrees(steps.max()) * spec.fps)
+    assert max(fast) > 30.0
+
+
+def test_pipeline_runs_on_the_synthetic_corpus_with_synthetic_backends(corpus, tmp_path):
+    stages = {"decode": {}, "mask": {"backend": {"name": "synthetic", "miss_probability": 0.0}},
+              "pointmap": {"max_points": 500}, "hands": {}}
+    config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
+    result = run_cli("run", str(config), "--no-progress", check=True)
+    assert "pointmap           3       0       0" in result.stdout
+    store = tmp_path / "store"
+    video_id = _video_ids(corpus)[0]
+    masks = pq.read_table(next((store / "mask" / video_id).glob("*/masks.parquet")))
+    assert masks.num_rows == SPEC.frames and max(masks.column("area_px").to_pylist()) > 0
+    points = pq.read_table(next((store / "pointmap" / video_id).glob("*/points.parquet")))
+    assert max(points.column("num_points").to_pylist()) <= 500
+    centroid = column_array(points, "centroid_xyz_m", (3,))
+    gt = read_gt_poses(str(corpus), video_id)
+    ratio = np.nanmedian(centroid[:, 2] / gt.t_xyz_m[:, 2])
+    assert 0.6 < ratio < 1.5, "centroid depth follows the object up to the per-video scale"
+    hands = pq.read_table(next((store / "hands" / video_id).glob("*/hands.parquet")))
+    joints = column_array(hands, "joints_cam_m", (21, 3))
+    truth = column_array(pq.read_table(corpus / "gt" / video_id / "hand_joints.parquet"), "joints_cam_m", (21, 3))
+    detected = hands.column("detected").to_numpy(zero_copy_only=False)
+    error = np.linalg.norm(joints[detected] - truth[detected], axis=-1)
+    assert 0.001 < np.median(error) < 0.03, "noisy, but near the truth"
+    assert np.all(np.isnan(joints[~detected]))
+
+
+def test_synthetic_backend_without_ground_truth_fails_clearly(tmp_path):
+    from helpers.media import write_clip
+
+    folder = tmp_path / "plain"
+    folder.mkdir()
+    write_clip(folder / "clip.mp4", frames=4)
+    config = write_config(tmp_path / "run.yaml", folder, {"decode": {}, "hands": {}})
+    result = run_cli("run", str(config), "--no-progress")
+    assert result.returncode == 1
+    assert "[no_ground_truth]" in result.stdout and "stages.hands.backend.gt_root" in result.stdout

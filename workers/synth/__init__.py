@@ -1,0 +1,30 @@
+"""The synthetic hand-object corpus: MuJoCo clips of a 21-joint hand grasping, carrying, regrasping
+and releasing objects, with exact ground truth (see ``workers.datasets.gt_corpus`` for the layout)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from workers.datasets.gt_corpus import write_gt_corpus
+from workers.synth.render import ClipSpec, render_clip
+
+
+@dataclass(frozen=True)
+class SynthSpec:
+    videos: int = 3
+    seed: int = 0
+    frames: int = 48
+    width: int = 320
+    height: int = 240
+    fps: float = 24.0
+
+    def clip(self, index: int) -> ClipSpec:
+        return ClipSpec(seed=self.seed, index=index, frames=self.frames, width=self.width, height=self.height, fps=self.fps)
+
+
+def write_corpus(out_dir: str, spec: SynthSpec) -> str:
+    """Render ``spec.videos`` clips into ``out_dir``; returns the manifest path. Same spec, same bytes."""
+    for index in range(spec.videos):
+        spec.clip(index)
+    videos = (render_clip(spec.clip(index)) for index in range(spec.videos))
+    return write_gt_corpus(out_dir, videos, name="synthetic", source=f"compose synth seed={spec.seed}")
