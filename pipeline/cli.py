@@ -47,6 +47,7 @@ def run(
     stage: Annotated[Optional[list[str]], typer.Option("--stage", help="run only this stage and what it needs; with --force, recompute it and everything downstream")] = None,
     force: Annotated[bool, typer.Option(help="recompute instead of using cached results (all stages, or --stage and its downstream)")] = False,
     progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress", help="progress bar (default: when stderr is a terminal)")] = None,
+    address: Annotated[Optional[str], typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")] = None,
     verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
 ) -> None:
     """Run the configured stages over the corpus; cached results are reused."""
@@ -57,17 +58,64 @@ def run(
     _setup_logging(verbose)
     loaded = _load(config)
     selected = set(stage or [])
+    selection = {"force": selected or {s.name for s in loaded.stages}} if force else {"only": selected or None}
     try:
-        if force:
-            forced = selected or {s.name for s in loaded.stages}
-            executor = InProcessExecutor(loaded, force=forced, progress=progress)
+        if address is not None or loaded.run.executor.kind == "ray":
+            from pipeline.ray_executor import RayExecutor
+
+            executor = RayExecutor(loaded, address=None if address == "local" else address, progress=progress, **selection)
         else:
-            executor = InProcessExecutor(loaded, only=selected or None, progress=progress)
-    except (CorpusError, GraphError) as exc:
+            executor = InProcessExecutor(loaded, progress=progress, **selection)
+    except (CorpusError, GraphError, ValueError) as exc:
         _die(str(exc))
     summary = executor.run()
     typer.echo(summary.render())
     if summary.failed:
+        raise typer.Exit(1)
+
+
+SUBMIT_EXCLUDES = [".venv", ".git", "data", "runs", "bench/results", "*.egg-info", "__pycache__", ".pytest_cache",
+                   ".hypothesis"]
+
+
+@app.command()
+def submit(
+    config: ConfigArg,
+    address: Annotated[str, typer.Option(help="the cluster's Ray Jobs address, e.g. http://HEAD:8265")],
+    wait: Annotated[bool, typer.Option(help="wait for the job to finish and print its log tail")] = False,
+    timeout: Annotated[float, typer.Option(help="with --wait: give up after this many seconds")] = 3600.0,
+) -> None:
+    """Submit `compose run CONFIG` to a Ray cluster through the Ray Jobs API; prints the job id.
+
+    The project's working tree is uploaded as the job's working directory, so the cluster imports
+    this code; its Python environment must hold the project's dependencies (requirements.lock).
+    Follow progress from here with `compose status CONFIG`.
+    """
+    import os
+    import time
+
+    from ray.job_submission import JobStatus, JobSubmissionClient
+
+    loaded = _load(config)
+    project_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    relative = os.path.relpath(loaded.path, project_root)
+    config_in_job = loaded.path if relative.startswith("..") else relative
+    client = JobSubmissionClient(address)
+    job_id = client.submit_job(
+        entrypoint=f"python -m pipeline.cli run {config_in_job} --address auto --no-progress",
+        runtime_env={"working_dir": project_root, "excludes": SUBMIT_EXCLUDES},
+        metadata={"config": loaded.path},
+    )
+    typer.echo(job_id)
+    if not wait:
+        return
+    deadline = time.monotonic() + timeout
+    terminal = {JobStatus.SUCCEEDED, JobStatus.FAILED, JobStatus.STOPPED}
+    while (state := client.get_job_status(job_id)) not in terminal and time.monotonic() < deadline:
+        time.sleep(1.0)
+    typer.echo("\n".join(client.get_job_logs(job_id).splitlines()[-20:]))
+    typer.echo(f"job {job_id}: {state}")
+    if state != JobStatus.SUCCEEDED:
         raise typer.Exit(1)
 
 

@@ -32,9 +32,23 @@ class ConfigError(ValueError):
     """The config file is missing, malformed, or holds an invalid value."""
 
 
+class StageOptions(BaseModel):
+    """How one stage is scheduled on Ray: run config, not stage data."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    concurrency: int | None = Field(None, ge=1, description="actors (model stages) or parallel tasks (CPU stages)")
+    num_cpus: float | None = Field(None, gt=0, description="CPUs per worker (default: the stage's declared resources)")
+    num_gpus: float | None = Field(None, ge=0, description="GPUs per worker (default: the stage's declared resources)")
+    batch_size: int = Field(1, ge=1, description="videos per actor call")
+
+
 class ExecutorConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-    kind: Literal["inprocess"] = Field("inprocess", description="where stages run")
+    kind: Literal["inprocess", "ray"] = Field("inprocess", description="where stages run")
+    address: str | None = Field(None, description="Ray cluster to join: 'auto', 'ray://head:10001', or none for a local one")
+    num_cpus: int | None = Field(None, ge=1, description="CPUs of a local Ray instance (default: all)")
+    quarantine_after: int = Field(3, ge=1, description="attempts that die with their worker before a video is quarantined")
+    stages: dict[str, StageOptions] = Field(default_factory=dict, description="per-stage Ray scheduling")
 
 
 class RunConfig(BaseModel):

@@ -48,11 +48,12 @@ class Slot:
 class Plan:
     """A loaded config bound to its store, corpus and stage graph."""
 
-    def __init__(self, config: LoadedConfig):
+    def __init__(self, config: LoadedConfig, videos: list[VideoItem] | None = None):
+        """``videos`` None lists the corpus; workers that get their videos in rows pass []."""
         self.config = config
         self.store = Store(config.run.store)
         self.graph = StageGraph(config.stages, where=config.path)
-        self.videos: list[VideoItem] = load_corpus(config.run.corpus)
+        self.videos: list[VideoItem] = load_corpus(config.run.corpus) if videos is None else videos
         self.stages: dict[str, Stage] = {spec.name: spec.build() for spec in self.graph.order}
         self.identities = {name: stage.identity() for name, stage in self.stages.items()}
 

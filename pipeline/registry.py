@@ -1,10 +1,13 @@
-"""Stage discovery by name: installed ``compose.stages`` entry points, plus stages registered in code.
+"""Stage discovery by name: stages registered in code, installed ``compose.stages`` entry points,
+and, where the project is not installed (a Ray job's uploaded working directory), the module
+``stages.<name>`` of the working tree.
 
-Entry points are loaded lazily, so ``compose --help`` imports no stage (and no model library).
+Everything is loaded lazily, so ``compose --help`` imports no stage (and no model library).
 """
 
 from __future__ import annotations
 
+import importlib
 from importlib.metadata import entry_points
 from typing import TYPE_CHECKING
 
@@ -35,4 +38,21 @@ def get(name: str) -> type[Stage]:
                 raise KeyError(f"entry point {name!r} loads a stage named {cls.name!r}")
             _registered[name] = cls
             return cls
+    cls = _from_working_tree(name)
+    if cls is not None:
+        _registered[name] = cls
+        return cls
     raise KeyError(f"no stage named {name!r}; available: {available()}")
+
+
+def _from_working_tree(name: str) -> type[Stage] | None:
+    from pipeline.stage import Stage
+
+    try:
+        module = importlib.import_module(f"stages.{name}")
+    except ImportError:
+        return None
+    for value in vars(module).values():
+        if isinstance(value, type) and issubclass(value, Stage) and getattr(value, "name", None) == name:
+            return value
+    return None

@@ -4,6 +4,7 @@ and the next run redoes that video only."""
 from __future__ import annotations
 
 import glob
+import json
 import os
 
 from conftest import run_cli, write_config
@@ -17,7 +18,7 @@ STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
 
 
 def _tally_dirs(store, video_id):
-    return glob.glob(os.path.join(store, "tally", video_id, "*"))
+    return [p for p in glob.glob(os.path.join(store, "tally", video_id, "*")) if os.path.isdir(p)]
 
 
 def test_exception_mid_write_fails_that_video_only(tmp_path, small_corpus, calls_dir, monkeypatch):
@@ -50,6 +51,7 @@ def test_kill_mid_write_leaves_no_record_and_resumes(tmp_path, small_corpus, cal
     assert read_calls(calls_dir) == [("tally", "clip0"), ("tally", "clip1")]
     [slot_dir] = _tally_dirs(tmp_path / "store", "clip1")
     assert os.listdir(slot_dir) == ["part1.parquet"], "the half-written output has no completion record"
+    assert json.loads(open(slot_dir + ".attempts.json").read()) == {"died": 1}
 
     (calls_dir / "calls.log").unlink()
     resumed = run_cli("run", str(config), "--no-progress", check=True)
@@ -57,3 +59,20 @@ def test_kill_mid_write_leaves_no_record_and_resumes(tmp_path, small_corpus, cal
     assert "FAILED" not in resumed.stdout
     status = run_cli("status", str(config), check=True).stdout
     assert "tally              3       0        0" in status
+
+
+def test_a_video_that_keeps_killing_the_process_is_quarantined(tmp_path, small_corpus, calls_dir):
+    stages = {"decode": {}, "tally": {}}
+    config = write_config(tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"],
+                          executor={"quarantine_after": 2})
+    for _ in range(2):
+        assert run_cli("run", str(config), "--no-progress", env={"COMPOSE_TEST_CRASH": "kill:clip1"}).returncode == -9
+    third = run_cli("run", str(config), "--no-progress", env={"COMPOSE_TEST_CRASH": "kill:clip1"})
+    assert third.returncode == 1, third.stderr
+    assert "FAILED tally clip1 [quarantined]: quarantined after 2 attempts" in third.stdout
+    status = run_cli("status", str(config), check=True).stdout
+    assert "tally              2       1        0" in status and "[quarantined]" in status
+    again = run_cli("run", str(config), "--no-progress")
+    assert "[quarantined]" in again.stdout, "quarantine holds until forced"
+    forced = run_cli("run", str(config), "--no-progress", "--stage", "tally", "--force", check=True)
+    assert "FAILED" not in forced.stdout

@@ -2,14 +2,16 @@
 
 Environment variables (read at call time, so a subprocess run can be steered too):
 ``COMPOSE_TEST_CALLS``  a directory; every call appends one line ``<stage> <video_id>`` to ``calls.log``
-``COMPOSE_TEST_CRASH``  ``<mode>:<video_id>`` with mode ``raise`` (exception) or ``kill`` (SIGKILL of the
-                        process), triggered after half of the output was written
+``COMPOSE_TEST_CRASH``  comma-separated ``<mode>:<video_id>``, mode ``raise`` (exception), ``kill`` (SIGKILL of
+                        the process), ``kill_once`` (only the first attempt) or ``hang``, triggered after half
+                        of the output was written
 """
 
 from __future__ import annotations
 
 import os
 import signal
+import time
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -22,8 +24,8 @@ TALLY_SCHEMA = pa.schema([("frame_index", pa.int32()), ("value", pa.float64())])
 SUMMARY_SCHEMA = pa.schema([("video_id", pa.string()), ("total", pa.float64())])
 
 
-def record_call(stage: str, video_id: str) -> None:
-    folder = os.environ.get("COMPOSE_TEST_CALLS")
+def record_call(stage: str, video_id: str, folder: str | None = None) -> None:
+    folder = folder or os.environ.get("COMPOSE_TEST_CALLS")
     if folder:
         with open(os.path.join(folder, "calls.log"), "a") as f:
             f.write(f"{stage} {video_id}\n")
@@ -39,6 +41,8 @@ def read_calls(folder) -> list[tuple[str, str]]:
 
 class TallyParams(StageParams):
     scale: float = Field(1.0, description="multiplier on every value")
+    calls_dir: str | None = Field(None, description="overrides COMPOSE_TEST_CALLS (Ray workers do not see later env changes)")
+    crash: str | None = Field(None, description="overrides COMPOSE_TEST_CRASH")
 
 
 @register_stage
@@ -51,15 +55,17 @@ class Tally(Stage):
     Params = TallyParams
 
     def process(self, ctx: VideoContext) -> None:
-        record_call(self.name, ctx.video.video_id)
+        record_call(self.name, ctx.video.video_id, self.params.calls_dir)
         frames = ctx.inputs["decode"].read_table("frames.parquet", columns=["frame_index", "timestamp_s"])
         values = pc.multiply(frames.column("timestamp_s"), self.params.scale)
         table = pa.table({"frame_index": frames.column("frame_index"), "value": values}, schema=TALLY_SCHEMA)
         ctx.output.write_table("part1.parquet", table)
-        crash = os.environ.get("COMPOSE_TEST_CRASH", "")
-        if crash in (f"raise:{ctx.video.video_id}", f"kill:{ctx.video.video_id}"):
-            if crash.startswith("kill:"):
-                os.kill(os.getpid(), signal.SIGKILL)
+        crash = crash_requested(ctx.video.video_id, self.params.crash, self.params.calls_dir)
+        if crash == "kill":
+            os.kill(os.getpid(), signal.SIGKILL)
+        if crash == "hang":
+            time.sleep(600)
+        if crash == "raise":
             raise RuntimeError(f"injected failure for {ctx.video.video_id}")
         ctx.output.write_table("part2.parquet", table)
         ctx.frames = table.num_rows
@@ -111,3 +117,22 @@ class GTReplay(Stage):
         table = trajectory_table(frames.column("frame_index").to_numpy(), source, frames.column("timestamp_s").to_numpy(),
                                  gt.quat_xyzw[source], gt.t_xyz_m[source], np.ones(len(source), bool))
         ctx.output.write_table("trajectory.parquet", table)
+
+
+def crash_requested(video_id: str, spec: str | None = None, calls_dir: str | None = None) -> str | None:
+    """The crash mode asked for this video: ``raise``, ``kill``, ``kill_once`` or ``hang``, or None.
+
+    ``kill_once`` kills only the first attempt (a marker file in ``COMPOSE_TEST_CALLS`` remembers it).
+    """
+    for item in (spec or os.environ.get("COMPOSE_TEST_CRASH", "")).split(","):
+        mode, _, target = item.partition(":")
+        if target != video_id:
+            continue
+        if mode == "kill_once":
+            marker = os.path.join(calls_dir or os.environ["COMPOSE_TEST_CALLS"], f"killed-{video_id}")
+            if os.path.exists(marker):
+                return None
+            open(marker, "w").close()
+            return "kill"
+        return mode
+    return None

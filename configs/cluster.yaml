@@ -1,0 +1,25 @@
+# A run on a Ray cluster: submit it with
+#   compose submit configs/cluster.yaml --address http://HEAD:8265
+# or, on a machine of the cluster, `compose run configs/cluster.yaml`.
+# The store is object storage the whole cluster reaches (AWS_* credentials from the environment;
+# add ?endpoint_override=HOST:PORT&scheme=http for MinIO or another S3-compatible server).
+# The corpus manifest travels with the uploaded working directory; its video URIs must be
+# readable from every node (s3:// URIs or a shared file system).
+store: s3://compose-pipeline/runs/cluster
+corpus: ../data/corpus/manifest.csv
+seed: 0
+executor:
+  kind: ray
+  address: auto            # the cluster this driver runs on
+  quarantine_after: 3      # a video that kills its worker this many times is quarantined
+  stages:                  # Ray scheduling per stage: actors for stages that load models, tasks otherwise
+    decode: {num_cpus: 1, concurrency: 16}
+    mask: {concurrency: 4, batch_size: 1}
+    pointmap: {concurrency: 4, batch_size: 1}
+    hands: {concurrency: 4, batch_size: 1}
+stages:
+  decode: {max_frames: 300, long_side: 640}
+  mask: {min_area_px: 100, backend: {name: synthetic}}
+  pointmap: {max_points: 5000, backend: {name: synthetic}}
+  hands: {backend: {name: synthetic}}
+  catalog: {}

@@ -1,0 +1,121 @@
+"""The Ray executor: Ray Data streaming over one row per video, with the in-process semantics.
+
+Rows carry only the video's manifest fields, the keys of its finished stages and its outcomes
+(small JSON strings), never frames. Each per-video stage is one Ray Data operator: stages that
+load a model (they override ``setup``) or need GPUs run as an actor pool (``map_batches`` with a
+callable class: the model loads once per actor); the others run as tasks. Errors are caught inside
+the stage runner and travel in the row as outcomes, so no row is ever dropped (Ray Data's
+``max_errored_blocks`` is never relied on). A worker that dies is restarted by Ray and its video
+retried; the runner's attempt count quarantines a video that keeps killing its worker. Corpus-level
+stages run in the driver afterwards, exactly as in-process.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import asdict
+from typing import Any, Iterable
+
+from pipeline.config import LoadedConfig, StageOptions
+from pipeline.corpus import VideoItem
+from pipeline.executor import Executor
+from pipeline.plan import Plan
+from pipeline.runner import Outcome, StageRunner
+from pipeline.stage import Stage
+
+log = logging.getLogger("compose")
+
+
+def uses_actor(stage_cls: type[Stage], options: StageOptions) -> bool:
+    gpus = options.num_gpus if options.num_gpus is not None else stage_cls.resources.num_gpus
+    return stage_cls.setup is not Stage.setup or gpus > 0
+
+
+class _Worker:
+    """One stage inside a Ray worker: its own plan and runner, built once per process or actor."""
+
+    def __init__(self, config: LoadedConfig, stage: str, force: set[str], quarantine_after: int):
+        self.stage = stage
+        self.runner = StageRunner(Plan(config, videos=[]), force, quarantine_after)
+
+    def process_row(self, row: dict[str, Any]) -> dict[str, Any]:
+        video = VideoItem(**json.loads(row["video"]))
+        keys = json.loads(row["keys"])
+        outcomes = json.loads(row["outcomes"])
+        [outcome] = self.runner.run_video(video, keys, [self.stage])
+        outcomes.append(asdict(outcome))
+        return {"video_id": row["video_id"], "video": row["video"], "keys": json.dumps(keys), "outcomes": json.dumps(outcomes)}
+
+
+class StageActor(_Worker):
+    """``map_batches`` callable class: the stage's model loads once per actor."""
+
+    def __call__(self, batch: dict[str, Any]) -> dict[str, list]:
+        rows = [self.process_row({k: batch[k][i] for k in batch}) for i in range(len(batch["video_id"]))]
+        return {k: [r[k] for r in rows] for k in ("video_id", "video", "keys", "outcomes")}
+
+
+_task_workers: dict[tuple[int, str], _Worker] = {}
+
+
+def _run_task(row: dict[str, Any], config: LoadedConfig, stage: str, force: set[str], quarantine_after: int) -> dict[str, Any]:
+    """``map`` function for stages without a model: a worker per process, reused across rows."""
+    token = (id(config), stage)
+    if token not in _task_workers:
+        _task_workers[token] = _Worker(config, stage, force, quarantine_after)
+    return _task_workers[token].process_row(row)
+
+
+class RayExecutor(Executor):
+    """Runs the per-video stages as a Ray Data pipeline; joins a cluster when ``address`` is set."""
+
+    def __init__(self, config: LoadedConfig, address: str | None = None, **kwargs):
+        super().__init__(config, **kwargs)
+        self.address = address if address is not None else config.run.executor.address
+        self.options = config.run.executor.stages
+        unknown = sorted(set(self.options) - {s.name for s in self.plan.graph.order})
+        if unknown:
+            raise ValueError(f"{config.path}: executor.stages: unknown stage(s) {unknown}")
+
+    def _init_ray(self) -> None:
+        import ray
+
+        if ray.is_initialized():
+            return
+        if self.address:
+            ray.init(address=self.address, logging_level=logging.WARNING)
+        else:
+            ray.init(address="local", num_cpus=self.plan.config.run.executor.num_cpus, include_dashboard=False,
+                     logging_level=logging.WARNING)
+
+    def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
+        import ray.data
+
+        self._init_ray()
+        context = ray.data.DataContext.get_current()
+        context.enable_progress_bars = False
+        context.print_on_execution_start = False
+        logging.getLogger("ray.data").setLevel(logging.WARNING)
+        if not self.plan.videos:
+            return
+        rows = [{"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in self.plan.videos]
+        dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
+        config = self.plan.config
+        for name in self.video_stages:
+            spec = self.plan.graph.by_name[name]
+            options = self.options.get(name, StageOptions())
+            num_cpus = options.num_cpus if options.num_cpus is not None else spec.cls.resources.num_cpus
+            num_gpus = options.num_gpus if options.num_gpus is not None else spec.cls.resources.num_gpus
+            args = (config, name, self.force, self.quarantine_after)
+            if uses_actor(spec.cls, options):
+                dataset = dataset.map_batches(
+                    StageActor, fn_constructor_args=args, batch_size=options.batch_size, batch_format="default",
+                    compute=ray.data.ActorPoolStrategy(size=options.concurrency or 1),
+                    num_cpus=num_cpus, num_gpus=num_gpus or None,
+                )
+            else:
+                compute = ray.data.TaskPoolStrategy(size=options.concurrency) if options.concurrency else None
+                dataset = dataset.map(_run_task, fn_args=args, num_cpus=num_cpus, compute=compute)
+        for row in dataset.iter_rows():
+            yield [Outcome(**o) for o in json.loads(row["outcomes"])]

@@ -1,0 +1,156 @@
+"""Running one stage for one video (or for the corpus): the semantics every executor shares.
+
+A slot is skipped when its completion record holds its key (unless forced). Otherwise its
+directory is cleared, the stage runs, and the completion record is written last. Failures are
+per slot: a ``StageError`` keeps its code, any other exception is recorded as ``error`` with its
+traceback. Every attempt is counted in ``<key>.attempts.json`` beside the slot before it starts and
+the count is removed when the attempt ends normally, so only attempts that died with their process
+(a crash, a kill, an out-of-memory) accumulate; after ``quarantine_after`` of them the slot is
+quarantined with the reason instead of being tried again, until it is forced or its key changes.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Literal
+
+from pipeline import layout
+from pipeline.corpus import VideoItem
+from pipeline.plan import Plan, Slot
+from pipeline.stage import CorpusContext, StageError, VideoContext
+
+log = logging.getLogger("compose")
+QUARANTINED = "quarantined"
+
+OutcomeState = Literal["done", "cached", "failed", "blocked"]
+
+
+@dataclass
+class Outcome:
+    stage: str
+    video_id: str | None
+    state: OutcomeState
+    key: str | None = None
+    seconds: float = 0.0
+    frames: int = 0
+    code: str | None = None
+    message: str | None = None
+
+
+class StageRunner:
+    """Executes slots of a plan; stages are set up lazily, once, on their first real work."""
+
+    def __init__(self, plan: Plan, force: set[str], quarantine_after: int):
+        self.plan = plan
+        self.force = force
+        self.quarantine_after = quarantine_after
+        self._ready: set[str] = set()
+
+    def run_video(self, video: VideoItem, keys: dict[str, str], stage_names: list[str]) -> list[Outcome]:
+        """Run ``stage_names`` (in graph order) for one video; ``keys`` gains each finished stage's key."""
+        outcomes = []
+        for name in stage_names:
+            spec = self.plan.graph.by_name[name]
+            if any(u not in keys for u in spec.cls.inputs):
+                outcomes.append(Outcome(name, video.video_id, "blocked"))
+                continue
+            slot = self.plan.video_slot(spec, video, keys)
+            inputs = {u: self.plan.artifacts(self.plan.video_slot(self.plan.graph.by_name[u], video, keys))
+                      for u in spec.cls.inputs}
+            outcome = self.execute(slot, lambda out: VideoContext(video=video, inputs=inputs, output=out),
+                                   {u: keys[u] for u in spec.cls.inputs})
+            if outcome.state in ("done", "cached"):
+                keys[name] = slot.key
+            outcomes.append(outcome)
+        return outcomes
+
+    def run_corpus(self, name: str, inputs: dict[str, dict[str, str]], corpus_slots: dict[str, Slot]) -> tuple[Outcome, Slot]:
+        """Run a corpus-level stage over the finished inputs ``inputs[stage][video_id] = key``."""
+        plan = self.plan
+        spec = plan.graph.by_name[name]
+        slot = plan.corpus_slot(spec, inputs)
+
+        def context(out):
+            artifacts = {}
+            for upstream, ids in inputs.items():
+                upstream_spec = plan.graph.by_name[upstream]
+                if upstream_spec.cls.scope == "corpus":
+                    artifacts[upstream] = {layout.CORPUS_SCOPE_DIR: plan.artifacts(corpus_slots[upstream])}
+                else:
+                    artifacts[upstream] = {v: plan.artifacts(plan.slot_at(upstream_spec, v, k)) for v, k in ids.items()}
+            videos = [v for v in plan.videos if any(v.video_id in ids for ids in inputs.values())]
+            return CorpusContext(videos=videos, inputs=artifacts, output=out)
+
+        return self.execute(slot, context, inputs), slot
+
+    def execute(self, slot: Slot, make_context, recorded_inputs) -> Outcome:
+        plan, name = self.plan, slot.spec.name
+        forced = name in self.force
+        if not forced and plan.completion(slot) is not None:
+            return Outcome(name, slot.video_id, "cached", key=slot.key)
+        previous = plan.failure(slot) or {}
+        if not forced and previous.get("code") == QUARANTINED:
+            return self._failed(slot, QUARANTINED, previous.get("message", ""), None, write=False)
+        attempts_path = slot.path + ".attempts.json"
+        died = 0 if forced else int((plan.store.read_json(attempts_path) or {}).get("died", 0))
+        if died >= self.quarantine_after:
+            message = (f"quarantined after {died} attempts that ended with their worker process (crash, kill or "
+                       f"out of memory); fix the input or the stage, then rerun with --force --stage {name}")
+            plan.store.delete_file(attempts_path)
+            return self._failed(slot, QUARANTINED, message, None)
+        plan.store.reset_dir(slot.path)
+        plan.store.write_json_atomic(attempts_path, {"died": died + 1})
+        started = time.perf_counter()
+        try:
+            if name not in self._ready:
+                plan.stages[name].setup()
+                self._ready.add(name)
+            ctx = make_context(plan.artifacts(slot))
+            stage = plan.stages[name]
+            if slot.spec.cls.scope == "video":
+                stage.process(ctx)
+            else:
+                stage.process_corpus(ctx)
+            missing = sorted(set(slot.spec.cls.outputs) - set(ctx.output.sizes()))
+            if missing:
+                raise RuntimeError(f"stage {name!r} finished without writing its declared outputs {missing}")
+        except StageError as exc:
+            plan.store.delete_file(attempts_path)
+            return self._failed(slot, exc.code, exc.message, None)
+        except Exception as exc:  # deliberate: any stage bug fails this slot only, with its traceback
+            plan.store.delete_file(attempts_path)
+            return self._failed(slot, "error", f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        seconds = time.perf_counter() - started
+        plan.store.write_json_atomic(
+            layout.join(slot.path, layout.COMPLETE_RECORD),
+            {"key": slot.key, "stage": name, "version": slot.spec.cls.version, "video_id": slot.video_id,
+             "params": slot.spec.params.model_dump(mode="json"), "inputs": recorded_inputs,
+             "outputs": ctx.output.sizes(), "frames": ctx.frames},
+        )
+        plan.store.delete_file(attempts_path)
+        return Outcome(name, slot.video_id, "done", key=slot.key, seconds=seconds, frames=ctx.frames)
+
+    def _failed(self, slot: Slot, code: str, message: str, tb: str | None, write: bool = True) -> Outcome:
+        name = slot.spec.name
+        log.warning("%s failed for %s [%s]: %s", name, slot.video_id or "the corpus", code, message)
+        if write:
+            plan = self.plan
+            previous = plan.failure(slot) or {}
+            plan.store.reset_dir(slot.path)
+            plan.store.write_json_atomic(
+                layout.join(slot.path, layout.FAILED_RECORD),
+                {"key": slot.key, "stage": name, "video_id": slot.video_id, "code": code, "message": message,
+                 "attempts": int(previous.get("attempts", 0)) + 1, "traceback": tb},
+            )
+        return Outcome(name, slot.video_id, "failed", key=slot.key, code=code, message=message)
+
+    def teardown(self) -> None:
+        for name in sorted(self._ready):
+            try:
+                self.plan.stages[name].teardown()
+            except Exception:  # deliberate: a failing teardown must not hide the run's result
+                log.exception("teardown of stage %s failed", name)
+        self._ready.clear()

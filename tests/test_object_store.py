@@ -1,0 +1,62 @@
+"""The store on a real S3-compatible server on loopback (moto in server mode)."""
+
+from __future__ import annotations
+
+import socket
+
+import pyarrow.fs as pafs
+import pytest
+
+from conftest import run_cli, write_config
+from helpers.plugin_stages import read_calls
+
+STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
+CREDENTIALS = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1"}
+
+
+@pytest.fixture
+def s3_store(monkeypatch):
+    from moto.server import ThreadedMotoServer
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port)
+    server.start()
+    for key, value in CREDENTIALS.items():
+        monkeypatch.setenv(key, value)
+    fs = pafs.S3FileSystem(endpoint_override=f"127.0.0.1:{port}", scheme="http", region="us-east-1",
+                           access_key="testing", secret_key="testing", allow_bucket_creation=True)
+    fs.create_dir("compose")
+    try:
+        yield f"s3://compose/store?endpoint_override=127.0.0.1:{port}&scheme=http&region=us-east-1", fs
+    finally:
+        server.stop()
+
+
+def records(fs, stage: str, name: str = "_COMPLETE.json") -> list[str]:
+    infos = fs.get_file_info(pafs.FileSelector(f"compose/store/{stage}", recursive=True, allow_not_found=True))
+    return sorted(i.path for i in infos if i.base_name == name)
+
+
+def test_run_rerun_and_interrupted_write_on_s3(s3_store, small_corpus, calls_dir, tmp_path):
+    uri, fs = s3_store
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, store=uri, plugins=["helpers.plugin_stages"])
+    killed = run_cli("run", str(config), "--no-progress", env={**CREDENTIALS, "COMPOSE_TEST_CRASH": "kill:clip1"})
+    assert killed.returncode == -9
+    assert [p.split("/")[3] for p in records(fs, "tally")] == ["clip0"], "the interrupted write left no completion record"
+    partial = [i.path for i in fs.get_file_info(pafs.FileSelector("compose/store/tally/clip1", recursive=True))]
+    assert any(p.endswith("part1.parquet") for p in partial)
+
+    (calls_dir / "calls.log").unlink()
+    full = run_cli("run", str(config), "--no-progress", env=CREDENTIALS, check=True)
+    assert "tally              2       1       0" in full.stdout
+    assert [v for s, v in read_calls(calls_dir) if s == "tally"] == ["clip1", "clip2"]
+    assert len(records(fs, "decode")) == 3 and len(records(fs, "tally_summary")) == 1
+
+    (calls_dir / "calls.log").unlink()
+    cached = run_cli("run", str(config), "--no-progress", env=CREDENTIALS, check=True)
+    assert cached.stdout.startswith("3 videos, all cached")
+    assert read_calls(calls_dir) == []
+    status = run_cli("status", str(config), env=CREDENTIALS, check=True).stdout
+    assert "tally              3       0        0" in status

@@ -1,0 +1,108 @@
+"""The Ray executor: same artifacts as in-process, per-video errors, worker kills, quarantine, driver kills."""
+
+from __future__ import annotations
+
+import filecmp
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import TESTS_DIR, run_cli, write_config
+from helpers.plugin_stages import read_calls
+from pipeline.config import load_config
+from pipeline.executor import InProcessExecutor
+from pipeline.ray_executor import RayExecutor
+from workers.synth import SynthSpec, write_corpus
+
+ALL_STAGES = {"decode": {}, "mask": {}, "pointmap": {"max_points": 300}, "hands": {}, "catalog": {}}
+TALLY_STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
+
+
+@pytest.fixture(scope="module")
+def ray_session():
+    import ray
+
+    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TESTS_DIR), os.environ.get("PYTHONPATH")]))
+    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING")
+    yield ray
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def synth_corpus(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("synth_ray")
+    write_corpus(str(out), SynthSpec(videos=3, seed=2, frames=10, width=64, height=48))
+    return out
+
+
+def artifact_files(store: Path) -> list[str]:
+    return sorted(str(p.relative_to(store)) for p in store.rglob("*") if p.is_file() and "_runs" not in p.parts)
+
+
+def test_same_artifacts_byte_for_byte_as_in_process(ray_session, synth_corpus, tmp_path):
+    inprocess = write_config(tmp_path / "a.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "a")
+    on_ray = write_config(tmp_path / "b.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "b",
+                          executor={"kind": "ray"})
+    first = InProcessExecutor(load_config(str(inprocess)), progress=False).run()
+    second = RayExecutor(load_config(str(on_ray)), progress=False).run()
+    assert not first.failures and not second.failures
+    assert second.stages["pointmap"].done == 3 and second.stages["catalog"].done == 1
+    files = artifact_files(tmp_path / "a")
+    assert files == artifact_files(tmp_path / "b") and len(files) > 20
+    mismatched = [f for f in files if not filecmp.cmp(tmp_path / "a" / f, tmp_path / "b" / f, shallow=False)]
+    assert mismatched == []
+    again = RayExecutor(load_config(str(on_ray)), progress=False).run()
+    assert again.all_cached
+
+
+def tally_stages(calls_dir, crash: str) -> dict:
+    return {"decode": {}, "tally": {"calls_dir": str(calls_dir), "crash": crash}, "tally_summary": {}}
+
+
+def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small_corpus, calls_dir, tmp_path):
+    config = write_config(tmp_path / "run.yaml", small_corpus, tally_stages(calls_dir, "raise:clip0,kill_once:clip1"),
+                          plugins=["helpers.plugin_stages"], executor={"kind": "ray"})
+    summary = RayExecutor(load_config(str(config)), progress=False).run()
+    assert summary.stages["tally"].done == 2 and summary.stages["tally"].failed == 1
+    assert [(f.video_id, f.code) for f in summary.failures] == [("clip0", "error")]
+    calls = [v for s, v in read_calls(calls_dir) if s == "tally"]
+    assert sorted(calls) == ["clip0", "clip1", "clip1", "clip2"], "clip1's worker died once and was retried"
+    finished = sorted(p.parts[-3] for p in (tmp_path / "store" / "tally").rglob("_COMPLETE.json"))
+    assert finished == ["clip1", "clip2"], "every video done exactly once"
+    assert not list((tmp_path / "store" / "tally").rglob("*.tmp-*")), "no partial artifact is visible"
+
+
+def test_a_poison_video_is_quarantined_and_the_rest_completes(ray_session, small_corpus, calls_dir, tmp_path):
+    config = write_config(tmp_path / "run.yaml", small_corpus, tally_stages(calls_dir, "kill:clip2"),
+                          plugins=["helpers.plugin_stages"], executor={"kind": "ray", "quarantine_after": 2})
+    summary = RayExecutor(load_config(str(config)), progress=False).run()
+    assert summary.stages["tally"].done == 2
+    [failure] = summary.failures
+    assert (failure.video_id, failure.code) == ("clip2", "quarantined")
+    assert "2 attempts that ended with their worker process" in failure.message
+    assert summary.stages["tally_summary"].done == 1, "the corpus stage runs over the videos that finished"
+
+
+def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_path):
+    config = write_config(tmp_path / "run.yaml", small_corpus, TALLY_STAGES, plugins=["helpers.plugin_stages"],
+                          executor={"kind": "ray", "num_cpus": 2, "stages": {"tally": {"concurrency": 1}}})
+    env = {**os.environ, "PYTHONPATH": str(TESTS_DIR), "COMPOSE_TEST_CRASH": "hang:clip2"}
+    compose = os.path.join(os.path.dirname(sys.executable), "compose")
+    driver = subprocess.Popen([compose, "run", str(config), "--no-progress"], env=env, start_new_session=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    store = tmp_path / "store" / "tally"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2:
+        time.sleep(0.5)
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait()
+    assert len(list(store.rglob("_COMPLETE.json"))) == 2
+    (calls_dir / "calls.log").unlink()
+    resumed = run_cli("run", str(config), "--no-progress", check=True)
+    assert "FAILED" not in resumed.stdout
+    assert [v for s, v in read_calls(calls_dir) if s == "tally"] == ["clip2"], "finished videos are not recomputed"
