@@ -60,7 +60,8 @@ class Executor:
             bar.close()
             corpus_slots: dict[str, Slot] = {}
             for name in self.corpus_stages:
-                inputs = self._corpus_inputs(name, done_keys, corpus_slots)
+                corpus_keys = {n: slot.key for n, slot in corpus_slots.items()}
+                inputs = plan.corpus_inputs(plan.graph.by_name[name], done_keys, corpus_keys)
                 if inputs is None:
                     summary.stages[name].blocked += 1
                     continue
@@ -77,17 +78,6 @@ class Executor:
     def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
         """Per video, the outcomes of its per-video stages, as each video finishes."""
         raise NotImplementedError
-
-    def _corpus_inputs(self, name, done_keys, corpus_slots) -> dict[str, dict[str, str]] | None:
-        inputs: dict[str, dict[str, str]] = {}
-        for upstream in self.plan.graph.by_name[name].cls.inputs:
-            if self.plan.graph.by_name[upstream].cls.scope == "corpus":
-                if upstream not in corpus_slots:
-                    return None
-                inputs[upstream] = {layout.CORPUS_SCOPE_DIR: corpus_slots[upstream].key}
-            else:
-                inputs[upstream] = dict(sorted(done_keys[upstream].items()))
-        return inputs
 
 
 class InProcessExecutor(Executor):

@@ -71,6 +71,21 @@ class Plan:
         key = cache_key(spec, self.identities[spec.name], inputs)
         return Slot(spec, key, layout.corpus_artifact_dir(self.store.root, spec.name, key), None)
 
+    def corpus_inputs(self, spec: StageSpec, done_keys: dict[str, dict[str, str]],
+                      corpus_keys: dict[str, str]) -> dict[str, dict[str, str]] | None:
+        """The key-relevant inputs of a corpus-level stage: ``{upstream: {video_id: key}}`` of the
+        finished videos, or ``{upstream: {"_corpus": key}}`` for a corpus-level upstream; None
+        while a corpus-level upstream has not finished."""
+        inputs: dict[str, dict[str, str]] = {}
+        for upstream in spec.cls.inputs:
+            if self.graph.by_name[upstream].cls.scope == "corpus":
+                if upstream not in corpus_keys:
+                    return None
+                inputs[upstream] = {layout.CORPUS_SCOPE_DIR: corpus_keys[upstream]}
+            else:
+                inputs[upstream] = dict(sorted(done_keys.get(upstream, {}).items()))
+        return inputs
+
     def artifacts(self, slot: Slot) -> ArtifactDir:
         return ArtifactDir(self.store, slot.path, slot.spec.name, slot.spec.cls.outputs)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import logging
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any, Iterable
 
 from pipeline.config import LoadedConfig, StageOptions
@@ -32,19 +32,29 @@ def uses_actor(stage_cls: type[Stage], options: StageOptions) -> bool:
     return stage_cls.setup is not Stage.setup or gpus > 0
 
 
-class _Worker:
-    """One stage inside a Ray worker: its own plan and runner, built once per process or actor."""
+@dataclass(frozen=True)
+class Operator:
+    """Consecutive stages run by one Ray Data operator (one actor pool, or one task pool)."""
 
-    def __init__(self, config: LoadedConfig, stage: str, force: set[str], quarantine_after: int):
-        self.stage = stage
+    stages: tuple[str, ...]
+    actor: bool
+    num_cpus: float
+    num_gpus: float
+    options: StageOptions
+
+
+class _Worker:
+    """Stages inside a Ray worker: their own plan and runner, built once per process or actor."""
+
+    def __init__(self, config: LoadedConfig, stages: tuple[str, ...], force: set[str], quarantine_after: int):
+        self.stages = list(stages)
         self.runner = StageRunner(Plan(config, videos=[]), force, quarantine_after)
 
     def process_row(self, row: dict[str, Any]) -> dict[str, Any]:
         video = VideoItem(**json.loads(row["video"]))
         keys = json.loads(row["keys"])
         outcomes = json.loads(row["outcomes"])
-        [outcome] = self.runner.run_video(video, keys, [self.stage])
-        outcomes.append(asdict(outcome))
+        outcomes.extend(asdict(o) for o in self.runner.run_video(video, keys, self.stages))
         return {"video_id": row["video_id"], "video": row["video"], "keys": json.dumps(keys), "outcomes": json.dumps(outcomes)}
 
 
@@ -56,14 +66,15 @@ class StageActor(_Worker):
         return {k: [r[k] for r in rows] for k in ("video_id", "video", "keys", "outcomes")}
 
 
-_task_workers: dict[tuple[int, str], _Worker] = {}
+_task_workers: dict[tuple[int, tuple[str, ...]], _Worker] = {}
 
 
-def _run_task(row: dict[str, Any], config: LoadedConfig, stage: str, force: set[str], quarantine_after: int) -> dict[str, Any]:
+def _run_task(row: dict[str, Any], config: LoadedConfig, stages: tuple[str, ...], force: set[str],
+              quarantine_after: int) -> dict[str, Any]:
     """``map`` function for stages without a model: a worker per process, reused across rows."""
-    token = (id(config), stage)
+    token = (id(config), stages)
     if token not in _task_workers:
-        _task_workers[token] = _Worker(config, stage, force, quarantine_after)
+        _task_workers[token] = _Worker(config, stages, force, quarantine_after)
     return _task_workers[token].process_row(row)
 
 
@@ -89,6 +100,36 @@ class RayExecutor(Executor):
             ray.init(address="local", num_cpus=self.plan.config.run.executor.num_cpus, include_dashboard=False,
                      logging_level=logging.WARNING)
 
+    def operators(self, cluster_cpus: float) -> list[Operator]:
+        """The Ray Data operators: consecutive stages with default scheduling and the same needs
+        share one (one actor start-up and one model load per worker instead of one per stage);
+        a stage with its own ``executor.stages`` entry gets an operator of its own.
+
+        Every actor pool holds its CPUs for the whole run, so when the declared defaults ask for
+        more CPUs than the cluster has (a laptop), they are scaled down to fit rather than leaving
+        the pipeline waiting for resources that never come.
+        """
+        operators: list[Operator] = []
+        for name in self.video_stages:
+            spec = self.plan.graph.by_name[name]
+            options = self.options.get(name, StageOptions())
+            num_cpus = options.num_cpus if options.num_cpus is not None else spec.cls.resources.num_cpus
+            num_gpus = options.num_gpus if options.num_gpus is not None else spec.cls.resources.num_gpus
+            actor = uses_actor(spec.cls, options)
+            last = operators[-1] if operators else None
+            if (last is not None and name not in self.options and last.stages[-1] not in self.options
+                    and (last.actor, last.num_gpus) == (actor, num_gpus)):
+                operators[-1] = Operator(last.stages + (name,), actor, max(last.num_cpus, num_cpus), num_gpus, options)
+            else:
+                operators.append(Operator((name,), actor, num_cpus, num_gpus, options))
+        demand = sum(op.num_cpus * (op.options.concurrency or 1) for op in operators)
+        if demand > cluster_cpus:
+            scale = cluster_cpus / demand
+            log.info("scaled default CPUs per worker by %.2f to fit %.0f CPUs", scale, cluster_cpus)
+            operators = [op if op.options.num_cpus is not None else
+                         Operator(op.stages, op.actor, op.num_cpus * scale, op.num_gpus, op.options) for op in operators]
+        return operators
+
     def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
         import ray.data
 
@@ -101,21 +142,16 @@ class RayExecutor(Executor):
             return
         rows = [{"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in self.plan.videos]
         dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
-        config = self.plan.config
-        for name in self.video_stages:
-            spec = self.plan.graph.by_name[name]
-            options = self.options.get(name, StageOptions())
-            num_cpus = options.num_cpus if options.num_cpus is not None else spec.cls.resources.num_cpus
-            num_gpus = options.num_gpus if options.num_gpus is not None else spec.cls.resources.num_gpus
-            args = (config, name, self.force, self.quarantine_after)
-            if uses_actor(spec.cls, options):
+        for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0))):
+            args = (self.plan.config, op.stages, self.force, self.quarantine_after)
+            if op.actor:
                 dataset = dataset.map_batches(
-                    StageActor, fn_constructor_args=args, batch_size=options.batch_size, batch_format="default",
-                    compute=ray.data.ActorPoolStrategy(size=options.concurrency or 1),
-                    num_cpus=num_cpus, num_gpus=num_gpus or None,
+                    StageActor, fn_constructor_args=args, batch_size=op.options.batch_size, batch_format="default",
+                    compute=ray.data.ActorPoolStrategy(size=op.options.concurrency or 1),
+                    num_cpus=op.num_cpus, num_gpus=op.num_gpus or None,
                 )
             else:
-                compute = ray.data.TaskPoolStrategy(size=options.concurrency) if options.concurrency else None
-                dataset = dataset.map(_run_task, fn_args=args, num_cpus=num_cpus, compute=compute)
+                compute = ray.data.TaskPoolStrategy(size=op.options.concurrency) if op.options.concurrency else None
+                dataset = dataset.map(_run_task, fn_args=args, num_cpus=op.num_cpus, compute=compute)
         for row in dataset.iter_rows():
             yield [Outcome(**o) for o in json.loads(row["outcomes"])]

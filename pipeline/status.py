@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from pipeline import layout
 from pipeline.config import LoadedConfig
 from pipeline.plan import Plan
 from pipeline.summary import Failure, plural
@@ -50,12 +49,10 @@ def collect_status(config: LoadedConfig) -> StatusReport:
                 done_keys[spec.name][video.video_id] = slot.key
     corpus_keys: dict[str, str] = {}
     for spec in plan.graph.corpus_stages:
-        inputs = {}
-        for upstream in spec.cls.inputs:
-            if upstream in corpus_keys:
-                inputs[upstream] = {layout.CORPUS_SCOPE_DIR: corpus_keys[upstream]}
-            else:
-                inputs[upstream] = dict(sorted(done_keys.get(upstream, {}).items()))
+        inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
+        if inputs is None:
+            report.stages[spec.name].pending += 1
+            continue
         slot = plan.corpus_slot(spec, inputs)
         if _count(plan, slot, report) == "done":
             corpus_keys[spec.name] = slot.key

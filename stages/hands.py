@@ -11,7 +11,8 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
-from pipeline.stage import Resources, Stage, StageParams, VideoContext
+from pipeline.stage import Resources, StageParams, VideoContext
+from stages.backend_stage import BackendStage
 from workers.synthetic.hands import SyntheticHandsParams
 from workers.tables import JOINTS_2D, JOINTS_3D, fixed_list
 
@@ -39,19 +40,15 @@ def hands_table(frame_index, detected, joints_px, joints_cam, handedness, score)
     )
 
 
-class Hands(Stage):
+class Hands(BackendStage):
     name = "hands"
     version = "1"
     inputs = ("decode",)
     outputs = {"hands.parquet": HANDS_SCHEMA}
     Params = HandsParams
     resources = Resources(num_cpus=1.0)
+    backends = {"synthetic": "workers.synthetic.hands:SyntheticHands"}
     params: HandsParams
-
-    def setup(self) -> None:
-        from workers.synthetic.hands import SyntheticHands
-
-        self.backend = SyntheticHands(self.params.backend)
 
     def process(self, ctx: VideoContext) -> None:
         result = self.backend.run(ctx.video, ctx.inputs["decode"])

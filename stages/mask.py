@@ -12,7 +12,8 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
-from pipeline.stage import Resources, Stage, StageParams, VideoContext
+from pipeline.stage import Resources, StageParams, VideoContext
+from stages.backend_stage import BackendStage
 from workers.synthetic.mask import SyntheticMaskParams
 
 MASKS_SCHEMA = pa.schema(
@@ -69,19 +70,15 @@ def masks_table(frame_index: np.ndarray, masks: list[np.ndarray | None], scores:
     )
 
 
-class Mask(Stage):
+class Mask(BackendStage):
     name = "mask"
     version = "1"
     inputs = ("decode",)
     outputs = {"masks.parquet": MASKS_SCHEMA}
     Params = MaskParams
     resources = Resources(num_cpus=1.0)
+    backends = {"synthetic": "workers.synthetic.mask:SyntheticMask"}
     params: MaskParams
-
-    def setup(self) -> None:
-        from workers.synthetic.mask import SyntheticMask
-
-        self.backend = SyntheticMask(self.params.backend)
 
     def process(self, ctx: VideoContext) -> None:
         frame_index, masks, scores = self.backend.run(ctx.video, ctx.inputs["decode"])

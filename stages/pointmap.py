@@ -15,7 +15,8 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
-from pipeline.stage import Resources, Stage, StageParams, VideoContext
+from pipeline.stage import Resources, StageParams, VideoContext
+from stages.backend_stage import BackendStage
 from workers.synthetic.pointmap import SyntheticPointmapParams
 from workers.tables import QUAT, VEC3, fixed_list
 
@@ -59,19 +60,15 @@ def points_table(frame_index, points: list[np.ndarray], confidence, cam_quat, ca
     )
 
 
-class Pointmap(Stage):
+class Pointmap(BackendStage):
     name = "pointmap"
     version = "1"
     inputs = ("decode", "mask")
     outputs = {"points.parquet": POINTS_SCHEMA}
     Params = PointmapParams
     resources = Resources(num_cpus=1.0)
+    backends = {"synthetic": "workers.synthetic.pointmap:SyntheticPointmap"}
     params: PointmapParams
-
-    def setup(self) -> None:
-        from workers.synthetic.pointmap import SyntheticPointmap
-
-        self.backend = SyntheticPointmap(self.params.backend)
 
     def process(self, ctx: VideoContext) -> None:
         from workers.synthetic.ground_truth import video_rng

@@ -1,0 +1,45 @@
+"""Run one pipeline configuration in this (fresh) process and print its figures as JSON.
+
+Used by ``bench/run.py`` so each measured run has its own peak resident memory.
+
+    python bench/child_run.py CONFIG [--stage S] [--force] [--address local]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import time
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("config")
+    parser.add_argument("--stage", action="append", default=[])
+    parser.add_argument("--force", action="store_true")
+    parser.add_argument("--ray", action="store_true")
+    args = parser.parse_args()
+    from pipeline.config import load_config
+
+    loaded = load_config(args.config)
+    selection = {"force": set(args.stage) or {s.name for s in loaded.stages}} if args.force else {"only": set(args.stage) or None}
+    started = time.perf_counter()
+    if args.ray:
+        from pipeline.ray_executor import RayExecutor
+
+        executor = RayExecutor(loaded, progress=False, **selection)
+    else:
+        from pipeline.executor import InProcessExecutor
+
+        executor = InProcessExecutor(loaded, progress=False, **selection)
+    summary = executor.run()
+    wall = time.perf_counter() - started
+    stages = {name: {"done": c.done, "cached": c.cached, "failed": c.failed, "seconds": c.seconds, "frames": c.frames}
+              for name, c in summary.stages.items()}
+    print(json.dumps({"wall_s": wall, "run_s": summary.seconds, "stages": stages,
+                      "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+
+
+if __name__ == "__main__":
+    main()
