@@ -16,5 +16,9 @@ demo: setup
 test: setup
 	$(VENV)/bin/python -m pytest -q
 
+bench: setup
+	$(VENV)/bin/python bench/run.py
+	$(VENV)/bin/python bench/synth_generation.py
+
 clean:
 	rm -rf runs data/demo
