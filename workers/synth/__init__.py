@@ -24,7 +24,6 @@ class SynthSpec:
 
 def write_corpus(out_dir: str, spec: SynthSpec) -> str:
     """Render ``spec.videos`` clips into ``out_dir``; returns the manifest path. Same spec, same bytes."""
-    for index in range(spec.videos):
-        spec.clip(index)
-    videos = (render_clip(spec.clip(index)) for index in range(spec.videos))
+    clips = [spec.clip(index) for index in range(spec.videos)]
+    videos = (render_clip(clip) for clip in clips)
     return write_gt_corpus(out_dir, videos, name="synthetic", source=f"compose synth seed={spec.seed}")
