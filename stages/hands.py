@@ -7,12 +7,15 @@ frame), ``handedness`` and ``score``.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
 from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
+from workers.provided import ProvidedHandsParams
 from workers.synthetic.hands import SyntheticHandsParams
 from workers.tables import JOINTS_2D, JOINTS_3D, fixed_list
 
@@ -29,7 +32,8 @@ HANDS_SCHEMA = pa.schema(
 
 
 class HandsParams(StageParams):
-    backend: SyntheticHandsParams = Field(default_factory=SyntheticHandsParams, description="which estimator, and its settings")
+    backend: Annotated[SyntheticHandsParams | ProvidedHandsParams, Field(discriminator="name")] = Field(
+        default_factory=SyntheticHandsParams, description="which estimator (its ``name``), and its settings")
 
 
 def hands_table(frame_index, detected, joints_px, joints_cam, handedness, score) -> pa.Table:
@@ -47,7 +51,7 @@ class Hands(BackendStage):
     outputs = {"hands.parquet": HANDS_SCHEMA}
     Params = HandsParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.hands:SyntheticHands"}
+    backends = {"synthetic": "workers.synthetic.hands:SyntheticHands", "provided": "workers.provided:ProvidedHands"}
     params: HandsParams
 
     def process(self, ctx: VideoContext) -> None:

@@ -8,12 +8,15 @@ masks under ``min_area_px`` pixels are dropped as noise.
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
 from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
+from workers.provided import ProvidedMaskParams
 from workers.synthetic.mask import SyntheticMaskParams
 
 MASKS_SCHEMA = pa.schema(
@@ -28,7 +31,8 @@ MASKS_SCHEMA = pa.schema(
 
 
 class MaskParams(StageParams):
-    backend: SyntheticMaskParams = Field(default_factory=SyntheticMaskParams, description="which estimator, and its settings")
+    backend: Annotated[SyntheticMaskParams | ProvidedMaskParams, Field(discriminator="name")] = Field(
+        default_factory=SyntheticMaskParams, description="which estimator (its ``name``), and its settings")
     min_area_px: int = Field(100, ge=0, description="masks with fewer pixels are dropped as noise")
 
 
@@ -77,7 +81,7 @@ class Mask(BackendStage):
     outputs = {"masks.parquet": MASKS_SCHEMA}
     Params = MaskParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.mask:SyntheticMask"}
+    backends = {"synthetic": "workers.synthetic.mask:SyntheticMask", "provided": "workers.provided:ProvidedMask"}
     params: MaskParams
 
     def process(self, ctx: VideoContext) -> None:

@@ -11,12 +11,15 @@ centroid: the paper's scale proxy sigma_i), ``confidence``, and the camera pose 
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
 from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
+from workers.provided import RGBDPointmapParams
 from workers.synthetic.pointmap import SyntheticPointmapParams
 from workers.tables import QUAT, VEC3, fixed_list
 
@@ -36,7 +39,8 @@ POINTS_SCHEMA = pa.schema(
 
 
 class PointmapParams(StageParams):
-    backend: SyntheticPointmapParams = Field(default_factory=SyntheticPointmapParams, description="which estimator, and its settings")
+    backend: Annotated[SyntheticPointmapParams | RGBDPointmapParams, Field(discriminator="name")] = Field(
+        default_factory=SyntheticPointmapParams, description="which estimator (its ``name``), and its settings")
     max_points: int = Field(5000, ge=1, description="masked points kept per frame (uniform random subset, seeded)")
     seed: int = Field(0, description="seed of the point subsampling")
 
@@ -67,7 +71,7 @@ class Pointmap(BackendStage):
     outputs = {"points.parquet": POINTS_SCHEMA}
     Params = PointmapParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.pointmap:SyntheticPointmap"}
+    backends = {"synthetic": "workers.synthetic.pointmap:SyntheticPointmap", "rgbd": "workers.provided:RGBDPointmap"}
     params: PointmapParams
 
     def process(self, ctx: VideoContext) -> None:

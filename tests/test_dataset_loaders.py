@@ -175,3 +175,19 @@ def test_loaders_say_what_is_missing(tmp_path):
         next(ho3d.iter_videos(str(tmp_path)))
     with pytest.raises(FileNotFoundError, match="OakInk root"):
         next(oakink.iter_videos(str(tmp_path)))
+
+
+def test_an_imported_rgbd_dataset_runs_with_provided_and_rgbd_backends(tmp_path):
+    from conftest import run_cli, write_config
+
+    make_dexycb(tmp_path / "dexycb")
+    imported = run_cli("import", "dexycb", "--src", str(tmp_path / "dexycb"), "--out", str(tmp_path / "corpus"), check=True)
+    assert "manifest.csv" in imported.stdout
+    stages = {"decode": {}, "mask": {"backend": {"name": "provided"}}, "pointmap": {"backend": {"name": "rgbd"}},
+              "hands": {"backend": {"name": "provided"}}}
+    config = write_config(tmp_path / "run.yaml", tmp_path / "corpus" / "manifest.csv", stages)
+    result = run_cli("run", str(config), "--no-progress", check=True)
+    assert "pointmap           1       0       0" in result.stdout
+    points = pq.read_table(next((tmp_path / "store" / "pointmap").rglob("points.parquet")))
+    centroid = column_array(points, "centroid_xyz_m", (3,))
+    assert centroid[0, 2] == pytest.approx(0.500, abs=1e-3), "the object pixels' captured depth, in metres"

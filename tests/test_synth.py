@@ -157,3 +157,43 @@ def test_synthetic_backend_without_ground_truth_fails_clearly(tmp_path):
     result = run_cli("run", str(config), "--no-progress")
     assert result.returncode == 1
     assert "[no_ground_truth]" in result.stdout and "stages.hands.backend.gt_root" in result.stdout
+
+
+def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path):
+    stages = {"decode": {}, "mask": {"backend": {"name": "provided"}}, "pointmap": {"backend": {"name": "rgbd"}},
+              "hands": {"backend": {"name": "provided"}}}
+    config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
+    run_cli("run", str(config), "--no-progress", check=True)
+    store = tmp_path / "store"
+    video_id = _video_ids(corpus)[0]
+    from stages.mask import decode_mask
+
+    masks = pq.read_table(next((store / "mask" / video_id).glob("*/masks.parquet"))).column("mask_png").to_pylist()
+    truth = [decode_mask_png(b) == 1 for b in pq.read_table(corpus / "gt" / video_id / "masks.parquet").column("mask_png").to_pylist()]
+    for blob, expected in zip(masks, truth):
+        got = decode_mask(blob)
+        assert (got is None and expected.sum() < 100) or np.array_equal(got, expected)
+    points = pq.read_table(next((store / "pointmap" / video_id).glob("*/points.parquet")))
+    assert not any(points.column("cam_pose_valid").to_pylist()), "depth alone gives no camera motion"
+    gt = read_gt_poses(str(corpus), video_id)
+    depth_z = column_array(points, "centroid_xyz_m", (3,))[:, 2]
+    visible = ~np.isnan(depth_z)
+    assert np.all(np.abs(depth_z[visible] - gt.t_xyz_m[visible, 2]) < 0.06), "metric: no unknown scale"
+    hands = pq.read_table(next((store / "hands" / video_id).glob("*/hands.parquet")))
+    joints = column_array(hands, "joints_cam_m", (21, 3))
+    expected = column_array(pq.read_table(corpus / "gt" / video_id / "hand_joints.parquet"), "joints_cam_m", (21, 3))
+    assert np.allclose(joints, expected)
+
+
+def test_rgbd_without_depth_says_what_to_do(corpus, tmp_path):
+    from conftest import write_manifest
+
+    video_id = _video_ids(corpus)[0]
+    manifest = write_manifest(tmp_path / "no_depth.csv", [{"uri": str(corpus / "videos" / f"{video_id}.mp4")}])
+    stages = {"decode": {}, "mask": {"backend": {"name": "provided"}}, "pointmap": {"backend": {"name": "rgbd"}}}
+    result = run_cli("run", str(write_config(tmp_path / "run.yaml", manifest, stages)), "--no-progress")
+    assert result.returncode == 1
+    assert f"FAILED pointmap {video_id} [no_depth]" in result.stdout and "'depth_uri' column" in result.stdout
+    bad = write_config(tmp_path / "bad.yaml", manifest, {"decode": {}, "mask": {"backend": {"name": "sam9"}}})
+    rejected = run_cli("run", str(bad))
+    assert rejected.returncode == 2 and "stages.mask.backend" in rejected.stderr

@@ -14,6 +14,7 @@ first frame, with their translation scaled like the points.
 
 from __future__ import annotations
 
+import os
 from typing import Literal
 
 import numpy as np
@@ -50,20 +51,25 @@ class SyntheticPointmap:
     def __init__(self, params: SyntheticPointmapParams):
         self.params = params
 
+    def depth_file(self, video: VideoItem) -> str:
+        """The depth.parquet to read: the ground truth's."""
+        return os.path.join(gt_dir_for(video, self.params.gt_root, "stages.pointmap.backend.gt_root"), "depth.parquet")
+
     def run(self, video: VideoItem, decoded: ArtifactDir, masks: ArtifactDir):
         from stages.mask import decode_mask
 
         p = self.params
-        gt_dir = gt_dir_for(video, p.gt_root, "stages.pointmap.backend.gt_root")
+        depth_path = self.depth_file(video)
         frames = decoded_frames(decoded)
         rng = video_rng(p.seed, video.video_id, "pointmap")
         low, high = p.scale_range
         scale = float(np.exp(rng.uniform(np.log(low), np.log(high))))
-        depth_table = pq.read_table(f"{gt_dir}/depth.parquet", columns=["depth_scale_m"])
+        depth_table = pq.read_table(depth_path, columns=["depth_scale_m"])
         depth_scale = float(depth_table.column("depth_scale_m")[0].as_py())
         mask_pngs = masks.read_table("masks.parquet", columns=["mask_png"]).column("mask_png").to_pylist()
         points, confidence = [], []
-        for blob, mask_png in zip(read_gt_images(gt_dir, "depth.parquet", "depth_png", frames.source_frame_index), mask_pngs):
+        blobs = read_gt_images(os.path.dirname(depth_path), os.path.basename(depth_path), "depth_png", frames.source_frame_index)
+        for blob, mask_png in zip(blobs, mask_pngs):
             depth = resize_nearest(decode_depth_png(blob, depth_scale), frames.width, frames.height)
             mask = decode_mask(mask_png)
             if mask is None:
@@ -76,16 +82,17 @@ class SyntheticPointmap:
             cloud = backproject(np.where(holes, 0.0, noisy), mask, frames.intrinsics) * scale
             points.append(cloud)
             confidence.append(float(np.clip(1.0 - p.hole_fraction - 10 * p.depth_noise, 0.0, 1.0)))
-        poses = pq.read_table(f"{gt_dir}/object_pose.parquet")
-        if "cam_quat_xyzw" in poses.column_names:
-            world_cam_r = Rotation.from_quat(column_array(poses, "cam_quat_xyzw", (4,))[frames.source_frame_index])
-            world_cam_t = column_array(poses, "cam_t_xyz_m", (3,))[frames.source_frame_index]
-            first_r, first_t = world_cam_r[0], world_cam_t[0]
-            cam_quat = (first_r.inv() * world_cam_r).as_quat()
-            cam_t = first_r.inv().apply(world_cam_t - first_t) * scale
-            cam_valid = np.ones(len(cam_quat), bool)
-        else:
-            cam_quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(points), 1))
-            cam_t = np.zeros((len(points), 3))
-            cam_valid = np.zeros(len(points), bool)
+        cam_quat, cam_t, cam_valid = self.camera_poses(os.path.dirname(depth_path), frames, len(points), scale)
         return frames.frame_index, points, confidence, cam_quat, cam_t, cam_valid
+
+    def camera_poses(self, gt_dir: str, frames, count: int, scale: float):
+        """T_cam0_cam per frame from the ground truth's camera poses, translation scaled like the points."""
+        poses = pq.read_table(os.path.join(gt_dir, "object_pose.parquet"))
+        if "cam_quat_xyzw" not in poses.column_names:
+            return np.tile([0.0, 0.0, 0.0, 1.0], (count, 1)), np.zeros((count, 3)), np.zeros(count, bool)
+        world_cam_r = Rotation.from_quat(column_array(poses, "cam_quat_xyzw", (4,))[frames.source_frame_index])
+        world_cam_t = column_array(poses, "cam_t_xyz_m", (3,))[frames.source_frame_index]
+        first_r, first_t = world_cam_r[0], world_cam_t[0]
+        cam_quat = (first_r.inv() * world_cam_r).as_quat()
+        cam_t = first_r.inv().apply(world_cam_t - first_t) * scale
+        return cam_quat, cam_t, np.ones(count, bool)
