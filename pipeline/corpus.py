@@ -12,8 +12,6 @@ explicitly in a manifest are checked and rejected with a clear error.
 from __future__ import annotations
 
 import glob
-import hashlib
-import json
 import math
 import os
 import re
@@ -208,7 +206,3 @@ def _check_unique(items: list[VideoItem], spec: str) -> None:
             )
         seen[item.video_id] = item.uri
 
-
-def corpus_digest(items: list[VideoItem]) -> str:
-    """A short digest of the corpus listing, for run records."""
-    return hashlib.sha256(json.dumps([asdict(i) for i in items], sort_keys=True).encode()).hexdigest()[:16]

@@ -26,10 +26,6 @@ def join(*parts: str) -> str:
     return "/".join(p.strip("/") if i else p.rstrip("/") for i, p in enumerate(parts) if p != "")
 
 
-def stage_video_dir(root: str, stage: str, video_id: str) -> str:
-    return join(root, stage, video_id)
-
-
 def artifact_dir(root: str, stage: str, video_id: str, key: str) -> str:
     return join(root, stage, video_id, key)
 

@@ -64,6 +64,15 @@ class Plan:
             inputs = {"source": video.fingerprint()}
         return self.slot_at(spec, video.video_id, cache_key(spec, self.identities[spec.name], inputs))
 
+    def video_slots(self, video: VideoItem) -> dict[str, Slot]:
+        """Every per-video stage's slot for ``video``, keys chained in graph order (no store access)."""
+        keys: dict[str, str] = {}
+        slots = {}
+        for spec in self.graph.video_stages:
+            slots[spec.name] = self.video_slot(spec, video, keys)
+            keys[spec.name] = slots[spec.name].key
+        return slots
+
     def slot_at(self, spec: StageSpec, video_id: str, key: str) -> Slot:
         return Slot(spec, key, layout.artifact_dir(self.store.root, spec.name, video_id, key), video_id)
 

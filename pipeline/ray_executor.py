@@ -66,13 +66,13 @@ class StageActor(_Worker):
         return {k: [r[k] for r in rows] for k in ("video_id", "video", "keys", "outcomes")}
 
 
-_task_workers: dict[tuple[int, tuple[str, ...]], _Worker] = {}
+_task_workers: dict[tuple[str, tuple[str, ...], tuple[str, ...]], _Worker] = {}
 
 
 def _run_task(row: dict[str, Any], config: LoadedConfig, stages: tuple[str, ...], force: set[str],
               quarantine_after: int) -> dict[str, Any]:
     """``map`` function for stages without a model: a worker per process, reused across rows."""
-    token = (id(config), stages)
+    token = (json.dumps(config.resolved(), sort_keys=True), stages, tuple(sorted(force)))
     if token not in _task_workers:
         _task_workers[token] = _Worker(config, stages, force, quarantine_after)
     return _task_workers[token].process_row(row)

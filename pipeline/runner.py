@@ -58,7 +58,7 @@ class StageRunner:
                 outcomes.append(Outcome(name, video.video_id, "blocked"))
                 continue
             slot = self.plan.video_slot(spec, video, keys)
-            inputs = {u: self.plan.artifacts(self.plan.video_slot(self.plan.graph.by_name[u], video, keys))
+            inputs = {u: self.plan.artifacts(self.plan.slot_at(self.plan.graph.by_name[u], video.video_id, keys[u]))
                       for u in spec.cls.inputs}
             outcome = self.execute(slot, lambda out: VideoContext(video=video, inputs=inputs, output=out),
                                    {u: keys[u] for u in spec.cls.inputs})

@@ -40,13 +40,9 @@ def collect_status(config: LoadedConfig) -> StatusReport:
     report = StatusReport(videos=len(plan.videos), stages={s.name: StageStatus() for s in plan.graph.order})
     done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
     for video in plan.videos:
-        keys: dict[str, str] = {}
-        for spec in plan.graph.video_stages:
-            slot = plan.video_slot(spec, video, keys)
-            keys[spec.name] = slot.key
-            state = _count(plan, slot, report)
-            if state == "done":
-                done_keys[spec.name][video.video_id] = slot.key
+        for name, slot in plan.video_slots(video).items():
+            if _count(plan, slot, report) == "done":
+                done_keys[name][video.video_id] = slot.key
     corpus_keys: dict[str, str] = {}
     for spec in plan.graph.corpus_stages:
         inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)

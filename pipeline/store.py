@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import uuid
-from typing import Any, BinaryIO
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.fs as pafs
@@ -52,18 +52,6 @@ class Store:
     def delete_file(self, path: str) -> None:
         if self.exists(path):
             self.fs.delete_file(path)
-
-    def list_names(self, path: str) -> list[str]:
-        if not self.exists(path):
-            return []
-        infos = self.fs.get_file_info(pafs.FileSelector(path, allow_not_found=True))
-        return sorted(info.base_name for info in infos)
-
-    def open_output(self, path: str) -> BinaryIO:
-        return self.fs.open_output_stream(path)
-
-    def open_input(self, path: str) -> BinaryIO:
-        return self.fs.open_input_file(path)
 
     def read_bytes(self, path: str) -> bytes:
         with self.fs.open_input_stream(path) as f:
@@ -134,19 +122,6 @@ class ArtifactDir:
 
     def read_table(self, name: str, columns: list[str] | None = None) -> pa.Table:
         return self.store.read_table(self.file(name), columns=columns)
-
-    def open_output(self, name: str) -> BinaryIO:
-        return self.store.open_output(self.file(name))
-
-    def open_input(self, name: str) -> BinaryIO:
-        return self.store.open_input(self.file(name))
-
-    def write_bytes(self, name: str, data: bytes) -> None:
-        with self.open_output(name) as f:
-            f.write(data)
-
-    def read_bytes(self, name: str) -> bytes:
-        return self.store.read_bytes(self.file(name))
 
     def sizes(self) -> dict[str, int]:
         """Size in bytes of every declared artifact that exists."""

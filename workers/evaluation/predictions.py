@@ -56,12 +56,7 @@ def load_prediction_run(config_path: str) -> dict[str, PredictedVideo]:
         raise ValueError(f"{config_path}: no configured stage writes {TRAJECTORY_FILE}; nothing to evaluate")
     videos = {}
     for video in plan.videos:
-        keys: dict[str, str] = {}
-        slots = {}
-        for spec in stages:
-            slot = plan.video_slot(spec, video, keys)
-            keys[spec.name] = slot.key
-            slots[spec.name] = slot
+        slots = plan.video_slots(video)
         final_slot = slots[final_stage.name]
         if plan.completion(final_slot) is None:
             continue

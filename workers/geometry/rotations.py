@@ -130,11 +130,3 @@ def torch_slerp(q0, q1, t):
     out = w0 * q0 + w1 * q1
     return out / out.norm(dim=-1, keepdim=True)
 
-
-def torch_geodesic_angle(r_a, r_b):
-    """Angle in radians of r_a^T r_b for (..., 3, 3) rotations; safe gradient at 0 and pi."""
-    import torch
-
-    rel = r_a.transpose(-1, -2) @ r_b
-    cos = (rel.diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
-    return torch.acos(cos.clamp(-1 + 1e-7, 1 - 1e-7))
