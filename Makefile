@@ -1,5 +1,6 @@
 # The two commands of the README: `make demo` and `make test`. Both install what is missing first.
 VENV := .venv
+LEROBOT_VENV := .venv-lerobot
 export MUJOCO_GL ?= osmesa
 
 .PHONY: setup demo test bench clean
@@ -9,16 +10,26 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: requirements.lock requirements-bootstrap.lock pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh
 
+# lerobot's own reader checks our LeRobot exports; it lives in its own environment (its pins
+# conflict with the main one) and only the tests use it.
+$(LEROBOT_VENV)/.installed: requirements-lerobot.lock $(VENV)/.installed
+	bash scripts/setup_lerobot.sh
+
 demo: setup
 	$(VENV)/bin/compose synth --out data/demo --videos 3 --seed 0
 	$(VENV)/bin/compose run configs/local.yaml
+	$(VENV)/bin/compose export lerobot configs/local.yaml --out runs/lerobot --overwrite
+	$(VENV)/bin/compose export mcap configs/local.yaml --out runs/mcap
+	$(VENV)/bin/compose report configs/local.yaml --out runs/report
 
-test: setup
-	$(VENV)/bin/python -m pytest -q
+test: setup $(LEROBOT_VENV)/.installed
+	LEROBOT_PYTHON=$(abspath $(LEROBOT_VENV))/bin/python $(VENV)/bin/python -m pytest -q
 
 bench: setup
 	$(VENV)/bin/python bench/run.py
 	$(VENV)/bin/python bench/synth_generation.py
+	$(VENV)/bin/python bench/compose_inference.py
+	$(VENV)/bin/python bench/robot_checks.py
 
 clean:
 	rm -rf runs data/demo

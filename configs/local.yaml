@@ -1,5 +1,6 @@
 # The embedded default: the synthetic corpus that `make demo` generates, processed on this machine
-# with the `synthetic` estimator backends (ground truth plus realistic noise).
+# with the `synthetic` estimator backends (ground truth plus realistic noise), then ComPose,
+# anchoring, the robot checks and the exports.
 # Relative paths are relative to this file's directory.
 store: ../runs/local
 corpus: ../data/demo/manifest.csv
@@ -21,3 +22,22 @@ stages:
   hands:
     backend: {name: synthetic, joint_noise_m: 0.004, articulation_bias_m: 0.003, drop_probability: 0.03}
   catalog: {}
+  compose:
+    checkpoint: null     # null: the shipped cpu checkpoint (workers/compose/checkpoints/cpu)
+    window: 3            # frames per network window, sliding by one
+    object_cue: {max_points: 1500}
+  anchor:
+    every: 8             # re-anchor every K frames (0: off, the paper's "w/o anchor")
+    rotation_window: 5   # centred quaternion averaging
+    translation_window: 5
+  feasibility:
+    start_point_m: [0.45, 0.0, 0.15]  # where the trajectory starts, Panda base frame
+    max_extent_m: 0.35   # auto scale keeps the path within this distance of its start
+    time_scale: 2.0      # the robot executes the clip at half the video speed
+    dynamic: true        # also replay with robosuite's OSC_POSE controller
+  mcap: {}
+  report: {}
+  lerobot:
+    include_failed: false
+    state: eef_pose      # or joints
+    image_size: [320, 240]

@@ -180,6 +180,156 @@ def evaluate(
         raise typer.Exit(1)
 
 
+@app.command()
+def train(
+    config: Annotated[str, typer.Argument(help="training config YAML, e.g. configs/train_cpu.yaml")],
+    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress", help="progress bars (default: when stderr is a terminal)")] = None,
+    verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
+) -> None:
+    """Train the ComPose network on a corpus with ground truth; rerun the same command to resume."""
+    from pipeline.config import ConfigError
+
+    _setup_logging(verbose)
+    from workers.compose.training import load_train_config, train as run_training
+
+    try:
+        final = run_training(load_train_config(config), progress=progress)
+    except (ConfigError, ValueError, FileNotFoundError) as exc:
+        _die(str(exc))
+    typer.echo(f"checkpoint: {final}")
+
+
+export_app = typer.Typer(no_args_is_help=True, help="Export results for other tools (LeRobot, Foxglove).")
+app.add_typer(export_app, name="export")
+
+
+def _run_stage_on_top(config: str, stage: str, overrides: dict | None, progress: bool | None):
+    """Run ``stage`` (added to the config if absent) and what it needs; cached work is reused."""
+    from pipeline.config import ConfigError, with_stage
+    from pipeline.corpus import CorpusError
+    from pipeline.executor import InProcessExecutor
+    from pipeline.graph import GraphError
+
+    try:
+        loaded = with_stage(_load(config), stage, overrides)
+        if loaded.run.executor.kind == "ray":
+            from pipeline.ray_executor import RayExecutor
+
+            summary = RayExecutor(loaded, progress=progress, only={stage}).run()
+        else:
+            summary = InProcessExecutor(loaded, progress=progress, only={stage}).run()
+    except (ConfigError, CorpusError, GraphError, ValueError) as exc:
+        _die(str(exc))
+    typer.echo(summary.render(), err=True)
+    return loaded, summary
+
+
+def _publish(source_fs, source_dir: str, out: str, overwrite: bool, validate=None) -> None:
+    """Copy a store folder to ``out`` in two phases: a staging folder beside it, checked, then renamed."""
+    import os
+    import shutil
+    import uuid
+
+    import pyarrow.fs as pafs
+
+    out = os.path.abspath(out)
+    if os.path.exists(out) and not overwrite:
+        _die(f"{out} exists; pass --overwrite to replace it")
+    parent = os.path.dirname(out)
+    os.makedirs(parent, exist_ok=True)
+    staging = os.path.join(parent, f".{os.path.basename(out)}.partial-{uuid.uuid4().hex[:8]}")
+    try:
+        os.makedirs(staging)
+        pafs.copy_files(source_dir, staging, source_filesystem=source_fs, destination_filesystem=pafs.LocalFileSystem())
+        if validate is not None:
+            validate(staging)
+        if os.path.exists(out):
+            old = f"{staging}.old"
+            os.replace(out, old)
+            os.replace(staging, out)
+            shutil.rmtree(old)
+        else:
+            os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+
+
+@export_app.command("lerobot")
+def export_lerobot(
+    config: ConfigArg,
+    out: Annotated[str, typer.Option(help="dataset root to write (LeRobot v3.0)")],
+    include_failed: Annotated[bool, typer.Option("--include-failed", help="also export videos that failed the feasibility check")] = False,
+    overwrite: Annotated[bool, typer.Option(help="replace an existing dataset at --out")] = False,
+    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress")] = None,
+) -> None:
+    """Write the passing trajectories as a LeRobot v3.0 dataset (one episode per video)."""
+    from pipeline.status import finished_artifacts
+    from workers.export.lerobot import validate_lerobot
+
+    _setup_logging(False)
+    loaded, summary = _run_stage_on_top(config, "lerobot", {"include_failed": True} if include_failed else None, progress)
+    artifacts = finished_artifacts(loaded, "lerobot").get("_corpus")
+    if artifacts is None:
+        _die(f"the lerobot stage did not finish; see `compose status {config}`")
+    record = artifacts.read_json("export.json") or {}
+    if not record.get("exported"):
+        reasons = "; ".join(f"{k}: {v}" for k, v in sorted(record.get("skipped", {}).items()))
+        _die(f"no video passed the feasibility check, nothing to export ({reasons}); --include-failed exports them anyway")
+    try:
+        _publish(artifacts.store.fs, artifacts.file("dataset/"), out, overwrite, validate_lerobot)
+    except ValueError as exc:
+        _die(f"the written dataset failed validation: {exc}")
+    for video_id, reason in sorted(record.get("skipped", {}).items()):
+        typer.echo(f"skipped {video_id}: {reason}")
+    typer.echo(f"wrote {out}: {len(record['exported'])} episodes, {record['total_frames']} frames at {record['fps']} fps")
+
+
+@export_app.command("mcap")
+def export_mcap(
+    config: ConfigArg,
+    out: Annotated[str, typer.Option(help="folder to write <video_id>.mcap files into")],
+    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress")] = None,
+) -> None:
+    """Write one Foxglove-ready MCAP file per finished video."""
+    import os
+
+    from pipeline.status import finished_artifacts
+
+    _setup_logging(False)
+    loaded, _ = _run_stage_on_top(config, "mcap", None, progress)
+    found = finished_artifacts(loaded, "mcap")
+    if not found:
+        _die(f"no video finished the mcap stage; see `compose status {config}`")
+    os.makedirs(out, exist_ok=True)
+    for video_id, artifacts in sorted(found.items()):
+        target = os.path.join(out, f"{video_id}.mcap")
+        with open(target + ".tmp", "wb") as f:
+            f.write(artifacts.read_bytes("video.mcap"))
+        os.replace(target + ".tmp", target)
+    typer.echo(f"wrote {len(found)} MCAP files to {out}")
+
+
+@app.command()
+def report(
+    config: ConfigArg,
+    out: Annotated[str, typer.Option(help="report folder; the page is <out>/index.html")] = "report",
+    overwrite: Annotated[bool, typer.Option(help="replace an existing report folder")] = True,
+    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress")] = None,
+) -> None:
+    """Write a static HTML report: per-video trajectory, alpha and joint-weight plots, verdicts, run status and timings."""
+    import os
+
+    from workers.export.html_report import write_report
+
+    _setup_logging(False)
+    loaded, _ = _run_stage_on_top(config, "report", None, progress)
+    page = write_report(loaded, out, overwrite)
+    typer.echo(f"wrote {page}")
+    if not os.path.isfile(page):
+        raise typer.Exit(1)
+
+
 DATASET_FORMATS = ("dexycb", "ho3d", "oakink")
 
 

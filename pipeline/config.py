@@ -130,3 +130,23 @@ def load_config(path: str) -> LoadedConfig:
             raise ConfigError(_format_errors(path, f"stages.{name}", exc)) from None
         specs.append(StageSpec(cls=cls, params=validated))
     return LoadedConfig(path=os.path.abspath(path), run=run, stages=tuple(specs))
+
+
+def with_stage(loaded: LoadedConfig, name: str, overrides: dict[str, Any] | None = None) -> LoadedConfig:
+    """The config with stage ``name`` added (default parameters) or its parameters updated by ``overrides``.
+
+    For commands that run one stage on top of a user's config (exports), so the cache key is the
+    same as if the user had written those parameters.
+    """
+    cls = registry.get(name)
+    stages = {s.name: s.params.model_dump() for s in loaded.stages}
+    params = {**stages.get(name, {}), **(overrides or {})}
+    try:
+        validated = cls.Params.model_validate(params)
+    except ValidationError as exc:
+        raise ConfigError(_format_errors(loaded.path, f"stages.{name}", exc)) from None
+    specs = [s for s in loaded.stages if s.name != name]
+    position = next((i for i, s in enumerate(loaded.stages) if s.name == name), len(specs))
+    specs.insert(position, StageSpec(cls=cls, params=validated))
+    return LoadedConfig(path=loaded.path, run=loaded.run, stages=tuple(specs))
+

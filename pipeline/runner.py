@@ -114,7 +114,8 @@ class StageRunner:
                 stage.process(ctx)
             else:
                 stage.process_corpus(ctx)
-            missing = sorted(set(slot.spec.cls.outputs) - set(ctx.output.sizes()))
+            written = ctx.output.sizes()
+            missing = sorted(n for n in slot.spec.cls.outputs if n not in written and not n.endswith("/"))
             if missing:
                 raise RuntimeError(f"stage {name!r} finished without writing its declared outputs {missing}")
         except StageError as exc:

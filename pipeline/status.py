@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 from pipeline.config import LoadedConfig
 from pipeline.plan import Plan
+from pipeline.store import ArtifactDir
 from pipeline.summary import Failure, plural
 
 
@@ -65,3 +66,29 @@ def _count(plan: Plan, slot, report: StatusReport) -> str:
             Failure(slot.spec.name, slot.video_id, record.get("code", "error"), record.get("message", ""))
         )
     return state
+
+
+def finished_artifacts(config: LoadedConfig, stage: str) -> dict[str, ArtifactDir]:
+    """The finished outputs of ``stage`` for its current cache keys: video id -> artifacts, or
+    ``{"_corpus": artifacts}`` for a corpus-level stage (empty when it has not finished)."""
+    plan = Plan(config)
+    done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
+    out: dict[str, ArtifactDir] = {}
+    for video in plan.videos:
+        for name, slot in plan.video_slots(video).items():
+            if plan.completion(slot) is not None:
+                done_keys[name][video.video_id] = slot.key
+                if name == stage:
+                    out[video.video_id] = plan.artifacts(slot)
+    corpus_keys: dict[str, str] = {}
+    for spec in plan.graph.corpus_stages:
+        inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
+        if inputs is None:
+            continue
+        slot = plan.corpus_slot(spec, inputs)
+        if plan.completion(slot) is not None:
+            corpus_keys[spec.name] = slot.key
+            if spec.name == stage:
+                out["_corpus"] = plan.artifacts(slot)
+    return out
+

@@ -105,7 +105,8 @@ class ArtifactDir:
         return layout.join(self.path, name)
 
     def _check_declared(self, name: str) -> None:
-        if name not in self.schemas:
+        """Declared names are files, or folders (ending in ``/``) whose files the stage names freely."""
+        if name not in self.schemas and not any(k.endswith("/") and name.startswith(k) and len(name) > len(k) for k in self.schemas):
             raise KeyError(
                 f"stage {self.stage!r} has no artifact named {name!r}; declared: {sorted(self.schemas)}"
             )
@@ -118,17 +119,38 @@ class ArtifactDir:
                 f"stage {self.stage!r} wrote artifact {name!r} with schema\n{table.schema}\n"
                 f"but declares\n{expected}"
             )
+        if "/" in name:
+            self.store.ensure_dir(self.file(name).rsplit("/", 1)[0])
         self.store.write_table(self.file(name), table)
 
     def read_table(self, name: str, columns: list[str] | None = None) -> pa.Table:
         return self.store.read_table(self.file(name), columns=columns)
 
+    def write_json(self, name: str, obj: Any) -> None:
+        self.store.write_json_atomic(self.file(name), obj)
+
+    def read_json(self, name: str) -> dict[str, Any] | None:
+        return self.store.read_json(self.file(name))
+
+    def write_bytes(self, name: str, data: bytes) -> None:
+        path = self.file(name)
+        if "/" in name:
+            self.store.ensure_dir(path.rsplit("/", 1)[0])
+        self.store.write_bytes_atomic(path, data)
+
+    def read_bytes(self, name: str) -> bytes:
+        return self.store.read_bytes(self.file(name))
+
     def sizes(self) -> dict[str, int]:
         """Size in bytes of every declared artifact that exists."""
         out = {}
         for name in sorted(self.schemas):
-            info = self.store.fs.get_file_info(layout.join(self.path, name))
+            path = layout.join(self.path, name)
+            info = self.store.fs.get_file_info(path)
             if info.type == pafs.FileType.File:
                 out[name] = info.size
+            elif name.endswith("/") and info.type == pafs.FileType.Directory:
+                found = self.store.fs.get_file_info(pafs.FileSelector(path, recursive=True))
+                out[name] = sum(f.size for f in found if f.type == pafs.FileType.File)
         return out
 

@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-DEBIAN_PACKAGES=(libosmesa6 libusb-1.0-0)
+DEBIAN_PACKAGES=(libosmesa6 libusb-1.0-0 chromium)  # MuJoCo offscreen on CPU, open3d, the report test
 PYTHON=${PYTHON:-python3}
 
 missing=()

@@ -60,3 +60,21 @@ def run_cli(*args: str, env: dict | None = None, check: bool = False) -> subproc
     if check and result.returncode != 0:
         raise AssertionError(f"compose {' '.join(args)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}")
     return result
+
+
+@pytest.fixture(scope="session")
+def synth_corpus(tmp_path_factory) -> Path:
+    """Two short synthetic clips with ground truth, shared by the tests of the later stages."""
+    from workers.synth import SynthSpec, write_corpus
+
+    out = tmp_path_factory.mktemp("synth_corpus")
+    write_corpus(str(out), SynthSpec(videos=2, seed=3, frames=16, width=128, height=96))
+    return out
+
+
+PERCEPTION_STAGES = {
+    "decode": {},
+    "mask": {"backend": {"name": "synthetic"}},
+    "pointmap": {"backend": {"name": "synthetic"}},
+    "hands": {"backend": {"name": "synthetic"}},
+}

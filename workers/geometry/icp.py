@@ -49,8 +49,12 @@ def _to_cloud(points: np.ndarray):
     return cloud
 
 
-def icp_relative_rotation(source: np.ndarray, target: np.ndarray, params: ICPParams = ICPParams()) -> ICPResult:
-    """Rotation taking the (N, 3) ``source`` cloud (frame i) onto the (M, 3) ``target`` cloud (frame j)."""
+def icp_relative_rotation(source: np.ndarray, target: np.ndarray, params: ICPParams = ICPParams(),
+                          init: np.ndarray | None = None) -> ICPResult:
+    """Rotation taking the (N, 3) ``source`` cloud (frame i) onto the (M, 3) ``target`` cloud (frame j).
+
+    ``init`` (3, 3) is the starting rotation (default identity): a prior estimate to refine.
+    """
     import open3d as o3d
 
     source = np.asarray(source, dtype=np.float64).reshape(-1, 3)
@@ -78,8 +82,11 @@ def icp_relative_rotation(source: np.ndarray, target: np.ndarray, params: ICPPar
         estimator = registration.TransformationEstimationPointToPlane()
     else:
         estimator = registration.TransformationEstimationPointToPoint()
+    start = np.eye(4)
+    if init is not None:
+        start[:3, :3] = init
     result = registration.registration_icp(
-        src, tgt, params.max_correspondence_ratio * radius, np.eye(4), estimator,
+        src, tgt, params.max_correspondence_ratio * radius, start, estimator,
         registration.ICPConvergenceCriteria(max_iteration=params.max_iterations),
     )
     rotation = np.asarray(result.transformation)[:3, :3].copy()

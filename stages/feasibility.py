@@ -1,0 +1,74 @@
+"""feasibility: can a Franka Panda execute the object trajectory? (retarget, kinematic and dynamic checks)
+
+Retargeting ``T_base_eef(t) = T_base_cam T_cam_obj(t) inv(T_eef_obj)`` with the camera placement
+and grasp offset chosen automatically (``workers.robot.retarget``) unless given in the config; the
+trajectory is anchor's ``world_trajectory.parquet`` (the first camera's frame, so a moving camera's
+own motion is removed).
+
+Kinematic check (MuJoCo, robosuite's Panda with its gripper and the Lift table): damped least-squares
+IK per frame warm-started from the previous one; per frame the position / orientation residual,
+joint-limit margin, manipulability sqrt(det(J J^T)), self and table collision; joint velocities and
+accelerations at the video's frame times against the Panda's published limits. Dynamic check: the
+targets streamed to robosuite's OSC_POSE controller at the video frame rate, headless; per-frame
+tracking error.
+
+``time_scale`` > 1 executes the demonstration slower than the video (human motion is often faster
+than the Panda's joint limits allow); ``robot.parquet``'s ``timestamp_s`` is robot time.
+
+Outputs: ``robot.parquet`` (per frame) and ``feasibility.json``: ``passed``, ``reasons`` (e.g.
+"unreachable at frames 120-139", "joint 4 velocity 3.10 rad/s > 2.61 at frame 57"), the chosen
+``T_base_cam`` / ``T_eef_obj`` and scale, the grasp search's scores, and summary numbers.
+"""
+
+from __future__ import annotations
+
+from pipeline.stage import Resources, Stage, StageError, StageParams, VideoContext
+from workers.robot.feasibility import ROBOT_SCHEMA, FeasibilityParams
+from workers.tables import column_array
+
+
+class FeasibilityStageParams(StageParams, FeasibilityParams):
+    """The stage's config section: ``workers.robot.feasibility.FeasibilityParams``."""
+
+
+class Feasibility(Stage):
+    name = "feasibility"
+    version = "1"
+    inputs = ("anchor",)
+    outputs = {"robot.parquet": ROBOT_SCHEMA, "feasibility.json": None}
+    Params = FeasibilityStageParams
+    resources = Resources(num_cpus=1.0)
+    params: FeasibilityStageParams
+
+    def setup(self) -> None:
+        from workers.robot.panda import PandaKinematics
+
+        self.envs = {}
+        self.kinematics = PandaKinematics.from_env(self.env_for(24.0))
+
+    def env_for(self, fps: float):
+        """The robosuite scene whose control rate is ``fps`` (one per distinct video frame rate)."""
+        from workers.robot.panda import make_env
+
+        key = round(float(fps), 3)
+        if key not in self.envs:
+            self.envs[key] = make_env(control_freq=key)
+        return self.envs[key]
+
+    def teardown(self) -> None:
+        for env in getattr(self, "envs", {}).values():
+            env.close()
+
+    def process(self, ctx: VideoContext) -> None:
+        from workers.geometry.rotations import quat_to_matrix
+        from workers.robot.feasibility import assess
+
+        table = ctx.inputs["anchor"].read_table("world_trajectory.parquet")
+        if len(table) < 2:
+            raise StageError("too_short", f"the trajectory has {len(table)} frames; feasibility needs at least 2")
+        robot, report = assess(self.kinematics, self.env_for, table.column("frame_index").to_numpy(),
+                               table.column("timestamp_s").to_numpy(), quat_to_matrix(column_array(table, "quat_xyzw", (4,))),
+                               column_array(table, "t_xyz_m", (3,)), self.params)
+        ctx.output.write_table("robot.parquet", robot)
+        ctx.output.write_json("feasibility.json", report)
+        ctx.frames = len(table)

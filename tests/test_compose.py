@@ -1,0 +1,233 @@
+"""ComPose: the network in both presets, the losses, checkpoints, training with resume, and the stage."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+import torch
+import yaml
+from scipy.spatial.transform import Rotation
+
+from conftest import PERCEPTION_STAGES, run_cli, write_config
+from workers.compose.checkpoint import CheckpointError, load_model, resolve_checkpoint, save_checkpoint
+from workers.compose.fusion import fuse_rotations, hand_rotations, translations
+from workers.compose.losses import PAIRS_ABC, compose_loss, geodesic
+from workers.compose.network import ComPoseConfig, ComPoseNet
+
+
+def window_batch(config: ComPoseConfig, batch: int = 2, frames: int = 3, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    s = config.crop_size
+    return {
+        "images": torch.randint(0, 256, (batch, frames, s, s, 3), dtype=torch.uint8, generator=g),
+        "masks": (torch.rand(batch, frames, s, s, generator=g) > 0.5).float(),
+        "offsets": torch.tensor([[0.0, 2.0, 3.0]]).expand(batch, frames),
+        "joints_uv": torch.rand(batch, frames, 21, 2, generator=g) * 2 - 1,
+        "joints_cam": torch.rand(batch, frames, 21, 3, generator=g, dtype=torch.float64) * 0.1 + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
+        "centroid": torch.rand(batch, frames, 3, generator=g, dtype=torch.float64) * 0.1 + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
+    }
+
+
+def check_outputs(weights, alpha, delta, batch, pairs, frames):
+    assert weights.shape == (batch, pairs, 21) and alpha.shape == (batch, pairs) and delta.shape == (batch, frames, 3)
+    assert weights.dtype == torch.float32
+    assert torch.allclose(weights.sum(-1), torch.ones(batch, pairs), atol=1e-5)
+    assert ((alpha > 0) & (alpha < 1)).all()
+
+
+def test_cpu_preset_shapes_and_untrained_start():
+    torch.manual_seed(0)
+    config = ComPoseConfig.preset_config("cpu")
+    model = ComPoseNet(config)
+    weights, alpha, delta = model(**window_batch(config), pairs=PAIRS_ABC)
+    check_outputs(weights, alpha, delta, 2, 3, 3)
+    assert torch.allclose(weights, torch.full_like(weights, 1 / 21)) and torch.allclose(alpha, torch.full_like(alpha, 0.5))
+    assert torch.count_nonzero(delta) == 0
+
+
+def test_paper_preset_runs_a_saved_random_dinov2_and_keeps_it_out_of_the_checkpoint(tmp_path):
+    from transformers import Dinov2Config, Dinov2Model
+
+    torch.manual_seed(0)
+    backbone_dir = tmp_path / "dinov2-tiny"
+    Dinov2Model(Dinov2Config(hidden_size=384, num_hidden_layers=1, num_attention_heads=6, intermediate_size=96,
+                             patch_size=14, image_size=224)).save_pretrained(backbone_dir)
+    config = ComPoseConfig.preset_config("paper", backbone_id=str(backbone_dir), attention_pairs=1, joint_blocks=1)
+    model = ComPoseNet(config)
+    assert config.tokens_per_frame == 256 and config.dim == 384
+    weights, alpha, delta = model(**window_batch(config, batch=1), pairs=PAIRS_ABC)
+    check_outputs(weights, alpha, delta, 1, 3, 3)
+    assert not any(p.requires_grad for p in model.backbone.parameters())
+
+    save_checkpoint(str(tmp_path / "ckpt"), model)
+    from safetensors import safe_open
+
+    with safe_open(str(tmp_path / "ckpt" / "model.safetensors"), "pt") as f:
+        names = list(f.keys())
+    assert names and not any(n.startswith("backbone.") for n in names)
+    reloaded = load_model(str(tmp_path / "ckpt"), "stages.compose.checkpoint")
+    batch = window_batch(config, batch=1, seed=1)
+    for a, b in zip(model.eval()(**batch, pairs=PAIRS_ABC), reloaded(**batch, pairs=PAIRS_ABC)):
+        assert torch.equal(a, b)
+
+
+def test_missing_checkpoints_name_the_config_key(tmp_path, monkeypatch):
+    with pytest.raises(CheckpointError, match="stages.compose.checkpoint: .*does not exist"):
+        resolve_checkpoint(str(tmp_path / "nowhere"), "stages.compose.checkpoint")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(CheckpointError, match="has no model.safetensors"):
+        resolve_checkpoint(str(tmp_path / "empty"), "stages.compose.checkpoint")
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    with pytest.raises(CheckpointError, match="stages.compose.checkpoint: cannot fetch .*from the hub"):
+        resolve_checkpoint("someone/compose-cpu", "stages.compose.checkpoint")
+
+
+def random_rotations(count: int, seed: int, scale: float = 0.3) -> torch.Tensor:
+    return torch.from_numpy(Rotation.from_rotvec(np.random.default_rng(seed).normal(scale=scale, size=(count, 3))).as_matrix())
+
+
+def test_losses_vanish_on_exact_consistent_predictions_and_not_otherwise():
+    r_a, r_b, r_c = (random_rotations(4, s) for s in (1, 2, 3))
+    rel = lambda x, y: y @ x.transpose(-1, -2)  # noqa: E731
+    r_gt = torch.stack([rel(r_a, r_b), rel(r_b, r_c), rel(r_a, r_c)], dim=1)
+    t = torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64) + torch.arange(3, dtype=torch.float64)[None, :, None] * 0.01 * torch.ones(4, 3, 3, dtype=torch.float64)
+    gaps = torch.tensor([[1, 1]] * 4)
+    spread = torch.full((4, 3), 0.05, dtype=torch.float64)
+    total, terms = compose_loss(r_gt, r_gt, t, t, torch.zeros(4, 3, 3, dtype=torch.float64), spread, gaps)
+    assert float(total) < 1e-5 and all(float(v) < 1e-5 for v in terms.values())
+
+    tilted = r_gt.clone()
+    tilted[:, 2] = torch.from_numpy(Rotation.from_euler("z", 10, degrees=True).as_matrix()) @ tilted[:, 2]
+    _, terms = compose_loss(tilted, r_gt, t, t, torch.zeros(4, 3, 3, dtype=torch.float64), spread, gaps)
+    assert np.degrees(float(terms["cons"])) == pytest.approx(10.0, abs=0.01)
+    assert np.degrees(float(terms["rot"])) == pytest.approx(10.0, abs=0.01)
+
+    accelerating = t.clone()
+    accelerating[:, 2, 0] += 0.02
+    delta = torch.zeros(4, 3, 3, dtype=torch.float64)
+    delta[:, :, 1] = 0.035  # 0.01 beyond half the spread
+    _, terms = compose_loss(r_gt, r_gt, accelerating, accelerating, delta, spread, gaps)
+    assert float(terms["smooth"]) == pytest.approx(0.02) and float(terms["bound"]) == pytest.approx(3 * 0.01**2)
+    assert float(terms["trans"]) == 0.0  # the same translation, projected
+
+
+def test_geometric_outputs_follow_the_cues():
+    joints = torch.rand(1, 2, 21, 3, dtype=torch.float64)
+    turn = random_rotations(1, 7)[0]
+    joints[0, 1] = joints[0, 0] @ turn.T + 0.1
+    r_hand = hand_rotations(joints, torch.full((1, 1, 21), 1 / 21, dtype=torch.float64), [(0, 1)])
+    assert float(geodesic(r_hand[0, 0], turn)) < 1e-6
+    r_obj = torch.eye(3, dtype=torch.float64)[None, None]
+    for alpha, target in ((0.0, r_obj[0, 0]), (1.0, turn)):
+        fused = fuse_rotations(r_obj, r_hand, torch.tensor([[alpha]], dtype=torch.float64))
+        assert float(geodesic(fused[0, 0], target)) < 1e-6
+    t, delta = translations(torch.ones(1, 3, dtype=torch.float64), torch.tensor([0.5], dtype=torch.float64), torch.ones(1, 3, dtype=torch.float64))
+    assert torch.allclose(delta, torch.full((1, 3), 0.5, dtype=torch.float64)) and torch.allclose(t, torch.full((1, 3), 1.5, dtype=torch.float64))
+
+
+def test_training_steps_reduce_the_loss_on_a_fixed_batch():
+    """The losses are wired to the parameters: a few AdamW steps fit a batch where alpha must move."""
+    from workers.compose.training import forward_batch
+
+    torch.manual_seed(0)
+    config = ComPoseConfig.preset_config("cpu", attention_pairs=1, joint_blocks=1)
+    model = ComPoseNet(config)
+    batch = window_batch(config, batch=4)
+    truth = random_rotations(12, 5).reshape(4, 3, 3, 3)
+    batch.update(r_obj=truth, r_gt=truth, t_gt=batch["centroid"].clone(), spread=torch.full((4, 3), 0.05, dtype=torch.float64),
+                 gaps=torch.tensor([[2, 1]] * 4))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
+    first = None
+    for _ in range(25):
+        loss, terms, *_ = forward_batch(model, batch)
+        first = float(loss.detach()) if first is None else first
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    assert float(loss) < 0.5 * first
+
+
+def _write_train_config(path, run_config, out, epochs=3):
+    path.write_text(yaml.safe_dump({
+        "run": str(run_config), "out": str(out), "seed": 0, "threads": 1,
+        "model": {"preset": "cpu", "overrides": {"attention_pairs": 1, "joint_blocks": 1}},
+        "data": {"max_gap": 2, "windows_per_video": 16, "val_videos": 1},
+        "optim": {"epochs": epochs, "batch_size": 4},
+    }))
+    return path
+
+
+def _metric_epochs(out) -> list[str]:
+    with open(out / "metrics.csv") as f:
+        return [row["epoch"] for row in csv.DictReader(f)]
+
+
+def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_use_it(synth_corpus, tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from safetensors.torch import load_file
+
+    run_config = write_config(tmp_path / "inputs.yaml", synth_corpus / "manifest.csv", PERCEPTION_STAGES, store=tmp_path / "store")
+    straight = _write_train_config(tmp_path / "straight.yaml", run_config, tmp_path / "straight")
+    assert "checkpoint:" in run_cli("train", str(straight), "--no-progress", check=True).stdout
+    assert _metric_epochs(tmp_path / "straight") == ["1", "2", "3"]
+
+    killed = _write_train_config(tmp_path / "killed.yaml", run_config, tmp_path / "killed")
+    compose = os.path.join(os.path.dirname(sys.executable), "compose")
+    child = subprocess.Popen([compose, "train", str(killed), "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / "killed" / "metrics.csv").exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    child.send_signal(signal.SIGKILL)
+    child.wait()
+    done = _metric_epochs(tmp_path / "killed")
+    assert done and done != ["1", "2", "3"], "the kill came too late to test resuming"
+    resumed = run_cli("train", str(killed), "--no-progress", check=True)
+    assert f"resuming from {tmp_path / 'killed' / 'last'} after epoch {len(done)}" in resumed.stderr
+    assert _metric_epochs(tmp_path / "killed") == ["1", "2", "3"]
+    a = load_file(str(tmp_path / "straight" / "model" / "model.safetensors"))
+    b = load_file(str(tmp_path / "killed" / "model" / "model.safetensors"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+    _write_train_config(killed, run_config, tmp_path / "killed", epochs=4)
+    changed = run_cli("train", str(killed), "--no-progress")
+    assert changed.returncode == 2 and "another config" in changed.stderr
+    assert "already finished" in run_cli("train", str(straight), "--no-progress", check=True).stderr
+    info = json.loads((tmp_path / "straight" / "model" / "config.json").read_text())
+    assert info["model"]["attention_pairs"] == 1 and info["metrics"]["epoch"] == 3
+
+    stages = {**PERCEPTION_STAGES, "compose": {"checkpoint": str(tmp_path / "straight" / "model")}}
+    pipeline_config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / "store")
+    run_cli("run", str(pipeline_config), check=True)
+    store = tmp_path / "store" / "compose"
+    video_dir = sorted(store.iterdir())[0]
+    key_dir = next(p for p in video_dir.iterdir() if p.is_dir())
+    trajectory = pq.read_table(key_dir / "trajectory.parquet")
+    pairs = pq.read_table(key_dir / "pairs.parquet")
+    assert len(trajectory) == 16 and len(pairs) == 15
+    weights = np.array(pairs.column("joint_weights").to_pylist())
+    assert np.allclose(weights.sum(axis=1), 1.0)
+    alpha = pairs.column("alpha").to_numpy()
+    assert ((alpha >= 0) & (alpha <= 1)).all()
+    report = run_cli("eval", "--pred", str(pipeline_config), "--gt", str(synth_corpus), check=True)
+    for label in ("object only", "hand only", "fixed alpha=0.5", "full pipeline"):
+        assert label in report.stdout
+
+
+def test_shipped_checkpoint_loads_and_a_missing_one_fails_the_video_clearly(synth_corpus, tmp_path):
+    model = load_model(resolve_checkpoint(os.path.join("workers", "compose", "checkpoints", "cpu"), "k"), "k")
+    assert model.config.preset == "cpu"
+    stages = {**PERCEPTION_STAGES, "compose": {"checkpoint": str(tmp_path / "missing")}}
+    config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages)
+    result = run_cli("run", str(config))
+    assert result.returncode == 1
+    status = run_cli("status", str(config)).stdout
+    assert "no_checkpoint" in status and "stages.compose.checkpoint" in status

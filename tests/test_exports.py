@@ -1,0 +1,154 @@
+"""The whole pipeline on a synthetic corpus, then the exports: LeRobot v3, MCAP, and the HTML report in Chromium."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import PERCEPTION_STAGES, run_cli, write_config
+
+ALL_STAGES = {
+    **PERCEPTION_STAGES,
+    "compose": {},
+    "anchor": {"every": 4},
+    "feasibility": {"time_scale": 4.0, "grasp_spins": 4, "grasp_tilts_deg": [0.0]},
+    "mcap": {},
+    "report": {"thumbnails": 3},
+    "lerobot": {},
+}
+
+
+@pytest.fixture(scope="module")
+def finished_run(synth_corpus, tmp_path_factory):
+    folder = tmp_path_factory.mktemp("full_run")
+    config = write_config(folder / "run.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=folder / "store")
+    result = run_cli("run", str(config))
+    assert result.returncode == 0, result.stdout + result.stderr
+    return config
+
+
+def test_full_run_writes_every_stage_and_a_rerun_is_cached(finished_run):
+    store = finished_run.parent / "store"
+    for stage in ("compose", "anchor", "feasibility", "mcap", "report"):
+        assert len(list((store / stage).rglob("_COMPLETE.json"))) == 2, stage
+    verdicts = [json.loads(p.read_text()) for p in (store / "feasibility").rglob("feasibility.json")]
+    assert all(set(v) >= {"passed", "reasons", "T_base_cam", "T_eef_obj", "scale", "summary"} for v in verdicts)
+    again = run_cli("run", str(finished_run), check=True)
+    assert "all cached" in again.stdout
+
+
+def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_corpus, tmp_path):
+    out = tmp_path / "dataset"
+    result = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--include-failed", check=True)
+    assert "2 episodes" in result.stdout
+    info = json.loads((out / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 24
+    assert info["features"]["observation.state"]["shape"] == [8]
+    assert info["features"]["observation.images.front"]["dtype"] == "video"
+    prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
+    tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
+    assert list(tasks.columns) == ["task_index"] and set(tasks.index) == set(prompts)
+    episodes = pd.read_parquet(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    assert [list(t) for t in episodes["tasks"]] == [[p] for p in prompts]
+    assert list(episodes["length"]) == [16, 16] and list(episodes["dataset_from_index"]) == [0, 16]
+    data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet").to_pandas()
+    assert len(data) == info["total_frames"] == 32
+    assert np.array_equal(data["index"], np.arange(32)) and list(data["frame_index"][:3]) == [0, 1, 2]
+    assert np.allclose(data["timestamp"][:3], [0.0, 1 / 24, 2 / 24], atol=1e-6)
+    assert [tasks.index[k] for k in data["task_index"][[0, 16]]] == prompts
+    state = np.stack(data["observation.state"].to_numpy())
+    action = np.stack(data["action"].to_numpy())
+    assert np.allclose(action[:15], state[1:16]) and np.allclose(np.linalg.norm(state[:, 3:7], axis=1), 1.0, atol=1e-5)
+    stats = json.loads((out / "meta" / "stats.json").read_text())
+    assert stats["observation.state"]["count"] == [32] and len(stats["observation.images.front"]["mean"]) == 3
+    assert not list(tmp_path.glob(".dataset.partial-*"))
+
+    again = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--include-failed")
+    assert again.returncode == 2 and "--overwrite" in again.stderr
+
+
+def test_a_dataset_that_fails_validation_is_never_published(finished_run, tmp_path):
+    import pyarrow.fs as pafs
+
+    from pipeline.cli import _publish
+
+    source = tmp_path / "source"
+    source.mkdir()
+    (source / "file.txt").write_text("x")
+
+    def reject(path):
+        assert os.path.isfile(os.path.join(path, "file.txt"))
+        raise ValueError("bad dataset")
+
+    with pytest.raises(ValueError, match="bad dataset"):
+        _publish(pafs.LocalFileSystem(), str(source), str(tmp_path / "out"), False, reject)
+    assert not (tmp_path / "out").exists() and [p.name for p in tmp_path.iterdir()] == ["source"]
+
+
+def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, tmp_path):
+    from mcap.reader import make_reader
+
+    result = run_cli("export", "mcap", str(finished_run), "--out", str(tmp_path / "mcap"), check=True)
+    assert "2 MCAP files" in result.stdout
+    path = sorted((tmp_path / "mcap").glob("*.mcap"))[0]
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        schemas = {s.id: s.name for s in summary.schemas.values()}
+        topics = {c.topic: schemas[c.schema_id] for c in summary.channels.values()}
+        counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+        times = {}
+        for _, channel, message in reader.iter_messages():
+            times.setdefault(channel.topic, []).append(message.log_time)
+    assert topics == {"/camera/image": "foxglove.CompressedImage", "/tf/object": "foxglove.FrameTransform",
+                      "/tf/camera": "foxglove.FrameTransform", "/tf/eef": "foxglove.FrameTransform",
+                      "/hand/skeleton": "foxglove.SceneUpdate", "/object/points": "foxglove.PointCloud",
+                      "/compose/fusion": "compose.Fusion"}
+    assert counts["/compose/fusion"] == 15 and all(counts[t] == 16 for t in topics if t != "/compose/fusion")
+    assert times["/camera/image"] == [int(round(k / 24 * 1e9)) for k in range(16)]
+
+
+def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_path):
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        pytest.skip("Debian's chromium package is not installed (scripts/setup.sh installs it)")
+    out = tmp_path / "report"
+    run_cli("report", str(finished_run), "--out", str(out), check=True)
+    page = (out / "index.html").read_text()
+    assert page.count("<img ") == 6 and "Status and timings" in page
+    probe = out / "probe.html"
+    probe.write_text(page + '<script>window.addEventListener("load", () => document.body.setAttribute("data-images", '
+                     'Array.from(document.images).map(i => (i.complete && i.naturalWidth > 0) ? "1" : "0").join("")));</script>')
+    dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000", "--dump-dom",
+                          probe.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    assert 'data-images="111111"' in dom
+
+
+def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp_path):
+    """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`)."""
+    python = os.environ.get("LEROBOT_PYTHON")
+    if not python or not os.path.exists(python):
+        if os.environ.get("CI"):
+            pytest.fail("LEROBOT_PYTHON must name the lerobot environment's python in CI (`make test` builds it)")
+        pytest.skip("set LEROBOT_PYTHON to a python with lerobot 0.4.x (`make test` builds .venv-lerobot)")
+    out = tmp_path / "dataset"
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--include-failed", check=True)
+    helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    result = subprocess.run([python, str(helper), str(out)], capture_output=True, text=True, timeout=600, cwd=tmp_path,
+                            env={**env, "HF_HOME": str(tmp_path / "hf")})
+    assert result.returncode == 0, result.stderr[-3000:]
+    seen = json.loads(result.stdout.strip().splitlines()[-1])
+    prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
+    assert seen["length"] == 32 and seen["num_episodes"] == 2 and seen["fps"] == 24
+    assert seen["boundaries"] == [[0, 16], [16, 32]] and seen["tasks"] == prompts and seen["last_task"] == prompts[-1]
+    assert seen["second_episode_index"] == 1 and seen["image_shape"] == [3, 240, 320] and 0.05 < seen["image_mean"] < 0.95
+    assert seen["state_shape"] == [8]

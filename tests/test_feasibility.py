@@ -1,0 +1,82 @@
+"""Robot feasibility: a slow line passes both checks, leaving the workspace and flipping fail for the right reasons."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from workers.robot.feasibility import FeasibilityParams, assess
+from workers.robot.retarget import camera_rotation, eef_targets, grasp_candidates, place_camera
+
+FPS = 24.0
+FRAMES = 36
+
+
+@pytest.fixture(scope="module")
+def scene():
+    from workers.robot.panda import PandaKinematics, make_env
+
+    envs = {}
+
+    def env_for(fps):
+        if fps not in envs:
+            envs[round(fps, 3)] = make_env(control_freq=round(fps, 3))
+        return envs[round(fps, 3)]
+
+    kin = PandaKinematics.from_env(env_for(FPS))
+    yield kin, env_for
+    for env in envs.values():
+        env.close()
+
+
+def line(length_m: float, frames: int = FRAMES):
+    t = np.zeros((frames, 3)) + [0.0, 0.0, 0.6]
+    t[:, 0] += np.linspace(0.0, length_m, frames)
+    return np.tile(np.eye(3), (frames, 1, 1)), t
+
+
+def run(scene, rotations, translations, **params):
+    kin, env_for = scene
+    frames = np.arange(len(translations))
+    return assess(kin, env_for, frames, frames / FPS, rotations, translations, FeasibilityParams(**params))
+
+
+def test_placement_puts_the_start_at_the_chosen_point_and_scales_long_paths():
+    _, t = line(2.0)
+    placement = place_camera(t, np.array([0.45, 0.0, 0.15]), 30.0, 0.35)
+    assert placement.scale == pytest.approx(0.35 / 2.0)
+    assert np.allclose(placement.rotation @ (placement.scale * t[0]) + placement.translation, [0.45, 0.0, 0.15])
+    r = camera_rotation(30.0)
+    assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0) and r[2, 2] < 0  # looks down
+    r_base_obj = Rotation.from_euler("xyz", [0.3, -0.2, 1.0]).as_matrix()
+    for candidate in grasp_candidates(r_base_obj, 8, (-30.0, 0.0, 30.0)):
+        _, rotations = eef_targets(r_base_obj[None], np.zeros((1, 3)), candidate, np.zeros(3))
+        assert rotations[0][2, 2] < -0.8  # gripper z points down at the first frame
+
+
+def test_slow_line_in_front_of_the_robot_passes_both_checks(scene):
+    table, report = run(scene, *line(0.12))
+    assert report["passed"], report["reasons"]
+    assert table.column("reachable").to_numpy(zero_copy_only=False).all()
+    assert report["summary"]["max_position_residual_m"] < 1e-3
+    assert report["summary"]["max_tracking_position_error_m"] < 0.03
+    assert report["scale"] == 1.0 and len(report["grasp_search"]) == 24
+
+
+def test_leaving_the_workspace_fails_as_unreachable_with_the_frame_range(scene):
+    table, report = run(scene, *line(1.2), scale=1.0, dynamic=False)
+    assert not report["passed"]
+    reachable = table.column("reachable").to_numpy(zero_copy_only=False)
+    first_bad = int(np.flatnonzero(~reachable)[0])
+    assert 0 < first_bad < FRAMES - 1 and not reachable[first_bad:].any()
+    assert f"unreachable at frames {first_bad}-{FRAMES - 1}" in report["reasons"]
+
+
+def test_a_flip_between_two_frames_fails_on_joint_velocity(scene):
+    rotations, translations = line(0.05)
+    rotations[FRAMES // 2 :] = Rotation.from_euler("z", 180, degrees=True).as_matrix()
+    _, report = run(scene, rotations, translations, dynamic=False)
+    assert not report["passed"]
+    velocity = [r for r in report["reasons"] if " velocity " in r]
+    assert velocity and all(r.startswith("joint ") for r in velocity), report["reasons"]

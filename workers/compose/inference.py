@@ -1,0 +1,114 @@
+"""ComPose over a whole video: sliding windows of N consecutive frames, one network call per batch
+of windows, per-pair predictions averaged over the windows that contain the pair.
+
+For each consecutive pair (i, i+1): R_obj by ICP, R_hand by weighted Procrustes with the averaged
+joint weights, R_fused = SLERP(R_obj, R_hand, alpha). Where a cue is missing the other is used
+alone (alpha is then recorded as 0 or 1); with neither the rotation is held. Absolute rotations
+chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``: without an object
+template the object frame is the first frame's camera-aligned one (the metrics align rotations at
+the first frame). Translations are ``c_i + delta_i``; frames without object points take the
+linear interpolation of their neighbours and are marked invalid.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from workers.compose.fusion import fuse_rotations, hand_rotations
+from workers.compose.inputs import VideoInputs
+from workers.compose.network import ComPoseNet
+from workers.compose.object_cue import ObjectCueParams, object_rotations
+
+
+@dataclass
+class VideoPrediction:
+    r_obj: np.ndarray  # (T-1, 3, 3)
+    obj_ok: np.ndarray  # (T-1,)
+    r_hand: np.ndarray  # (T-1, 3, 3)
+    hand_ok: np.ndarray  # (T-1,)
+    alpha: np.ndarray  # (T-1,) the weight of the hand cue actually used
+    weights: np.ndarray  # (T-1, 21)
+    r_fused: np.ndarray  # (T-1, 3, 3)
+    rotations: np.ndarray  # (T, 3, 3) absolute, R_0 = I
+    centroid: np.ndarray  # (T, 3)
+    delta: np.ndarray  # (T, 3)
+    translations: np.ndarray  # (T, 3)
+    valid: np.ndarray  # (T,)
+
+
+def window_tensors(inputs: VideoInputs, frames: np.ndarray, device: str = "cpu") -> dict[str, torch.Tensor]:
+    """Network inputs for windows given as (B, N) frame positions of one video."""
+    centroid = np.nan_to_num(inputs.centroid[frames], nan=0.0)
+    centroid[..., 2] = np.where(inputs.obj_ok[frames], centroid[..., 2], 1.0)
+    offsets = inputs.frame_index[frames] - inputs.frame_index[frames[:, :1]]
+    return {
+        "images": torch.from_numpy(inputs.crops[frames]).to(device),
+        "masks": torch.from_numpy(inputs.mask_crops[frames]).to(device),
+        "offsets": torch.from_numpy(offsets.astype(np.float32)).to(device),
+        "joints_uv": torch.from_numpy(inputs.joints_uv[frames].astype(np.float32)).to(device),
+        "joints_cam": torch.from_numpy(inputs.joints_cam[frames]).to(device),
+        "centroid": torch.from_numpy(centroid).to(device),
+    }
+
+
+def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    if valid.all():
+        return values
+    if not valid.any():
+        return np.zeros_like(values)
+    positions = np.arange(len(values))
+    return np.stack([np.interp(positions, positions[valid], values[valid, k]) for k in range(values.shape[1])], axis=1)
+
+
+@torch.no_grad()
+def predict_video(model: ComPoseNet, inputs: VideoInputs, window: int = 3, batch_size: int = 32,
+                  object_cue: ObjectCueParams = ObjectCueParams(), device: str = "cpu") -> VideoPrediction:
+    count = len(inputs)
+    if count < 2:
+        raise ValueError(f"ComPose needs at least 2 frames, got {count}")
+    size = min(window, count)
+    pairs_in_window = [(k, k + 1) for k in range(size - 1)]
+    starts = np.arange(count - size + 1)
+    alpha_sum = np.zeros(count - 1)
+    weight_sum = np.zeros((count - 1, inputs.joints_cam.shape[1]))
+    pair_hits = np.zeros(count - 1)
+    delta_sum = np.zeros((count, 3))
+    frame_hits = np.zeros(count)
+    for begin in range(0, len(starts), batch_size):
+        chunk = starts[begin : begin + batch_size]
+        frames = chunk[:, None] + np.arange(size)[None, :]
+        weights, alpha, delta_unit = model(**window_tensors(inputs, frames, device), pairs=pairs_in_window)
+        for row, start in enumerate(chunk):
+            alpha_sum[start : start + size - 1] += alpha[row].double().cpu().numpy()
+            weight_sum[start : start + size - 1] += weights[row].double().cpu().numpy()
+            pair_hits[start : start + size - 1] += 1
+            delta_sum[start : start + size] += delta_unit[row].double().cpu().numpy()
+            frame_hits[start : start + size] += 1
+    alpha = alpha_sum / pair_hits
+    weights = weight_sum / pair_hits[:, None]
+
+    consecutive = [(i, i + 1) for i in range(count - 1)]
+    r_obj, obj_pair_ok = object_rotations(inputs.points, consecutive, object_cue)
+    joints = torch.from_numpy(inputs.joints_cam)
+    r_hand = hand_rotations(joints[None], torch.from_numpy(weights)[None], consecutive)[0].numpy()
+    hand_pair_ok = inputs.hand_ok[:-1] & inputs.hand_ok[1:]
+    r_hand = np.where(hand_pair_ok[:, None, None], r_hand, np.eye(3))
+    used_alpha = np.where(obj_pair_ok & hand_pair_ok, alpha, np.where(hand_pair_ok, 1.0, 0.0))
+    r_fused = fuse_rotations(torch.from_numpy(r_obj), torch.from_numpy(r_hand), torch.from_numpy(used_alpha)).numpy()
+    neither = ~obj_pair_ok & ~hand_pair_ok
+    r_fused[neither] = np.eye(3)
+
+    rotations = [np.eye(3)]
+    for step in r_fused:
+        rotations.append(step @ rotations[-1])
+    spread = np.where(inputs.obj_ok, inputs.spread, 0.0)
+    delta = np.where(inputs.obj_ok[:, None], delta_sum / frame_hits[:, None] * spread[:, None], 0.0)
+    translations = _interpolate(np.where(inputs.obj_ok[:, None], inputs.centroid + delta, 0.0), inputs.obj_ok)
+    return VideoPrediction(
+        r_obj=r_obj, obj_ok=obj_pair_ok, r_hand=r_hand, hand_ok=hand_pair_ok, alpha=used_alpha, weights=weights,
+        r_fused=r_fused, rotations=np.stack(rotations), centroid=inputs.centroid, delta=delta,
+        translations=translations, valid=inputs.obj_ok.copy(),
+    )

@@ -1,0 +1,340 @@
+"""Training ComPose on any corpus with ground truth (``compose train CONFIG``).
+
+The training config names a run config whose stages produce the network's inputs (decode, mask,
+pointmap, hands); ``compose train`` runs those through the engine first (cached like any run), then
+trains on three-frame windows a < b < c with gaps drawn from 1..``max_gap``, supervising the pairs
+(a, b), (b, c), (a, c) with the paper's losses (``workers.compose.losses``).
+
+AdamW (lr 1e-4, weight decay 1e-4) with a cosine schedule over all steps, as in the paper. After
+every epoch ``<out>/last/`` holds the model, the optimizer state and the epoch (safetensors and
+JSON, never pickles) and ``<out>/metrics.csv`` gains a row; a rerun of the same command resumes
+from there. The finished model is ``<out>/model/``, a checkpoint the compose stage loads.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from workers.compose.checkpoint import CONFIG_FILE, WEIGHTS_FILE, save_checkpoint
+from workers.compose.fusion import fuse_rotations, hand_rotations, translations
+from workers.compose.inference import window_tensors
+from workers.compose.inputs import VideoInputs, gather_inputs
+from workers.compose.losses import PAIRS_ABC, compose_loss, geodesic
+from workers.compose.network import ComPoseConfig, ComPoseNet
+from workers.compose.object_cue import ObjectCueParams, object_rotations
+from workers.geometry.rotations import quat_to_matrix
+
+log = logging.getLogger("compose.train")
+INPUT_STAGES = ("decode", "mask", "pointmap", "hands")
+OPTIMIZER_FILE = "optimizer.safetensors"
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ModelSection(Strict):
+    preset: str = "cpu"
+    overrides: dict = Field(default_factory=dict, description="ComPoseConfig fields that replace the preset's")
+
+
+class DataSection(Strict):
+    max_gap: int = Field(4, ge=1, description="largest gap (frames) between consecutive frames of a window")
+    windows_per_video: int = Field(64, ge=1, description="windows drawn from each training video per epoch")
+    val_videos: int = Field(2, ge=0, description="the last N videos (by id) are held out for validation")
+    crop_margin: float = Field(1.3, ge=1.0)
+    gt_root: str | None = Field(None, description="ground-truth corpus folder holding gt/<video_id>/ (default: the manifest's folder)")
+
+
+class OptimSection(Strict):
+    epochs: int = Field(20, ge=1)
+    batch_size: int = Field(32, ge=1)
+    lr: float = Field(1e-4, gt=0)
+    weight_decay: float = Field(1e-4, ge=0)
+
+
+class TrainConfig(Strict):
+    run: str = Field(description="run config whose decode / mask / pointmap / hands stages give the inputs")
+    out: str = Field(description="training output folder (last/, model/, metrics.csv)")
+    seed: int = 0
+    threads: int = Field(2, ge=1, description="torch CPU threads")
+    model: ModelSection = ModelSection()
+    data: DataSection = DataSection()
+    optim: OptimSection = OptimSection()
+    object_cue: ObjectCueParams = ObjectCueParams()
+
+
+def load_train_config(path: str) -> TrainConfig:
+    from pipeline.config import ConfigError
+
+    try:
+        with open(path) as f:
+            raw = yaml.safe_load(f) or {}
+    except FileNotFoundError:
+        raise ConfigError(f"training config {path!r} does not exist") from None
+    try:
+        config = TrainConfig(**raw)
+    except ValidationError as exc:
+        details = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors())
+        raise ConfigError(f"{path}: {details}") from None
+    base = os.path.dirname(os.path.abspath(path))
+    resolve = lambda p: p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))  # noqa: E731
+    data = config.data.model_copy(update={"gt_root": resolve(config.data.gt_root)}) if config.data.gt_root else config.data
+    return config.model_copy(update={"run": resolve(config.run), "out": resolve(config.out), "data": data})
+
+
+@dataclass
+class TrainVideo:
+    video_id: str
+    inputs: VideoInputs
+    r_gt: np.ndarray  # (T, 3, 3) T_cam_obj rotations
+    t_gt: np.ndarray  # (T, 3)
+    usable: np.ndarray  # (T,) hand, object and ground truth all present
+    r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
+
+
+def _gt_for(corpus_dir: str, video_id: str, source_frames: np.ndarray):
+    from workers.datasets.gt_corpus import read_gt_poses
+
+    poses = read_gt_poses(corpus_dir, video_id)
+    rows = {int(f): k for k, f in enumerate(poses.frame_index)}
+    missing = [int(f) for f in source_frames if int(f) not in rows]
+    if missing:
+        raise ValueError(f"video {video_id}: ground truth has no pose for source frames {missing[:5]}")
+    take = np.array([rows[int(f)] for f in source_frames])
+    return quat_to_matrix(poses.quat_xyzw[take]), poses.t_xyz_m[take], poses.valid[take].astype(bool)
+
+
+def prepare_videos(config: TrainConfig, crop_size: int) -> list[TrainVideo]:
+    """Run the input stages (cached), then gather every finished video's inputs, ground truth and ICP cues."""
+    from tqdm import tqdm
+
+    from pipeline.config import load_config
+    from pipeline.executor import InProcessExecutor
+    from pipeline.plan import Plan
+
+    loaded = load_config(config.run)
+    names = {s.name for s in loaded.stages}
+    if missing := [n for n in INPUT_STAGES if n not in names]:
+        raise ValueError(f"{config.run}: training needs the stages {', '.join(INPUT_STAGES)}; missing: {', '.join(missing)}")
+    summary = InProcessExecutor(loaded, only={"pointmap", "hands"}).run()
+    log.info("input stages: %s", summary.render().splitlines()[-1] if summary.render() else "done")
+    plan = Plan(loaded)
+    corpus_dir = config.data.gt_root or os.path.dirname(loaded.run.corpus)
+    videos = []
+    for video in tqdm(plan.videos, desc="preparing windows", unit="video", disable=None):
+        slots = plan.video_slots(video)
+        if any(plan.completion(slots[n]) is None for n in INPUT_STAGES):
+            log.warning("video %s: input stages did not finish; skipped", video.video_id)
+            continue
+        arts = {n: plan.artifacts(slots[n]) for n in INPUT_STAGES}
+        inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], crop_size, config.data.crop_margin,
+                               config.object_cue.min_points)
+        r_gt, t_gt, gt_valid = _gt_for(corpus_dir, video.video_id, inputs.source_frame_index)
+        usable = inputs.hand_ok & inputs.obj_ok & gt_valid
+        reach = 2 * config.data.max_gap
+        pairs = [(i, j) for i in range(len(inputs)) for j in range(i + 1, min(len(inputs), i + reach + 1)) if usable[i] and usable[j]]
+        rotations, ok = object_rotations(inputs.points, pairs, config.object_cue)
+        r_obj = {pair: rotations[k] for k, pair in enumerate(pairs) if ok[k]}
+        videos.append(TrainVideo(video.video_id, inputs, r_gt, t_gt, usable, r_obj))
+    if not videos:
+        raise ValueError(f"{config.run}: no video finished the input stages; see `compose status {config.run}`")
+    return videos
+
+
+def candidate_windows(video: TrainVideo, max_gap: int) -> np.ndarray:
+    """Every (a, b, c) with gaps in 1..max_gap whose frames and three pairs all have both cues."""
+    out = []
+    for a in range(len(video.inputs)):
+        for g1 in range(1, max_gap + 1):
+            for g2 in range(1, max_gap + 1):
+                b, c = a + g1, a + g1 + g2
+                if c < len(video.inputs) and all(p in video.r_obj for p in ((a, b), (b, c), (a, c))):
+                    out.append((a, b, c))
+    return np.array(out, dtype=np.int64).reshape(-1, 3)
+
+
+def batch_tensors(samples: list[tuple[TrainVideo, np.ndarray]]) -> dict[str, torch.Tensor]:
+    parts = [window_tensors(video.inputs, frames[None]) for video, frames in samples]
+    batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+    batch["r_obj"] = torch.from_numpy(np.stack([[video.r_obj[(int(f[i]), int(f[j]))] for i, j in PAIRS_ABC] for video, f in samples]))
+    batch["r_gt"] = torch.from_numpy(np.stack([[video.r_gt[f[j]] @ video.r_gt[f[i]].T for i, j in PAIRS_ABC] for video, f in samples]))
+    batch["t_gt"] = torch.from_numpy(np.stack([video.t_gt[f] for video, f in samples]))
+    batch["spread"] = torch.from_numpy(np.stack([video.inputs.spread[f] for video, f in samples]))
+    batch["gaps"] = torch.from_numpy(np.stack([np.diff(video.inputs.frame_index[f]) for video, f in samples]))
+    return batch
+
+
+def forward_batch(model: ComPoseNet, batch: dict[str, torch.Tensor]):
+    keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid")
+    weights, alpha, delta_unit = model(**{k: batch[k] for k in keys}, pairs=PAIRS_ABC)
+    r_hand = hand_rotations(batch["joints_cam"], weights, PAIRS_ABC)
+    r_fused = fuse_rotations(batch["r_obj"], r_hand, alpha.double())
+    t_pred, delta = translations(batch["centroid"], batch["spread"], delta_unit.double())
+    loss, terms = compose_loss(r_fused, batch["r_gt"], t_pred, batch["t_gt"], delta, batch["spread"], batch["gaps"])
+    return loss, terms, r_fused, r_hand, alpha
+
+
+def sample_epoch(videos: list[TrainVideo], windows: list[np.ndarray], per_video: int, rng: np.random.Generator):
+    samples = []
+    for video, candidates in zip(videos, windows):
+        if len(candidates):
+            for k in rng.integers(0, len(candidates), per_video):
+                samples.append((video, candidates[k]))
+    order = rng.permutation(len(samples))
+    return [samples[k] for k in order]
+
+
+@torch.no_grad()
+def validate(model: ComPoseNet, samples, batch_size: int) -> dict[str, float]:
+    """Mean validation loss terms and pair rotation errors (degrees) of the fused, object and uniform-hand cues."""
+    if not samples:
+        return {}
+    model.eval()
+    sums: dict[str, float] = {}
+    for begin in range(0, len(samples), batch_size):
+        chunk = samples[begin : begin + batch_size]
+        batch = batch_tensors(chunk)
+        loss, terms, r_fused, _, alpha = forward_batch(model, batch)
+        uniform = hand_rotations(batch["joints_cam"], torch.full((len(chunk), 3, 21), 1.0 / 21), PAIRS_ABC)
+        values = {"loss": loss, **terms, "alpha": alpha.mean(),
+                  "rot_err_fused_deg": torch.rad2deg(geodesic(r_fused, batch["r_gt"])).mean(),
+                  "rot_err_object_deg": torch.rad2deg(geodesic(batch["r_obj"], batch["r_gt"])).mean(),
+                  "rot_err_hand_uniform_deg": torch.rad2deg(geodesic(uniform, batch["r_gt"])).mean()}
+        for k, v in values.items():
+            sums[k] = sums.get(k, 0.0) + float(v) * len(chunk)
+    model.train()
+    return {f"val_{k}": v / len(samples) for k, v in sums.items()}
+
+
+def _save_optimizer(path: str, optimizer: torch.optim.Optimizer) -> None:
+    from safetensors.torch import save_file
+
+    state = optimizer.state_dict()
+    tensors = {}
+    for index, slots in state["state"].items():
+        for name, value in slots.items():
+            tensors[f"{index}.{name}"] = torch.as_tensor(value).detach().cpu().contiguous()
+    save_file(tensors, path, metadata={"param_groups": json.dumps(state["param_groups"])})
+
+
+def _load_optimizer(path: str, optimizer: torch.optim.Optimizer) -> None:
+    from safetensors import safe_open
+    from safetensors.torch import load_file
+
+    with safe_open(path, "pt") as f:
+        groups = json.loads(f.metadata()["param_groups"])
+    state: dict[int, dict] = {}
+    for key, value in load_file(path).items():
+        index, name = key.split(".", 1)
+        state.setdefault(int(index), {})[name] = value
+    optimizer.load_state_dict({"state": state, "param_groups": groups})
+
+
+def _lr_at(step: int, total: int, base: float) -> float:
+    return base * 0.5 * (1.0 + math.cos(math.pi * min(step, total) / max(1, total)))
+
+
+def train(config: TrainConfig, progress: bool | None = None) -> str:
+    """Train (or resume) as configured; returns the finished checkpoint directory."""
+    from tqdm import tqdm
+
+    torch.manual_seed(config.seed)
+    torch.set_num_threads(config.threads)
+    model_config = ComPoseConfig.preset_config(config.model.preset, **config.model.overrides)
+    model = ComPoseNet(model_config)
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.AdamW(trainable, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
+    last_dir = os.path.join(config.out, "last")
+    start_epoch, step = 0, 0
+    if os.path.isfile(os.path.join(last_dir, CONFIG_FILE)):
+        with open(os.path.join(last_dir, CONFIG_FILE)) as f:
+            saved = json.load(f)
+        if saved.get("train") != config.model_dump():
+            raise ValueError(f"{config.out} holds a training run with another config; choose a new `out` or delete it")
+        from safetensors.torch import load_file
+
+        model.load_state_dict(load_file(os.path.join(last_dir, WEIGHTS_FILE)), strict=False)
+        _load_optimizer(os.path.join(last_dir, OPTIMIZER_FILE), optimizer)
+        start_epoch, step = saved["epoch"], saved["step"]
+        log.info("resuming from %s after epoch %d", last_dir, start_epoch)
+    if start_epoch >= config.optim.epochs:
+        log.info("training already finished (%d epochs)", start_epoch)
+        return os.path.join(config.out, "model")
+
+    videos = prepare_videos(config, model_config.crop_size)
+    videos.sort(key=lambda v: v.video_id)
+    held_out = config.data.val_videos if len(videos) > config.data.val_videos else 0
+    train_videos, val_videos = videos[: len(videos) - held_out], videos[len(videos) - held_out :]
+    train_windows = [candidate_windows(v, config.data.max_gap) for v in train_videos]
+    val_windows = [candidate_windows(v, config.data.max_gap) for v in val_videos]
+    if not sum(len(w) for w in train_windows):
+        raise ValueError("no training window has both cues and ground truth on all three frames")
+    val_samples = sample_epoch(val_videos, val_windows, max(1, config.data.windows_per_video // 2), np.random.default_rng([config.seed, 10**6]))
+    steps_per_epoch = math.ceil(len(train_videos) * config.data.windows_per_video / config.optim.batch_size)
+    total_steps = steps_per_epoch * config.optim.epochs
+    log.info("%d training videos (%d windows), %d validation videos; %d steps per epoch",
+             len(train_videos), sum(len(w) for w in train_windows), len(val_videos), steps_per_epoch)
+    metrics_path = os.path.join(config.out, "metrics.csv")
+    os.makedirs(config.out, exist_ok=True)
+    model.train()
+    for epoch in range(start_epoch, config.optim.epochs):
+        began = time.monotonic()
+        samples = sample_epoch(train_videos, train_windows, config.data.windows_per_video, np.random.default_rng([config.seed, epoch]))
+        sums: dict[str, float] = {}
+        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.optim.epochs}", unit="step", disable=None if progress is None else not progress)
+        for k in bar:
+            chunk = samples[k * config.optim.batch_size : (k + 1) * config.optim.batch_size]
+            if not chunk:
+                break
+            for group in optimizer.param_groups:
+                group["lr"] = _lr_at(step, total_steps, config.optim.lr)
+            loss, terms, *_ = forward_batch(model, batch_tensors(chunk))
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            step += 1
+            for name, value in {"loss": loss, **terms}.items():
+                sums[name] = sums.get(name, 0.0) + float(value.detach())
+            bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
+        row = {"epoch": epoch + 1, "step": step, "lr": _lr_at(step, total_steps, config.optim.lr),
+               **{f"train_{k}": v / max(1, steps_per_epoch) for k, v in sums.items()},
+               **validate(model, val_samples, config.optim.batch_size), "seconds": time.monotonic() - began}
+        _save_last(last_dir, model, optimizer, config, epoch + 1, step, row)
+        _append_csv(metrics_path, row)
+        log.info("epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step")))
+    final = os.path.join(config.out, "model")
+    with open(os.path.join(last_dir, CONFIG_FILE)) as f:
+        saved = json.load(f)
+    save_checkpoint(final, model, {"train": saved["train"], "metrics": saved["metrics"], "epochs": config.optim.epochs})
+    return final
+
+
+def _save_last(last_dir: str, model, optimizer, config: TrainConfig, epoch: int, step: int, metrics: dict) -> None:
+    save_checkpoint(last_dir, model, {"train": config.model_dump(), "epoch": epoch, "step": step, "metrics": metrics},
+                    extra_files={OPTIMIZER_FILE: lambda path: _save_optimizer(path, optimizer)})
+
+
+def _append_csv(path: str, row: dict) -> None:
+    exists = os.path.isfile(path)
+    if exists:
+        with open(path) as f:
+            fields = next(csv.reader(f), list(row))
+    else:
+        fields = list(row)
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+        if not exists:
+            writer.writeheader()
+        writer.writerow(row)

@@ -1,0 +1,245 @@
+"""Writing a LeRobot dataset in format v3.0 (what lerobot 0.4 and later read) with pyarrow and pandas.
+
+Layout (paths relative to the dataset root)::
+
+    meta/info.json                       codebase_version "v3.0", fps, features, totals, path templates
+    meta/tasks.parquet                   pandas frame indexed by the task string, column task_index
+    meta/stats.json                      per-feature min / max / mean / std / count / q01 ... q99
+    meta/episodes/chunk-000/file-000.parquet   one row per episode: length, global index range,
+                                         data and video file addresses, video time range, stats
+    data/chunk-XXX/file-XXX.parquet      frames of many episodes, up to ``data_files_size_in_mb``
+    videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   H.264, one file per episode
+
+Dataset time is ``frame_index / fps`` with ``fps`` the integer nominal rate, as lerobot's
+timestamp checks expect. ``action[t]`` is the commanded target of step t+1 (the last frame holds).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+CODEBASE_VERSION = "v3.0"
+CHUNKS_SIZE = 1000
+DATA_FILE_SIZE_MB = 100
+VIDEO_FILE_SIZE_MB = 200
+DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
+QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+
+
+@dataclass
+class Episode:
+    """One exported video: per-frame vectors (T, D) keyed by feature name, its task and its frames."""
+
+    task: str
+    vectors: dict[str, np.ndarray]
+    frames: Callable[[], list[np.ndarray]]  # (H, W, 3) uint8 RGB at the export size, loaded when written
+    source: dict = field(default_factory=dict)
+
+    @property
+    def length(self) -> int:
+        return len(next(iter(self.vectors.values())))
+
+
+@dataclass(frozen=True)
+class FeatureSpec:
+    names: list[str]
+    dtype: str = "float32"
+
+
+def _stats(values: np.ndarray) -> dict[str, list]:
+    v = values.astype(np.float64)
+    out = {"min": v.min(axis=0), "max": v.max(axis=0), "mean": v.mean(axis=0), "std": v.std(axis=0), "count": np.array([len(v)])}
+    for q in QUANTILES:
+        out[f"q{int(round(q * 100)):02d}"] = np.quantile(v, q, axis=0)
+    return {k: np.asarray(x).tolist() for k, x in out.items()}
+
+
+def _image_stats(frames: list[np.ndarray]) -> dict[str, list]:
+    """Per-channel stats of images scaled to [0, 1], shaped (3, 1, 1) as lerobot stores them."""
+    sample = np.stack(frames[:: max(1, len(frames) // 16)]).astype(np.float64) / 255.0
+    pixels = sample.reshape(-1, 3)
+    stats = _stats(pixels)
+    return {k: (np.asarray(v).reshape(-1, 1, 1).tolist() if k != "count" else [len(sample)]) for k, v in stats.items()}
+
+
+def _merge_stats(per_episode: list[dict]) -> dict:
+    """Dataset stats from episode stats: exact count / min / max / mean / std; quantiles count-weighted."""
+    counts = np.array([s["count"][0] for s in per_episode], dtype=np.float64)
+    out = {"count": [int(counts.sum())]}
+    means = np.array([s["mean"] for s in per_episode], dtype=np.float64)
+    stds = np.array([s["std"] for s in per_episode], dtype=np.float64)
+    w = (counts / counts.sum()).reshape(-1, *[1] * (means.ndim - 1))
+    mean = (w * means).sum(axis=0)
+    out["mean"] = mean.tolist()
+    out["std"] = np.sqrt((w * (stds**2 + (means - mean) ** 2)).sum(axis=0)).tolist()
+    out["min"] = np.min([s["min"] for s in per_episode], axis=0).tolist()
+    out["max"] = np.max([s["max"] for s in per_episode], axis=0).tolist()
+    for q in QUANTILES:
+        key = f"q{int(round(q * 100)):02d}"
+        out[key] = (w * np.array([s[key] for s in per_episode], dtype=np.float64)).sum(axis=0).tolist()
+    return out
+
+
+def write_lerobot(write_bytes: Callable[[str, bytes], None], episodes: list[Episode], features: dict[str, FeatureSpec],
+                  fps: int, camera: str, size: tuple[int, int], robot_type: str = "panda") -> dict:
+    """Write the dataset through ``write_bytes(relative_path, data)``; returns info.json's content."""
+    from workers.video_io import encode_mp4
+
+    if not episodes:
+        raise ValueError("no episode to export")
+    video_key = f"observation.images.{camera}"
+    tasks = list(dict.fromkeys(e.task for e in episodes))
+    task_index = {t: k for k, t in enumerate(tasks)}
+    width, height = size
+    data_rows: list[pa.Table] = []
+    data_file, data_bytes = 0, 0
+    episode_rows, episode_stats = [], []
+    index = 0
+
+    def flush_data() -> None:
+        nonlocal data_rows, data_file, data_bytes
+        if data_rows:
+            buffer = io.BytesIO()
+            pq.write_table(pa.concat_tables(data_rows), buffer, compression="zstd")
+            write_bytes(DATA_PATH.format(chunk_index=data_file // CHUNKS_SIZE, file_index=data_file % CHUNKS_SIZE), buffer.getvalue())
+            data_rows, data_bytes = [], 0
+            data_file += 1
+
+    for episode_index, episode in enumerate(episodes):
+        length = episode.length
+        frame_index = np.arange(length, dtype=np.int64)
+        columns = {
+            "timestamp": pa.array((frame_index / fps).astype(np.float32)),
+            "frame_index": pa.array(frame_index),
+            "episode_index": pa.array(np.full(length, episode_index, np.int64)),
+            "index": pa.array(np.arange(index, index + length, dtype=np.int64)),
+            "task_index": pa.array(np.full(length, task_index[episode.task], np.int64)),
+        }
+        stats = {"timestamp": _stats((frame_index / fps)[:, None]), "frame_index": _stats(frame_index[:, None]),
+                 "episode_index": _stats(np.full((length, 1), episode_index)), "index": _stats(np.arange(index, index + length)[:, None]),
+                 "task_index": _stats(np.full((length, 1), task_index[episode.task]))}
+        for name, spec in features.items():
+            values = np.asarray(episode.vectors[name], dtype=spec.dtype).reshape(length, len(spec.names))
+            if len(spec.names) == 1:
+                columns[name] = pa.array(values[:, 0])  # shape (1,) is a scalar column to lerobot's reader
+            else:
+                columns[name] = pa.FixedSizeListArray.from_arrays(pa.array(values.reshape(-1)), len(spec.names))
+            stats[name] = _stats(values)
+        table = pa.table(columns)
+        if data_rows and data_bytes + table.nbytes > DATA_FILE_SIZE_MB * 1024 * 1024:
+            flush_data()
+        data_rows.append(table)
+        data_bytes += table.nbytes
+
+        frames = episode.frames()
+        if len(frames) != length:
+            raise ValueError(f"episode {episode_index}: {len(frames)} frames for {length} rows")
+        stats[video_key] = _image_stats(frames)
+        import os
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "episode.mp4")
+            encode_mp4(path, frames, fps)
+            with open(path, "rb") as f:
+                write_bytes(VIDEO_PATH.format(video_key=video_key, chunk_index=episode_index // CHUNKS_SIZE,
+                                              file_index=episode_index % CHUNKS_SIZE), f.read())
+        row = {
+            "episode_index": episode_index, "tasks": [episode.task], "length": length,
+            "data/chunk_index": data_file // CHUNKS_SIZE, "data/file_index": data_file % CHUNKS_SIZE,
+            "dataset_from_index": index, "dataset_to_index": index + length,
+            f"videos/{video_key}/chunk_index": episode_index // CHUNKS_SIZE, f"videos/{video_key}/file_index": episode_index % CHUNKS_SIZE,
+            f"videos/{video_key}/from_timestamp": 0.0, f"videos/{video_key}/to_timestamp": length / fps,
+            "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0,
+        }
+        for feature, values in stats.items():
+            for stat, value in values.items():
+                row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=np.float64).reshape(-1).tolist()
+        episode_rows.append(row)
+        episode_stats.append(stats)
+        index += length
+    flush_data()
+
+    buffer = io.BytesIO()
+    pa.Table.from_pylist(episode_rows).to_pandas().to_parquet(buffer)
+    write_bytes(EPISODES_PATH, buffer.getvalue())
+    import pandas as pd
+
+    buffer = io.BytesIO()
+    pd.DataFrame({"task_index": list(range(len(tasks)))}, index=pd.Index(tasks, name="task")).to_parquet(buffer)
+    write_bytes("meta/tasks.parquet", buffer.getvalue())
+    merged = {name: _merge_stats([s[name] for s in episode_stats]) for name in episode_stats[0]}
+    write_bytes("meta/stats.json", json.dumps(merged, indent=2).encode())
+
+    scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}  # noqa: E731
+    info = {
+        "codebase_version": CODEBASE_VERSION, "robot_type": robot_type,
+        "total_episodes": len(episodes), "total_frames": index, "total_tasks": len(tasks),
+        "chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": DATA_FILE_SIZE_MB, "video_files_size_in_mb": VIDEO_FILE_SIZE_MB,
+        "fps": int(fps), "splits": {"train": f"0:{len(episodes)}"}, "data_path": DATA_PATH, "video_path": VIDEO_PATH,
+        "features": {
+            video_key: {"dtype": "video", "shape": [height, width, 3], "names": ["height", "width", "channels"],
+                        "info": {"video.height": height, "video.width": width, "video.codec": "h264", "video.pix_fmt": "yuv420p",
+                                 "video.is_depth_map": False, "video.fps": int(fps), "video.channels": 3, "has_audio": False}},
+            **{name: {"dtype": spec.dtype, "shape": [len(spec.names)], "names": spec.names} for name, spec in features.items()},
+            "timestamp": scalar("float32"), "frame_index": scalar("int64"), "episode_index": scalar("int64"),
+            "index": scalar("int64"), "task_index": scalar("int64"),
+        },
+    }
+    write_bytes("meta/info.json", json.dumps(info, indent=2).encode())
+    return info
+
+
+def validate_lerobot(root: str) -> dict:
+    """Check a dataset on local disk against its own metadata; raises ValueError naming the first problem."""
+    import os
+
+    import av
+    import pandas as pd
+
+    def need(path: str) -> str:
+        full = os.path.join(root, path)
+        if not os.path.isfile(full):
+            raise ValueError(f"{root}: missing {path}")
+        return full
+
+    with open(need("meta/info.json")) as f:
+        info = json.load(f)
+    if info.get("codebase_version") != CODEBASE_VERSION:
+        raise ValueError(f"{root}: codebase_version is {info.get('codebase_version')!r}, expected {CODEBASE_VERSION!r}")
+    episodes = pd.read_parquet(need(EPISODES_PATH))
+    tasks = pd.read_parquet(need("meta/tasks.parquet"))
+    need("meta/stats.json")
+    if len(episodes) != info["total_episodes"] or len(tasks) != info["total_tasks"]:
+        raise ValueError(f"{root}: info.json totals disagree with the episodes / tasks tables")
+    video_keys = [k for k, v in info["features"].items() if v["dtype"] == "video"]
+    total = 0
+    for _, episode in episodes.iterrows():
+        data_path = info["data_path"].format(chunk_index=int(episode["data/chunk_index"]), file_index=int(episode["data/file_index"]))
+        data = pq.read_table(need(data_path), columns=["index", "episode_index", "frame_index", "task_index"]).to_pandas()
+        rows = data[data["episode_index"] == episode["episode_index"]]
+        expected = np.arange(episode["dataset_from_index"], episode["dataset_to_index"])
+        if len(rows) != episode["length"] or not np.array_equal(rows["index"].to_numpy(), expected):
+            raise ValueError(f"{root}: episode {episode['episode_index']} rows do not match its index range")
+        if tasks.index[int(rows["task_index"].iloc[0])] != episode["tasks"][0]:
+            raise ValueError(f"{root}: episode {episode['episode_index']} task index does not name its task")
+        for key in video_keys:
+            path = info["video_path"].format(video_key=key, chunk_index=int(episode[f"videos/{key}/chunk_index"]),
+                                             file_index=int(episode[f"videos/{key}/file_index"]))
+            with av.open(need(path)) as container:
+                count = sum(1 for _ in container.decode(video=0))
+            if count != episode["length"]:
+                raise ValueError(f"{root}: {path} has {count} frames for an episode of {episode['length']}")
+        total += int(episode["length"])
+    if total != info["total_frames"]:
+        raise ValueError(f"{root}: episodes hold {total} frames, info.json says {info['total_frames']}")
+    return info

@@ -1,0 +1,98 @@
+"""One MCAP file per video with Foxglove's well-known schemas, written with ``foxglove-sdk``.
+
+Topics (log time = the frame's video timestamp):
+- ``/camera/image``   CompressedImage (JPEG), frame ``camera``
+- ``/tf/object``      FrameTransform ``camera`` -> ``object`` (T_cam_obj)
+- ``/tf/camera``      FrameTransform ``base`` -> ``camera`` (T_base_cam), when retargeted
+- ``/tf/eef``         FrameTransform ``base`` -> ``eef`` (T_base_eef), when retargeted
+- ``/hand/skeleton``  SceneUpdate with the 21-joint skeleton as a line list, frame ``camera``
+- ``/object/points``  PointCloud (float32 x, y, z), frame ``camera``
+- ``/compose/fusion`` JSON ``{alpha, joint_weights[21], frame_index}`` per frame pair, plottable
+Each file gets its own foxglove ``Context`` (the default one is process-global) and is written
+under a temporary name, then renamed, so a reader never sees half a file.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+BONES = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9), (9, 10), (10, 11), (11, 12),
+         (0, 13), (13, 14), (14, 15), (15, 16), (0, 17), (17, 18), (18, 19), (19, 20), (5, 9), (9, 13), (13, 17)]
+FUSION_SCHEMA = {
+    "type": "object", "title": "compose.Fusion",
+    "properties": {"frame_index": {"type": "integer"}, "alpha": {"type": "number"},
+                   "joint_weights": {"type": "array", "items": {"type": "number"}}},
+}
+
+
+@dataclass
+class VideoStreams:
+    timestamps_s: np.ndarray  # (T,)
+    frame_index: np.ndarray  # (T,)
+    jpegs: list[bytes]
+    object_quat_xyzw: np.ndarray  # (T, 4) T_cam_obj
+    object_t_m: np.ndarray  # (T, 3)
+    joints_cam_m: np.ndarray  # (T, 21, 3), NaN without a hand
+    points: list[np.ndarray]  # per frame (K, 3) float32
+    alpha: np.ndarray  # (T-1,)
+    joint_weights: np.ndarray  # (T-1, 21)
+    base_cam: tuple[np.ndarray, np.ndarray] | None = None  # (quat_xyzw, t) T_base_cam
+    eef_quat_xyzw: np.ndarray | None = None  # (T, 4) T_base_eef
+    eef_t_m: np.ndarray | None = None
+
+
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
+def write_video_mcap(path: str, s: VideoStreams) -> None:
+    import foxglove
+    from foxglove import channels as ch
+    from foxglove import messages as m
+
+    def stamp(seconds: float):
+        ns = _ns(seconds)
+        return m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+    def transform(t: float, parent: str, child: str, quat, trans):
+        return m.FrameTransform(timestamp=stamp(t), parent_frame_id=parent, child_frame_id=child,
+                                translation=m.Vector3(x=float(trans[0]), y=float(trans[1]), z=float(trans[2])),
+                                rotation=m.Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]), w=float(quat[3])))
+
+    tmp = f"{path}.tmp-{os.getpid()}"
+    context = foxglove.Context()
+    with foxglove.open_mcap(tmp, allow_overwrite=True, context=context):
+        image = ch.CompressedImageChannel("/camera/image", context=context)
+        tf_object = ch.FrameTransformChannel("/tf/object", context=context)
+        skeleton = ch.SceneUpdateChannel("/hand/skeleton", context=context)
+        cloud = ch.PointCloudChannel("/object/points", context=context)
+        fusion = foxglove.Channel("/compose/fusion", schema=FUSION_SCHEMA, context=context)
+        retargeted = s.base_cam is not None and s.eef_t_m is not None
+        if retargeted:
+            tf_camera = ch.FrameTransformChannel("/tf/camera", context=context)
+            tf_eef = ch.FrameTransformChannel("/tf/eef", context=context)
+        fields = [m.PackedElementField(name=n, offset=4 * k, type=m.PackedElementFieldNumericType.Float32) for k, n in enumerate("xyz")]
+        for k, t in enumerate(s.timestamps_s):
+            ns = _ns(t)
+            image.log(m.CompressedImage(timestamp=stamp(t), frame_id="camera", data=s.jpegs[k], format="jpeg"), log_time=ns)
+            tf_object.log(transform(t, "camera", "object", s.object_quat_xyzw[k], s.object_t_m[k]), log_time=ns)
+            if retargeted:
+                tf_camera.log(transform(t, "base", "camera", s.base_cam[0], s.base_cam[1]), log_time=ns)
+                tf_eef.log(transform(t, "base", "eef", s.eef_quat_xyzw[k], s.eef_t_m[k]), log_time=ns)
+            joints = s.joints_cam_m[k]
+            lines = []
+            if np.isfinite(joints).all():
+                points = [m.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in joints]
+                lines.append(m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, thickness=0.004, points=points,
+                                             indices=[i for bone in BONES for i in bone], color=m.Color(r=1.0, g=0.6, b=0.1, a=1.0)))
+            skeleton.log(m.SceneUpdate(entities=[m.SceneEntity(timestamp=stamp(t), frame_id="camera", id="hand", lines=lines)]), log_time=ns)
+            xyz = np.ascontiguousarray(s.points[k], dtype=np.float32).reshape(-1, 3)
+            cloud.log(m.PointCloud(timestamp=stamp(t), frame_id="camera", pose=m.Pose(position=m.Vector3(), orientation=m.Quaternion(w=1.0)),
+                                   point_stride=12, fields=fields, data=xyz.tobytes()), log_time=ns)
+            if k < len(s.alpha):
+                fusion.log({"frame_index": int(s.frame_index[k]), "alpha": float(s.alpha[k]),
+                            "joint_weights": [float(w) for w in s.joint_weights[k]]}, log_time=ns)
+    os.replace(tmp, path)

@@ -1,0 +1,147 @@
+"""Retarget one object trajectory to a Franka Panda and check it kinematically and dynamically.
+
+See ``stages.feasibility`` for what is checked and what the outputs hold.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pyarrow as pa
+from pydantic import BaseModel, ConfigDict, Field
+
+from workers.tables import QUAT, VEC3, fixed_list
+
+JOINTS7 = pa.list_(pa.float64(), 7)
+ROBOT_SCHEMA = pa.schema([
+    ("frame_index", pa.int32()), ("timestamp_s", pa.float64()),
+    ("eef_quat_xyzw", QUAT), ("eef_t_xyz_m", VEC3), ("joint_pos_rad", JOINTS7), ("joint_vel_rad_s", JOINTS7),
+    ("position_residual_m", pa.float64()), ("rotation_residual_deg", pa.float64()), ("joint_limit_margin_rad", pa.float64()),
+    ("manipulability", pa.float64()), ("reachable", pa.bool_()), ("singular", pa.bool_()),
+    ("self_collision", pa.bool_()), ("table_collision", pa.bool_()),
+    ("tracking_position_error_m", pa.float64()), ("tracking_rotation_error_deg", pa.float64()),
+])
+
+
+class Pose(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    quat_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    t_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class FeasibilityParams(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    start_point_m: tuple[float, float, float] = Field((0.45, 0.0, 0.15), description="where the trajectory starts, robot base frame")
+    camera_pitch_deg: float = Field(30.0, description="the placed camera looks along base +x, pitched down this much")
+    max_extent_m: float = Field(0.35, gt=0, description="auto scale: positions shrink so the path stays within this distance of its start")
+    scale: float | None = Field(None, gt=0, description="position scale (None: auto)")
+    camera: Pose | None = Field(None, description="manual T_base_cam (overrides the placement; scale still applies)")
+    grasp: Pose | None = Field(None, description="manual T_eef_obj (overrides the grasp search)")
+    grasp_spins: int = Field(8, ge=1)
+    grasp_tilts_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    search_stride: int = Field(4, ge=1, description="the grasp search checks every N-th frame")
+    position_tolerance_m: float = Field(0.01, gt=0, description="IK position residual above this: unreachable")
+    rotation_tolerance_deg: float = Field(5.0, gt=0, description="IK rotation residual above this: unreachable")
+    min_manipulability: float = Field(0.01, ge=0, description="below this: near-singular")
+    time_scale: float = Field(1.0, gt=0, description="execute the demonstration this many times slower than the video")
+    dynamic: bool = Field(True, description="also replay in robosuite with OSC_POSE")
+    tracking_position_tolerance_m: float = Field(0.03, gt=0)
+    tracking_rotation_tolerance_deg: float = Field(10.0, gt=0)
+    gripper: float = Field(1.0, ge=-1, le=1, description="gripper command during the replay (1 closed, -1 open)")
+
+
+def _pose_dict(rotation: np.ndarray, translation: np.ndarray) -> dict:
+    from workers.geometry.rotations import matrix_to_quat
+
+    return {"quat_xyzw": matrix_to_quat(rotation).round(6).tolist(), "t_xyz_m": np.asarray(translation).round(6).tolist()}
+
+
+def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: np.ndarray, t_cam_obj: np.ndarray,
+           p: FeasibilityParams) -> tuple[pa.Table, dict]:
+    """Retarget and check one trajectory; returns the per-frame table and the report."""
+    from workers.geometry.rotations import quat_to_matrix
+    from workers.robot.checks import describe_runs, joint_rates, limit_reasons
+    from workers.robot.ik import solve_trajectory
+    from workers.robot.panda import ACCELERATION_LIMITS, VELOCITY_LIMITS
+    from workers.robot.replay import replay
+    from workers.robot.retarget import Placement, eef_targets, grasp_candidates, object_in_base, place_camera
+
+    count = len(frames)
+    timestamps = np.asarray(timestamps, dtype=np.float64) * p.time_scale
+    began = time.monotonic()
+
+    placement = place_camera(t_cam_obj, np.array(p.start_point_m), p.camera_pitch_deg, p.max_extent_m, p.scale)
+    if p.camera is not None:
+        placement = Placement(quat_to_matrix(np.array(p.camera.quat_xyzw)), np.array(p.camera.t_xyz_m), placement.scale)
+    r_base_obj, t_base_obj = object_in_base(placement, r_cam_obj, t_cam_obj)
+
+    search = []
+    if p.grasp is not None:
+        r_eef_obj, t_eef_obj = quat_to_matrix(np.array(p.grasp.quat_xyzw)), np.array(p.grasp.t_xyz_m)
+    else:
+        t_eef_obj = np.zeros(3)
+        candidates = grasp_candidates(r_base_obj[0], p.grasp_spins, tuple(p.grasp_tilts_deg))
+        sparse = np.unique(np.r_[np.arange(0, count, p.search_stride), count - 1])
+        for candidate in candidates:
+            positions, rotations = eef_targets(r_base_obj[sparse], t_base_obj[sparse], candidate, t_eef_obj)
+            result = solve_trajectory(kin, positions, rotations)
+            reachable = (result.position_residual_m <= p.position_tolerance_m) & (np.degrees(result.rotation_residual_rad) <= p.rotation_tolerance_deg)
+            search.append((float(reachable.mean()), float(result.manipulability.min())))
+        best = max(range(len(candidates)), key=lambda k: search[k])
+        r_eef_obj = candidates[best]
+
+    positions, rotations = eef_targets(r_base_obj, t_base_obj, r_eef_obj, t_eef_obj)
+    ik = solve_trajectory(kin, positions, rotations)
+    kinematic_seconds = time.monotonic() - began
+    rot_res_deg = np.degrees(ik.rotation_residual_rad)
+    reachable = (ik.position_residual_m <= p.position_tolerance_m) & (rot_res_deg <= p.rotation_tolerance_deg)
+    singular = ik.manipulability < p.min_manipulability
+    margin = np.minimum(ik.q - kin.lower, kin.upper - ik.q).min(axis=1)
+    collisions = np.array([kin.collisions(q) for q in ik.q])
+    velocity, acceleration = joint_rates(ik.q, timestamps)
+
+    reasons = describe_runs("unreachable", frames, ~reachable)
+    reasons += limit_reasons("velocity", "rad/s", velocity, VELOCITY_LIMITS, frames)
+    reasons += limit_reasons("acceleration", "rad/s^2", acceleration, ACCELERATION_LIMITS, frames)
+    reasons += describe_runs("near-singular", frames, singular)
+    reasons += describe_runs("self collision", frames, collisions[:, 0])
+    reasons += describe_runs("table collision", frames, collisions[:, 1])
+
+    tracking_pos = np.full(count, np.nan)
+    tracking_rot = np.full(count, np.nan)
+    replay_seconds = 0.0
+    if p.dynamic:
+        fps = (len(timestamps) - 1) / max(1e-9, timestamps[-1] - timestamps[0])
+        started = time.monotonic()
+        result = replay(env_for(fps), ik.q[0], positions, rotations, p.gripper)
+        replay_seconds = time.monotonic() - started
+        tracking_pos, tracking_rot = result.position_error_m, np.degrees(result.rotation_error_rad)
+        off = (tracking_pos > p.tracking_position_tolerance_m) | (tracking_rot > p.tracking_rotation_tolerance_deg)
+        reasons += describe_runs("OSC tracking error over tolerance", frames, off)
+
+    from workers.geometry.rotations import matrix_to_quat
+
+    robot_table = pa.Table.from_arrays([
+        pa.array(frames.astype(np.int32)), pa.array(timestamps.astype(np.float64)),
+        fixed_list(matrix_to_quat(rotations), QUAT), fixed_list(positions, VEC3), fixed_list(ik.q, JOINTS7),
+        fixed_list(velocity, JOINTS7), pa.array(ik.position_residual_m), pa.array(rot_res_deg), pa.array(margin),
+        pa.array(ik.manipulability), pa.array(reachable), pa.array(singular), pa.array(collisions[:, 0]),
+        pa.array(collisions[:, 1]), pa.array(tracking_pos), pa.array(tracking_rot),
+    ], schema=ROBOT_SCHEMA)
+    report = {
+        "passed": not reasons, "reasons": reasons, "scale": placement.scale,
+        "T_base_cam": _pose_dict(placement.rotation, placement.translation), "T_eef_obj": _pose_dict(r_eef_obj, t_eef_obj),
+        "grasp_search": [{"reachable_fraction": a, "min_manipulability": b} for a, b in search],
+        "summary": {
+            "max_position_residual_m": float(ik.position_residual_m.max()), "max_rotation_residual_deg": float(rot_res_deg.max()),
+            "min_manipulability": float(ik.manipulability.min()), "min_joint_limit_margin_rad": float(margin.min()),
+            "max_velocity_ratio": float((np.abs(velocity) / VELOCITY_LIMITS).max()),
+            "max_acceleration_ratio": float((np.abs(acceleration) / ACCELERATION_LIMITS).max()),
+            "max_tracking_position_error_m": float(np.nanmax(tracking_pos)) if p.dynamic else None,
+            "mean_tracking_position_error_m": float(np.nanmean(tracking_pos)) if p.dynamic else None,
+            "kinematic_seconds": kinematic_seconds, "replay_seconds": replay_seconds,
+        },
+    }
+    return robot_table, report
