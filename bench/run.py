@@ -34,7 +34,8 @@ import yaml
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
-STAGES = {"decode": {}, "mask": {}, "pointmap": {}, "hands": {}, "catalog": {}}
+SYNTHETIC = {"backend": {"name": "synthetic"}}
+STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": SYNTHETIC, "hands": SYNTHETIC, "catalog": {}}
 VIDEO_STAGES = ["decode", "mask", "pointmap", "hands"]
 SIZE = (320, 240)
 
@@ -155,7 +156,6 @@ def main() -> None:
     report: dict = {"size": f"{SIZE[0]}x{SIZE[1]}", "cpus": os.cpu_count()}
 
     manifest = corpus(4, 60, work)
-    frames = 4 * 60
     report["floor_s"] = decode_floor(manifest)
     first = child(config(manifest, work / "inprocess"))
     report["inprocess_first"] = first

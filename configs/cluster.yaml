@@ -14,12 +14,20 @@ executor:
   quarantine_after: 3      # a video that kills its worker this many times is quarantined
   stages:                  # Ray scheduling per stage: actors for stages that load models, tasks otherwise
     decode: {num_cpus: 1, concurrency: 16}
-    mask: {concurrency: 4, batch_size: 1}
-    pointmap: {concurrency: 4, batch_size: 1}
-    hands: {concurrency: 4, batch_size: 1}
-stages:
+    mask: {concurrency: 8, batch_size: 1}
+    pointmap: {concurrency: 4, num_gpus: 1, batch_size: 1}
+    hands: {concurrency: 8, batch_size: 1}
+    compose: {concurrency: 4, num_gpus: 0.5, batch_size: 1}
+    feasibility: {concurrency: 8, batch_size: 1}
+stages:                    # real footage: the weight-free mask, metric depth on GPUs, MediaPipe hands
   decode: {max_frames: 300, long_side: 640}
-  mask: {min_area_px: 100, backend: {name: synthetic}}
-  pointmap: {max_points: 5000, backend: {name: synthetic}}
-  hands: {backend: {name: synthetic}}
+  mask: {min_area_px: 100, backend: {name: classical}}
+  pointmap: {max_points: 5000, backend: {name: depth, model: depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf}}
+  hands: {backend: {name: mediapipe}}
+  compose: {checkpoint: null, device: auto}
+  anchor: {every: 8}
+  feasibility: {time_scale: 1.0}
+  mcap: {}
+  report: {}
   catalog: {}
+  lerobot: {}

@@ -8,8 +8,8 @@ seed: 0
 threads: 2
 model: {preset: cpu}
 data:
-  max_gap: 2            # gaps between window frames are drawn from 1..max_gap
+  max_gap: 3            # gaps between window frames are drawn from 1..max_gap
   windows_per_video: 64 # per epoch
   val_videos: 4         # the last 4 videos by id are held out for validation
-optim: {epochs: 30, batch_size: 32, lr: 1.0e-3, weight_decay: 1.0e-4}  # lr: see the README
+optim: {epochs: 20, batch_size: 32, lr: 1.0e-3, weight_decay: 1.0e-4}  # lr: see the README
 object_cue: {max_points: 1500}

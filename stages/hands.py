@@ -15,6 +15,7 @@ from pydantic import Field
 
 from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
+from workers.mediapipe_hands import MediaPipeHandsParams
 from workers.provided import ProvidedHandsParams
 from workers.synthetic.hands import SyntheticHandsParams
 from workers.tables import JOINTS_2D, JOINTS_3D, fixed_list
@@ -32,8 +33,8 @@ HANDS_SCHEMA = pa.schema(
 
 
 class HandsParams(StageParams):
-    backend: Annotated[SyntheticHandsParams | ProvidedHandsParams, Field(discriminator="name")] = Field(
-        default_factory=SyntheticHandsParams, description="which estimator (its ``name``), and its settings")
+    backend: Annotated[SyntheticHandsParams | ProvidedHandsParams | MediaPipeHandsParams, Field(discriminator="name")] = Field(
+        default_factory=MediaPipeHandsParams, description="which estimator (its ``name``), and its settings")
 
 
 def hands_table(frame_index, detected, joints_px, joints_cam, handedness, score) -> pa.Table:
@@ -51,7 +52,8 @@ class Hands(BackendStage):
     outputs = {"hands.parquet": HANDS_SCHEMA}
     Params = HandsParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.hands:SyntheticHands", "provided": "workers.provided:ProvidedHands"}
+    backends = {"synthetic": "workers.synthetic.hands:SyntheticHands", "provided": "workers.provided:ProvidedHands",
+                "mediapipe": "workers.mediapipe_hands:MediaPipeHands"}
     params: HandsParams
 
     def process(self, ctx: VideoContext) -> None:

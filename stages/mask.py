@@ -16,6 +16,7 @@ from pydantic import Field
 
 from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
+from workers.classical_mask import ClassicalMaskParams
 from workers.provided import ProvidedMaskParams
 from workers.synthetic.mask import SyntheticMaskParams
 
@@ -31,8 +32,8 @@ MASKS_SCHEMA = pa.schema(
 
 
 class MaskParams(StageParams):
-    backend: Annotated[SyntheticMaskParams | ProvidedMaskParams, Field(discriminator="name")] = Field(
-        default_factory=SyntheticMaskParams, description="which estimator (its ``name``), and its settings")
+    backend: Annotated[SyntheticMaskParams | ProvidedMaskParams | ClassicalMaskParams, Field(discriminator="name")] = Field(
+        default_factory=ClassicalMaskParams, description="which estimator (its ``name``), and its settings")
     min_area_px: int = Field(100, ge=0, description="masks with fewer pixels are dropped as noise")
 
 
@@ -81,7 +82,8 @@ class Mask(BackendStage):
     outputs = {"masks.parquet": MASKS_SCHEMA}
     Params = MaskParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.mask:SyntheticMask", "provided": "workers.provided:ProvidedMask"}
+    backends = {"synthetic": "workers.synthetic.mask:SyntheticMask", "provided": "workers.provided:ProvidedMask",
+                "classical": "workers.classical_mask:ClassicalMask"}
     params: MaskParams
 
     def process(self, ctx: VideoContext) -> None:

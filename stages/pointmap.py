@@ -19,6 +19,8 @@ from pydantic import Field
 
 from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
+from workers.monocular_depth import MonocularDepthParams
+from workers.multiview import MultiViewParams
 from workers.provided import RGBDPointmapParams
 from workers.synthetic.pointmap import SyntheticPointmapParams
 from workers.tables import QUAT, VEC3, fixed_list
@@ -39,8 +41,8 @@ POINTS_SCHEMA = pa.schema(
 
 
 class PointmapParams(StageParams):
-    backend: Annotated[SyntheticPointmapParams | RGBDPointmapParams, Field(discriminator="name")] = Field(
-        default_factory=SyntheticPointmapParams, description="which estimator (its ``name``), and its settings")
+    backend: Annotated[SyntheticPointmapParams | RGBDPointmapParams | MonocularDepthParams | MultiViewParams, Field(discriminator="name")] = Field(
+        default_factory=MonocularDepthParams, description="which estimator (its ``name``), and its settings")
     max_points: int = Field(5000, ge=1, description="masked points kept per frame (uniform random subset, seeded)")
     seed: int = Field(0, description="seed of the point subsampling")
 
@@ -71,7 +73,9 @@ class Pointmap(BackendStage):
     outputs = {"points.parquet": POINTS_SCHEMA}
     Params = PointmapParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.pointmap:SyntheticPointmap", "rgbd": "workers.provided:RGBDPointmap"}
+    backends = {"synthetic": "workers.synthetic.pointmap:SyntheticPointmap", "rgbd": "workers.provided:RGBDPointmap",
+                "depth": "workers.monocular_depth:MonocularDepth", "vggt": "workers.multiview:MultiView",
+                "pi3": "workers.multiview:MultiView", "flow3r": "workers.multiview:MultiView"}
     params: PointmapParams
 
     def process(self, ctx: VideoContext) -> None:

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from conftest import run_cli, write_config
 
@@ -73,11 +74,18 @@ def test_unknown_stage_option(demo_corpus, tmp_path):
 
 
 def test_shipped_configs_load(tmp_path):
-    for path in sorted((REPO / "configs").glob("*.yaml")):
-        from pipeline.config import load_config
+    """Every shipped run config and training config validates (training configs are named train_*)."""
+    from pipeline.config import load_config
+    from workers.compose.training import load_train_config
 
-        loaded = load_config(str(path))
-        assert loaded.stages, path
+    paths = sorted((REPO / "configs").glob("*.yaml"))
+    for path in paths:
+        if path.name.startswith("train_") and "run" in yaml.safe_load(path.read_text()):
+            config = load_train_config(str(path))
+            assert load_config(config.run).stages, path
+        else:
+            assert load_config(str(path)).stages, path
+    assert {p.name for p in paths} >= {"local.yaml", "cluster.yaml", "heldout.yaml", "train_cpu.yaml", "train_corpus.yaml"}
 
 
 def test_stages_command_lists_installed_stages():

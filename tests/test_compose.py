@@ -149,7 +149,7 @@ def test_training_steps_reduce_the_loss_on_a_fixed_batch():
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
-    assert float(loss) < 0.5 * first
+    assert float(loss.detach()) < 0.5 * first
 
 
 def _write_train_config(path, run_config, out, epochs=3):

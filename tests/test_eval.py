@@ -70,7 +70,7 @@ def test_eval_builds_all_variants_and_writes_table_and_json(tmp_path):
     assert "== toyset ==" in result.stdout and "object only (alpha=0)" in result.stdout
     report = json.loads(out.read_text())
     rows = report["datasets"]["toyset"]
-    assert set(rows) == {"object_only", "hand_only", "fixed_alpha_0.5", "full"}
+    assert set(rows) == {"object_only", "hand_only", "fixed_alpha_0.5", "learned_alpha", "full"}
     assert rows["object_only"]["videos"] == 2
     assert rows["object_only"]["are_deg"] == pytest.approx(0.0, abs=1e-6), "exact cue, start offset aligned away"
     assert rows["object_only"]["ate"] == pytest.approx(0.0, abs=1e-9), "translation scale absorbed by Umeyama"
@@ -78,8 +78,10 @@ def test_eval_builds_all_variants_and_writes_table_and_json(tmp_path):
     assert 2.5 < rows["hand_only"]["rre_deg"] < 6.0, "3 degrees of camera-frame bias per step, seen through the drift"
     assert 0.5 < rows["fixed_alpha_0.5"]["rre_deg"] < rows["hand_only"]["rre_deg"]
     assert rows["hand_only"]["are_deg"] > rows["fixed_alpha_0.5"]["are_deg"] > 1.0
+    assert rows["learned_alpha"]["rre_deg"] == pytest.approx(0.0, abs=1e-6), "q_fused is the exact object cue here"
     assert "full vs best other" in result.stdout
-    assert len(report["videos"]) == 8
+    assert "learned alpha vs best fixed (object only (alpha=0)): RRE" in result.stdout
+    assert len(report["videos"]) == 10
 
 
 def test_eval_of_a_run_config_reads_the_store(tmp_path):

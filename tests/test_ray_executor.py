@@ -19,7 +19,8 @@ from pipeline.executor import InProcessExecutor
 from pipeline.ray_executor import RayExecutor
 from workers.synth import SynthSpec, write_corpus
 
-ALL_STAGES = {"decode": {}, "mask": {}, "pointmap": {"max_points": 300}, "hands": {}, "catalog": {}}
+SYNTHETIC = {"backend": {"name": "synthetic"}}
+ALL_STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": {"max_points": 300, **SYNTHETIC}, "hands": SYNTHETIC, "catalog": {}}
 TALLY_STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
 
 

@@ -113,7 +113,6 @@ def test_rotation_speed_reaches_tens_of_degrees_per_second(tmp_path):
     for seed in range(4):
         spec = SynthSpec(videos=1, seed=seed, frames=48, width=32, height=24, fps=24.0)
         from workers.synth.motion import script
-        from workers.synth.objects import SHAPES
 
         motion = script(np.random.default_rng([seed, 0]), spec.frames, 0.05, False)
         rotations = Rotation.from_matrix(motion.world_obj[:, :3, :3])
@@ -124,7 +123,7 @@ def test_rotation_speed_reaches_tens_of_degrees_per_second(tmp_path):
 
 def test_pipeline_runs_on_the_synthetic_corpus_with_synthetic_backends(corpus, tmp_path):
     stages = {"decode": {}, "mask": {"backend": {"name": "synthetic", "miss_probability": 0.0}},
-              "pointmap": {"max_points": 500}, "hands": {}}
+              "pointmap": {"max_points": 500, "backend": {"name": "synthetic"}}, "hands": {"backend": {"name": "synthetic"}}}
     config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
     result = run_cli("run", str(config), "--no-progress", check=True)
     assert "pointmap           3       0       0" in result.stdout
@@ -153,7 +152,7 @@ def test_synthetic_backend_without_ground_truth_fails_clearly(tmp_path):
     folder = tmp_path / "plain"
     folder.mkdir()
     write_clip(folder / "clip.mp4", frames=4)
-    config = write_config(tmp_path / "run.yaml", folder, {"decode": {}, "hands": {}})
+    config = write_config(tmp_path / "run.yaml", folder, {"decode": {}, "hands": {"backend": {"name": "synthetic"}}})
     result = run_cli("run", str(config), "--no-progress")
     assert result.returncode == 1
     assert "[no_ground_truth]" in result.stdout and "stages.hands.backend.gt_root" in result.stdout

@@ -317,8 +317,15 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
     final = os.path.join(config.out, "model")
     with open(os.path.join(last_dir, CONFIG_FILE)) as f:
         saved = json.load(f)
-    save_checkpoint(final, model, {"train": saved["train"], "metrics": saved["metrics"], "epochs": config.optim.epochs})
+    portable = {**saved["train"], **{k: _relative(saved["train"][k]) for k in ("run", "out")}}
+    save_checkpoint(final, model, {"train": portable, "metrics": saved["metrics"], "epochs": config.optim.epochs})
     return final
+
+
+def _relative(path: str) -> str:
+    """A path relative to the working directory when it lies below it (so shipped checkpoints name no machine)."""
+    relative = os.path.relpath(path)
+    return path if relative.startswith("..") else relative
 
 
 def _save_last(last_dir: str, model, optimizer, config: TrainConfig, epoch: int, step: int, metrics: dict) -> None:

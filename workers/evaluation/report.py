@@ -14,7 +14,7 @@ import numpy as np
 from workers.datasets.gt_corpus import dataset_name, read_gt_poses
 from workers.evaluation.metrics import METRIC_NAMES, trajectory_errors
 from workers.evaluation.predictions import PredictedVideo
-from workers.evaluation.variants import VARIANT_LABELS, VARIANTS, build_variants
+from workers.evaluation.variants import BASELINES, VARIANT_LABELS, VARIANTS, build_variants
 from workers.geometry.rotations import quat_to_matrix
 
 COLUMN_TITLES = {"rre_deg": "RRE", "rte": "RTE", "are_deg": "ARE", "ate": "ATE", "tcc_r": "TCC_R", "tcc_t": "TCC_T"}
@@ -49,21 +49,24 @@ class EvalReport:
 
 
 def _comparison(variants: dict[str, dict[str, float]]) -> list[str]:
-    if "full" not in variants or len(variants) < 2:
-        return []
+    """The learned fusion against the best fixed-alpha baseline, and the full pipeline against the best other."""
     lines = []
-    for metric in ("rre_deg", "are_deg"):
-        others = {v: row[metric] for v, row in variants.items() if v != "full" and math.isfinite(row[metric])}
-        if not others:
+    for subject, pool, title in (("learned_alpha", BASELINES, "learned alpha vs best fixed"),
+                                 ("full", tuple(v for v in VARIANTS if v != "full"), "full vs best other")):
+        if subject not in variants:
             continue
-        best = min(others, key=others.get)
-        full, other = variants["full"][metric], others[best]
-        change = full - other
-        tolerance = 1e-9 * max(1.0, abs(other))
-        verdict = "better" if change < -tolerance else "worse" if change > tolerance else "equal"
-        percent = f", {100.0 * change / other:+.1f}%" if abs(other) > tolerance else ""
-        lines.append(f"  full vs best other ({VARIANT_LABELS[best]}): {COLUMN_TITLES[metric]} "
-                     f"{full:.3f} vs {other:.3f} ({change:+.3f}{percent}: {verdict})")
+        for metric in ("rre_deg", "are_deg"):
+            others = {v: variants[v][metric] for v in pool if v in variants and math.isfinite(variants[v][metric])}
+            if not others:
+                continue
+            best = min(others, key=others.get)
+            value, other = variants[subject][metric], others[best]
+            change = value - other
+            tolerance = 1e-9 * max(1.0, abs(other))
+            verdict = "better" if change < -tolerance else "worse" if change > tolerance else "equal"
+            percent = f", {100.0 * change / other:+.1f}%" if abs(other) > tolerance else ""
+            lines.append(f"  {title} ({VARIANT_LABELS[best]}): {COLUMN_TITLES[metric]} "
+                         f"{value:.3f} vs {other:.3f} ({change:+.3f}{percent}: {verdict})")
     return lines
 
 

@@ -6,6 +6,8 @@ Every variant chains relative rotations from the run's first-frame rotation, ``R
 - ``object_only``: alpha = 0, the ICP rotation (identity where ICP had too few points);
 - ``hand_only``: alpha = 1, the weighted-Procrustes rotation;
 - ``fixed_alpha_0.5``: SLERP halfway (the hand rotation where ICP had too few points);
+- ``learned_alpha``: the fused rotations as written (the network's alpha and joint weights), chained,
+  without re-anchoring or smoothing: the like-for-like comparison with the three above;
 - ``full``: the pipeline's final output as written (learned alpha, re-anchoring, smoothing).
 """
 
@@ -19,11 +21,13 @@ from workers.evaluation.predictions import PredictedVideo
 from workers.geometry.rotations import quat_to_matrix, slerp
 from workers.tables import column_array
 
-VARIANTS = ("object_only", "hand_only", "fixed_alpha_0.5", "full")
+VARIANTS = ("object_only", "hand_only", "fixed_alpha_0.5", "learned_alpha", "full")
+BASELINES = ("object_only", "hand_only", "fixed_alpha_0.5")
 VARIANT_LABELS = {
     "object_only": "object only (alpha=0)",
     "hand_only": "hand only (alpha=1)",
     "fixed_alpha_0.5": "fixed alpha=0.5",
+    "learned_alpha": "learned alpha",
     "full": "full pipeline",
 }
 IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
@@ -71,6 +75,7 @@ def build_variants(pred: PredictedVideo) -> dict[str, Trajectory]:
         "object_only": np.where(obj_valid[:, None], q_obj, IDENTITY_XYZW),
         "hand_only": q_hand,
         "fixed_alpha_0.5": np.where(obj_valid[:, None], slerp(q_obj, q_hand, 0.5), q_hand),
+        "learned_alpha": column_array(pairs, "q_fused_xyzw", (4,)),
     }
     for name, steps in relative.items():
         out[name] = Trajectory(base.source_frame_index, _chain(base.rotations[0], steps), base.translations, base.valid)

@@ -9,7 +9,6 @@ Published Franka limits (Franka Emika, "Robot and interface specifications"): jo
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +23,9 @@ TABLE_GEOM = "table_collision"
 
 def make_env(control_freq: float):
     """robosuite Lift with a Panda under absolute OSC_POSE control in the base frame, headless."""
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
+    from workers.mujoco_gl import import_mujoco
+
+    import_mujoco()
     import robosuite as suite
     from robosuite.controllers import load_composite_controller_config
 

@@ -10,7 +10,6 @@ world pose (it may orbit slowly), the phase and contact labels, and the object m
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from typing import Iterator
 
@@ -69,10 +68,9 @@ def _wxyz(matrix: np.ndarray) -> np.ndarray:
 
 def render_scene(scene: Scene) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
     """Per frame: RGB (H, W, 3) uint8, depth (H, W) metres, labels (H, W) uint8, visible fraction."""
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
-    if os.environ["MUJOCO_GL"] == "osmesa":
-        os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    import mujoco
+    from workers.mujoco_gl import import_mujoco
+
+    mujoco = import_mujoco()
 
     spec, motion = scene.spec, scene.motion
     model = mujoco.MjModel.from_xml_string(build_mjcf(SHAPES[scene.shape_name], scene.look, spec.width, spec.height, scene.fovy_deg))

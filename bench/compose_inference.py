@@ -1,0 +1,95 @@
+"""ComPose inference cost per frame on CPU, against its geometric baseline in the same run.
+
+On a synthetic clip run through the perception stages: the full compose stage work per frame
+(network over sliding windows, ICP of consecutive frames, Procrustes, SLERP) against ICP alone
+(the object-only method's cost), and the network's share. Prints a Markdown table and writes
+``bench/results/compose_inference.json``.
+
+    .venv/bin/python bench/compose_inference.py [--frames 96] [--threads 2] [--checkpoint DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+
+import numpy as np
+import torch
+import yaml
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=96)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--checkpoint", default=None, help="default: the shipped cpu checkpoint")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from pipeline.config import load_config
+    from pipeline.executor import InProcessExecutor
+    from pipeline.plan import Plan
+    from workers.compose.checkpoint import SHIPPED_CPU_CHECKPOINT, load_model
+    from workers.compose.inference import predict_video, window_tensors
+    from workers.compose.inputs import gather_inputs
+    from workers.compose.object_cue import ObjectCueParams, object_rotations
+    from workers.synth import SynthSpec, write_corpus
+
+    with tempfile.TemporaryDirectory() as tmp:
+        manifest = write_corpus(os.path.join(tmp, "corpus"), SynthSpec(videos=1, seed=11, frames=args.frames, width=320, height=240))
+        config = os.path.join(tmp, "run.yaml")
+        with open(config, "w") as f:
+            yaml.safe_dump({"store": os.path.join(tmp, "store"), "corpus": manifest, "stages": {
+                "decode": {}, **{n: {"backend": {"name": "synthetic"}} for n in ("mask", "pointmap", "hands")}}}, f)
+        loaded = load_config(config)
+        InProcessExecutor(loaded, progress=False).run()
+        plan = Plan(loaded)
+        slots = plan.video_slots(plan.videos[0])
+        arts = {n: plan.artifacts(slots[n]) for n in ("decode", "mask", "pointmap", "hands")}
+        model = load_model(args.checkpoint or SHIPPED_CPU_CHECKPOINT, "--checkpoint")
+
+        started = time.perf_counter()
+        inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], model.config.crop_size)
+        gather_s = time.perf_counter() - started
+        count = len(inputs)
+        frames = np.arange(count - 2)[:, None] + np.arange(3)[None, :]
+        pairs = [(i, i + 1) for i in range(count - 1)]
+
+        def best(fn) -> float:
+            times = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                fn()
+                times.append(time.perf_counter() - t0)
+            return min(times)
+
+        def network():
+            with torch.no_grad():
+                for begin in range(0, len(frames), 32):
+                    model(**window_tensors(inputs, frames[begin : begin + 32]), pairs=[(0, 1), (1, 2)])
+
+        network_s = best(network)
+        icp_s = best(lambda: object_rotations(inputs.points, pairs, ObjectCueParams()))
+        total_s = best(lambda: predict_video(model, inputs))
+
+    rows = {
+        "input gathering (crops, masks, joints)": gather_s, "network (sliding windows of 3)": network_s,
+        "ICP of consecutive frames (object-only baseline)": icp_s, "whole compose inference": total_s,
+    }
+    print(f"ComPose inference on CPU ({args.threads} threads), {count} frames at 320x240, preset {model.config.preset}\n")
+    print("| part | ms / frame |\n|---|---:|")
+    for name, seconds in rows.items():
+        print(f"| {name} | {1000 * seconds / count:.2f} |")
+    print(f"\nnetwork share of the compose inference: {100 * network_s / total_s:.0f} %; "
+          f"compose costs {total_s / icp_s:.2f}x the object-only ICP")
+    os.makedirs("bench/results", exist_ok=True)
+    with open("bench/results/compose_inference.json", "w") as f:
+        json.dump({"frames": count, "threads": args.threads, "ms_per_frame": {k: 1000 * v / count for k, v in rows.items()}}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

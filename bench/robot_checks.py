@@ -1,0 +1,71 @@
+"""Frames per second of the kinematic feasibility check and of the robosuite OSC replay.
+
+One smooth trajectory in front of the Panda (a 20 cm arc with a 60-degree turn), checked with the
+grasp search off and on; the replay streams the same targets to robosuite's OSC_POSE controller.
+The kinematic check should cost far less per frame than the tracking. Prints a Markdown table and
+writes ``bench/results/robot_checks.json``.
+
+    .venv/bin/python bench/robot_checks.py [--frames 240] [--fps 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=240)
+    parser.add_argument("--fps", type=float, default=30.0)
+    args = parser.parse_args()
+
+    from workers.robot.feasibility import FeasibilityParams, assess
+    from workers.robot.ik import solve_trajectory
+    from workers.robot.panda import PandaKinematics, make_env
+    from workers.robot.replay import replay
+    from workers.robot.retarget import eef_targets, grasp_candidates, object_in_base, place_camera
+
+    s = np.linspace(0.0, 1.0, args.frames)
+    t_cam = np.stack([0.2 * np.sin(np.pi * s) * 0.5, -0.05 * s, 0.6 + 0.1 * s], axis=1)
+    r_cam = Rotation.from_rotvec(np.outer(np.radians(60.0) * s, [0.0, 1.0, 0.0])).as_matrix()
+    env = make_env(args.fps)
+    kin = PandaKinematics.from_env(env)
+    params = FeasibilityParams()
+    placement = place_camera(t_cam, np.array(params.start_point_m), params.camera_pitch_deg, params.max_extent_m)
+    r_base, t_base = object_in_base(placement, r_cam, t_cam)
+    grasp = grasp_candidates(r_base[0], 1, (0.0,))[0]
+    positions, rotations = eef_targets(r_base, t_base, grasp, np.zeros(3))
+
+    started = time.perf_counter()
+    ik = solve_trajectory(kin, positions, rotations)
+    ik_s = time.perf_counter() - started
+    started = time.perf_counter()
+    _, report = assess(kin, lambda fps: env, np.arange(args.frames), s * (args.frames - 1) / args.fps, r_cam, t_cam,
+                       FeasibilityParams(dynamic=False))
+    kinematic_s = time.perf_counter() - started
+    started = time.perf_counter()
+    tracked = replay(env, ik.q[0], positions, rotations, 1.0)
+    replay_s = time.perf_counter() - started
+
+    rows = {"IK only (DLS, warm-started)": ik_s, "kinematic check with grasp search (24 candidates)": kinematic_s,
+            "robosuite OSC_POSE replay": replay_s}
+    print(f"Robot checks, {args.frames} frames at {args.fps:g} fps (one trajectory)\n")
+    print("| part | frames / s | ms / frame |\n|---|---:|---:|")
+    for name, seconds in rows.items():
+        print(f"| {name} | {args.frames / seconds:.0f} | {1000 * seconds / args.frames:.2f} |")
+    print(f"\nreplay / kinematic check per frame: {replay_s / kinematic_s:.1f}x; kinematic check passed: {report['passed']} "
+          f"({'; '.join(report['reasons']) or 'no reasons'}); mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm")
+    os.makedirs("bench/results", exist_ok=True)
+    with open("bench/results/robot_checks.json", "w") as f:
+        json.dump({"frames": args.frames, "fps": args.fps, "seconds": rows}, f, indent=2)
+    env.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,45 @@
+"""The embedded defaults, which need no downloaded weights: the classical mask and MediaPipe hands
+(with the capture's depth for the point map) on a synthetic clip, through ComPose and anchoring."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import run_cli, write_config
+from stages.hands import HANDS_SCHEMA
+from stages.mask import MASKS_SCHEMA, decode_mask
+from stages.pointmap import POINTS_SCHEMA
+from workers.datasets.gt_corpus import decode_mask_png
+from workers.tables import TRAJECTORY_SCHEMA
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    from workers.synth import SynthSpec, write_corpus
+
+    out = tmp_path_factory.mktemp("defaults_clip")
+    write_corpus(str(out), SynthSpec(videos=1, seed=0, frames=48, width=320, height=240))
+    return out
+
+
+def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip, tmp_path):
+    stages = {"decode": {}, "mask": {}, "pointmap": {"backend": {"name": "rgbd"}}, "hands": {}, "compose": {}, "anchor": {}}
+    config = write_config(tmp_path / "run.yaml", clip / "manifest.csv", stages)
+    run_cli("run", str(config), check=True)
+    store = tmp_path / "store"
+    tables = {name: pq.read_table(next((store / stage).rglob(name)))
+              for stage, name in (("mask", "masks.parquet"), ("pointmap", "points.parquet"), ("hands", "hands.parquet"),
+                                  ("anchor", "trajectory.parquet"))}
+    assert tables["masks.parquet"].schema.equals(MASKS_SCHEMA) and tables["points.parquet"].schema.equals(POINTS_SCHEMA)
+    assert tables["hands.parquet"].schema.equals(HANDS_SCHEMA) and tables["trajectory.parquet"].schema.equals(TRAJECTORY_SCHEMA)
+    assert all(len(t) == 48 for t in tables.values())
+    assert tables["hands.parquet"].column("detected").to_numpy(zero_copy_only=False).mean() > 0.4, "MediaPipe finds the rendered hand"
+
+    truth = pq.read_table(next((clip / "gt").iterdir()) / "masks.parquet").column("mask_png").to_pylist()
+    ious = []
+    for png, gt_png in zip(tables["masks.parquet"].column("mask_png").to_pylist(), truth):
+        mask, object_pixels = decode_mask(png), decode_mask_png(gt_png) == 1
+        ious.append(0.0 if mask is None else (mask & object_pixels).sum() / max(1, (mask | object_pixels).sum()))
+    assert np.mean(ious) > 0.6, f"mean IoU {np.mean(ious):.2f} against the visible object"

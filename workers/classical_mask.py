@@ -1,0 +1,185 @@
+"""mask ``classical``: the held object's mask without any learned segmenter weights.
+
+Seeded at the hand, as the paper picks the instance nearest the hand: MediaPipe Hands (whose models
+ship in its wheel) finds the hand; the object is assumed to sit between the palm and the fingertips,
+so GrabCut (OpenCV) starts from a disc there as probable foreground, the hand's skeleton drawn thick
+as certain background, and a box around both. The frame whose seed gives the most confident result
+(the share of the seed disc that GrabCut keeps, less the share of the mask touching the box's edge)
+anchors the video; the mask is then propagated both ways with dense optical flow (Farneback),
+each warped mask re-fitted by GrabCut to the new frame. A propagated mask that collapses is
+re-seeded from the hand.
+
+How good it is: on the synthetic corpus the tests measure a mean IoU against the true visible
+object mask (see the README for the figure); it fails when the hand holds the object from behind
+(the disc misses it), on objects coloured like skin or the background, and before the hand reaches
+the object, where only propagation backwards from the anchor can help. Use SAM-class segmenters for
+real footage.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from pipeline.corpus import VideoItem
+from pipeline.stage import StageParams
+from pipeline.store import ArtifactDir
+
+BONES = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (5, 9), (9, 10), (10, 11), (11, 12),
+         (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (0, 17), (17, 18), (18, 19), (19, 20)]
+TIPS, KNUCKLES = [4, 8, 12, 16, 20], [5, 9, 13, 17]
+
+
+class ClassicalMaskParams(StageParams):
+    name: Literal["classical"] = "classical"
+    grabcut_iterations: int = Field(4, ge=1)
+    seed_radius: float = Field(0.6, gt=0, description="seed disc radius as a fraction of the wrist-to-fingertips distance")
+    min_keep: float = Field(0.3, ge=0, le=1, description="a propagated mask smaller than this share of the previous one is re-seeded")
+
+
+def _hand_scale(joints: np.ndarray) -> float:
+    return float(np.linalg.norm(joints[TIPS].mean(axis=0) - joints[0]))
+
+
+def seed_labels(shape: tuple[int, int], joints: np.ndarray, radius_fraction: float) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """GrabCut labels from a hand: (labels, seed disc, rect)."""
+    import cv2
+
+    height, width = shape
+    scale = max(4.0, _hand_scale(joints))
+    centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLES].mean(axis=0))
+    radius = radius_fraction * scale
+    labels = np.full(shape, cv2.GC_PR_BGD, np.uint8)
+    disc = np.zeros(shape, np.uint8)
+    cv2.circle(disc, tuple(int(v) for v in np.round(centre)), int(round(radius)), 1, -1)
+    labels[disc > 0] = cv2.GC_PR_FGD
+    skeleton = np.zeros(shape, np.uint8)
+    for a, b in BONES:
+        cv2.line(skeleton, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])), 1,
+                 max(2, int(scale / 8)))
+    labels[skeleton > 0] = cv2.GC_BGD
+    points = np.vstack([joints, centre + radius * np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])])
+    low = np.clip(points.min(axis=0) - 0.3 * scale, 0, [width - 1, height - 1]).astype(int)
+    high = np.clip(points.max(axis=0) + 0.3 * scale, 0, [width - 1, height - 1]).astype(int)
+    outside = np.ones(shape, bool)
+    outside[low[1] : high[1] + 1, low[0] : high[0] + 1] = False
+    labels[outside] = cv2.GC_BGD
+    return labels, disc > 0, (low, high)
+
+
+def grabcut(rgb: np.ndarray, labels: np.ndarray, iterations: int) -> np.ndarray:
+    import cv2
+
+    if not (labels == cv2.GC_PR_FGD).any() and not (labels == cv2.GC_FGD).any():
+        return np.zeros(labels.shape, bool)
+    labels = labels.copy()
+    background, foreground = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    try:
+        cv2.grabCut(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), labels, None, background, foreground, iterations, cv2.GC_INIT_WITH_MASK)
+    except cv2.error:
+        return np.zeros(labels.shape, bool)
+    return (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
+
+
+def largest_component_near(mask: np.ndarray, point: np.ndarray | None) -> np.ndarray:
+    import cv2
+
+    count, components = cv2.connectedComponents(mask.astype(np.uint8))
+    if count <= 1:
+        return mask
+    sizes = np.bincount(components.ravel())[1:]
+    if point is not None:
+        x, y = np.clip(np.round(point).astype(int), 0, [mask.shape[1] - 1, mask.shape[0] - 1])
+        if components[y, x] > 0:
+            return components == components[y, x]
+    return components == (1 + int(np.argmax(sizes)))
+
+
+def refit(rgb: np.ndarray, prior: np.ndarray, joints: np.ndarray | None, iterations: int) -> np.ndarray:
+    """GrabCut started from a propagated mask: its core is probable foreground, a ring around it probable background."""
+    import cv2
+
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (7, 7))
+    labels = np.full(prior.shape, cv2.GC_BGD, np.uint8)
+    grown = cv2.dilate(prior.astype(np.uint8), kernel, iterations=3) > 0
+    labels[grown] = cv2.GC_PR_BGD
+    labels[cv2.erode(prior.astype(np.uint8), kernel) > 0] = cv2.GC_PR_FGD
+    if joints is not None:
+        scale = max(4.0, _hand_scale(joints))
+        for a, b in BONES:
+            cv2.line(labels, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])),
+                     int(cv2.GC_BGD), max(2, int(scale / 8)))
+    mask = grabcut(rgb, labels, iterations)
+    ys, xs = np.nonzero(prior)
+    centre = np.array([xs.mean(), ys.mean()]) if len(xs) else None
+    return largest_component_near(mask, centre)
+
+
+def warp(mask: np.ndarray, previous_gray: np.ndarray, gray: np.ndarray) -> np.ndarray:
+    """The mask carried from the previous frame to this one by dense optical flow."""
+    import cv2
+
+    flow = cv2.calcOpticalFlowFarneback(gray, previous_gray, None, 0.5, 3, 15, 3, 5, 1.2, 0)
+    height, width = gray.shape
+    grid_x, grid_y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    carried = cv2.remap(mask.astype(np.float32), grid_x + flow[..., 0], grid_y + flow[..., 1], cv2.INTER_LINEAR)
+    return carried > 0.5
+
+
+class ClassicalMask:
+    def __init__(self, params: ClassicalMaskParams):
+        from workers.mediapipe_hands import MediaPipeHands, MediaPipeHandsParams
+
+        self.params = params
+        self.hands = MediaPipeHands(MediaPipeHandsParams())
+
+    def seed(self, rgb: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, float]:
+        labels, disc, (low, high) = seed_labels(rgb.shape[:2], joints, self.params.seed_radius)
+        mask = grabcut(rgb, labels, self.params.grabcut_iterations)
+        centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLES].mean(axis=0))
+        mask = largest_component_near(mask, centre)
+        if not mask.any():
+            return mask, 0.0
+        edge = np.zeros_like(mask)
+        edge[low[1], :] = edge[high[1], :] = edge[:, low[0]] = edge[:, high[0]] = True
+        kept = (mask & disc).sum() / max(1, disc.sum())
+        touching = (mask & edge).sum() / max(1, edge.sum())
+        return mask, float(kept - touching)
+
+    def run(self, video: VideoItem, decoded: ArtifactDir) -> tuple[np.ndarray, list[np.ndarray | None], list[float]]:
+        import cv2
+
+        from stages.decode import read_frames_rgb
+        from workers.synthetic.ground_truth import decoded_frames
+
+        frames = decoded_frames(decoded)
+        images = read_frames_rgb(decoded)
+        grays = [cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in images]
+        with self.hands.tracker(static_images=False) as tracker:
+            joints = [getattr(self.hands.detect(tracker, img, frames.intrinsics), "joints_px", None) for img in images]
+        seeds = {k: self.seed(images[k], j) for k, j in enumerate(joints) if j is not None}
+        masks: list[np.ndarray | None] = [None] * len(images)
+        scores = [0.0] * len(images)
+        if not seeds:
+            return frames.frame_index, masks, scores
+        anchor = max(seeds, key=lambda k: seeds[k][1])
+        masks[anchor], scores[anchor] = seeds[anchor][0], max(0.0, seeds[anchor][1])
+        for order in (range(anchor + 1, len(images)), range(anchor - 1, -1, -1)):
+            previous = anchor
+            for k in order:
+                prior = masks[previous]
+                if prior is None:
+                    if k in seeds and seeds[k][1] > 0:
+                        masks[k], scores[k] = seeds[k][0], seeds[k][1]
+                    previous = k
+                    continue
+                mask = refit(images[k], warp(prior, grays[previous], grays[k]), joints[k], 2)
+                if mask.sum() < self.params.min_keep * prior.sum() and k in seeds and seeds[k][1] > 0:
+                    mask = seeds[k][0]
+                masks[k] = mask if mask.any() else None
+                union = (mask | prior).sum()
+                scores[k] = float((mask & prior).sum() / union) if union else 0.0
+                previous = k
+        return frames.frame_index, masks, scores

@@ -1,0 +1,97 @@
+"""pointmap ``depth``: monocular metric depth through transformers, back-projected with the intrinsics.
+
+Any depth-estimation checkpoint that ``AutoModelForDepthEstimation`` loads and that predicts metres:
+Depth Anything V2 metric (``depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf`` and the
+other sizes) or Depth Pro (``apple/DepthPro-hf``), named by a local directory or a hub id. Relative
+(affine-invariant) checkpoints are refused, since their output is not a depth. Depth Pro also
+estimates the focal length; with ``use_predicted_focal`` it replaces the default intrinsics of
+videos whose manifest gave none. Frames go through the model in batches, depth is resized to the
+frame and the pixels under the mask stage's mask are back-projected; there is no camera motion
+(poses marked invalid) and the confidence is the fraction of mask pixels with a valid depth.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from pipeline.corpus import VideoItem
+from pipeline.stage import StageError, StageParams
+from pipeline.store import ArtifactDir
+
+MODEL_KEY = "stages.pointmap.backend.model"
+
+
+class MonocularDepthParams(StageParams):
+    name: Literal["depth"] = "depth"
+    model: str = Field("depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
+                       description="metric depth checkpoint: a local directory or a hub id")
+    batch_size: int = Field(4, ge=1)
+    device: Literal["cpu", "cuda", "auto"] = "auto"
+    use_predicted_focal: bool = Field(True, description="Depth Pro: use its focal length when the manifest had no intrinsics")
+
+
+class MonocularDepth:
+    def __init__(self, params: MonocularDepthParams):
+        import torch
+        from transformers import AutoImageProcessor, AutoModelForDepthEstimation
+
+        self.params = params
+        self.device = ("cuda" if torch.cuda.is_available() else "cpu") if params.device == "auto" else params.device
+        try:
+            self.processor = AutoImageProcessor.from_pretrained(params.model)
+            self.model = AutoModelForDepthEstimation.from_pretrained(params.model).to(self.device).eval()
+        except OSError as exc:
+            raise StageError("no_checkpoint", f"cannot load depth model {params.model!r} ({exc}); set {MODEL_KEY} to a local "
+                                              "directory saved with save_pretrained, or to a hub id on a machine that can reach the hub") from exc
+        kind = getattr(self.model.config, "depth_estimation_type", "metric")
+        if kind != "metric":
+            raise StageError("not_metric", f"{params.model!r} predicts {kind} depth, not metres; set {MODEL_KEY} to a metric "
+                                           "checkpoint (Depth Anything V2 Metric, Depth Pro)")
+
+    def predict(self, images: list[np.ndarray]) -> tuple[list[np.ndarray], list[float | None]]:
+        """Per image, depth in metres at the image size, and the predicted focal length in pixels (or None)."""
+        import torch
+
+        inputs = self.processor(images=images, return_tensors="pt").to(self.device)
+        with torch.no_grad():
+            outputs = self.model(**inputs)
+        post = self.processor.post_process_depth_estimation(outputs, target_sizes=[img.shape[:2] for img in images])
+        depths = [p["predicted_depth"].float().cpu().numpy() for p in post]
+        focals = [float(p["focal_length"]) if p.get("focal_length") is not None else None for p in post]
+        return depths, focals
+
+    def run(self, video: VideoItem, decoded: ArtifactDir, masks: ArtifactDir):
+        from stages.decode import read_frames_rgb
+        from stages.mask import decode_mask
+        from workers.synthetic.ground_truth import decoded_frames
+        from workers.synthetic.pointmap import backproject
+
+        frames = decoded_frames(decoded)
+        meta = decoded.read_table("video.parquet", columns=["intrinsics_source"]).to_pylist()[0]
+        images = read_frames_rgb(decoded)
+        mask_pngs = masks.read_table("masks.parquet", columns=["mask_png"]).column("mask_png").to_pylist()
+        depths, focals = [], []
+        for begin in range(0, len(images), self.params.batch_size):
+            d, f = self.predict(images[begin : begin + self.params.batch_size])
+            depths += d
+            focals += f
+        intrinsics = frames.intrinsics
+        known = [f for f in focals if f]
+        if self.params.use_predicted_focal and known and meta["intrinsics_source"] != "manifest":
+            focal = float(np.median(known))
+            intrinsics = (focal, focal, intrinsics[2], intrinsics[3])
+        points, confidence = [], []
+        for depth, png in zip(depths, mask_pngs):
+            mask = decode_mask(png)
+            if mask is None:
+                points.append(np.zeros((0, 3)))
+                confidence.append(0.0)
+                continue
+            valid = np.isfinite(depth) & (depth > 0)
+            points.append(backproject(np.where(valid, depth, 0.0), mask, intrinsics))
+            confidence.append(float((valid & mask).sum() / max(1, mask.sum())))
+        count = len(points)
+        return frames.frame_index, points, confidence, np.tile([0.0, 0.0, 0.0, 1.0], (count, 1)), np.zeros((count, 3)), np.zeros(count, bool)
