@@ -1,5 +1,6 @@
-# Held-out evaluation of ComPose: a synthetic corpus with a seed never used in training,
-#   compose synth --out data/heldout --videos 8 --seed 7
+# Model selection for ComPose: a synthetic corpus with a seed never used in training (7), on which
+# training configurations were compared; configs/test.yaml is the untouched test corpus.
+#   compose synth --out data/heldout --videos 16 --seed 7
 #   compose run configs/heldout.yaml
 #   compose eval --pred configs/heldout.yaml --gt data/heldout
 store: ../runs/heldout

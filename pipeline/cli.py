@@ -228,28 +228,19 @@ def _publish(source_fs, source_dir: str, out: str, overwrite: bool, validate=Non
     """Copy a store folder to ``out`` in two phases: a staging folder beside it, checked, then renamed."""
     import os
     import shutil
-    import uuid
 
     import pyarrow.fs as pafs
 
-    out = os.path.abspath(out)
+    from pipeline.publish import staging_dir, swap_into_place
+
     if os.path.exists(out) and not overwrite:
-        _die(f"{out} exists; pass --overwrite to replace it")
-    parent = os.path.dirname(out)
-    os.makedirs(parent, exist_ok=True)
-    staging = os.path.join(parent, f".{os.path.basename(out)}.partial-{uuid.uuid4().hex[:8]}")
+        _die(f"{os.path.abspath(out)} exists; pass --overwrite to replace it")
+    staging = staging_dir(out)
     try:
-        os.makedirs(staging)
         pafs.copy_files(source_dir, staging, source_filesystem=source_fs, destination_filesystem=pafs.LocalFileSystem())
         if validate is not None:
             validate(staging)
-        if os.path.exists(out):
-            old = f"{staging}.old"
-            os.replace(out, old)
-            os.replace(staging, out)
-            shutil.rmtree(old)
-        else:
-            os.replace(staging, out)
+        swap_into_place(staging, out)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

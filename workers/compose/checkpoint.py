@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 
 from workers.compose.network import ComPoseConfig, ComPoseNet
 
@@ -27,26 +26,18 @@ def save_checkpoint(directory: str, model: ComPoseNet, extra: dict | None = None
 
     ``extra_files`` maps a file name to a function that writes that file at the path it is given.
     """
-    import shutil
-
     from safetensors.torch import save_file
 
-    parent = os.path.dirname(os.path.abspath(directory))
-    os.makedirs(parent, exist_ok=True)
-    staging = tempfile.mkdtemp(prefix=".ckpt-", dir=parent)
+    from pipeline.publish import staging_dir, swap_into_place
+
+    staging = staging_dir(directory)
     state = {k: v.detach().cpu().contiguous() for k, v in model.trainable_state_dict().items()}
     save_file(state, os.path.join(staging, WEIGHTS_FILE))
     with open(os.path.join(staging, CONFIG_FILE), "w") as f:
         json.dump({"model": model.config.model_dump(), **(extra or {})}, f, indent=2, sort_keys=True)
     for name, write in (extra_files or {}).items():
         write(os.path.join(staging, name))
-    if os.path.isdir(directory):
-        old = tempfile.mkdtemp(prefix=".ckpt-old-", dir=parent)
-        os.replace(directory, os.path.join(old, "previous"))
-        os.replace(staging, directory)
-        shutil.rmtree(old)
-    else:
-        os.replace(staging, directory)
+    swap_into_place(staging, directory)
 
 
 def resolve_checkpoint(name: str, config_key: str) -> str:

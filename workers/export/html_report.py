@@ -11,11 +11,10 @@ from __future__ import annotations
 import html
 import json
 import os
-import shutil
-import uuid
 
 from pipeline import layout
 from pipeline.config import LoadedConfig
+from pipeline.publish import staging_dir, swap_into_place
 
 STYLE = """body{font-family:system-ui,sans-serif;margin:2em;max-width:1100px}table{border-collapse:collapse;margin:1em 0}
 td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}th{background:#f3f3f3}td.l,th.l{text-align:left}
@@ -56,10 +55,7 @@ def write_report(config: LoadedConfig, out: str, overwrite: bool = True) -> str:
     out = os.path.abspath(out)
     if os.path.exists(out) and not overwrite:
         raise FileExistsError(f"{out} exists")
-    parent = os.path.dirname(out)
-    os.makedirs(parent, exist_ok=True)
-    staging = os.path.join(parent, f".{os.path.basename(out)}.partial-{uuid.uuid4().hex[:8]}")
-    os.makedirs(staging)
+    staging = staging_dir(out)
     rows = []
     for name, counts in status.stages.items():
         t = timings.get(name, {})
@@ -96,11 +92,5 @@ def write_report(config: LoadedConfig, out: str, overwrite: bool = True) -> str:
 <script type=application/json id=summary>{json.dumps({"videos": sorted(per_video)})}</script></body></html>"""
     with open(os.path.join(staging, "index.html"), "w") as f:
         f.write(page)
-    if os.path.exists(out):
-        old = f"{staging}.old"
-        os.replace(out, old)
-        os.replace(staging, out)
-        shutil.rmtree(old)
-    else:
-        os.replace(staging, out)
+    swap_into_place(staging, out)
     return os.path.join(out, "index.html")

@@ -41,7 +41,7 @@ class FeasibilityParams(BaseModel):
     grasp: Pose | None = Field(None, description="manual T_eef_obj (overrides the grasp search)")
     grasp_spins: int = Field(8, ge=1)
     grasp_tilts_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
-    search_stride: int = Field(4, ge=1, description="the grasp search checks every N-th frame")
+    search_stride: int = Field(8, ge=1, description="the grasp search checks every N-th frame")
     position_tolerance_m: float = Field(0.01, gt=0, description="IK position residual above this: unreachable")
     rotation_tolerance_deg: float = Field(5.0, gt=0, description="IK rotation residual above this: unreachable")
     min_manipulability: float = Field(0.01, ge=0, description="below this: near-singular")
@@ -63,7 +63,7 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
     """Retarget and check one trajectory; returns the per-frame table and the report."""
     from workers.geometry.rotations import quat_to_matrix
     from workers.robot.checks import describe_runs, joint_rates, limit_reasons
-    from workers.robot.ik import solve_trajectory
+    from workers.robot.ik import IKParams, solve_trajectory
     from workers.robot.panda import ACCELERATION_LIMITS, VELOCITY_LIMITS
     from workers.robot.replay import replay
     from workers.robot.retarget import Placement, eef_targets, grasp_candidates, object_in_base, place_camera
@@ -84,9 +84,10 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
         t_eef_obj = np.zeros(3)
         candidates = grasp_candidates(r_base_obj[0], p.grasp_spins, tuple(p.grasp_tilts_deg))
         sparse = np.unique(np.r_[np.arange(0, count, p.search_stride), count - 1])
+        coarse = IKParams(max_iterations=20, first_frame_iterations=150)
         for candidate in candidates:
             positions, rotations = eef_targets(r_base_obj[sparse], t_base_obj[sparse], candidate, t_eef_obj)
-            result = solve_trajectory(kin, positions, rotations)
+            result = solve_trajectory(kin, positions, rotations, coarse)
             reachable = (result.position_residual_m <= p.position_tolerance_m) & (np.degrees(result.rotation_residual_rad) <= p.rotation_tolerance_deg)
             search.append((float(reachable.mean()), float(result.manipulability.min())))
         best = max(range(len(candidates)), key=lambda k: search[k])

@@ -28,9 +28,21 @@ class IKResult:
     manipulability: np.ndarray  # (T,) sqrt(det(J J^T))
 
 
+def rotation_vector(m: np.ndarray) -> np.ndarray:
+    """Axis-angle of a rotation matrix; closed form (the IK loop calls this thousands of times a video)."""
+    cos = min(1.0, max(-1.0, (m[0, 0] + m[1, 1] + m[2, 2] - 1.0) / 2.0))
+    axis = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
+    angle = float(np.arccos(cos))
+    if angle < 1e-6:
+        return axis / 2.0
+    if angle > np.pi - 1e-3:
+        return Rotation.from_matrix(m).as_rotvec()
+    return axis * (angle / (2.0 * np.sin(angle)))
+
+
 def pose_error(kin: PandaKinematics, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     current_p, current_r = kin.eef_in_base()
-    return np.concatenate([position - current_p, Rotation.from_matrix(rotation @ current_r.T).as_rotvec()])
+    return np.concatenate([position - current_p, rotation_vector(rotation @ current_r.T)])
 
 
 def solve_frame(kin: PandaKinematics, q: np.ndarray, position: np.ndarray, rotation: np.ndarray, iterations: int, p: IKParams) -> np.ndarray:
