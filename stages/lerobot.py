@@ -47,7 +47,7 @@ def letterbox(image: np.ndarray, width: int, height: int) -> np.ndarray:
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "1"
+    version = "2"
     scope = "corpus"
     inputs = ("decode", "mask", "hands", "anchor", "feasibility")
     outputs = {"dataset/": None, "export.json": None}

@@ -22,8 +22,8 @@ td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}th{background:#f3f3
 section{border-top:1px solid #ddd;margin-top:2em;padding-top:1em}"""
 
 
-def _latest_timings(config: LoadedConfig) -> dict[str, dict]:
-    """Per stage, the counters of the most recent run that computed something in it."""
+def _run_summaries(config: LoadedConfig) -> list[dict]:
+    """Every run's summary in the store, oldest first."""
     from pipeline.store import Store
 
     store = Store(config.run.store)
@@ -33,9 +33,13 @@ def _latest_timings(config: LoadedConfig) -> dict[str, dict]:
     import pyarrow.fs as pafs
 
     runs = sorted(info.path for info in store.fs.get_file_info(pafs.FileSelector(runs_dir)) if info.type == pafs.FileType.Directory)
+    return [s for s in (store.read_json(layout.join(run, "summary.json")) for run in runs) if s]
+
+
+def _latest_timings(summaries: list[dict]) -> dict[str, dict]:
+    """Per stage, the counters of the most recent run that computed something in it."""
     out: dict[str, dict] = {}
-    for run in reversed(runs):
-        summary = store.read_json(layout.join(run, "summary.json")) or {}
+    for summary in reversed(summaries):
         for name, counters in summary.get("stages", {}).items():
             if name not in out and counters.get("done"):
                 out[name] = {**counters, "run_id": summary.get("run_id")}
@@ -50,7 +54,9 @@ def write_report(config: LoadedConfig, out: str, overwrite: bool = True) -> str:
     from pipeline.status import collect_status, finished_artifacts
 
     status = collect_status(config)
-    timings = _latest_timings(config)
+    summaries = _run_summaries(config)
+    timings = _latest_timings(summaries)
+    latest = summaries[-1].get("stages", {}) if summaries else {}
     per_video = finished_artifacts(config, "report")
     out = os.path.abspath(out)
     if os.path.exists(out) and not overwrite:
@@ -61,8 +67,10 @@ def write_report(config: LoadedConfig, out: str, overwrite: bool = True) -> str:
         t = timings.get(name, {})
         per = f"{t['seconds'] / t['done']:.2f}" if t.get("done") else ""
         fps = f"{t['frames'] / t['seconds']:.1f}" if t.get("seconds") and t.get("frames") else ""
+        last = latest.get(name, {})
         rows.append(f"<tr><td class=l>{_e(name)}</td><td>{counts.done}</td><td>{counts.pending}</td><td>{counts.failed}</td>"
-                    f"<td>{per}</td><td>{fps}</td></tr>")
+                    + "".join(f"<td>{last.get(k, '')}</td>" for k in ("done", "cached", "failed", "blocked"))
+                    + f"<td>{per}</td><td>{fps}</td></tr>")
     failures = "".join(f"<tr><td class=l>{_e(f.stage)}</td><td class=l>{_e(f.video_id or '')}</td><td class=l>{_e(f.code)}</td>"
                        f"<td class=l>{_e(f.message)}</td></tr>" for f in status.failures)
     sections = []
@@ -85,7 +93,11 @@ def write_report(config: LoadedConfig, out: str, overwrite: bool = True) -> str:
             + "</section>")
     page = f"""<!doctype html><html><head><meta charset=utf-8><title>compose report</title><style>{STYLE}</style></head><body>
 <h1>compose run report</h1><p>config {_e(config.path)}; {status.videos} videos; store {_e(config.run.store)}</p>
-<h2>Status and timings</h2><table><tr><th class=l>stage</th><th>done</th><th>pending</th><th>failed</th><th>s / video</th><th>frames / s</th></tr>
+<h2>Status and timings</h2><p>Now: per stage, videos finished, pending and failed for the config as it is. Latest run
+({_e(summaries[-1].get("run_id", "")) if summaries else "none"}): what it computed, reused from the cache, failed and could not run
+because an upstream stage failed. Timings: the latest run in which the stage computed something.</p>
+<table><tr><th class=l>stage</th><th>done</th><th>pending</th><th>failed</th><th>run: done</th><th>run: cached</th><th>run: failed</th>
+<th>run: blocked</th><th>s / video</th><th>frames / s</th></tr>
 {''.join(rows)}</table>
 {'<h2>Failures</h2><table><tr><th class=l>stage</th><th class=l>video</th><th class=l>code</th><th class=l>message</th></tr>' + failures + '</table>' if failures else ''}
 <h2>Videos</h2>{''.join(sections) or '<p>No video has finished the report stage.</p>'}
