@@ -1,5 +1,5 @@
 # The inputs ComPose is trained on: a synthetic corpus rendered with
-#   compose synth --out data/train --videos 40 --seed 100
+#   compose synth --out data/train --videos 100 --seed 100
 # through the same perception stages (synthetic backends) as configs/local.yaml.
 store: ../runs/train-corpus
 corpus: ../data/train/manifest.csv

@@ -1,5 +1,5 @@
 # Trains the shipped `cpu` ComPose checkpoint (workers/compose/checkpoints/cpu):
-#   compose synth --out data/train --videos 40 --seed 100
+#   compose synth --out data/train --videos 100 --seed 100
 #   compose train configs/train_cpu.yaml
 # Relative paths are relative to this file's directory. Rerun the command to resume.
 run: train_corpus.yaml
@@ -9,7 +9,7 @@ threads: 2
 model: {preset: cpu}
 data:
   max_gap: 3            # gaps between window frames are drawn from 1..max_gap
-  windows_per_video: 64 # per epoch
+  windows_per_video: 32 # per epoch
   val_videos: 4         # the last 4 videos by id are held out for validation
 optim: {epochs: 20, batch_size: 32, lr: 1.0e-3, weight_decay: 1.0e-4}  # lr: see the README
 object_cue: {max_points: 1500}
