@@ -33,7 +33,7 @@ stages:
   feasibility:
     start_point_m: [0.45, 0.0, 0.15]  # where the trajectory starts, Panda base frame
     max_extent_m: 0.35   # auto scale keeps the path within this distance of its start
-    time_scale: 2.0      # the robot executes the clip at half the video speed
+    time_scale: 3.0      # the robot executes the clip at a third of the video speed
     dynamic: true        # also replay with robosuite's OSC_POSE controller
   mcap: {}
   report: {}
