@@ -7,9 +7,11 @@ now would find this cached", and a video whose source or parameters changed show
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Iterator
 
 from pipeline.config import LoadedConfig
-from pipeline.plan import Plan
+from pipeline.plan import Plan, Slot
+from pipeline.stage import StageSpec
 from pipeline.store import ArtifactDir
 from pipeline.summary import Failure, plural
 
@@ -36,59 +38,44 @@ class StatusReport:
         return "\n".join(lines)
 
 
-def collect_status(config: LoadedConfig) -> StatusReport:
-    plan = Plan(config)
-    report = StatusReport(videos=len(plan.videos), stages={s.name: StageStatus() for s in plan.graph.order})
+def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None, str]]:
+    """Every slot of the config as it is now, with its state: (stage, video id, slot, state).
+
+    Per-video stages come first; a corpus-level stage's slot depends on which videos finished its
+    inputs, so it follows them, with video id None, and is None ("pending") while no video has them.
+    """
     done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
     for video in plan.videos:
         for name, slot in plan.video_slots(video).items():
-            if _count(plan, slot, report) == "done":
+            state = plan.state(slot)
+            yield slot.spec, video.video_id, slot, state
+            if state == "done":
                 done_keys[name][video.video_id] = slot.key
     corpus_keys: dict[str, str] = {}
     for spec in plan.graph.corpus_stages:
         inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
-        if inputs is None:
-            report.stages[spec.name].pending += 1
-            continue
-        slot = plan.corpus_slot(spec, inputs)
-        if _count(plan, slot, report) == "done":
+        slot = None if inputs is None else plan.corpus_slot(spec, inputs)
+        state = "pending" if slot is None else plan.state(slot)
+        yield spec, None, slot, state
+        if state == "done":
             corpus_keys[spec.name] = slot.key
+
+
+def collect_status(config: LoadedConfig) -> StatusReport:
+    plan = Plan(config)
+    report = StatusReport(videos=len(plan.videos), stages={s.name: StageStatus() for s in plan.graph.order})
+    for spec, _, slot, state in walk_slots(plan):
+        counts = report.stages[spec.name]
+        setattr(counts, state, getattr(counts, state) + 1)
+        if state == "failed":
+            record = plan.failure(slot) or {}
+            report.failures.append(Failure(spec.name, slot.video_id, record.get("code", "error"), record.get("message", "")))
     return report
-
-
-def _count(plan: Plan, slot, report: StatusReport) -> str:
-    state = plan.state(slot)
-    counts = report.stages[slot.spec.name]
-    setattr(counts, state, getattr(counts, state) + 1)
-    if state == "failed":
-        record = plan.failure(slot) or {}
-        report.failures.append(
-            Failure(slot.spec.name, slot.video_id, record.get("code", "error"), record.get("message", ""))
-        )
-    return state
 
 
 def finished_artifacts(config: LoadedConfig, stage: str) -> dict[str, ArtifactDir]:
     """The finished outputs of ``stage`` for its current cache keys: video id -> artifacts, or
     ``{"_corpus": artifacts}`` for a corpus-level stage (empty when it has not finished)."""
     plan = Plan(config)
-    done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
-    out: dict[str, ArtifactDir] = {}
-    for video in plan.videos:
-        for name, slot in plan.video_slots(video).items():
-            if plan.completion(slot) is not None:
-                done_keys[name][video.video_id] = slot.key
-                if name == stage:
-                    out[video.video_id] = plan.artifacts(slot)
-    corpus_keys: dict[str, str] = {}
-    for spec in plan.graph.corpus_stages:
-        inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
-        if inputs is None:
-            continue
-        slot = plan.corpus_slot(spec, inputs)
-        if plan.completion(slot) is not None:
-            corpus_keys[spec.name] = slot.key
-            if spec.name == stage:
-                out["_corpus"] = plan.artifacts(slot)
-    return out
-
+    return {video_id or "_corpus": plan.artifacts(slot) for spec, video_id, slot, state in walk_slots(plan)
+            if spec.name == stage and state == "done"}

@@ -60,7 +60,7 @@ class Anchor(Stage):
     def direct_rotations(self, ctx: VideoContext, info: dict, chained: np.ndarray, spans: list[tuple[int, int]]) -> list[np.ndarray]:
         import torch
 
-        from workers.compose.fusion import fuse_rotations, hand_rotations
+        from workers.compose.fusion import fuse_cues, hand_rotations
         from workers.compose.inference import window_tensors
         from workers.compose.inputs import gather_inputs
         from workers.compose.object_cue import object_rotations
@@ -76,10 +76,8 @@ class Anchor(Stage):
         joints = torch.from_numpy(inputs.joints_cam[frames])
         r_hand = hand_rotations(joints, weights[:, :, :].double().cpu(), [(0, 2)])[:, 0].numpy()
         hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]
-        used = np.where(obj_ok & hand_ok, alpha[:, 0].double().cpu().numpy(), np.where(hand_ok, 1.0, 0.0))
-        fused = fuse_rotations(torch.from_numpy(r_obj), torch.from_numpy(np.where(hand_ok[:, None, None], r_hand, np.eye(3))),
-                               torch.from_numpy(used)).numpy()
-        return [fused[k] if (obj_ok[k] or hand_ok[k]) else init[k] for k in range(len(spans))]
+        fused, _, _ = fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
+        return list(fused)
 
     def process(self, ctx: VideoContext) -> None:
         from workers.geometry.anchoring import reanchor, segments

@@ -75,11 +75,10 @@ class Compose(Stage):
         return {"checkpoint": _file_digest(weights) if os.path.isfile(weights) else name}
 
     def setup(self) -> None:
-        import torch
-
         from workers.compose.checkpoint import CheckpointError, load_model, resolve_checkpoint
+        from workers.devices import torch_device
 
-        self.device = ("cuda" if torch.cuda.is_available() else "cpu") if self.params.device == "auto" else self.params.device
+        self.device = torch_device(self.params.device)
         try:
             self.checkpoint_dir = resolve_checkpoint(self.checkpoint_name(), CHECKPOINT_KEY)
             self.model = load_model(self.checkpoint_dir, CHECKPOINT_KEY, self.device, self.params.backbone_id)

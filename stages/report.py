@@ -21,21 +21,22 @@ class ReportParams(StageParams):
 
 
 def ground_truth_for(video_uri: str, video_id: str, source_frames: np.ndarray):
-    """(rotations, translations) of the ground truth at the given source frames, or None."""
-    import pyarrow.parquet as pq
+    """(rotations, translations) of the ground truth at the given source frames, or None without any.
 
+    The corpus is the folder above the video's ``videos/`` folder (the layout ``compose synth`` and
+    ``compose import`` write).
+    """
+    from workers.datasets.gt_corpus import gt_poses_at
     from workers.geometry.rotations import quat_to_matrix
-    from workers.tables import column_array
 
-    path = os.path.join(os.path.dirname(os.path.dirname(video_uri)), "gt", video_id, "object_pose.parquet")
-    if not os.path.isfile(path):
+    corpus_dir = os.path.dirname(os.path.dirname(video_uri))
+    if not os.path.isfile(os.path.join(corpus_dir, "gt", video_id, "object_pose.parquet")):
         return None
-    table = pq.read_table(path)
-    rows = {int(f): k for k, f in enumerate(table.column("frame_index").to_pylist())}
-    if any(int(f) not in rows for f in source_frames):
+    try:
+        poses = gt_poses_at(corpus_dir, video_id, source_frames)
+    except ValueError:
         return None
-    take = [rows[int(f)] for f in source_frames]
-    return quat_to_matrix(column_array(table, "quat_xyzw", (4,))[take]), column_array(table, "t_xyz_m", (3,))[take]
+    return quat_to_matrix(poses.quat_xyzw), poses.t_xyz_m
 
 
 class Report(Stage):

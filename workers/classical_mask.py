@@ -26,10 +26,10 @@ from pydantic import Field
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageParams
 from pipeline.store import ArtifactDir
+from workers.tables import FINGERTIPS, HAND_BONES, KNUCKLE_LINE, KNUCKLES
 
-BONES = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (5, 9), (9, 10), (10, 11), (11, 12),
-         (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (0, 17), (17, 18), (18, 19), (19, 20)]
-TIPS, KNUCKLES = [4, 8, 12, 16, 20], [5, 9, 13, 17]
+SKELETON = HAND_BONES + KNUCKLE_LINE
+TIPS, KNUCKLE_JOINTS = list(FINGERTIPS), list(KNUCKLES)
 
 
 class ClassicalMaskParams(StageParams):
@@ -49,14 +49,14 @@ def seed_labels(shape: tuple[int, int], joints: np.ndarray, radius_fraction: flo
 
     height, width = shape
     scale = max(4.0, _hand_scale(joints))
-    centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLES].mean(axis=0))
+    centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLE_JOINTS].mean(axis=0))
     radius = radius_fraction * scale
     labels = np.full(shape, cv2.GC_PR_BGD, np.uint8)
     disc = np.zeros(shape, np.uint8)
     cv2.circle(disc, tuple(int(v) for v in np.round(centre)), int(round(radius)), 1, -1)
     labels[disc > 0] = cv2.GC_PR_FGD
     skeleton = np.zeros(shape, np.uint8)
-    for a, b in BONES:
+    for a, b in SKELETON:
         cv2.line(skeleton, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])), 1,
                  max(2, int(scale / 8)))
     labels[skeleton > 0] = cv2.GC_BGD
@@ -108,7 +108,7 @@ def refit(rgb: np.ndarray, prior: np.ndarray, joints: np.ndarray | None, iterati
     labels[cv2.erode(prior.astype(np.uint8), kernel) > 0] = cv2.GC_PR_FGD
     if joints is not None:
         scale = max(4.0, _hand_scale(joints))
-        for a, b in BONES:
+        for a, b in SKELETON:
             cv2.line(labels, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])),
                      int(cv2.GC_BGD), max(2, int(scale / 8)))
     mask = grabcut(rgb, labels, iterations)
@@ -138,7 +138,7 @@ class ClassicalMask:
     def seed(self, rgb: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, float]:
         labels, disc, (low, high) = seed_labels(rgb.shape[:2], joints, self.params.seed_radius)
         mask = grabcut(rgb, labels, self.params.grabcut_iterations)
-        centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLES].mean(axis=0))
+        centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLE_JOINTS].mean(axis=0))
         mask = largest_component_near(mask, centre)
         if not mask.any():
             return mask, 0.0

@@ -35,11 +35,12 @@ class MonocularDepthParams(StageParams):
 
 class MonocularDepth:
     def __init__(self, params: MonocularDepthParams):
-        import torch
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
 
+        from workers.devices import torch_device
+
         self.params = params
-        self.device = ("cuda" if torch.cuda.is_available() else "cpu") if params.device == "auto" else params.device
+        self.device = torch_device(params.device)
         try:
             self.processor = AutoImageProcessor.from_pretrained(params.model)
             self.model = AutoModelForDepthEstimation.from_pretrained(params.model).to(self.device).eval()

@@ -149,10 +149,10 @@ class MultiView:
     def __init__(self, params: MultiViewParams):
         import importlib
 
-        import torch
+        from workers.devices import torch_device
 
         self.params = params
-        self.device = ("cuda" if torch.cuda.is_available() else "cpu") if params.device == "auto" else params.device
+        self.device = torch_device(params.device)
         module = {"vggt": "vggt.models.vggt", "pi3": "pi3.models.pi3", "flow3r": "flow3r.models.flow3r"}[params.name]
         try:
             cls = getattr(importlib.import_module(module), {"vggt": "VGGT", "pi3": "Pi3", "flow3r": "Flow3r"}[params.name])

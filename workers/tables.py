@@ -22,6 +22,16 @@ import numpy as np
 import pyarrow as pa
 
 NUM_JOINTS = 21
+HAND_BONES = (
+    [(0, 1), (1, 2), (2, 3), (3, 4)]
+    + [(0, 5), (0, 9), (0, 13), (0, 17)]
+    + [(b + i, b + i + 1) for b in (5, 9, 13, 17) for i in range(3)]
+)
+"""The 20 bones of the 21-joint hand: thumb chain, wrist to each knuckle, the finger phalanges."""
+KNUCKLE_LINE = [(5, 9), (9, 13), (13, 17)]
+"""Links across the knuckles, which close the palm in drawings."""
+FINGERTIPS = (4, 8, 12, 16, 20)
+KNUCKLES = (5, 9, 13, 17)
 QUAT = pa.list_(pa.float64(), 4)
 VEC3 = pa.list_(pa.float64(), 3)
 JOINTS_3D = pa.list_(pa.list_(pa.float64(), 3), NUM_JOINTS)

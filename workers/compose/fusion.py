@@ -26,6 +26,23 @@ def fuse_rotations(r_obj: torch.Tensor, r_hand: torch.Tensor, alpha: torch.Tenso
     return torch_quat_to_matrix(torch_slerp(q_obj, q_hand, alpha))
 
 
+def fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha, fallback):
+    """Fused rotations with the rule for missing cues, for (P, 3, 3) numpy rotations.
+
+    Both cues: SLERP with the network's alpha; one cue: that one alone (alpha recorded as 0 or 1);
+    neither: ``fallback`` (P, 3, 3). Returns (fused rotations, the alpha used, R_hand with the
+    identity where the hand cue is missing).
+    """
+    import numpy as np
+
+    r_hand = np.where(hand_ok[:, None, None], r_hand, np.eye(3))
+    used = np.where(obj_ok & hand_ok, alpha, np.where(hand_ok, 1.0, 0.0))
+    fused = fuse_rotations(torch.from_numpy(r_obj), torch.from_numpy(r_hand), torch.from_numpy(used)).numpy()
+    neither = ~obj_ok & ~hand_ok
+    fused[neither] = fallback[neither]
+    return fused, used, r_hand
+
+
 def translations(centroid: torch.Tensor, spread: torch.Tensor, delta_unit: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """t_i = c_i + delta_i with delta_i = sigma_i * the network's unit residual; returns (t, delta)."""
     delta = delta_unit * spread[..., None]

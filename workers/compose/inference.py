@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from workers.compose.fusion import fuse_rotations, hand_rotations
+from workers.compose.fusion import fuse_cues, hand_rotations
 from workers.compose.inputs import VideoInputs
 from workers.compose.network import ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
@@ -95,11 +95,7 @@ def predict_video(model: ComPoseNet, inputs: VideoInputs, window: int = 3, batch
     joints = torch.from_numpy(inputs.joints_cam)
     r_hand = hand_rotations(joints[None], torch.from_numpy(weights)[None], consecutive)[0].numpy()
     hand_pair_ok = inputs.hand_ok[:-1] & inputs.hand_ok[1:]
-    r_hand = np.where(hand_pair_ok[:, None, None], r_hand, np.eye(3))
-    used_alpha = np.where(obj_pair_ok & hand_pair_ok, alpha, np.where(hand_pair_ok, 1.0, 0.0))
-    r_fused = fuse_rotations(torch.from_numpy(r_obj), torch.from_numpy(r_hand), torch.from_numpy(used_alpha)).numpy()
-    neither = ~obj_pair_ok & ~hand_pair_ok
-    r_fused[neither] = np.eye(3)
+    r_fused, used_alpha, r_hand = fuse_cues(r_obj, obj_pair_ok, r_hand, hand_pair_ok, alpha, np.tile(np.eye(3), (count - 1, 1, 1)))
 
     rotations = [np.eye(3)]
     for step in r_fused:

@@ -104,18 +104,6 @@ class TrainVideo:
     r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
 
 
-def _gt_for(corpus_dir: str, video_id: str, source_frames: np.ndarray):
-    from workers.datasets.gt_corpus import read_gt_poses
-
-    poses = read_gt_poses(corpus_dir, video_id)
-    rows = {int(f): k for k, f in enumerate(poses.frame_index)}
-    missing = [int(f) for f in source_frames if int(f) not in rows]
-    if missing:
-        raise ValueError(f"video {video_id}: ground truth has no pose for source frames {missing[:5]}")
-    take = np.array([rows[int(f)] for f in source_frames])
-    return quat_to_matrix(poses.quat_xyzw[take]), poses.t_xyz_m[take], poses.valid[take].astype(bool)
-
-
 def prepare_videos(config: TrainConfig, crop_size: int) -> list[TrainVideo]:
     """Run the input stages (cached), then gather every finished video's inputs, ground truth and ICP cues."""
     from tqdm import tqdm
@@ -123,6 +111,7 @@ def prepare_videos(config: TrainConfig, crop_size: int) -> list[TrainVideo]:
     from pipeline.config import load_config
     from pipeline.executor import InProcessExecutor
     from pipeline.plan import Plan
+    from workers.datasets.gt_corpus import gt_poses_at
 
     loaded = load_config(config.run)
     names = {s.name for s in loaded.stages}
@@ -141,8 +130,9 @@ def prepare_videos(config: TrainConfig, crop_size: int) -> list[TrainVideo]:
         arts = {n: plan.artifacts(slots[n]) for n in INPUT_STAGES}
         inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], crop_size, config.data.crop_margin,
                                config.object_cue.min_points)
-        r_gt, t_gt, gt_valid = _gt_for(corpus_dir, video.video_id, inputs.source_frame_index)
-        usable = inputs.hand_ok & inputs.obj_ok & gt_valid
+        gt = gt_poses_at(corpus_dir, video.video_id, inputs.source_frame_index)
+        r_gt, t_gt = quat_to_matrix(gt.quat_xyzw), gt.t_xyz_m
+        usable = inputs.hand_ok & inputs.obj_ok & gt.valid
         reach = 2 * config.data.max_gap
         pairs = [(i, j) for i in range(len(inputs)) for j in range(i + 1, min(len(inputs), i + reach + 1)) if usable[i] and usable[j]]
         rotations, ok = object_rotations(inputs.points, pairs, config.object_cue)

@@ -240,3 +240,15 @@ def read_gt_poses(corpus_dir: str, video_id: str) -> GTPoses:
         t_xyz_m=column_array(table, "t_xyz_m", (3,)),
         valid=table.column("valid").to_numpy(zero_copy_only=False),
     )
+
+
+def gt_poses_at(corpus_dir: str, video_id: str, source_frames: np.ndarray) -> GTPoses:
+    """The ground-truth poses of the given source frames (in their order); ValueError names missing ones."""
+    poses = read_gt_poses(corpus_dir, video_id)
+    rows = {int(f): k for k, f in enumerate(poses.frame_index)}
+    missing = [int(f) for f in source_frames if int(f) not in rows]
+    if missing:
+        raise ValueError(f"video {video_id}: ground truth has no pose for source frames {missing[:5]}")
+    take = np.array([rows[int(f)] for f in source_frames], dtype=np.int64)
+    return GTPoses(poses.frame_index[take], poses.quat_xyzw[take], poses.t_xyz_m[take], poses.valid[take].astype(bool))
+

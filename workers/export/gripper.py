@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-FINGERTIPS = (4, 8, 12, 16, 20)
+from workers.tables import FINGERTIPS
+
 CLOSED, OPEN = 1.0, -1.0
 
 

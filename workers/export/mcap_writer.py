@@ -19,8 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-BONES = [(0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (0, 9), (9, 10), (10, 11), (11, 12),
-         (0, 13), (13, 14), (14, 15), (15, 16), (0, 17), (17, 18), (18, 19), (19, 20), (5, 9), (9, 13), (13, 17)]
+from workers.tables import HAND_BONES, KNUCKLE_LINE
+
+SKELETON = HAND_BONES + KNUCKLE_LINE
 FUSION_SCHEMA = {
     "type": "object", "title": "compose.Fusion",
     "properties": {"frame_index": {"type": "integer"}, "alpha": {"type": "number"},
@@ -87,7 +88,7 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
             if np.isfinite(joints).all():
                 points = [m.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in joints]
                 lines.append(m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, thickness=0.004, points=points,
-                                             indices=[i for bone in BONES for i in bone], color=m.Color(r=1.0, g=0.6, b=0.1, a=1.0)))
+                                             indices=[i for bone in SKELETON for i in bone], color=m.Color(r=1.0, g=0.6, b=0.1, a=1.0)))
             skeleton.log(m.SceneUpdate(entities=[m.SceneEntity(timestamp=stamp(t), frame_id="camera", id="hand", lines=lines)]), log_time=ns)
             xyz = np.ascontiguousarray(s.points[k], dtype=np.float32).reshape(-1, 3)
             cloud.log(m.PointCloud(timestamp=stamp(t), frame_id="camera", pose=m.Pose(position=m.Vector3(), orientation=m.Quaternion(w=1.0)),

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-NUM_JOINTS = 21
+from workers.tables import HAND_BONES, NUM_JOINTS
+
 FINGERS = {
     # name: (first joint index, base position in the hand frame, bone lengths, splay angle in degrees)
     "index": (5, (0.090, 0.024, 0.0), (0.042, 0.025, 0.020), 6.0),
@@ -22,12 +23,8 @@ FINGERS = {
 THUMB_BASE = (0.024, 0.022, 0.008)
 THUMB_BONES = (0.040, 0.033, 0.028)
 MAX_FLEXION_DEG = (75.0, 95.0, 60.0)
-BONES = (
-    [(0, 1), (1, 2), (2, 3), (3, 4)]
-    + [(0, 5), (0, 9), (0, 13), (0, 17)]
-    + [(b + i, b + i + 1) for b in (5, 9, 13, 17) for i in range(3)]
-)
-"""The 20 bones drawn as capsules: thumb chain, wrist to each knuckle, and the finger phalanges."""
+BONES = HAND_BONES
+"""The 20 bones drawn as capsules."""
 
 
 def joints_in_hand_frame(closure: float, spread: float = 0.0) -> np.ndarray:
