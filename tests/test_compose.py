@@ -231,3 +231,28 @@ def test_shipped_checkpoint_loads_and_a_missing_one_fails_the_video_clearly(synt
     assert result.returncode == 1
     status = run_cli("status", str(config)).stdout
     assert "no_checkpoint" in status and "stages.compose.checkpoint" in status
+
+
+def test_videos_the_compose_stage_cannot_track_fail_with_their_own_code(synth_corpus, tmp_path):
+    one_frame = {**PERCEPTION_STAGES, "decode": {"max_frames": 1}, "compose": {}}
+    blind = {**PERCEPTION_STAGES, "mask": {"backend": {"name": "synthetic", "miss_probability": 1.0}},
+             "hands": {"backend": {"name": "synthetic", "drop_probability": 1.0}}, "compose": {}}
+    for name, stages, code in (("short", one_frame, "too_short"), ("blind", blind, "no_cues")):
+        config = write_config(tmp_path / f"{name}.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / name)
+        result = run_cli("run", str(config))
+        assert result.returncode == 1
+        status = run_cli("status", str(config)).stdout
+        assert status.count("FAILED compose ") == 2 and status.count(f"[{code}]") == 2, status
+        assert len(list((tmp_path / name / "hands").rglob("_COMPLETE.json"))) == 2, "upstream work stays finished"
+
+
+def test_training_config_errors_name_the_file_and_what_is_wrong(synth_corpus, tmp_path):
+    bad_key = tmp_path / "bad.yaml"
+    bad_key.write_text(yaml.safe_dump({"run": "x.yaml", "out": "o", "optim": {"epoch": 3}}))
+    result = run_cli("train", str(bad_key))
+    assert result.returncode == 2 and f"{bad_key}: optim.epoch" in result.stderr
+    no_hands = write_config(tmp_path / "inputs.yaml", synth_corpus / "manifest.csv",
+                            {k: v for k, v in PERCEPTION_STAGES.items() if k != "hands"}, store=tmp_path / "store")
+    missing = _write_train_config(tmp_path / "train.yaml", no_hands, tmp_path / "out")
+    result = run_cli("train", str(missing))
+    assert result.returncode == 2 and "needs the stages decode, mask, pointmap, hands; missing: hands" in result.stderr

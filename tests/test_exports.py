@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
+import yaml
 
 from conftest import PERCEPTION_STAGES, run_cli, write_config
 
@@ -152,3 +153,14 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
     assert seen["boundaries"] == [[0, 16], [16, 32]] and seen["tasks"] == prompts and seen["last_task"] == prompts[-1]
     assert seen["second_episode_index"] == 1 and seen["image_shape"] == [3, 240, 320] and 0.05 < seen["image_mean"] < 0.95
     assert seen["state_shape"] == [8]
+
+
+def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, tmp_path):
+    strict = yaml.safe_load(finished_run.read_text())
+    strict["stages"]["feasibility"] = {**strict["stages"]["feasibility"], "tracking_position_tolerance_m": 1e-6}
+    config = finished_run.parent / "strict.yaml"
+    config.write_text(yaml.safe_dump(strict))
+    result = run_cli("export", "lerobot", str(config), "--out", str(tmp_path / "dataset"))
+    assert result.returncode == 2 and "no video passed the feasibility check" in result.stderr
+    assert result.stderr.count("OSC tracking error over tolerance") == 2 and "--include-failed" in result.stderr
+    assert not (tmp_path / "dataset").exists() and not list(tmp_path.glob(".dataset.partial-*"))
