@@ -22,8 +22,12 @@ executor:
 stages:                    # real footage: the weight-free mask, metric depth on GPUs, MediaPipe hands
   decode: {max_frames: 300, long_side: 640}
   mask: {min_area_px: 100, backend: {name: classical}}
+  # the paper's segmenter, on GPU workers (give the mask entry above num_gpus: 1):
+  # mask: {min_area_px: 100, backend: {name: sam3, model: facebook/sam3, device: cuda}}
   pointmap: {max_points: 5000, backend: {name: depth, model: depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf}}
   hands: {backend: {name: mediapipe}}
+  # the paper's hand estimator, once WiLoR-mini and its weights are installed on every node:
+  # hands: {backend: {name: wilor, pretrained_dir: /opt/wilor, device: cuda}}
   compose: {checkpoint: null, device: auto}
   anchor: {every: 8}
   feasibility: {time_scale: 1.0}

@@ -22,14 +22,14 @@ from pipeline.corpus import VideoItem
 from pipeline.executor import Executor
 from pipeline.plan import Plan
 from pipeline.runner import Outcome, StageRunner
-from pipeline.stage import Stage
+from pipeline.stage import Stage, StageSpec
 
 log = logging.getLogger("compose")
 
 
-def uses_actor(stage_cls: type[Stage], options: StageOptions) -> bool:
-    gpus = options.num_gpus if options.num_gpus is not None else stage_cls.resources.num_gpus
-    return stage_cls.setup is not Stage.setup or gpus > 0
+def uses_actor(spec: StageSpec, options: StageOptions) -> bool:
+    gpus = options.num_gpus if options.num_gpus is not None else spec.resources.num_gpus
+    return spec.cls.setup is not Stage.setup or gpus > 0
 
 
 @dataclass(frozen=True)
@@ -113,9 +113,9 @@ class RayExecutor(Executor):
         for name in self.video_stages:
             spec = self.plan.graph.by_name[name]
             options = self.options.get(name, StageOptions())
-            num_cpus = options.num_cpus if options.num_cpus is not None else spec.cls.resources.num_cpus
-            num_gpus = options.num_gpus if options.num_gpus is not None else spec.cls.resources.num_gpus
-            actor = uses_actor(spec.cls, options)
+            num_cpus = options.num_cpus if options.num_cpus is not None else spec.resources.num_cpus
+            num_gpus = options.num_gpus if options.num_gpus is not None else spec.resources.num_gpus
+            actor = uses_actor(spec, options)
             last = operators[-1] if operators else None
             if (last is not None and name not in self.options and last.stages[-1] not in self.options
                     and (last.actor, last.num_gpus) == (actor, num_gpus)):

@@ -121,5 +121,12 @@ class StageSpec:
     def name(self) -> str:
         return self.cls.name
 
+    @property
+    def resources(self) -> Resources:
+        """What one worker needs: the backend's own declaration where the stage's backend makes one
+        (``params.backend.resources()``), else the stage's."""
+        declare = getattr(getattr(self.params, "backend", None), "resources", None)
+        return declare() if callable(declare) else self.cls.resources
+
     def build(self) -> Stage:
         return self.cls(self.params)

@@ -18,6 +18,7 @@ from stages.backend_stage import BackendStage
 from workers.mediapipe_hands import MediaPipeHandsParams
 from workers.provided import ProvidedHandsParams
 from workers.synthetic.hands import SyntheticHandsParams
+from workers.wilor_hands import WiLoRHandsParams
 from workers.tables import JOINTS_2D, JOINTS_3D, fixed_list
 
 HANDS_SCHEMA = pa.schema(
@@ -33,7 +34,8 @@ HANDS_SCHEMA = pa.schema(
 
 
 class HandsParams(StageParams):
-    backend: Annotated[SyntheticHandsParams | ProvidedHandsParams | MediaPipeHandsParams, Field(discriminator="name")] = Field(
+    backend: Annotated[SyntheticHandsParams | ProvidedHandsParams | MediaPipeHandsParams | WiLoRHandsParams,
+                       Field(discriminator="name")] = Field(
         default_factory=MediaPipeHandsParams, description="which estimator (its ``name``), and its settings")
 
 
@@ -53,7 +55,7 @@ class Hands(BackendStage):
     Params = HandsParams
     resources = Resources(num_cpus=1.0)
     backends = {"synthetic": "workers.synthetic.hands:SyntheticHands", "provided": "workers.provided:ProvidedHands",
-                "mediapipe": "workers.mediapipe_hands:MediaPipeHands"}
+                "mediapipe": "workers.mediapipe_hands:MediaPipeHands", "wilor": "workers.wilor_hands:WiLoRHands"}
     params: HandsParams
 
     def process(self, ctx: VideoContext) -> None:

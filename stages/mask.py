@@ -18,6 +18,7 @@ from pipeline.stage import Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
 from workers.classical_mask import ClassicalMaskParams
 from workers.provided import ProvidedMaskParams
+from workers.sam_masks import Sam2MaskParams, Sam3MaskParams
 from workers.synthetic.mask import SyntheticMaskParams
 
 MASKS_SCHEMA = pa.schema(
@@ -32,7 +33,8 @@ MASKS_SCHEMA = pa.schema(
 
 
 class MaskParams(StageParams):
-    backend: Annotated[SyntheticMaskParams | ProvidedMaskParams | ClassicalMaskParams, Field(discriminator="name")] = Field(
+    backend: Annotated[SyntheticMaskParams | ProvidedMaskParams | ClassicalMaskParams | Sam3MaskParams | Sam2MaskParams,
+                       Field(discriminator="name")] = Field(
         default_factory=ClassicalMaskParams, description="which estimator (its ``name``), and its settings")
     min_area_px: int = Field(100, ge=0, description="masks with fewer pixels are dropped as noise")
 
@@ -83,7 +85,8 @@ class Mask(BackendStage):
     Params = MaskParams
     resources = Resources(num_cpus=1.0)
     backends = {"synthetic": "workers.synthetic.mask:SyntheticMask", "provided": "workers.provided:ProvidedMask",
-                "classical": "workers.classical_mask:ClassicalMask"}
+                "classical": "workers.classical_mask:ClassicalMask", "sam3": "workers.sam_masks:Sam3Mask",
+                "sam2": "workers.sam_masks:Sam2Mask"}
     params: MaskParams
 
     def process(self, ctx: VideoContext) -> None:

@@ -65,6 +65,15 @@ def tally_stages(calls_dir, crash: str) -> dict:
     return {"decode": {}, "tally": {"calls_dir": str(calls_dir), "crash": crash}, "tally_summary": {}}
 
 
+def test_a_backend_declared_on_cuda_gets_gpu_workers_of_its_own(synth_corpus, tmp_path):
+    stages = {"decode": {}, "mask": {"backend": {"name": "sam3", "device": "cuda"}},
+              "pointmap": {"backend": {"name": "synthetic"}}, "hands": {"backend": {"name": "synthetic"}}}
+    config = write_config(tmp_path / "gpu.yaml", synth_corpus / "manifest.csv", stages)
+    operators = {stage: op for op in RayExecutor(load_config(str(config)), progress=False).operators(2.0) for stage in op.stages}
+    assert operators["mask"].stages == ("mask",) and operators["mask"].actor and operators["mask"].num_gpus == 1.0
+    assert operators["pointmap"].num_gpus == 0.0 and operators["decode"].num_gpus == 0.0
+
+
 def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small_corpus, calls_dir, tmp_path):
     config = write_config(tmp_path / "run.yaml", small_corpus, tally_stages(calls_dir, "raise:clip0,kill_once:clip1"),
                           plugins=["helpers.plugin_stages"], executor={"kind": "ray"})

@@ -26,10 +26,10 @@ from pydantic import Field
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageParams
 from pipeline.store import ArtifactDir
-from workers.tables import FINGERTIPS, HAND_BONES, KNUCKLE_LINE, KNUCKLES
+from workers.hand_prompts import grasp_centre, hand_scale, track_hands
+from workers.tables import HAND_BONES, KNUCKLE_LINE
 
 SKELETON = HAND_BONES + KNUCKLE_LINE
-TIPS, KNUCKLE_JOINTS = list(FINGERTIPS), list(KNUCKLES)
 
 
 class ClassicalMaskParams(StageParams):
@@ -39,17 +39,13 @@ class ClassicalMaskParams(StageParams):
     min_keep: float = Field(0.3, ge=0, le=1, description="a propagated mask smaller than this share of the previous one is re-seeded")
 
 
-def _hand_scale(joints: np.ndarray) -> float:
-    return float(np.linalg.norm(joints[TIPS].mean(axis=0) - joints[0]))
-
-
 def seed_labels(shape: tuple[int, int], joints: np.ndarray, radius_fraction: float) -> tuple[np.ndarray, np.ndarray, tuple]:
     """GrabCut labels from a hand: (labels, seed disc, rect)."""
     import cv2
 
     height, width = shape
-    scale = max(4.0, _hand_scale(joints))
-    centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLE_JOINTS].mean(axis=0))
+    scale = max(4.0, hand_scale(joints))
+    centre = grasp_centre(joints)
     radius = radius_fraction * scale
     labels = np.full(shape, cv2.GC_PR_BGD, np.uint8)
     disc = np.zeros(shape, np.uint8)
@@ -107,7 +103,7 @@ def refit(rgb: np.ndarray, prior: np.ndarray, joints: np.ndarray | None, iterati
     labels[grown] = cv2.GC_PR_BGD
     labels[cv2.erode(prior.astype(np.uint8), kernel) > 0] = cv2.GC_PR_FGD
     if joints is not None:
-        scale = max(4.0, _hand_scale(joints))
+        scale = max(4.0, hand_scale(joints))
         for a, b in SKELETON:
             cv2.line(labels, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])),
                      int(cv2.GC_BGD), max(2, int(scale / 8)))
@@ -130,16 +126,12 @@ def warp(mask: np.ndarray, previous_gray: np.ndarray, gray: np.ndarray) -> np.nd
 
 class ClassicalMask:
     def __init__(self, params: ClassicalMaskParams):
-        from workers.mediapipe_hands import MediaPipeHands, MediaPipeHandsParams
-
         self.params = params
-        self.hands = MediaPipeHands(MediaPipeHandsParams())
 
     def seed(self, rgb: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, float]:
         labels, disc, (low, high) = seed_labels(rgb.shape[:2], joints, self.params.seed_radius)
         mask = grabcut(rgb, labels, self.params.grabcut_iterations)
-        centre = 0.5 * (joints[TIPS].mean(axis=0) + joints[KNUCKLE_JOINTS].mean(axis=0))
-        mask = largest_component_near(mask, centre)
+        mask = largest_component_near(mask, grasp_centre(joints))
         if not mask.any():
             return mask, 0.0
         edge = np.zeros_like(mask)
@@ -157,8 +149,7 @@ class ClassicalMask:
         frames = decoded_frames(decoded)
         images = read_frames_rgb(decoded)
         grays = [cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in images]
-        with self.hands.tracker(static_images=False) as tracker:
-            joints = [getattr(self.hands.detect(tracker, img, frames.intrinsics), "joints_px", None) for img in images]
+        joints = [getattr(hand, "joints_px", None) for hand in track_hands(images, frames.intrinsics)]
         seeds = {k: self.seed(images[k], j) for k, j in enumerate(joints) if j is not None}
         masks: list[np.ndarray | None] = [None] * len(images)
         scores = [0.0] * len(images)

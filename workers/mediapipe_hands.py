@@ -101,15 +101,21 @@ class MediaPipeHands:
         from workers.synthetic.ground_truth import decoded_frames
 
         frames = decoded_frames(decoded)
-        count = len(frames.frame_index)
-        pixels = np.full((count, NUM_JOINTS, 2), np.nan)
-        joints = np.full((count, NUM_JOINTS, 3), np.nan)
-        detected = np.zeros(count, bool)
-        handedness, score = [""] * count, np.zeros(count)
         with self.tracker(static_images=False) as tracker:
-            for i, rgb in enumerate(read_frames_rgb(decoded)):
-                hand = self.detect(tracker, rgb, frames.intrinsics)
-                if hand is not None:
-                    pixels[i], joints[i], detected[i] = hand.joints_px, hand.joints_cam, True
-                    handedness[i], score[i] = hand.handedness, hand.score
-        return frames.frame_index, detected, pixels, joints, handedness, score
+            hands = [self.detect(tracker, rgb, frames.intrinsics) for rgb in read_frames_rgb(decoded)]
+        return frames.frame_index, *hand_columns(hands)
+
+
+def hand_columns(hands: list[HandDetection | None]):
+    """Per-frame detections as the hands stage's columns: detected, joints_px and joints_cam (NaN
+    where no hand was found), handedness and score."""
+    count = len(hands)
+    pixels = np.full((count, NUM_JOINTS, 2), np.nan)
+    joints = np.full((count, NUM_JOINTS, 3), np.nan)
+    detected = np.zeros(count, bool)
+    handedness, score = [""] * count, np.zeros(count)
+    for i, hand in enumerate(hands):
+        if hand is not None:
+            pixels[i], joints[i], detected[i] = hand.joints_px, hand.joints_cam, True
+            handedness[i], score[i] = hand.handedness, hand.score
+    return detected, pixels, joints, handedness, score

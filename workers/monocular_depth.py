@@ -20,11 +20,12 @@ from pydantic import Field
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError, StageParams
 from pipeline.store import ArtifactDir
+from workers.devices import DeviceResources
 
 MODEL_KEY = "stages.pointmap.backend.model"
 
 
-class MonocularDepthParams(StageParams):
+class MonocularDepthParams(DeviceResources, StageParams):
     name: Literal["depth"] = "depth"
     model: str = Field("depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
                        description="metric depth checkpoint: a local directory or a hub id")

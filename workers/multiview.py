@@ -29,6 +29,7 @@ from pydantic import Field
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError, StageParams
 from pipeline.store import ArtifactDir
+from workers.devices import DeviceResources
 
 INSTALL = {
     "vggt": "install VGGT from its repository (github.com/facebookresearch/vggt: clone, then pip install -e .)",
@@ -136,7 +137,7 @@ def join_chunks(ranges: list[tuple[int, int]], chunks: list[ChunkGeometry], keep
     return ChunkGeometry(np.concatenate(points), np.concatenate(conf), np.concatenate(poses))
 
 
-class MultiViewParams(StageParams):
+class MultiViewParams(DeviceResources, StageParams):
     name: Literal["vggt", "pi3", "flow3r"]
     checkpoint: str = Field(description="weights: a local file (.pt / .bin / .safetensors) or, for vggt and pi3, a hub id")
     chunk: int = Field(60, ge=2, description="frames per forward pass")

@@ -1,0 +1,185 @@
+"""mask ``sam3`` and ``sam2``: promptable video segmenters through transformers, the object picked at the hand.
+
+``sam3`` (``Sam3VideoModel``, text-prompted): the detector finds every instance of the text on every
+frame and the tracker links them into tracks; the track kept is the one whose mask centroid is
+nearest the hand's grasp centre (median over the frames where both are seen), as the paper picks the
+candidate instance nearest the hand. The text is ``text`` or, when unset, the object phrase of the
+video's prompt (the words after its last article: "pick up the red mug" -> "red mug"). The detector
+runs on every frame, so one forward pass covers the video in both directions of time.
+
+``sam2`` (``Sam2VideoModel``, point-prompted): on the frame where the hand is detected most
+confidently, a positive point at the grasp centre and a negative one at the wrist prompt the
+object (SAM 2's multimask output keeps its best candidate); the mask is then propagated forward and
+backward from that frame. Frames where SAM 2's object score says the object is absent get no mask.
+
+The hand comes from MediaPipe Hands, whose models ship in its wheel. Checkpoints are a local
+directory saved with ``save_pretrained`` or a hub id, loaded once per worker. The official ``sam3``
+package's video predictor needs CUDA; these transformers classes also run on the CPU (slowly: use a
+GPU worker, ``executor.stages.mask.num_gpus: 1``, for real footage). The stage drops masks under
+``min_area_px``.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from pipeline.corpus import VideoItem
+from pipeline.stage import StageError, StageParams
+from pipeline.store import ArtifactDir
+from workers.devices import DeviceResources
+from workers.hand_prompts import grasp_centre, track_hands
+
+MODEL_KEY = "stages.mask.backend.model"
+ARTICLES = ("the", "a", "an")
+
+
+class Sam3MaskParams(DeviceResources, StageParams):
+    name: Literal["sam3"] = "sam3"
+    model: str = Field("facebook/sam3", description="SAM 3 checkpoint: a local directory or a hub id")
+    text: str | None = Field(None, description="what to segment (a noun phrase); default: the object phrase of the video's prompt")
+    device: Literal["cpu", "cuda", "auto"] = "auto"
+
+
+class Sam2MaskParams(DeviceResources, StageParams):
+    name: Literal["sam2"] = "sam2"
+    model: str = Field("facebook/sam2.1-hiera-tiny", description="SAM 2 checkpoint: a local directory or a hub id")
+    device: Literal["cpu", "cuda", "auto"] = "auto"
+
+
+def object_phrase(prompt: str | None) -> str | None:
+    """The words after the prompt's last article ("pick up the red mug" -> "red mug"), else the whole prompt."""
+    if not prompt or not prompt.strip():
+        return None
+    words = re.findall(r"[\w'-]+", prompt.lower())
+    cut = max((k for k, w in enumerate(words) if w in ARTICLES), default=-1)
+    return " ".join(words[cut + 1 :]) or " ".join(words)
+
+
+def mask_centroid(mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return np.array([xs.mean(), ys.mean()]) if len(xs) else np.full(2, np.nan)
+
+
+def nearest_track(centroids: dict[int, np.ndarray], hand_points: np.ndarray, scores: dict[int, np.ndarray]) -> int | None:
+    """The track whose centroid is nearest the hand: the smallest median distance (pixels) over the
+    frames where both are seen. Tracks never seen with the hand rank after those, by mean score.
+
+    centroids[id] (T, 2) and hand_points (T, 2) hold NaN where unseen; scores[id] (T,).
+    """
+    ranked = []
+    for track, centre in centroids.items():
+        both = np.isfinite(centre[:, 0]) & np.isfinite(hand_points[:, 0])
+        if both.any():
+            ranked.append((0, float(np.median(np.linalg.norm(centre[both] - hand_points[both], axis=1))), track))
+        else:
+            ranked.append((1, -float(np.nanmean(scores[track])) if np.isfinite(scores[track]).any() else 0.0, track))
+    return min(ranked)[2] if ranked else None
+
+
+def load_pretrained(model_cls, processor_cls, name: str, what: str, device: str):
+    try:
+        processor = processor_cls.from_pretrained(name)
+        model = model_cls.from_pretrained(name).to(device).eval()
+    except (OSError, ValueError) as exc:  # a missing directory is an OSError, or a ValueError when it is not a valid hub id either
+        raise StageError("no_checkpoint", f"cannot load {what} {name!r} ({exc}); set {MODEL_KEY} to a local directory "
+                                          "saved with save_pretrained, or to a hub id on a machine that can reach the hub") from exc
+    return model, processor
+
+
+class Sam3Mask:
+    def __init__(self, params: Sam3MaskParams):
+        from transformers import Sam3VideoModel, Sam3VideoProcessor
+
+        from workers.devices import torch_device
+
+        self.params = params
+        self.device = torch_device(params.device)
+        self.model, self.processor = load_pretrained(Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", self.device)
+
+    def tracks(self, images: list[np.ndarray], text: str) -> tuple[dict[int, list], dict[int, np.ndarray]]:
+        """Every track SAM 3 finds for ``text``: per object id, per frame a bit-packed mask (or None) and a score."""
+        import torch
+
+        count = len(images)
+        session = self.processor.init_video_session(video=images, inference_device=self.device, dtype=torch.float32)
+        session = self.processor.add_text_prompt(session, text)
+        masks: dict[int, list] = {}
+        scores: dict[int, np.ndarray] = {}
+        with torch.inference_mode():
+            for output in self.model.propagate_in_video_iterator(inference_session=session):
+                frame = self.processor.postprocess_outputs(session, output)
+                for track, score, mask in zip(frame["object_ids"].tolist(), frame["scores"].tolist(), frame["masks"].cpu().numpy()):
+                    masks.setdefault(track, [None] * count)[output.frame_idx] = np.packbits(mask)
+                    scores.setdefault(track, np.full(count, np.nan))[output.frame_idx] = score
+        return masks, scores
+
+    def run(self, video: VideoItem, decoded: ArtifactDir) -> tuple[np.ndarray, list[np.ndarray | None], list[float]]:
+        from stages.decode import read_frames_rgb
+        from workers.synthetic.ground_truth import decoded_frames
+
+        text = self.params.text or object_phrase(video.prompt)
+        if not text:
+            raise StageError("no_prompt", f"video {video.video_id!r} has no prompt to name the object; set "
+                                          "stages.mask.backend.text (for example 'mug') or give the video a prompt in the manifest")
+        frames = decoded_frames(decoded)
+        images = read_frames_rgb(decoded)
+        shape = images[0].shape[:2]
+        hand_points = np.array([grasp_centre(h.joints_px) if h is not None else [np.nan, np.nan]
+                                for h in track_hands(images, frames.intrinsics)])
+        packed, scores = self.tracks(images, text)
+        unpack = lambda bits: np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)  # noqa: E731
+        centroids = {t: np.array([mask_centroid(unpack(m)) if m is not None else [np.nan, np.nan] for m in ms]) for t, ms in packed.items()}
+        chosen = nearest_track(centroids, hand_points, scores)
+        if chosen is None:
+            return frames.frame_index, [None] * len(images), [0.0] * len(images)
+        masks = [unpack(m) if m is not None else None for m in packed[chosen]]
+        return frames.frame_index, masks, [float(s) if np.isfinite(s) else 0.0 for s in scores[chosen]]
+
+
+class Sam2Mask:
+    def __init__(self, params: Sam2MaskParams):
+        from transformers import Sam2VideoModel, Sam2VideoProcessor
+
+        from workers.devices import torch_device
+
+        self.params = params
+        self.device = torch_device(params.device)
+        self.model, self.processor = load_pretrained(Sam2VideoModel, Sam2VideoProcessor, params.model, "SAM 2 video model", self.device)
+
+    def propagate(self, images: list[np.ndarray], frame: int, points: np.ndarray, labels: list[int]) -> list[tuple[np.ndarray | None, float]]:
+        """Prompt ``points`` (K, 2) pixels with ``labels`` (1 object, 0 not) on ``frame``, then propagate
+        both ways: per frame the mask (None where SAM 2 scores the object absent) and the object score."""
+        import torch
+
+        height, width = images[0].shape[:2]
+        session = self.processor.init_video_session(video=images, inference_device=self.device, dtype=torch.float32)
+        self.processor.add_inputs_to_inference_session(inference_session=session, frame_idx=frame, obj_ids=1,
+                                                       input_points=[[points.tolist()]], input_labels=[[list(labels)]])
+        results: list[tuple[np.ndarray | None, float]] = [(None, 0.0)] * len(images)
+        with torch.inference_mode():
+            self.model(inference_session=session, frame_idx=frame)
+            for reverse in (False, True):
+                for output in self.model.propagate_in_video_iterator(session, start_frame_idx=frame, reverse=reverse):
+                    mask = self.processor.post_process_masks([output.pred_masks], original_sizes=[[height, width]], binarize=True)[0]
+                    score = float(torch.sigmoid(output.object_score_logits.float()).reshape(-1)[0])
+                    results[output.frame_idx] = (mask[0, 0].cpu().numpy() if score >= 0.5 else None, score)
+        return results
+
+    def run(self, video: VideoItem, decoded: ArtifactDir) -> tuple[np.ndarray, list[np.ndarray | None], list[float]]:
+        from stages.decode import read_frames_rgb
+        from workers.synthetic.ground_truth import decoded_frames
+
+        frames = decoded_frames(decoded)
+        images = read_frames_rgb(decoded)
+        hands = track_hands(images, frames.intrinsics)
+        seen = [k for k, hand in enumerate(hands) if hand is not None]
+        if not seen:
+            return frames.frame_index, [None] * len(images), [0.0] * len(images)
+        anchor = max(seen, key=lambda k: hands[k].score)
+        joints = hands[anchor].joints_px
+        results = self.propagate(images, anchor, np.stack([grasp_centre(joints), joints[0]]), [1, 0])
+        return frames.frame_index, [m for m, _ in results], [s for _, s in results]

@@ -1,0 +1,92 @@
+"""hands ``wilor``: WiLoR, the paper's hand estimator, through the WiLoR-mini package.
+
+WiLoR-mini is not on PyPI; the backend imports it when the user has installed it
+(``pip install git+https://github.com/warmshao/WiLoR-mini``) and otherwise fails with that hint. Its
+weights are read from ``pretrained_dir``, which must hold ``pretrained_models/`` with
+``wilor_final.ckpt`` and ``detector.pt`` (WiLoR's ViT regressor and YOLO hand detector, CC-BY-NC-ND),
+``MANO_RIGHT.pkl`` (from the MANO website, under its licence) and ``mano_mean_params.npz``; the
+backend checks them first, so WiLoR-mini never falls back to downloading.
+
+Per frame, WiLoR-mini's YOLO detector proposes hand boxes with a confidence and a side; the most
+confident one (or the left / right one, ``select``) is lifted by ``predict_with_bboxes`` to 21
+metric joints in OpenPose order. WiLoR explains the image with its own camera (focal
+``5000 / 256 * max(W, H)``, principal point at the image centre), so its depth is not the video's:
+the joints' image positions (``pred_keypoints_2d``) and metric shape (``pred_keypoints_3d``) are put
+in the video's camera by PnP with the video's intrinsics, as for MediaPipe. Frames without a hand
+are marked, not invented.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from pipeline.corpus import VideoItem
+from pipeline.stage import StageError, StageParams
+from pipeline.store import ArtifactDir
+from workers.devices import DeviceResources
+from workers.mediapipe_hands import HandDetection, camera_joints, hand_columns
+from workers.tables import NUM_JOINTS
+
+WEIGHTS_KEY = "stages.hands.backend.pretrained_dir"
+WEIGHT_FILES = ("wilor_final.ckpt", "detector.pt", "MANO_RIGHT.pkl", "mano_mean_params.npz")
+INSTALL_HINT = "pip install git+https://github.com/warmshao/WiLoR-mini"
+
+
+class WiLoRHandsParams(DeviceResources, StageParams):
+    name: Literal["wilor"] = "wilor"
+    pretrained_dir: str = Field(description="folder whose pretrained_models/ holds " + ", ".join(WEIGHT_FILES))
+    hand_conf: float = Field(0.3, ge=0, le=1, description="the hand detector's confidence threshold")
+    select: Literal["most_confident", "left", "right"] = "most_confident"
+    device: Literal["cpu", "cuda", "auto"] = "auto"
+
+
+def hand_from_wilor(preds: dict, is_right: float, score: float, intrinsics: tuple[float, float, float, float]) -> HandDetection | None:
+    """One WiLoR-mini prediction (its ``wilor_preds`` dict) as a hand in the video's camera, or None if PnP fails."""
+    shape = np.asarray(preds["pred_keypoints_3d"], np.float64).reshape(NUM_JOINTS, 3)
+    pixels = np.asarray(preds["pred_keypoints_2d"], np.float64).reshape(NUM_JOINTS, 2)
+    joints = camera_joints(shape, pixels, intrinsics)
+    if joints is None:
+        return None
+    return HandDetection(pixels, joints, "right" if is_right >= 0.5 else "left", float(score))
+
+
+class WiLoRHands:
+    def __init__(self, params: WiLoRHandsParams):
+        from workers.devices import torch_device
+
+        self.params = params
+        folder = os.path.join(os.path.expanduser(params.pretrained_dir), "pretrained_models")
+        if missing := [f for f in WEIGHT_FILES if not os.path.isfile(os.path.join(folder, f))]:
+            raise StageError("no_checkpoint", f"{WEIGHTS_KEY}: {folder} lacks {', '.join(missing)}; put WiLoR's "
+                                              "wilor_final.ckpt and detector.pt, MANO_RIGHT.pkl (MANO website) and "
+                                              "mano_mean_params.npz there")
+        try:
+            from wilor_mini.pipelines.wilor_hand_pose3d_estimation_pipeline import WiLorHandPose3dEstimationPipeline
+        except ImportError as exc:
+            raise StageError("missing_package", f"stages.hands.backend 'wilor' needs WiLoR-mini, which is not installed "
+                                                f"({exc}): {INSTALL_HINT}") from exc
+        import torch
+
+        self.pipe = WiLorHandPose3dEstimationPipeline(device=torch.device(torch_device(params.device)), dtype=torch.float32,
+                                                      wilor_pretrained_dir=os.path.expanduser(params.pretrained_dir), verbose=False)
+
+    def detect(self, rgb: np.ndarray, intrinsics: tuple[float, float, float, float]) -> HandDetection | None:
+        boxes = self.pipe.hand_detector(rgb, conf=self.params.hand_conf, verbose=False)[0].boxes.data.cpu().numpy()
+        if self.params.select != "most_confident":
+            boxes = boxes[(boxes[:, 5] >= 0.5) == (self.params.select == "right")]
+        if not len(boxes):
+            return None
+        best = boxes[int(np.argmax(boxes[:, 4]))]
+        prediction = self.pipe.predict_with_bboxes(rgb, best[None, :4], [float(best[5])])[0]
+        return hand_from_wilor(prediction["wilor_preds"], float(best[5]), float(best[4]), intrinsics)
+
+    def run(self, video: VideoItem, decoded: ArtifactDir):
+        from stages.decode import read_frames_rgb
+        from workers.synthetic.ground_truth import decoded_frames
+
+        frames = decoded_frames(decoded)
+        return frames.frame_index, *hand_columns([self.detect(rgb, frames.intrinsics) for rgb in read_frames_rgb(decoded)])
