@@ -10,6 +10,7 @@ model: {preset: cpu}
 data:
   max_gap: 3            # gaps between window frames are drawn from 1..max_gap
   windows_per_video: 32 # per epoch
-  val_videos: 4         # the last 4 videos by id are held out for validation
+  val_videos: 10        # the last 10 videos by id are held out for validation; model/ is their best epoch
+  colour_augment: 0.8   # share of windows recoloured, so the heads cannot tell training clips apart by colour
 optim: {epochs: 20, batch_size: 32, lr: 1.0e-3, weight_decay: 1.0e-4}  # lr: see the README
 object_cue: {max_points: 1500}

@@ -56,7 +56,7 @@ def _file_digest(path: str) -> str:
 
 class Compose(Stage):
     name = "compose"
-    version = "1"
+    version = "2"
     inputs = ("decode", "mask", "pointmap", "hands")
     outputs = {"trajectory.parquet": TRAJECTORY_SCHEMA, "pairs.parquet": PAIRS_SCHEMA, "translation.parquet": TRANSLATION_SCHEMA,
                "compose.json": None}
@@ -92,7 +92,7 @@ class Compose(Stage):
 
         p = self.params
         inputs = gather_inputs(ctx.inputs["decode"], ctx.inputs["mask"], ctx.inputs["pointmap"], ctx.inputs["hands"],
-                               self.model.config.crop_size, p.crop_margin, p.object_cue.min_points)
+                               self.model.config.crop_size, p.crop_margin, p.object_cue.min_points, self.model.config.cloud_points)
         if len(inputs) < 2:
             raise StageError("too_short", f"ComPose needs at least 2 decoded frames, this video has {len(inputs)}")
         if not inputs.obj_ok.any() and not inputs.hand_ok.any():

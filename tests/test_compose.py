@@ -30,6 +30,8 @@ def window_batch(config: ComPoseConfig, batch: int = 2, frames: int = 3, seed: i
         "joints_uv": torch.rand(batch, frames, 21, 2, generator=g) * 2 - 1,
         "joints_cam": torch.rand(batch, frames, 21, 3, generator=g, dtype=torch.float64) * 0.1 + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
         "centroid": torch.rand(batch, frames, 3, generator=g, dtype=torch.float64) * 0.1 + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
+        "scene": torch.cat([torch.randn(batch, frames, config.cloud_points + 21, 3, generator=g),
+                            torch.ones(batch, frames, config.cloud_points + 21, 2)], dim=-1),
     }
 
 
@@ -114,6 +116,51 @@ def test_losses_vanish_on_exact_consistent_predictions_and_not_otherwise():
     _, terms = compose_loss(r_gt, r_gt, accelerating, accelerating, delta, spread, gaps)
     assert float(terms["smooth"]) == pytest.approx(0.02) and float(terms["bound"]) == pytest.approx(3 * 0.01**2)
     assert float(terms["trans"]) == 0.0  # the same translation, projected
+
+
+def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_missing():
+    from workers.compose.inference import scene_points
+    from workers.compose.inputs import VideoInputs, object_clouds
+
+    rng = np.random.default_rng(0)
+    centroid = np.array([[0.1, 0.0, 0.6], [0.0, 0.1, 0.5], [np.nan, np.nan, np.nan]])
+    spread = np.array([0.05, 0.04, 0.0])
+    obj_ok, hand_ok = np.array([True, True, False]), np.array([True, False, True])
+    points = [centroid[0] + rng.normal(0, 0.05, (300, 3)), centroid[1] + rng.normal(0, 0.04, (20, 3)), np.zeros((0, 3))]
+    joints = rng.normal(0, 0.03, (3, 21, 3)) + [0.1, 0.0, 0.6]
+    cloud = object_clouds(points, centroid, spread, obj_ok, 64)
+    assert cloud.shape == (3, 64, 3) and not cloud[2].any()
+    assert np.allclose(cloud[0].std(axis=0), 1.0, atol=0.25), "in units of the spread"
+    assert {tuple(p) for p in cloud[1]} <= {tuple(p) for p in ((points[1] - centroid[1]) / spread[1]).astype(np.float32)}
+    inputs = VideoInputs(frame_index=np.arange(3), source_frame_index=np.arange(3), timestamp_s=np.arange(3) / 30.0,
+                         crops=np.zeros((3, 8, 8, 3), np.uint8), mask_crops=np.zeros((3, 8, 8), np.float32),
+                         joints_uv=np.zeros((3, 21, 2)), joints_cam=np.where(hand_ok[:, None, None], joints, 0.0), hand_ok=hand_ok,
+                         centroid=centroid, spread=spread, obj_ok=obj_ok, points=points, object_cloud=cloud,
+                         intrinsics=(100.0, 100.0, 4.0, 4.0), width=8, height=8)
+    scene = scene_points(inputs, np.array([[0, 1, 2]]))[0]
+    assert scene.shape == (3, 64 + 21, 5) and scene.dtype == np.float32
+    assert np.allclose(scene[0, 64:, :3], (joints[0] - centroid[0]) / spread[0], atol=1e-6)
+    assert (scene[0, :64, 3:] == [1, 0]).all() and (scene[0, 64:, 3:] == [0, 1]).all()
+    assert not scene[1, 64:].any() and (scene[1, :64, 3] == 1).all(), "no hand: zero rows, the object kept"
+    assert not scene[2].any(), "no object: nothing to centre on"
+
+
+def test_model_is_the_best_validation_epoch_or_the_last(tmp_path):
+    from safetensors.torch import load_file
+
+    from workers.compose.training import TrainConfig, _publish_model
+
+    torch.manual_seed(0)
+    model = ComPoseNet(ComPoseConfig.preset_config("cpu", attention_pairs=1, joint_blocks=1))
+    config = TrainConfig(run="run.yaml", out=str(tmp_path))
+    for name, epoch, value in (("best", 2, 1.0), ("last", 3, 2.0)):
+        with torch.no_grad():
+            model.alpha_head[-1].bias.fill_(value)
+        save_checkpoint(str(tmp_path / name), model, {"train": config.model_dump(), "epoch": epoch, "metrics": {"val_loss": value}})
+    for select, epoch, value in (("val_loss", 2, 1.0), ("last", 3, 2.0)):
+        _publish_model(config.model_copy(update={"select": select}), model, str(tmp_path / "last"), str(tmp_path / "best"))
+        info = json.loads((tmp_path / "model" / "config.json").read_text())
+        assert info["epoch"] == epoch and float(load_file(str(tmp_path / "model" / "model.safetensors"))["alpha_head.2.bias"]) == value
 
 
 def test_geometric_outputs_follow_the_cues():
@@ -202,7 +249,12 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
     assert changed.returncode == 2 and "another config" in changed.stderr
     assert "already finished" in run_cli("train", str(straight), "--no-progress", check=True).stderr
     info = json.loads((tmp_path / "straight" / "model" / "config.json").read_text())
-    assert info["model"]["attention_pairs"] == 1 and info["metrics"]["epoch"] == 3
+    with open(tmp_path / "straight" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    best = min(rows, key=lambda r: float(r["val_loss"]))
+    assert info["model"]["attention_pairs"] == 1 and info["epochs"] == 3
+    assert info["epoch"] == int(best["epoch"]) and info["metrics"]["val_loss"] == pytest.approx(float(best["val_loss"])), \
+        "model/ is the epoch with the lowest validation loss"
 
     stages = {**PERCEPTION_STAGES, "compose": {"checkpoint": str(tmp_path / "straight" / "model")}}
     pipeline_config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / "store")

@@ -45,6 +45,7 @@ def window_tensors(inputs: VideoInputs, frames: np.ndarray, device: str = "cpu")
     centroid[..., 2] = np.where(inputs.obj_ok[frames], centroid[..., 2], 1.0)
     offsets = inputs.frame_index[frames] - inputs.frame_index[frames[:, :1]]
     return {
+        "scene": torch.from_numpy(scene_points(inputs, frames)).to(device),
         "images": torch.from_numpy(inputs.crops[frames]).to(device),
         "masks": torch.from_numpy(inputs.mask_crops[frames]).to(device),
         "offsets": torch.from_numpy(offsets.astype(np.float32)).to(device),
@@ -52,6 +53,22 @@ def window_tensors(inputs: VideoInputs, frames: np.ndarray, device: str = "cpu")
         "joints_cam": torch.from_numpy(inputs.joints_cam[frames]).to(device),
         "centroid": torch.from_numpy(centroid).to(device),
     }
+
+
+def scene_points(inputs: VideoInputs, frames: np.ndarray) -> np.ndarray:
+    """(B, N, C + 21, 5) the object-centred scene of each window frame: the object cloud sample and the
+    hand joints, both centred on the object's centroid in units of its spread, each point flagged
+    (is object, is hand); missing objects or hands are zero rows."""
+    both = inputs.obj_ok[frames] & inputs.hand_ok[frames]
+    spread = np.where(inputs.obj_ok[frames], inputs.spread[frames], 1.0)[..., None, None]
+    centroid = np.nan_to_num(inputs.centroid[frames])[..., None, :]
+    hand = np.where(both[..., None, None], (inputs.joints_cam[frames] - centroid) / spread, 0.0).astype(np.float32)
+    cloud = inputs.object_cloud[frames]
+    flags = lambda n, on, which: np.broadcast_to(  # noqa: E731
+        np.eye(2, dtype=np.float32)[which] * on[..., None, None], on.shape + (n, 2))
+    object_part = np.concatenate([cloud, flags(cloud.shape[-2], inputs.obj_ok[frames], 0)], axis=-1)
+    hand_part = np.concatenate([hand, flags(hand.shape[-2], both, 1)], axis=-1)
+    return np.concatenate([object_part, hand_part], axis=-2).astype(np.float32)
 
 
 def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:

@@ -3,8 +3,10 @@
 Each frame contributes a square crop around the hand and the object (the union of the mask's
 box and the detected joints, enlarged by ``margin``; the whole frame's centre square when
 neither exists), the object mask in that crop, the 21 joints (crop-normalised pixels in
-[-1, 1] and camera-frame metres), the object point cloud's centroid and spread, and whether
-the hand and the object were observed at all. Crops follow the hand because the paper's
+[-1, 1] and camera-frame metres), the object point cloud's centroid and spread, a fixed-size
+sample of that cloud (centred on the centroid, in units of the spread: scale-free, as monocular
+point maps are metric only up to a per-video scale), and whether the hand and the object were
+observed at all. Crops follow the hand because the paper's
 224 x 224 centre crop assumes curated, centred clips; internet video is not.
 """
 
@@ -32,6 +34,7 @@ class VideoInputs:
     spread: np.ndarray  # (T,)
     obj_ok: np.ndarray  # (T,) bool
     points: list[np.ndarray]  # per frame (K, 3) float32
+    object_cloud: np.ndarray  # (T, C, 3) float32 sample of the cloud, centred, in units of the spread; 0 where no object
     intrinsics: tuple[float, float, float, float]
     width: int
     height: int
@@ -63,8 +66,22 @@ def crop_affine(box: tuple[float, float, float], size: int) -> np.ndarray:
     return np.array([[scale, 0.0, size / 2.0 - scale * cx], [0.0, scale, size / 2.0 - scale * cy]])
 
 
+def object_clouds(points: list[np.ndarray], centroid: np.ndarray, spread: np.ndarray, obj_ok: np.ndarray, count: int) -> np.ndarray:
+    """(T, count, 3): per frame ``count`` points of the object cloud (a seeded subset, repeated when the
+    cloud is smaller), centred on the centroid and divided by the spread; zeros without an object."""
+    import zlib
+
+    out = np.zeros((len(points), count, 3), np.float32)
+    for i, cloud in enumerate(points):
+        if obj_ok[i] and len(cloud):
+            rng = np.random.default_rng([zlib.crc32(b"cloud"), i])
+            pick = rng.choice(len(cloud), count, replace=len(cloud) < count)
+            out[i] = (cloud[pick] - centroid[i]) / spread[i]
+    return out
+
+
 def gather_inputs(decoded: ArtifactDir, masks: ArtifactDir, points: ArtifactDir, hands: ArtifactDir,
-                  crop_size: int, margin: float = 1.3, min_object_points: int = 30) -> VideoInputs:
+                  crop_size: int, margin: float = 1.3, min_object_points: int = 30, cloud_points: int = 128) -> VideoInputs:
     import cv2
 
     from stages.decode import read_frames_rgb
@@ -115,5 +132,6 @@ def gather_inputs(decoded: ArtifactDir, masks: ArtifactDir, points: ArtifactDir,
         crops=crops, mask_crops=mask_crops, joints_uv=joints_uv,
         joints_cam=np.where(hand_ok[:, None, None], np.nan_to_num(joints_cam), 0.0), hand_ok=hand_ok,
         centroid=centroid, spread=spread, obj_ok=obj_ok, points=clouds,
+        object_cloud=object_clouds(clouds, centroid, spread, obj_ok, cloud_points),
         intrinsics=(float(meta["fx"]), float(meta["fy"]), float(meta["cx"]), float(meta["cy"])), width=width, height=height,
     )

@@ -18,7 +18,15 @@ Choices where the paper is silent, and why:
 - the centroid encoder sees the centroid's viewing ray (unit vector), which is scale-free, and delta is
   predicted in units of the cloud's spread sigma_i: point maps from monocular models are metric only up
   to a per-video scale, and the residual must scale with them;
-- the last layer of each head starts at zero: uniform joint weights, alpha = 0.5 and delta = 0, i.e.
+- the frame pool also encodes the frame's object-centred 3D scene: a sample of the object's point
+  cloud and the 21 hand joints, both centred on the object's centroid in units of its spread and
+  flagged object / hand, through a shared point MLP and a max pool (PointNet-style), projected
+  and added to the image pool (the projection starts at zero). The paper's heads see DINOv2
+  features, which carry an object's shape; a small backbone trained from scratch on synthetic
+  clips learns which clip it sees rather than shape from 64-pixel crops, while the cloud shows
+  symmetry (where ICP cannot see rotation) and the joints show whether the hand holds the object
+  (where the hand cue says nothing about it) in a form that carries over to unseen clips;
+ uniform joint weights, alpha = 0.5 and delta = 0, i.e.
   training starts from the untrained-fusion baseline rather than from noise;
 - DINOv2 is frozen (its features are the input the paper describes) and its weights are not saved in
   ComPose checkpoints; the checkpoint names the backbone (local path or hub id) instead.
@@ -54,6 +62,7 @@ class ComPoseConfig(BaseModel):
     attention_pairs: int = 4
     joint_blocks: int = 2
     centroid_dim: int = 96
+    cloud_points: int = 128
     mlp_ratio: float = 4.0
     tau: float = 1.0
 
@@ -169,6 +178,10 @@ class ComPoseNet(nn.Module):
         self.joint_input = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
         self.joint_cross = nn.ModuleList(Block(d, config.heads, config.mlp_ratio, cross=True) for _ in range(config.joint_blocks))
         self.joint_global = nn.ModuleList(Block(d, config.heads, config.mlp_ratio) for _ in range(config.joint_blocks))
+        self.scene_encoder = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
+        self.scene_projection = nn.Linear(d, d)
+        nn.init.zeros_(self.scene_projection.weight)
+        nn.init.zeros_(self.scene_projection.bias)
         self.weight_head = _mlp(d, d, 1)
         self.alpha_head = _mlp(2 * d, d, 1)
         self.centroid_encoder = nn.Sequential(nn.Linear(3, config.centroid_dim), nn.GELU(), nn.Linear(config.centroid_dim, config.centroid_dim))
@@ -183,12 +196,12 @@ class ComPoseNet(nn.Module):
             state = {k: v for k, v in state.items() if not k.startswith("backbone.")}
         return state
 
-    def forward(self, images, masks, offsets, joints_uv, joints_cam, centroid, pairs):
+    def forward(self, images, masks, offsets, joints_uv, joints_cam, centroid, scene, pairs):
         """Predict pair weights, alpha and per-frame residuals for a batch of windows.
 
         images (B, N, S, S, 3) uint8, masks (B, N, S, S) in [0, 1], offsets (B, N) frame offsets,
-        joints_uv (B, N, 21, 2), joints_cam (B, N, 21, 3) metres, centroid (B, N, 3),
-        pairs: list of (i, j) slot indices. Returns weights (B, P, 21), alpha (B, P), delta_unit
+        joints_uv (B, N, 21, 2), joints_cam (B, N, 21, 3) metres, centroid (B, N, 3), scene (B, N, C + 21, 5)
+        the object-centred cloud and hand joints (``workers.compose.inference.scene_points``), pairs: list of (i, j) slot indices. Returns weights (B, P, 21), alpha (B, P), delta_unit
         (B, N, 3): the residual in units of each frame's point spread.
         """
         c = self.config
@@ -204,7 +217,7 @@ class ComPoseNet(nn.Module):
         for frame_block, global_block in zip(self.frame_attention, self.global_attention):
             tokens = frame_block(tokens.reshape(batch * frames, count, c.dim)).reshape(batch, frames, count, c.dim)
             tokens = global_block(tokens.reshape(batch, frames * count, c.dim)).reshape(batch, frames, count, c.dim)
-        pooled = tokens.mean(dim=2)
+        pooled = tokens.mean(dim=2) + self.scene_projection(self.scene_encoder(scene.float()).amax(dim=2))
 
         relative = (joints_cam - joints_cam[:, :, :1]) * 10.0
         joints = self.joint_input(torch.cat([joints_uv.float(), relative.float()], dim=-1)) + self.joint_embedding + position[:, :, None]

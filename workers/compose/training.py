@@ -5,10 +5,13 @@ pointmap, hands); ``compose train`` runs those through the engine first (cached 
 trains on three-frame windows a < b < c with gaps drawn from 1..``max_gap``, supervising the pairs
 (a, b), (b, c), (a, c) with the paper's losses (``workers.compose.losses``).
 
-AdamW (lr 1e-4, weight decay 1e-4) with a cosine schedule over all steps, as in the paper. After
-every epoch ``<out>/last/`` holds the model, the optimizer state and the epoch (safetensors and
-JSON, never pickles) and ``<out>/metrics.csv`` gains a row; a rerun of the same command resumes
-from there. The finished model is ``<out>/model/``, a checkpoint the compose stage loads.
+AdamW (lr 1e-4, weight decay 1e-4) with a cosine schedule over all steps, as in the paper. With
+``data.colour_augment`` a share of the training windows is recoloured (``recolour``). After every
+epoch ``<out>/last/`` holds the model, the optimizer state and the epoch (safetensors and JSON,
+never pickles), ``<out>/best/`` the epoch with the lowest ``select`` metric on the validation
+videos so far, and ``<out>/metrics.csv`` gains a row; a rerun of the same command resumes from
+there. The finished model is ``<out>/model/``: the best epoch (the last one with ``select: last``
+or without validation videos), a checkpoint the compose stage loads.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ class DataSection(Strict):
     windows_per_video: int = Field(64, ge=1, description="windows drawn from each training video per epoch")
     val_videos: int = Field(2, ge=0, description="the last N videos (by id) are held out for validation")
     crop_margin: float = Field(1.3, ge=1.0)
+    colour_augment: float = Field(0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)")
     gt_root: str | None = Field(None, description="ground-truth corpus folder holding gt/<video_id>/ (default: the manifest's folder)")
 
 
@@ -73,6 +77,7 @@ class TrainConfig(Strict):
     data: DataSection = DataSection()
     optim: OptimSection = OptimSection()
     object_cue: ObjectCueParams = ObjectCueParams()
+    select: str = Field("val_loss", description="validation metric (lower is better) whose best epoch becomes model/; 'last' keeps the final epoch")
 
 
 def load_train_config(path: str) -> TrainConfig:
@@ -104,7 +109,7 @@ class TrainVideo:
     r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
 
 
-def prepare_videos(config: TrainConfig, crop_size: int) -> list[TrainVideo]:
+def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[TrainVideo]:
     """Run the input stages (cached), then gather every finished video's inputs, ground truth and ICP cues."""
     from tqdm import tqdm
 
@@ -128,8 +133,8 @@ def prepare_videos(config: TrainConfig, crop_size: int) -> list[TrainVideo]:
             log.warning("video %s: input stages did not finish; skipped", video.video_id)
             continue
         arts = {n: plan.artifacts(slots[n]) for n in INPUT_STAGES}
-        inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], crop_size, config.data.crop_margin,
-                               config.object_cue.min_points)
+        inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], model_config.crop_size,
+                               config.data.crop_margin, config.object_cue.min_points, model_config.cloud_points)
         gt = gt_poses_at(corpus_dir, video.video_id, inputs.source_frame_index)
         r_gt, t_gt = quat_to_matrix(gt.quat_xyzw), gt.t_xyz_m
         usable = inputs.hand_ok & inputs.obj_ok & gt.valid
@@ -155,8 +160,25 @@ def candidate_windows(video: TrainVideo, max_gap: int) -> np.ndarray:
     return np.array(out, dtype=np.int64).reshape(-1, 3)
 
 
-def batch_tensors(samples: list[tuple[TrainVideo, np.ndarray]]) -> dict[str, torch.Tensor]:
+def recolour(images: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
+    """One window's crops (N, S, S, 3) uint8 with one random colour change for all its frames: the
+    channels permuted, each scaled by a gain in [0.6, 1.4], and grey in a fifth of the cases.
+
+    A clip's colours identify it, so without this the alpha head learns which training clip it sees
+    instead of what makes a cue unreliable (a sphere's shape, a hand moving off the object).
+    """
+    pixels = images[..., torch.from_numpy(rng.permutation(3))].float() * torch.from_numpy(rng.uniform(0.6, 1.4, 3)).float()
+    if rng.uniform() < 0.2:
+        pixels = pixels.mean(dim=-1, keepdim=True).expand_as(pixels)
+    return pixels.clamp(0, 255).to(torch.uint8)
+
+
+def batch_tensors(samples: list[tuple[TrainVideo, np.ndarray]], augment: float = 0.0, rng: np.random.Generator | None = None) -> dict[str, torch.Tensor]:
     parts = [window_tensors(video.inputs, frames[None]) for video, frames in samples]
+    if augment > 0:
+        for part in parts:
+            if rng.uniform() < augment:
+                part["images"] = recolour(part["images"][0], rng)[None]
     batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
     batch["r_obj"] = torch.from_numpy(np.stack([[video.r_obj[(int(f[i]), int(f[j]))] for i, j in PAIRS_ABC] for video, f in samples]))
     batch["r_gt"] = torch.from_numpy(np.stack([[video.r_gt[f[j]] @ video.r_gt[f[i]].T for i, j in PAIRS_ABC] for video, f in samples]))
@@ -167,7 +189,7 @@ def batch_tensors(samples: list[tuple[TrainVideo, np.ndarray]]) -> dict[str, tor
 
 
 def forward_batch(model: ComPoseNet, batch: dict[str, torch.Tensor]):
-    keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid")
+    keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid", "scene")
     weights, alpha, delta_unit = model(**{k: batch[k] for k in keys}, pairs=PAIRS_ABC)
     r_hand = hand_rotations(batch["joints_cam"], weights, PAIRS_ABC)
     r_fused = fuse_rotations(batch["r_obj"], r_hand, alpha.double())
@@ -188,7 +210,8 @@ def sample_epoch(videos: list[TrainVideo], windows: list[np.ndarray], per_video:
 
 @torch.no_grad()
 def validate(model: ComPoseNet, samples, batch_size: int) -> dict[str, float]:
-    """Mean validation loss terms and pair rotation errors (degrees) of the fused, object and uniform-hand cues."""
+    """Mean validation loss terms and pair rotation errors (degrees): fused with the network's alpha, fused
+    halfway (alpha = 0.5, the network's joint weights), the object cue and the uniform-weight hand cue."""
     if not samples:
         return {}
     model.eval()
@@ -196,10 +219,12 @@ def validate(model: ComPoseNet, samples, batch_size: int) -> dict[str, float]:
     for begin in range(0, len(samples), batch_size):
         chunk = samples[begin : begin + batch_size]
         batch = batch_tensors(chunk)
-        loss, terms, r_fused, _, alpha = forward_batch(model, batch)
+        loss, terms, r_fused, r_hand, alpha = forward_batch(model, batch)
+        halfway = fuse_rotations(batch["r_obj"], r_hand, torch.full(alpha.shape, 0.5, dtype=torch.float64))
         uniform = hand_rotations(batch["joints_cam"], torch.full((len(chunk), 3, 21), 1.0 / 21), PAIRS_ABC)
         values = {"loss": loss, **terms, "alpha": alpha.mean(),
                   "rot_err_fused_deg": torch.rad2deg(geodesic(r_fused, batch["r_gt"])).mean(),
+                  "rot_err_fixed_half_deg": torch.rad2deg(geodesic(halfway, batch["r_gt"])).mean(),
                   "rot_err_object_deg": torch.rad2deg(geodesic(batch["r_obj"], batch["r_gt"])).mean(),
                   "rot_err_hand_uniform_deg": torch.rad2deg(geodesic(uniform, batch["r_gt"])).mean()}
         for k, v in values.items():
@@ -247,7 +272,8 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
     last_dir = os.path.join(config.out, "last")
-    start_epoch, step = 0, 0
+    best_dir = os.path.join(config.out, "best")
+    start_epoch, step, best = 0, 0, math.inf
     if os.path.isfile(os.path.join(last_dir, CONFIG_FILE)):
         with open(os.path.join(last_dir, CONFIG_FILE)) as f:
             saved = json.load(f)
@@ -257,13 +283,13 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
 
         model.load_state_dict(load_file(os.path.join(last_dir, WEIGHTS_FILE)), strict=False)
         _load_optimizer(os.path.join(last_dir, OPTIMIZER_FILE), optimizer)
-        start_epoch, step = saved["epoch"], saved["step"]
+        start_epoch, step, best = saved["epoch"], saved["step"], saved.get("best") or math.inf
         log.info("resuming from %s after epoch %d", last_dir, start_epoch)
     if start_epoch >= config.optim.epochs:
         log.info("training already finished (%d epochs)", start_epoch)
         return os.path.join(config.out, "model")
 
-    videos = prepare_videos(config, model_config.crop_size)
+    videos = prepare_videos(config, model_config)
     videos.sort(key=lambda v: v.video_id)
     held_out = config.data.val_videos if len(videos) > config.data.val_videos else 0
     train_videos, val_videos = videos[: len(videos) - held_out], videos[len(videos) - held_out :]
@@ -282,6 +308,7 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
     for epoch in range(start_epoch, config.optim.epochs):
         began = time.monotonic()
         samples = sample_epoch(train_videos, train_windows, config.data.windows_per_video, np.random.default_rng([config.seed, epoch]))
+        colour_rng = np.random.default_rng([config.seed, epoch, 1])
         sums: dict[str, float] = {}
         bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.optim.epochs}", unit="step", disable=None if progress is None else not progress)
         for k in bar:
@@ -290,7 +317,7 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
                 break
             for group in optimizer.param_groups:
                 group["lr"] = _lr_at(step, total_steps, config.optim.lr)
-            loss, terms, *_ = forward_batch(model, batch_tensors(chunk))
+            loss, terms, *_ = forward_batch(model, batch_tensors(chunk, config.data.colour_augment, colour_rng))
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -301,14 +328,29 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
         row = {"epoch": epoch + 1, "step": step, "lr": _lr_at(step, total_steps, config.optim.lr),
                **{f"train_{k}": v / max(1, steps_per_epoch) for k, v in sums.items()},
                **validate(model, val_samples, config.optim.batch_size), "seconds": time.monotonic() - began}
-        _save_last(last_dir, model, optimizer, config, epoch + 1, step, row)
+        if config.select != "last" and row.get(config.select, math.inf) < best:
+            best = row[config.select]
+            save_checkpoint(best_dir, model, {"train": config.model_dump(), "epoch": epoch + 1, "metrics": row})
+        _save_last(last_dir, model, optimizer, config, epoch + 1, step, row, best)
         _append_csv(metrics_path, row)
         log.info("epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step")))
-    final = os.path.join(config.out, "model")
-    with open(os.path.join(last_dir, CONFIG_FILE)) as f:
+    return _publish_model(config, model, last_dir, best_dir)
+
+
+def _publish_model(config: TrainConfig, model: ComPoseNet, last_dir: str, best_dir: str) -> str:
+    """Write ``model/``: the best epoch by ``config.select`` (the last one where no epoch had that metric)."""
+    from safetensors.torch import load_file
+
+    chosen = best_dir if config.select != "last" and os.path.isfile(os.path.join(best_dir, CONFIG_FILE)) else last_dir
+    if config.select != "last" and chosen == last_dir:
+        log.warning("no epoch reported %s (no validation videos?); model/ is the last epoch", config.select)
+    with open(os.path.join(chosen, CONFIG_FILE)) as f:
         saved = json.load(f)
+    model.load_state_dict(load_file(os.path.join(chosen, WEIGHTS_FILE)), strict=False)
     portable = {**saved["train"], **{k: _relative(saved["train"][k]) for k in ("run", "out")}}
-    save_checkpoint(final, model, {"train": portable, "metrics": saved["metrics"], "epochs": config.optim.epochs})
+    final = os.path.join(config.out, "model")
+    save_checkpoint(final, model, {"train": portable, "metrics": saved["metrics"], "epoch": saved["epoch"], "epochs": config.optim.epochs})
+    log.info("model/: epoch %d of %d (%s)", saved["epoch"], config.optim.epochs, "last" if chosen == last_dir else f"best {config.select}")
     return final
 
 
@@ -318,8 +360,8 @@ def _relative(path: str) -> str:
     return path if relative.startswith("..") else relative
 
 
-def _save_last(last_dir: str, model, optimizer, config: TrainConfig, epoch: int, step: int, metrics: dict) -> None:
-    save_checkpoint(last_dir, model, {"train": config.model_dump(), "epoch": epoch, "step": step, "metrics": metrics},
+def _save_last(last_dir: str, model, optimizer, config: TrainConfig, epoch: int, step: int, metrics: dict, best: float) -> None:
+    save_checkpoint(last_dir, model, {"train": config.model_dump(), "epoch": epoch, "step": step, "metrics": metrics, "best": best if math.isfinite(best) else None},
                     extra_files={OPTIMIZER_FILE: lambda path: _save_optimizer(path, optimizer)})
 
 
