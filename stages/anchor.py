@@ -67,7 +67,8 @@ class Anchor(Stage):
 
         model = self.model_for(info)
         inputs = gather_inputs(ctx.inputs["decode"], ctx.inputs["mask"], ctx.inputs["pointmap"], ctx.inputs["hands"],
-                               model.config.crop_size, info.get("crop_margin", 1.3), self.params.object_cue.min_points)
+                               model.config.crop_size, info.get("crop_margin", 1.3), self.params.object_cue.min_points,
+                               model.config.cloud_points)
         frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
         init = np.stack([chained[e] @ chained[s].T for s, e in spans])
         r_obj, obj_ok = object_rotations(inputs.points, spans, self.params.object_cue, init=init)
