@@ -133,7 +133,7 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
     decoded = plan.artifacts(plan.video_slots(video)["decode"])
     images = read_frames_rgb(decoded)
     backend = Sam3Mask(Sam3MaskParams(model=str(model), device="cpu"))
-    packed, track_scores = backend.tracks(images, object_phrase(video.prompt))
+    packed, _, centroids = backend.tracks(images, object_phrase(video.prompt))
     assert len(packed) > 1, "the random detector proposes several instances to choose from"
     hands = track_hands(images, decoded_frames(decoded).intrinsics)
     hand = np.array([grasp_centre(h.joints_px) if h else [np.nan, np.nan] for h in hands])
@@ -141,6 +141,9 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
     distance = {t: np.nanmedian([np.linalg.norm(mask_centroid(unpack(m)) - hand[k]) for k, m in enumerate(ms) if m is not None])
                 for t, ms in packed.items()}
     nearest = min(distance, key=distance.get)
+    for track, masks_of_track in packed.items():
+        expected_centroids = np.array([mask_centroid(unpack(m)) if m is not None else [np.nan, np.nan] for m in masks_of_track])
+        assert np.allclose(centroids[track], expected_centroids, equal_nan=True)
     expected = [unpack(m) if m is not None else None for m in packed[nearest]]
     for written, wanted in zip(masks, expected):
         assert (written is None and (wanted is None or not wanted.any())) or np.array_equal(written, wanted)

@@ -100,8 +100,9 @@ class Sam3Mask:
         self.device = torch_device(params.device)
         self.model, self.processor = load_pretrained(Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", self.device)
 
-    def tracks(self, images: list[np.ndarray], text: str) -> tuple[dict[int, list], dict[int, np.ndarray]]:
-        """Every track SAM 3 finds for ``text``: per object id, per frame a bit-packed mask (or None) and a score."""
+    def tracks(self, images: list[np.ndarray], text: str) -> tuple[dict[int, list], dict[int, np.ndarray], dict[int, np.ndarray]]:
+        """Every track SAM 3 finds for ``text``: per object id and frame, a bit-packed mask (or None), a
+        score and the mask's centroid (NaN where the track is absent)."""
         import torch
 
         count = len(images)
@@ -109,13 +110,15 @@ class Sam3Mask:
         session = self.processor.add_text_prompt(session, text)
         masks: dict[int, list] = {}
         scores: dict[int, np.ndarray] = {}
+        centroids: dict[int, np.ndarray] = {}
         with torch.inference_mode():
             for output in self.model.propagate_in_video_iterator(inference_session=session):
                 frame = self.processor.postprocess_outputs(session, output)
                 for track, score, mask in zip(frame["object_ids"].tolist(), frame["scores"].tolist(), frame["masks"].cpu().numpy()):
                     masks.setdefault(track, [None] * count)[output.frame_idx] = np.packbits(mask)
                     scores.setdefault(track, np.full(count, np.nan))[output.frame_idx] = score
-        return masks, scores
+                    centroids.setdefault(track, np.full((count, 2), np.nan))[output.frame_idx] = mask_centroid(mask)
+        return masks, scores, centroids
 
     def run(self, video: VideoItem, decoded: ArtifactDir) -> tuple[np.ndarray, list[np.ndarray | None], list[float]]:
         from stages.decode import read_frames_rgb
@@ -130,9 +133,8 @@ class Sam3Mask:
         shape = images[0].shape[:2]
         hand_points = np.array([grasp_centre(h.joints_px) if h is not None else [np.nan, np.nan]
                                 for h in track_hands(images, frames.intrinsics)])
-        packed, scores = self.tracks(images, text)
+        packed, scores, centroids = self.tracks(images, text)
         unpack = lambda bits: np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)  # noqa: E731
-        centroids = {t: np.array([mask_centroid(unpack(m)) if m is not None else [np.nan, np.nan] for m in ms]) for t, ms in packed.items()}
         chosen = nearest_track(centroids, hand_points, scores)
         if chosen is None:
             return frames.frame_index, [None] * len(images), [0.0] * len(images)
