@@ -283,7 +283,8 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
 
         model.load_state_dict(load_file(os.path.join(last_dir, WEIGHTS_FILE)), strict=False)
         _load_optimizer(os.path.join(last_dir, OPTIMIZER_FILE), optimizer)
-        start_epoch, step, best = saved["epoch"], saved["step"], saved.get("best") or math.inf
+        start_epoch, step = saved["epoch"], saved["step"]
+        best = math.inf if saved.get("best") is None else saved["best"]
         log.info("resuming from %s after epoch %d", last_dir, start_epoch)
     if start_epoch >= config.optim.epochs:
         log.info("training already finished (%d epochs)", start_epoch)
