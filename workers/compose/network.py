@@ -18,18 +18,19 @@ Choices where the paper is silent, and why:
 - the centroid encoder sees the centroid's viewing ray (unit vector), which is scale-free, and delta is
   predicted in units of the cloud's spread sigma_i: point maps from monocular models are metric only up
   to a per-video scale, and the residual must scale with them;
-- the frame pool also encodes the frame's object-centred 3D scene: a sample of the object's point
-  cloud and the 21 hand joints, both centred on the object's centroid in units of its spread and
-  flagged object / hand, through a shared point MLP and a max pool (PointNet-style), projected
-  and added to the image pool (the projection starts at zero). The paper's heads see DINOv2
-  features, which carry an object's shape; a small backbone trained from scratch on synthetic
-  clips learns which clip it sees rather than shape from 64-pixel crops, while the cloud shows
-  symmetry (where ICP cannot see rotation) and the joints show whether the hand holds the object
-  (where the hand cue says nothing about it) in a form that carries over to unseen clips;
- uniform joint weights, alpha = 0.5 and delta = 0, i.e.
+- the last layer of each head starts at zero: uniform joint weights, alpha = 0.5 and delta = 0, i.e.
   training starts from the untrained-fusion baseline rather than from noise;
 - DINOv2 is frozen (its features are the input the paper describes) and its weights are not saved in
   ComPose checkpoints; the checkpoint names the backbone (local path or hub id) instead.
+
+One addition to the paper: the frame pool also encodes the frame's object-centred 3D scene, a
+sample of the object's point cloud and the 21 hand joints, both centred on the object's centroid in
+units of its spread and flagged object / hand, through a shared point MLP and a max pool
+(PointNet-style), projected (from zero) and added to the image pool. The paper's heads see DINOv2
+features, which carry an object's shape; the ``cpu`` preset's backbone, trained from scratch on a
+hundred synthetic clips, learnt which clip it saw rather than shape from 64-pixel crops, whereas the
+cloud shows symmetry (where ICP cannot see rotation) and the joints whether the hand holds the
+object (where the hand cue says nothing about it), in a form that carries over to unseen clips.
 """
 
 from __future__ import annotations
@@ -200,9 +201,10 @@ class ComPoseNet(nn.Module):
         """Predict pair weights, alpha and per-frame residuals for a batch of windows.
 
         images (B, N, S, S, 3) uint8, masks (B, N, S, S) in [0, 1], offsets (B, N) frame offsets,
-        joints_uv (B, N, 21, 2), joints_cam (B, N, 21, 3) metres, centroid (B, N, 3), scene (B, N, C + 21, 5)
-        the object-centred cloud and hand joints (``workers.compose.inference.scene_points``), pairs: list of (i, j) slot indices. Returns weights (B, P, 21), alpha (B, P), delta_unit
-        (B, N, 3): the residual in units of each frame's point spread.
+        joints_uv (B, N, 21, 2), joints_cam (B, N, 21, 3) metres, centroid (B, N, 3), scene (B, N, C + 21, 5):
+        the object-centred cloud and hand joints (``workers.compose.inference.scene_points``), pairs: list of
+        (i, j) slot indices. Returns weights (B, P, 21), alpha (B, P), delta_unit (B, N, 3): the residual in
+        units of each frame's point spread.
         """
         c = self.config
         batch, frames = images.shape[:2]
