@@ -39,15 +39,12 @@ class MonocularDepth:
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
 
         from workers.devices import torch_device
+        from workers.pretrained import load_pretrained
 
         self.params = params
         self.device = torch_device(params.device)
-        try:
-            self.processor = AutoImageProcessor.from_pretrained(params.model)
-            self.model = AutoModelForDepthEstimation.from_pretrained(params.model).to(self.device).eval()
-        except OSError as exc:
-            raise StageError("no_checkpoint", f"cannot load depth model {params.model!r} ({exc}); set {MODEL_KEY} to a local "
-                                              "directory saved with save_pretrained, or to a hub id on a machine that can reach the hub") from exc
+        self.model, self.processor = load_pretrained(AutoModelForDepthEstimation, AutoImageProcessor, params.model, "depth model",
+                                                     MODEL_KEY, self.device)
         kind = getattr(self.model.config, "depth_estimation_type", "metric")
         if kind != "metric":
             raise StageError("not_metric", f"{params.model!r} predicts {kind} depth, not metres; set {MODEL_KEY} to a metric "

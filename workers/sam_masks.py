@@ -32,6 +32,7 @@ from pipeline.stage import StageError, StageParams
 from pipeline.store import ArtifactDir
 from workers.devices import DeviceResources
 from workers.hand_prompts import grasp_centre, track_hands
+from workers.pretrained import load_pretrained
 
 MODEL_KEY = "stages.mask.backend.model"
 ARTICLES = ("the", "a", "an")
@@ -80,16 +81,6 @@ def nearest_track(centroids: dict[int, np.ndarray], hand_points: np.ndarray, sco
     return min(ranked)[2] if ranked else None
 
 
-def load_pretrained(model_cls, processor_cls, name: str, what: str, device: str):
-    try:
-        processor = processor_cls.from_pretrained(name)
-        model = model_cls.from_pretrained(name).to(device).eval()
-    except (OSError, ValueError) as exc:  # a missing directory is an OSError, or a ValueError when it is not a valid hub id either
-        raise StageError("no_checkpoint", f"cannot load {what} {name!r} ({exc}); set {MODEL_KEY} to a local directory "
-                                          "saved with save_pretrained, or to a hub id on a machine that can reach the hub") from exc
-    return model, processor
-
-
 class Sam3Mask:
     def __init__(self, params: Sam3MaskParams):
         from transformers import Sam3VideoModel, Sam3VideoProcessor
@@ -98,7 +89,8 @@ class Sam3Mask:
 
         self.params = params
         self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", self.device)
+        self.model, self.processor = load_pretrained(Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", MODEL_KEY,
+                                                     self.device)
 
     def tracks(self, images: list[np.ndarray], text: str) -> tuple[dict[int, list], dict[int, np.ndarray], dict[int, np.ndarray]]:
         """Every track SAM 3 finds for ``text``: per object id and frame, a bit-packed mask (or None), a
@@ -150,7 +142,8 @@ class Sam2Mask:
 
         self.params = params
         self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(Sam2VideoModel, Sam2VideoProcessor, params.model, "SAM 2 video model", self.device)
+        self.model, self.processor = load_pretrained(Sam2VideoModel, Sam2VideoProcessor, params.model, "SAM 2 video model", MODEL_KEY,
+                                                     self.device)
 
     def propagate(self, images: list[np.ndarray], frame: int, points: np.ndarray, labels: list[int]) -> list[tuple[np.ndarray | None, float]]:
         """Prompt ``points`` (K, 2) pixels with ``labels`` (1 object, 0 not) on ``frame``, then propagate

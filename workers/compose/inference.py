@@ -64,10 +64,12 @@ def scene_points(inputs: VideoInputs, frames: np.ndarray) -> np.ndarray:
     centroid = np.nan_to_num(inputs.centroid[frames])[..., None, :]
     hand = np.where(both[..., None, None], (inputs.joints_cam[frames] - centroid) / spread, 0.0).astype(np.float32)
     cloud = inputs.object_cloud[frames]
-    flags = lambda n, on, which: np.broadcast_to(  # noqa: E731
-        np.eye(2, dtype=np.float32)[which] * on[..., None, None], on.shape + (n, 2))
-    object_part = np.concatenate([cloud, flags(cloud.shape[-2], inputs.obj_ok[frames], 0)], axis=-1)
-    hand_part = np.concatenate([hand, flags(hand.shape[-2], both, 1)], axis=-1)
+    object_flags = np.zeros(cloud.shape[:-1] + (2,), np.float32)
+    object_flags[..., 0] = inputs.obj_ok[frames][..., None]
+    hand_flags = np.zeros(hand.shape[:-1] + (2,), np.float32)
+    hand_flags[..., 1] = both[..., None]
+    object_part = np.concatenate([cloud, object_flags], axis=-1)
+    hand_part = np.concatenate([hand, hand_flags], axis=-1)
     return np.concatenate([object_part, hand_part], axis=-2).astype(np.float32)
 
 
