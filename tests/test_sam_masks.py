@@ -148,6 +148,16 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
     for written, wanted in zip(masks, expected):
         assert (written is None and (wanted is None or not wanted.any())) or np.array_equal(written, wanted)
 
+    import pandas as pd
+
+    unnamed = clip / "no_prompt.csv"
+    pd.read_csv(clip / "manifest.csv").assign(prompt="").to_csv(unnamed, index=False)
+    config = write_config(tmp_path / "no_prompt.yaml", unnamed, stages, store=tmp_path / "no_prompt")
+    assert run_cli("run", str(config)).returncode == 1
+    status = run_cli("status", str(config)).stdout
+    assert "[no_prompt]" in status and "stages.mask.backend.text" in status, status
+    assert len(list((tmp_path / "no_prompt" / "decode").rglob("_COMPLETE.json"))) == 1, "decode stays finished"
+
 
 def test_sam2_backend_prompts_at_the_hand_and_propagates_both_ways(clip, tmp_path):
     from workers.sam_masks import Sam2Mask, Sam2MaskParams
