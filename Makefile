@@ -19,8 +19,8 @@ demo: setup
 	$(VENV)/bin/compose synth --out data/demo --videos 3 --seed 0
 	$(VENV)/bin/compose run configs/local.yaml
 	$(VENV)/bin/compose export lerobot configs/local.yaml --out runs/lerobot --overwrite
-	$(VENV)/bin/compose export mcap configs/local.yaml --out runs/mcap
-	$(VENV)/bin/compose report configs/local.yaml --out runs/report
+	$(VENV)/bin/compose export mcap configs/local.yaml --out runs/mcap --overwrite
+	$(VENV)/bin/compose export report configs/local.yaml --out runs/report --overwrite
 
 test: setup $(LEROBOT_VENV)/.installed
 	LEROBOT_PYTHON=$(abspath $(LEROBOT_VENV))/bin/python $(VENV)/bin/python -m pytest -q

@@ -21,19 +21,12 @@ def main() -> None:
     parser.add_argument("--ray", action="store_true")
     args = parser.parse_args()
     from pipeline.config import load_config
+    from pipeline.launch import make_executor
 
     loaded = load_config(args.config)
     selection = {"force": set(args.stage) or {s.name for s in loaded.stages}} if args.force else {"only": set(args.stage) or None}
     started = time.perf_counter()
-    if args.ray:
-        from pipeline.ray_executor import RayExecutor
-
-        executor = RayExecutor(loaded, progress=False, **selection)
-    else:
-        from pipeline.executor import InProcessExecutor
-
-        executor = InProcessExecutor(loaded, progress=False, **selection)
-    summary = executor.run()
+    summary = make_executor(loaded, address="local" if args.ray else None, progress=False, **selection).run()
     wall = time.perf_counter() - started
     stages = {name: {"done": c.done, "cached": c.cached, "failed": c.failed, "seconds": c.seconds, "frames": c.frames}
               for name, c in summary.stages.items()}

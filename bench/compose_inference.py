@@ -33,9 +33,9 @@ def main() -> None:
     from pipeline.config import load_config
     from pipeline.executor import InProcessExecutor
     from pipeline.plan import Plan
+    from stages.compose import NETWORK_INPUTS, read_video_inputs
     from workers.compose.checkpoint import SHIPPED_CPU_CHECKPOINT, load_model
     from workers.compose.inference import predict_video, window_tensors
-    from workers.compose.inputs import gather_inputs
     from workers.compose.object_cue import ObjectCueParams, object_rotations
     from workers.synth import SynthSpec, write_corpus
 
@@ -48,12 +48,11 @@ def main() -> None:
         loaded = load_config(config)
         InProcessExecutor(loaded, progress=False).run()
         plan = Plan(loaded)
-        slots = plan.video_slots(plan.videos[0])
-        arts = {n: plan.artifacts(slots[n]) for n in ("decode", "mask", "pointmap", "hands")}
+        reader = plan.finished_inputs(plan.videos[0], NETWORK_INPUTS, "the benchmark")
         model = load_model(args.checkpoint or SHIPPED_CPU_CHECKPOINT, "--checkpoint")
 
         started = time.perf_counter()
-        inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], model.config.crop_size)
+        inputs = read_video_inputs(reader, model.config.crop_size)
         gather_s = time.perf_counter() - started
         count = len(inputs)
         frames = np.arange(count - 2)[:, None] + np.arange(3)[None, :]

@@ -69,8 +69,8 @@ def main() -> None:
     for name, seconds in rows.items():
         print(f"| {name} | {args.frames / seconds:.0f} | {1000 * seconds / args.frames:.2f} |")
     print(f"\nreplay / kinematic check per frame: {replay_s / fixed_s:.1f}x with the grasp given, {replay_s / kinematic_s:.1f}x with "
-          f"the grasp search; kinematic check passed: {report['passed']} "
-          f"({'; '.join(report['reasons']) or 'no reasons'}); mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm")
+          f"the grasp search; kinematic check passed: {report.passed} "
+          f"({'; '.join(report.reasons) or 'no reasons'}); mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm")
     os.makedirs("bench/results", exist_ok=True)
     with open("bench/results/robot_checks.json", "w") as f:
         json.dump({"frames": args.frames, "fps": args.fps, "seconds": rows}, f, indent=2)

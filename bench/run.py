@@ -36,7 +36,7 @@ HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SYNTHETIC = {"backend": {"name": "synthetic"}}
 STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": SYNTHETIC, "hands": SYNTHETIC, "catalog": {}}
-VIDEO_STAGES = ["decode", "mask", "pointmap", "hands"]
+VIDEO_STAGES = ["decode", "hands", "mask", "pointmap"]
 SIZE = (320, 240)
 
 
@@ -65,7 +65,7 @@ def corpus(videos: int, frames: int, work: Path) -> Path:
         source_id, video_id = row["video_id"], f"v{i:03d}_f{frames}"
         shutil.copy(base / row["uri"], folder / "videos" / f"{video_id}.mp4")
         shutil.copytree(base / "gt" / source_id, folder / "gt" / video_id)
-        row.update(uri=f"videos/{video_id}.mp4", video_id=video_id, depth_uri=f"gt/{video_id}/depth.parquet")
+        row.update(uri=f"videos/{video_id}.mp4", video_id=video_id, depth_uri=f"gt/{video_id}/depth.parquet", gt_uri=f"gt/{video_id}")
         out_rows.append(row)
     with open(folder / "manifest.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(out_rows[0]))

@@ -1,73 +1,49 @@
-"""The ``compose`` command line.
+"""The ``compose`` command line: the engine's verbs, plus the commands installed packages register.
 
-Heavy libraries (PyAV, OpenCV, torch, Ray, ...) are imported only inside the commands that need
-them, so ``compose --help`` is instant.
+Engine verbs: ``run``, ``status``, ``submit``, ``stages`` and ``export STAGE``. Other commands come
+from the ``compose.commands`` entry-point group (this project's own ``synth``, ``import``, ``eval``
+and ``train`` among them), each a function typer turns into a command. Heavy libraries (PyAV,
+OpenCV, torch, Ray, ...) are imported only inside the commands that need them, so ``compose
+--help`` is instant.
 """
 
 from __future__ import annotations
 
 import logging
-import sys
-from typing import Annotated, Optional
+from importlib.metadata import entry_points
+from typing import Annotated
 
 import typer
 
+from pipeline.console import ConfigArg, ProgressOption, VerboseOption, die, load, parse_assignments, setup_logging
+
+COMMAND_GROUP = "compose.commands"
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="Turn videos of hands handling objects into robot demonstration datasets.")
-
-ConfigArg = Annotated[str, typer.Argument(help="run config YAML, e.g. configs/local.yaml")]
-
-
-def _setup_logging(verbose: bool) -> None:
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-    logger = logging.getLogger("compose")
-    logger.handlers[:] = [handler]
-    logger.setLevel(logging.DEBUG if verbose else logging.INFO)
-    logger.propagate = False
-
-
-def _load(config_path: str):
-    from pipeline.config import ConfigError, load_config
-
-    try:
-        return load_config(config_path)
-    except ConfigError as exc:
-        _die(str(exc))
-
-
-def _die(message: str) -> None:
-    typer.echo(f"error: {message}", err=True)
-    raise typer.Exit(2)
 
 
 @app.command()
 def run(
     config: ConfigArg,
-    stage: Annotated[Optional[list[str]], typer.Option("--stage", help="run only this stage and what it needs; with --force, recompute it and everything downstream")] = None,
+    stage: Annotated[list[str] | None, typer.Option("--stage", help="run only this stage and what it needs; with --force, recompute it and everything downstream")] = None,
     force: Annotated[bool, typer.Option(help="recompute instead of using cached results (all stages, or --stage and its downstream)")] = False,
-    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress", help="progress bar (default: when stderr is a terminal)")] = None,
-    address: Annotated[Optional[str], typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")] = None,
-    verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
+    progress: ProgressOption = None,
+    address: Annotated[str | None, typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")] = None,
+    verbose: VerboseOption = False,
 ) -> None:
     """Run the configured stages over the corpus; cached results are reused."""
     from pipeline.corpus import CorpusError
-    from pipeline.executor import InProcessExecutor
     from pipeline.graph import GraphError
+    from pipeline.launch import make_executor
 
-    _setup_logging(verbose)
-    loaded = _load(config)
+    setup_logging(verbose)
+    loaded = load(config)
     selected = set(stage or [])
     selection = {"force": selected or {s.name for s in loaded.stages}} if force else {"only": selected or None}
     try:
-        if address is not None or loaded.run.executor.kind == "ray":
-            from pipeline.ray_executor import RayExecutor
-
-            executor = RayExecutor(loaded, address=None if address == "local" else address, progress=progress, **selection)
-        else:
-            executor = InProcessExecutor(loaded, progress=progress, **selection)
+        executor = make_executor(loaded, address=address, progress=progress, **selection)
     except (CorpusError, GraphError, ValueError) as exc:
-        _die(str(exc))
+        die(str(exc))
     summary = executor.run()
     typer.echo(summary.render())
     if summary.failed:
@@ -96,7 +72,7 @@ def submit(
 
     from ray.job_submission import JobStatus, JobSubmissionClient
 
-    loaded = _load(config)
+    loaded = load(config)
     project_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     relative = os.path.relpath(loaded.path, project_root)
     config_in_job = loaded.path if relative.startswith("..") else relative
@@ -126,237 +102,81 @@ def status(config: ConfigArg) -> None:
     from pipeline.graph import GraphError
     from pipeline.status import collect_status
 
-    loaded = _load(config)
+    loaded = load(config)
     try:
         report = collect_status(loaded)
     except (CorpusError, GraphError) as exc:
-        _die(str(exc))
+        die(str(exc))
     typer.echo(report.render())
 
 
 @app.command()
-def synth(
-    out: Annotated[str, typer.Option(help="output directory (videos + manifest.csv)")],
-    videos: Annotated[int, typer.Option(min=1, help="number of clips")] = 3,
-    seed: Annotated[int, typer.Option(help="random seed; the same seed gives the same bytes")] = 0,
-    frames: Annotated[int, typer.Option(min=2, help="frames per clip")] = 48,
-    size: Annotated[str, typer.Option(help="frame size WxH")] = "320x240",
-    fps: Annotated[float, typer.Option(min=1, help="frame rate")] = 24.0,
+def export(
+    stage: Annotated[str, typer.Argument(help="the stage whose result to publish, e.g. lerobot, mcap, report")],
+    config: ConfigArg,
+    out: Annotated[str, typer.Option(help="folder to write; replaced as a whole, only once the new one is complete and valid")],
+    overwrite: Annotated[bool, typer.Option(help="replace an existing folder at --out")] = False,
+    set_: Annotated[list[str] | None, typer.Option("--set", help="override a parameter of the stage, KEY=VALUE (YAML value); repeatable")] = None,
+    progress: ProgressOption = None,
+    verbose: VerboseOption = False,
 ) -> None:
-    """Write a small synthetic corpus of videos and its manifest, ready for `compose run`."""
-    from workers.synth import SynthSpec, write_corpus
+    """Run STAGE (added with defaults when the config lacks it; cached) and publish its result at --out.
 
-    try:
-        width, height = (int(v) for v in size.lower().split("x"))
-    except ValueError:
-        _die(f"--size must look like 320x240, got {size!r}")
-    manifest = write_corpus(out, SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps))
-    typer.echo(f"wrote {videos} videos and {manifest}")
-
-
-@app.command("eval")
-def evaluate(
-    pred: Annotated[str, typer.Option(help="a run config (.yaml) or a directory of <video_id>/trajectory.parquet")],
-    gt: Annotated[list[str], typer.Option(help="a ground-truth corpus directory; repeat for one column group per dataset")],
-    out: Annotated[Optional[str], typer.Option(help="write the results as JSON here")] = None,
-) -> None:
-    """Score trajectories against ground truth: RRE, RTE, ARE, ATE, TCC per method variant and dataset."""
-    import json
-
-    from workers.evaluation.predictions import load_predictions
-    from workers.evaluation.report import evaluate as run_evaluation
-
-    try:
-        predictions = load_predictions(pred)
-        report = run_evaluation(predictions, gt)
-    except (FileNotFoundError, ValueError) as exc:
-        _die(str(exc))
-    typer.echo(report.render())
-    if out:
-        with open(out, "w") as f:
-            json.dump(report.to_json(), f, indent=2)
-        typer.echo(f"wrote {out}")
-    if not report.datasets:
-        raise typer.Exit(1)
-
-
-@app.command()
-def train(
-    config: Annotated[str, typer.Argument(help="training config YAML, e.g. configs/train_cpu.yaml")],
-    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress", help="progress bars (default: when stderr is a terminal)")] = None,
-    verbose: Annotated[bool, typer.Option("--verbose", "-v")] = False,
-) -> None:
-    """Train the ComPose network on a corpus with ground truth; rerun the same command to resume."""
+    The result is written to a staging folder beside --out, checked by the stage, and only then
+    renamed into place, so an interrupted or invalid export never leaves half a result.
+    """
     from pipeline.config import ConfigError
-
-    _setup_logging(verbose)
-    from workers.compose.training import load_train_config, train as run_training
-
-    try:
-        final = run_training(load_train_config(config), progress=progress)
-    except (ConfigError, ValueError, FileNotFoundError) as exc:
-        _die(str(exc))
-    typer.echo(f"checkpoint: {final}")
-
-
-export_app = typer.Typer(no_args_is_help=True, help="Export results for other tools (LeRobot, Foxglove).")
-app.add_typer(export_app, name="export")
-
-
-def _run_stage_on_top(config: str, stage: str, overrides: dict | None, progress: bool | None):
-    """Run ``stage`` (added to the config if absent) and what it needs; cached work is reused."""
-    from pipeline.config import ConfigError, with_stage
     from pipeline.corpus import CorpusError
-    from pipeline.executor import InProcessExecutor
     from pipeline.graph import GraphError
+    from pipeline.publish import export as run_export
+    from pipeline.registry import get
+    from pipeline.stage import PublishError
 
+    setup_logging(verbose)
+    loaded = load(config)
     try:
-        loaded = with_stage(_load(config), stage, overrides)
-        if loaded.run.executor.kind == "ray":
-            from pipeline.ray_executor import RayExecutor
-
-            summary = RayExecutor(loaded, progress=progress, only={stage}).run()
-        else:
-            summary = InProcessExecutor(loaded, progress=progress, only={stage}).run()
-    except (ConfigError, CorpusError, GraphError, ValueError) as exc:
-        _die(str(exc))
-    typer.echo(summary.render(), err=True)
-    return loaded, summary
-
-
-def _publish(source_fs, source_dir: str, out: str, overwrite: bool, validate=None) -> None:
-    """Copy a store folder to ``out`` in two phases: a staging folder beside it, checked, then renamed."""
-    import os
-    import shutil
-
-    import pyarrow.fs as pafs
-
-    from pipeline.publish import staging_dir, swap_into_place
-
-    if os.path.exists(out) and not overwrite:
-        _die(f"{os.path.abspath(out)} exists; pass --overwrite to replace it")
-    staging = staging_dir(out)
+        get(stage)
+    except KeyError as exc:
+        die(str(exc.args[0]))
     try:
-        pafs.copy_files(source_dir, staging, source_filesystem=source_fs, destination_filesystem=pafs.LocalFileSystem())
-        if validate is not None:
-            validate(staging)
-        swap_into_place(staging, out)
-    except BaseException:
-        shutil.rmtree(staging, ignore_errors=True)
-        raise
-
-
-@export_app.command("lerobot")
-def export_lerobot(
-    config: ConfigArg,
-    out: Annotated[str, typer.Option(help="dataset root to write (LeRobot v3.0)")],
-    include_failed: Annotated[bool, typer.Option("--include-failed", help="also export videos that failed the feasibility check")] = False,
-    overwrite: Annotated[bool, typer.Option(help="replace an existing dataset at --out")] = False,
-    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress")] = None,
-) -> None:
-    """Write the passing trajectories as a LeRobot v3.0 dataset (one episode per video)."""
-    from pipeline.status import finished_artifacts
-    from workers.export.lerobot import validate_lerobot
-
-    _setup_logging(False)
-    loaded, summary = _run_stage_on_top(config, "lerobot", {"include_failed": True} if include_failed else None, progress)
-    artifacts = finished_artifacts(loaded, "lerobot").get("_corpus")
-    if artifacts is None:
-        _die(f"the lerobot stage did not finish; see `compose status {config}`")
-    record = artifacts.read_json("export.json") or {}
-    if not record.get("exported"):
-        reasons = "; ".join(f"{k}: {v}" for k, v in sorted(record.get("skipped", {}).items()))
-        _die(f"no video passed the feasibility check, nothing to export ({reasons}); --include-failed exports them anyway")
-    try:
-        _publish(artifacts.store.fs, artifacts.file("dataset/"), out, overwrite, validate_lerobot)
-    except ValueError as exc:
-        _die(f"the written dataset failed validation: {exc}")
-    for video_id, reason in sorted(record.get("skipped", {}).items()):
-        typer.echo(f"skipped {video_id}: {reason}")
-    typer.echo(f"wrote {out}: {len(record['exported'])} episodes, {record['total_frames']} frames at {record['fps']} fps")
-
-
-@export_app.command("mcap")
-def export_mcap(
-    config: ConfigArg,
-    out: Annotated[str, typer.Option(help="folder to write <video_id>.mcap files into")],
-    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress")] = None,
-) -> None:
-    """Write one Foxglove-ready MCAP file per finished video."""
-    import os
-
-    from pipeline.status import finished_artifacts
-
-    _setup_logging(False)
-    loaded, _ = _run_stage_on_top(config, "mcap", None, progress)
-    found = finished_artifacts(loaded, "mcap")
-    if not found:
-        _die(f"no video finished the mcap stage; see `compose status {config}`")
-    os.makedirs(out, exist_ok=True)
-    for video_id, artifacts in sorted(found.items()):
-        target = os.path.join(out, f"{video_id}.mcap")
-        with open(target + ".tmp", "wb") as f:
-            f.write(artifacts.read_bytes("video.mcap"))
-        os.replace(target + ".tmp", target)
-    typer.echo(f"wrote {len(found)} MCAP files to {out}")
-
-
-@app.command()
-def report(
-    config: ConfigArg,
-    out: Annotated[str, typer.Option(help="report folder; the page is <out>/index.html")] = "report",
-    overwrite: Annotated[bool, typer.Option(help="replace an existing report folder")] = True,
-    progress: Annotated[Optional[bool], typer.Option("--progress/--no-progress")] = None,
-) -> None:
-    """Write a static HTML report: per-video trajectory, alpha and joint-weight plots, verdicts, run status and timings."""
-    import os
-
-    from workers.export.html_report import write_report
-
-    _setup_logging(False)
-    loaded, _ = _run_stage_on_top(config, "report", None, progress)
-    page = write_report(loaded, out, overwrite)
-    typer.echo(f"wrote {page}")
-    if not os.path.isfile(page):
-        raise typer.Exit(1)
-
-
-DATASET_FORMATS = ("dexycb", "ho3d", "oakink")
-
-
-@app.command("import")
-def import_dataset(
-    dataset: Annotated[str, typer.Argument(help="dexycb, ho3d or oakink")],
-    src: Annotated[str, typer.Option(help="the dataset's root directory, in its official layout")],
-    out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
-    limit: Annotated[Optional[int], typer.Option(min=1, help="convert at most this many videos")] = None,
-    split: Annotated[str, typer.Option(help="HO-3D split: train or evaluation")] = "train",
-) -> None:
-    """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
-    import importlib
-
-    from workers.datasets.gt_corpus import write_gt_corpus
-
-    if dataset not in DATASET_FORMATS:
-        _die(f"unknown dataset {dataset!r}; choose one of {', '.join(DATASET_FORMATS)}")
-    loader = importlib.import_module(f"workers.datasets.{dataset}")
-    options = {"limit": limit, **({"split": split} if dataset == "ho3d" else {})}
-    try:
-        manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
-    except (FileNotFoundError, ValueError) as exc:
-        _die(str(exc))
-    typer.echo(f"wrote {manifest}")
+        result = run_export(loaded, stage, out, overwrite, parse_assignments(set_ or []), progress)
+    except (ConfigError, CorpusError, GraphError, PublishError) as exc:
+        die(str(exc))
+    typer.echo(result.summary.render(), err=True)
+    for line in result.lines:
+        typer.echo(line)
+    typer.echo(f"wrote {result.out}")
 
 
 @app.command()
 def stages() -> None:
-    """List the stages this installation provides."""
+    """List the stages this installation provides: scope, version, what each reads, and which export."""
     from pipeline import registry
+    from pipeline.stage import can_publish
 
     for name in registry.available():
         cls = registry.get(name)
-        typer.echo(f"{name:<14}{cls.scope:<8}v{cls.version:<4}inputs: {', '.join(cls.inputs) or '(source video)'}")
+        reads = ", ".join(str(a) for a in cls.inputs) or "(source video)"
+        typer.echo(f"{name:<14}{cls.scope:<8}v{cls.version:<4}{'export' if can_publish(cls) else '':<8}reads: {reads}")
+
+
+def register_commands(target: typer.Typer) -> None:
+    """Add every command of the ``compose.commands`` entry-point group; one that cannot load is skipped with a warning."""
+    taken = {c.name or getattr(c.callback, "__name__", "") for c in target.registered_commands}
+    for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
+        if ep.name in taken:
+            continue
+        try:
+            target.command(ep.name)(ep.load())
+        except Exception as exc:  # deliberate: a broken plugin must not take the whole CLI down
+            logging.getLogger("compose").warning("command %r (%s) could not be loaded: %s", ep.name, ep.value, exc)
+        taken.add(ep.name)
+
+
+def main() -> None:
+    register_commands(app)
+    app()
 
 
 if __name__ == "__main__":
-    app()
+    main()

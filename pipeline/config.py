@@ -132,6 +132,14 @@ def load_config(path: str) -> LoadedConfig:
     return LoadedConfig(path=os.path.abspath(path), run=run, stages=tuple(specs))
 
 
+def _merged(base: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``overrides`` applied key by key, nested mappings merged rather than replaced."""
+    out = dict(base)
+    for key, value in overrides.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def with_stage(loaded: LoadedConfig, name: str, overrides: dict[str, Any] | None = None) -> LoadedConfig:
     """The config with stage ``name`` added (default parameters) or its parameters updated by ``overrides``.
 
@@ -140,7 +148,7 @@ def with_stage(loaded: LoadedConfig, name: str, overrides: dict[str, Any] | None
     """
     cls = registry.get(name)
     stages = {s.name: s.params.model_dump() for s in loaded.stages}
-    params = {**stages.get(name, {}), **(overrides or {})}
+    params = _merged(stages.get(name, {}), overrides or {})
     try:
         validated = cls.Params.model_validate(params)
     except ValidationError as exc:

@@ -2,7 +2,9 @@
 
 A corpus is either a directory (every video file in it), a glob pattern, or a manifest file
 (``.csv``, ``.jsonl`` or ``.parquet``) with a ``uri`` column and the optional columns in
-``MANIFEST_COLUMNS``. Relative URIs in a manifest are relative to the manifest's directory.
+``MANIFEST_COLUMNS``: ``video_id``, ``prompt``, ``fps``, the intrinsics ``fx, fy, cx, cy``,
+``depth_uri`` (captured depth) and ``gt_uri`` (a folder of ground truth, as ``compose synth`` and
+``compose import`` write it). Relative URIs in a manifest are relative to the manifest's directory.
 
 Video ids become store path components, so they are restricted to ``[A-Za-z0-9._-]``, may not
 start with ``.`` or ``_`` and must be unique. Ids derived from file names are sanitised; ids given
@@ -26,7 +28,8 @@ import pyarrow.parquet as pq
 
 VIDEO_EXTENSIONS = (".mp4", ".mov", ".m4v", ".mkv", ".webm", ".avi")
 INTRINSICS_COLUMNS = ("fx", "fy", "cx", "cy")
-MANIFEST_COLUMNS = ("uri", "video_id", "prompt", "fps", *INTRINSICS_COLUMNS, "depth_uri")
+URI_COLUMNS = ("depth_uri", "gt_uri")
+MANIFEST_COLUMNS = ("uri", "video_id", "prompt", "fps", *INTRINSICS_COLUMNS, *URI_COLUMNS)
 _ID_OK = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _ID_BAD_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
 
@@ -48,6 +51,7 @@ class VideoItem:
     cx: float | None = None
     cy: float | None = None
     depth_uri: str | None = None
+    gt_uri: str | None = None
 
     @property
     def intrinsics(self) -> tuple[float, float, float, float] | None:
@@ -58,17 +62,31 @@ class VideoItem:
 
     def fingerprint(self) -> dict[str, Any]:
         """Everything about the source that can change a root stage's output: the manifest fields
-        plus the size and modification time of the video (and depth) file."""
-        return {**asdict(self), "file": file_stamp(self.uri), "depth_file": file_stamp(self.depth_uri)}
+        plus the size and modification time of the video (and depth) file. Ground truth is not part
+        of it: only the stages that read it have it in their keys (``Stage.side_inputs``)."""
+        fields = {k: v for k, v in asdict(self).items() if k != "gt_uri"}
+        return {**fields, "file": file_stamp(self.uri), "depth_file": file_stamp(self.depth_uri)}
+
+    def side_input(self, column: str) -> dict[str, Any] | None:
+        """The fingerprint of the file or folder that manifest column ``column`` names (None when unset)."""
+        if column not in URI_COLUMNS:
+            raise KeyError(f"{column!r} is not a manifest file column; those are {list(URI_COLUMNS)}")
+        uri = getattr(self, column)
+        return None if uri is None else {"uri": uri, "stamp": file_stamp(uri)}
 
 
 def file_stamp(uri: str | None) -> dict[str, Any] | None:
-    """Size and mtime of a file, or a marker when it is absent; cheap on local disks and object stores."""
+    """Size and mtime of a file (of every file below a folder), or a marker when it is absent;
+    one metadata request (one listing for a folder) on local disks and object stores."""
     if uri is None:
         return None
     try:
         fs, path = pafs.FileSystem.from_uri(uri if "://" in uri else os.path.abspath(uri))
         info = fs.get_file_info(path)
+        if info.type == pafs.FileType.Directory:
+            found = fs.get_file_info(pafs.FileSelector(path, recursive=True))
+            return {"files": {f.path[len(path):].lstrip("/"): [f.size, f.mtime_ns] for f in sorted(found, key=lambda f: f.path)
+                              if f.type == pafs.FileType.File}}
     except (OSError, ValueError) as exc:
         return {"error": str(exc)}
     if info.type == pafs.FileType.NotFound:
@@ -165,16 +183,10 @@ def _items_from_manifest(path: str) -> list[VideoItem]:
         given = [c for c in INTRINSICS_COLUMNS if row.get(c) is not None]
         if given and len(given) != len(INTRINSICS_COLUMNS):
             raise CorpusError(f"{where}: intrinsics need all of {list(INTRINSICS_COLUMNS)}, got only {given}")
-        items.append(
-            VideoItem(
-                video_id=video_id,
-                uri=uri,
-                prompt=None if row.get("prompt") is None else str(row["prompt"]),
-                fps=_positive(row.get("fps"), "fps", where),
-                **{c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS},
-                depth_uri=None if row.get("depth_uri") is None else _resolve(str(row["depth_uri"]), base),
-            )
-        )
+        fields: dict[str, Any] = {c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS}
+        fields.update({c: None if row.get(c) is None else _resolve(str(row[c]), base) for c in URI_COLUMNS})
+        prompt = None if row.get("prompt") is None else str(row["prompt"])
+        items.append(VideoItem(video_id=video_id, uri=uri, prompt=prompt, fps=_positive(row.get("fps"), "fps", where), **fields))
     return items
 
 

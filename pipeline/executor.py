@@ -53,7 +53,7 @@ class Executor:
             for outcomes in self.video_outcomes(runner):
                 for outcome in outcomes:
                     record(summary, outcome)
-                    if outcome.state in ("done", "cached"):
+                    if outcome.state in ("done", "cached") and outcome.video_id is not None and outcome.key is not None:
                         done_keys[outcome.stage][outcome.video_id] = outcome.key
                 bar.update(1)
                 bar.set_postfix_str(progress_line(summary, self.video_stages))

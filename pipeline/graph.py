@@ -1,7 +1,13 @@
-"""The stage graph: the configured stages in dependency order, checked before anything runs."""
+"""The stage graph: the configured stages in dependency order, checked before anything runs.
+
+Edges come from the artifacts each stage declares it reads: every input must be an output its
+producing stage declares, that stage must be configured, and a per-video stage cannot read a
+corpus-level one.
+"""
 
 from __future__ import annotations
 
+from pipeline.artifact import check_declared
 from pipeline.stage import StageSpec
 
 
@@ -15,16 +21,24 @@ class StageGraph:
     def __init__(self, specs: tuple[StageSpec, ...], where: str = "config"):
         by_name = {s.name: s for s in specs}
         for spec in specs:
-            for upstream in spec.cls.inputs:
-                if upstream not in by_name:
+            try:
+                check_declared(spec.name, spec.cls.outputs)
+            except ValueError as exc:
+                raise GraphError(f"{where}: {exc}") from None
+            for artifact in spec.cls.inputs:
+                producer = by_name.get(artifact.stage)
+                if producer is None:
                     raise GraphError(
-                        f"{where}: stage {spec.name!r} reads {upstream!r}, which is not listed under 'stages'; "
-                        f"add {upstream!r} there"
+                        f"{where}: stage {spec.name!r} reads {artifact}, but stage {artifact.stage!r} is not listed "
+                        f"under 'stages'; add {artifact.stage!r} there"
                     )
-                if spec.cls.scope == "video" and by_name[upstream].cls.scope == "corpus":
+                if artifact not in producer.cls.outputs:
                     raise GraphError(
-                        f"{where}: per-video stage {spec.name!r} cannot read corpus-level stage {upstream!r}"
+                        f"{where}: stage {spec.name!r} reads {artifact}, which stage {artifact.stage!r} does not write "
+                        f"(it writes {[str(a) for a in producer.cls.outputs]})"
                     )
+                if spec.cls.scope == "video" and producer.cls.scope == "corpus":
+                    raise GraphError(f"{where}: per-video stage {spec.name!r} cannot read corpus-level stage {artifact.stage!r}")
         self.by_name = by_name
         self.order = self._topological(specs, where)
 
@@ -34,7 +48,7 @@ class StageGraph:
         placed: set[str] = set()
         remaining = list(specs)
         while remaining:
-            ready = [s for s in remaining if all(u in placed for u in s.cls.inputs)]
+            ready = [s for s in remaining if all(u in placed for u in s.cls.upstream())]
             if not ready:
                 raise GraphError(f"{where}: stages {[s.name for s in remaining]} depend on each other in a cycle")
             for spec in ready:
@@ -58,7 +72,7 @@ class StageGraph:
         self._check_names(names)
         out = set(names)
         for spec in self.order:
-            if any(u in out for u in spec.cls.inputs):
+            if any(u in out for u in spec.cls.upstream()):
                 out.add(spec.name)
         return out
 
@@ -68,7 +82,7 @@ class StageGraph:
         out = set(names)
         for spec in reversed(self.order):
             if spec.name in out:
-                out.update(spec.cls.inputs)
+                out.update(spec.cls.upstream())
         return out
 
     def _check_names(self, names: set[str]) -> None:

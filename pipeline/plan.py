@@ -1,8 +1,9 @@
 """Cache keys and the per-(stage, video) state that both the executor and ``compose status`` read.
 
 A key is the hash of (stage name, stage version, the stage's own parameters, its identity, the
-keys of its inputs); a root stage's input is the source video's fingerprint. Changing a stage's
-parameters therefore changes its key and every key downstream of it, and nothing upstream.
+keys of the stages it reads, and the fingerprints of the manifest files it reads besides them);
+a root stage's input is the source video's fingerprint. Changing a stage's parameters therefore
+changes its key and every key downstream of it, and nothing upstream.
 """
 
 from __future__ import annotations
@@ -13,11 +14,12 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from pipeline import layout
+from pipeline.artifact import Artifact, ArtifactDir
 from pipeline.config import LoadedConfig
 from pipeline.corpus import VideoItem, load_corpus
 from pipeline.graph import StageGraph
-from pipeline.stage import Stage, StageSpec
-from pipeline.store import ArtifactDir, Store
+from pipeline.stage import Inputs, Stage, StageSpec
+from pipeline.store import Store
 
 State = Literal["done", "failed", "pending"]
 KEY_LENGTH = 20
@@ -56,12 +58,16 @@ class Plan:
         self.videos: list[VideoItem] = load_corpus(config.run.corpus) if videos is None else videos
         self.stages: dict[str, Stage] = {spec.name: spec.build() for spec in self.graph.order}
         self.identities = {name: stage.identity() for name, stage in self.stages.items()}
+        self.side_inputs = {name: stage.side_inputs() for name, stage in self.stages.items()}
 
     def video_slot(self, spec: StageSpec, video: VideoItem, upstream_keys: dict[str, str]) -> Slot:
-        if spec.cls.inputs:
-            inputs: dict[str, Any] = {u: upstream_keys[u] for u in spec.cls.inputs}
+        upstream = spec.cls.upstream()
+        if upstream:
+            inputs: dict[str, Any] = {u: upstream_keys[u] for u in upstream}
         else:
             inputs = {"source": video.fingerprint()}
+        for column in self.side_inputs[spec.name]:
+            inputs[column] = video.side_input(column)
         return self.slot_at(spec, video.video_id, cache_key(spec, self.identities[spec.name], inputs))
 
     def video_slots(self, video: VideoItem) -> dict[str, Slot]:
@@ -86,7 +92,7 @@ class Plan:
         finished videos, or ``{upstream: {"_corpus": key}}`` for a corpus-level upstream; None
         while a corpus-level upstream has not finished."""
         inputs: dict[str, dict[str, str]] = {}
-        for upstream in spec.cls.inputs:
+        for upstream in spec.cls.upstream():
             if self.graph.by_name[upstream].cls.scope == "corpus":
                 if upstream not in corpus_keys:
                     return None
@@ -94,6 +100,15 @@ class Plan:
             else:
                 inputs[upstream] = dict(sorted(done_keys.get(upstream, {}).items()))
         return inputs
+
+    def finished_inputs(self, video: VideoItem, artifacts: tuple[Artifact, ...], reader: str) -> Inputs | None:
+        """A reader of ``artifacts`` for ``video`` from the current config's finished slots, or None while
+        any of their stages has not finished (for commands that read a run's results)."""
+        slots = self.video_slots(video)
+        needed = dict.fromkeys(a.stage for a in artifacts)
+        if any(stage not in slots or self.completion(slots[stage]) is None for stage in needed):
+            return None
+        return Inputs({stage: self.artifacts(slots[stage]) for stage in needed}, artifacts, reader)
 
     def artifacts(self, slot: Slot) -> ArtifactDir:
         return ArtifactDir(self.store, slot.path, slot.spec.name, slot.spec.cls.outputs)

@@ -61,7 +61,7 @@ class _Worker:
 class StageActor(_Worker):
     """``map_batches`` callable class: the stage's model loads once per actor."""
 
-    def __call__(self, batch: dict[str, Any]) -> dict[str, list]:
+    def __call__(self, batch: dict[str, Any]) -> dict[str, list[Any]]:
         rows = [self.process_row({k: batch[k][i] for k in batch}) for i in range(len(batch["video_id"]))]
         return {k: [r[k] for r in rows] for k in ("video_id", "video", "keys", "outcomes")}
 
@@ -81,7 +81,7 @@ def _run_task(row: dict[str, Any], config: LoadedConfig, stages: tuple[str, ...]
 class RayExecutor(Executor):
     """Runs the per-video stages as a Ray Data pipeline; joins a cluster when ``address`` is set."""
 
-    def __init__(self, config: LoadedConfig, address: str | None = None, **kwargs):
+    def __init__(self, config: LoadedConfig, address: str | None = None, **kwargs: Any):
         super().__init__(config, **kwargs)
         self.address = address if address is not None else config.run.executor.address
         self.options = config.run.executor.stages
@@ -141,7 +141,7 @@ class RayExecutor(Executor):
         if not self.plan.videos:
             return
         rows = [{"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in self.plan.videos]
-        dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
+        dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
         for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0))):
             args = (self.plan.config, op.stages, self.force, self.quarantine_after)
             if op.actor:
@@ -152,6 +152,6 @@ class RayExecutor(Executor):
                 )
             else:
                 compute = ray.data.TaskPoolStrategy(size=op.options.concurrency) if op.options.concurrency else None
-                dataset = dataset.map(_run_task, fn_args=args, num_cpus=op.num_cpus, compute=compute)
+                dataset = dataset.map(_run_task, fn_args=args, num_cpus=op.num_cpus, compute=compute)  # type: ignore[arg-type]  # Ray's stub omits fn_args
         for row in dataset.iter_rows():
             yield [Outcome(**o) for o in json.loads(row["outcomes"])]

@@ -33,15 +33,15 @@ def get(name: str) -> type[Stage]:
         return _registered[name]
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name == name:
-            cls = ep.load()
+            cls: type[Stage] = ep.load()
             if cls.name != name:
                 raise KeyError(f"entry point {name!r} loads a stage named {cls.name!r}")
             _registered[name] = cls
             return cls
-    cls = _from_working_tree(name)
-    if cls is not None:
-        _registered[name] = cls
-        return cls
+    found = _from_working_tree(name)
+    if found is not None:
+        _registered[name] = found
+        return found
     raise KeyError(f"no stage named {name!r}; available: {available()}")
 
 

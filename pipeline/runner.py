@@ -15,12 +15,13 @@ import logging
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Callable, Literal
 
 from pipeline import layout
+from pipeline.artifact import ArtifactDir
 from pipeline.corpus import VideoItem
 from pipeline.plan import Plan, Slot
-from pipeline.stage import CorpusContext, StageError, VideoContext
+from pipeline.stage import CorpusContext, Inputs, StageError, VideoContext
 
 log = logging.getLogger("compose")
 QUARANTINED = "quarantined"
@@ -54,14 +55,16 @@ class StageRunner:
         outcomes = []
         for name in stage_names:
             spec = self.plan.graph.by_name[name]
-            if any(u not in keys for u in spec.cls.inputs):
+            upstream = spec.cls.upstream()
+            if any(u not in keys for u in upstream):
                 outcomes.append(Outcome(name, video.video_id, "blocked"))
                 continue
             slot = self.plan.video_slot(spec, video, keys)
             inputs = {u: self.plan.artifacts(self.plan.slot_at(self.plan.graph.by_name[u], video.video_id, keys[u]))
-                      for u in spec.cls.inputs}
-            outcome = self.execute(slot, lambda out: VideoContext(video=video, inputs=inputs, output=out),
-                                   {u: keys[u] for u in spec.cls.inputs})
+                      for u in upstream}
+            reader = Inputs(inputs, spec.cls.inputs, f"stage {name!r}")
+            outcome = self.execute(slot, lambda out: VideoContext(video=video, inputs=reader, output=out),
+                                   {u: keys[u] for u in upstream})
             if outcome.state in ("done", "cached"):
                 keys[name] = slot.key
             outcomes.append(outcome)
@@ -73,8 +76,8 @@ class StageRunner:
         spec = plan.graph.by_name[name]
         slot = plan.corpus_slot(spec, inputs)
 
-        def context(out):
-            artifacts = {}
+        def context(out: ArtifactDir) -> CorpusContext:
+            artifacts: dict[str, dict[str, ArtifactDir]] = {}
             for upstream, ids in inputs.items():
                 upstream_spec = plan.graph.by_name[upstream]
                 if upstream_spec.cls.scope == "corpus":
@@ -82,11 +85,12 @@ class StageRunner:
                 else:
                     artifacts[upstream] = {v: plan.artifacts(plan.slot_at(upstream_spec, v, k)) for v, k in ids.items()}
             videos = [v for v in plan.videos if any(v.video_id in ids for ids in inputs.values())]
-            return CorpusContext(videos=videos, inputs=artifacts, output=out)
+            return CorpusContext(videos=videos, slots=artifacts, output=out, declared=spec.cls.inputs)
 
         return self.execute(slot, context, inputs), slot
 
-    def execute(self, slot: Slot, make_context, recorded_inputs) -> Outcome:
+    def execute(self, slot: Slot, make_context: Callable[[ArtifactDir], VideoContext | CorpusContext],
+                recorded_inputs: dict[str, Any]) -> Outcome:
         plan, name = self.plan, slot.spec.name
         forced = name in self.force
         if not forced and plan.completion(slot) is not None:
@@ -110,12 +114,12 @@ class StageRunner:
                 self._ready.add(name)
             ctx = make_context(plan.artifacts(slot))
             stage = plan.stages[name]
-            if slot.spec.cls.scope == "video":
+            if isinstance(ctx, VideoContext):
                 stage.process(ctx)
             else:
                 stage.process_corpus(ctx)
             written = ctx.output.sizes()
-            missing = sorted(n for n in slot.spec.cls.outputs if n not in written and not n.endswith("/"))
+            missing = sorted(a.name for a in slot.spec.cls.outputs if a.name not in written and not a.is_folder)
             if missing:
                 raise RuntimeError(f"stage {name!r} finished without writing its declared outputs {missing}")
         except StageError as exc:
@@ -124,6 +128,9 @@ class StageRunner:
         except Exception as exc:  # deliberate: any stage bug fails this slot only, with its traceback
             plan.store.delete_file(attempts_path)
             return self._failed(slot, "error", f"{type(exc).__name__}: {exc}", traceback.format_exc())
+        except BaseException:  # an interrupt (Ctrl-C, SystemExit) ends the run; it is no crash of this slot
+            plan.store.delete_file(attempts_path)
+            raise
         seconds = time.perf_counter() - started
         plan.store.write_json_atomic(
             layout.join(slot.path, layout.COMPLETE_RECORD),

@@ -6,36 +6,14 @@ now would find this cached", and a video whose source or parameters changed show
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Iterator
 
+from pipeline import layout
+from pipeline.artifact import ArtifactDir
 from pipeline.config import LoadedConfig
 from pipeline.plan import Plan, Slot
 from pipeline.stage import StageSpec
-from pipeline.store import ArtifactDir
-from pipeline.summary import Failure, plural
-
-
-@dataclass
-class StageStatus:
-    done: int = 0
-    failed: int = 0
-    pending: int = 0
-
-
-@dataclass
-class StatusReport:
-    videos: int
-    stages: dict[str, StageStatus]
-    failures: list[Failure] = field(default_factory=list)
-
-    def render(self) -> str:
-        lines = [plural(self.videos, "video"), f"{'stage':<14}{'done':>6}{'failed':>8}{'pending':>9}"]
-        for name, s in self.stages.items():
-            lines.append(f"{name:<14}{s.done:>6}{s.failed:>8}{s.pending:>9}")
-        for f in self.failures:
-            lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
-        return "\n".join(lines)
+from pipeline.summary import Failure, StageStatus, StatusReport
 
 
 def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None, str]]:
@@ -46,18 +24,18 @@ def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None,
     """
     done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
     for video in plan.videos:
-        for name, slot in plan.video_slots(video).items():
-            state = plan.state(slot)
-            yield slot.spec, video.video_id, slot, state
+        for name, video_slot in plan.video_slots(video).items():
+            state = plan.state(video_slot)
+            yield video_slot.spec, video.video_id, video_slot, state
             if state == "done":
-                done_keys[name][video.video_id] = slot.key
+                done_keys[name][video.video_id] = video_slot.key
     corpus_keys: dict[str, str] = {}
     for spec in plan.graph.corpus_stages:
         inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
         slot = None if inputs is None else plan.corpus_slot(spec, inputs)
         state = "pending" if slot is None else plan.state(slot)
         yield spec, None, slot, state
-        if state == "done":
+        if slot is not None and state == "done":
             corpus_keys[spec.name] = slot.key
 
 
@@ -67,7 +45,7 @@ def collect_status(config: LoadedConfig) -> StatusReport:
     for spec, _, slot, state in walk_slots(plan):
         counts = report.stages[spec.name]
         setattr(counts, state, getattr(counts, state) + 1)
-        if state == "failed":
+        if state == "failed" and slot is not None:
             record = plan.failure(slot) or {}
             report.failures.append(Failure(spec.name, slot.video_id, record.get("code", "error"), record.get("message", "")))
     return report
@@ -77,5 +55,5 @@ def finished_artifacts(config: LoadedConfig, stage: str) -> dict[str, ArtifactDi
     """The finished outputs of ``stage`` for its current cache keys: video id -> artifacts, or
     ``{"_corpus": artifacts}`` for a corpus-level stage (empty when it has not finished)."""
     plan = Plan(config)
-    return {video_id or "_corpus": plan.artifacts(slot) for spec, video_id, slot, state in walk_slots(plan)
-            if spec.name == stage and state == "done"}
+    return {video_id or layout.CORPUS_SCOPE_DIR: plan.artifacts(slot) for spec, video_id, slot, state in walk_slots(plan)
+            if spec.name == stage and state == "done" and slot is not None}

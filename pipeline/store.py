@@ -17,7 +17,6 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from pipeline import layout
 
 
 def _is_uri(text: str) -> bool:
@@ -34,11 +33,11 @@ class Store:
         self.fs, self.root = pafs.FileSystem.from_uri(uri)
         self._local = isinstance(self.fs, pafs.LocalFileSystem)
 
-    def __reduce__(self):
+    def __reduce__(self) -> tuple[type[Store], tuple[str]]:
         return (Store, (self.uri,))
 
     def exists(self, path: str) -> bool:
-        return self.fs.get_file_info(path).type != pafs.FileType.NotFound
+        return bool(self.fs.get_file_info(path).type != pafs.FileType.NotFound)
 
     def ensure_dir(self, path: str) -> None:
         self.fs.create_dir(path, recursive=True)
@@ -55,7 +54,7 @@ class Store:
 
     def read_bytes(self, path: str) -> bytes:
         with self.fs.open_input_stream(path) as f:
-            return f.read()
+            return bytes(f.read())
 
     def write_bytes_atomic(self, path: str, data: bytes) -> None:
         """Write ``data`` so that readers see either nothing or all of it."""
@@ -71,9 +70,10 @@ class Store:
     def read_json(self, path: str) -> dict[str, Any] | None:
         """The JSON object at ``path``, or None when there is none (or it is unreadable)."""
         try:
-            return json.loads(self.read_bytes(path))
+            value = json.loads(self.read_bytes(path))
         except (FileNotFoundError, OSError, json.JSONDecodeError):
             return None
+        return value if isinstance(value, dict) else None
 
     def write_json_atomic(self, path: str, obj: Any) -> None:
         self.write_bytes_atomic(path, json.dumps(obj, indent=2, sort_keys=True).encode() + b"\n")
@@ -83,74 +83,3 @@ class Store:
 
     def read_table(self, path: str, columns: list[str] | None = None) -> pa.Table:
         return pq.read_table(path, columns=columns, filesystem=self.fs)
-
-
-class ArtifactDir:
-    """The artifact directory of one (stage, video, key): what a stage reads from or writes to.
-
-    ``schemas`` maps each declared artifact name to its Arrow schema (None for non-table files);
-    writing an undeclared artifact, or a table whose schema differs from the declared one, is an
-    error, so a stage's outputs are always what it says they are.
-    """
-
-    def __init__(self, store: Store, path: str, stage: str, schemas: dict[str, pa.Schema | None]):
-        self.store = store
-        self.path = path
-        self.stage = stage
-        self.schemas = schemas
-
-    def file(self, name: str) -> str:
-        """The full store path of artifact ``name`` (for writers that take a path and filesystem)."""
-        self._check_declared(name)
-        return layout.join(self.path, name)
-
-    def _check_declared(self, name: str) -> None:
-        """Declared names are files, or folders (ending in ``/``) whose files the stage names freely."""
-        if name not in self.schemas and not any(k.endswith("/") and name.startswith(k) and len(name) > len(k) for k in self.schemas):
-            raise KeyError(
-                f"stage {self.stage!r} has no artifact named {name!r}; declared: {sorted(self.schemas)}"
-            )
-
-    def write_table(self, name: str, table: pa.Table) -> None:
-        self._check_declared(name)
-        expected = self.schemas[name]
-        if expected is not None and not table.schema.equals(expected, check_metadata=False):
-            raise TypeError(
-                f"stage {self.stage!r} wrote artifact {name!r} with schema\n{table.schema}\n"
-                f"but declares\n{expected}"
-            )
-        if "/" in name:
-            self.store.ensure_dir(self.file(name).rsplit("/", 1)[0])
-        self.store.write_table(self.file(name), table)
-
-    def read_table(self, name: str, columns: list[str] | None = None) -> pa.Table:
-        return self.store.read_table(self.file(name), columns=columns)
-
-    def write_json(self, name: str, obj: Any) -> None:
-        self.store.write_json_atomic(self.file(name), obj)
-
-    def read_json(self, name: str) -> dict[str, Any] | None:
-        return self.store.read_json(self.file(name))
-
-    def write_bytes(self, name: str, data: bytes) -> None:
-        path = self.file(name)
-        if "/" in name:
-            self.store.ensure_dir(path.rsplit("/", 1)[0])
-        self.store.write_bytes_atomic(path, data)
-
-    def read_bytes(self, name: str) -> bytes:
-        return self.store.read_bytes(self.file(name))
-
-    def sizes(self) -> dict[str, int]:
-        """Size in bytes of every declared artifact that exists."""
-        out = {}
-        for name in sorted(self.schemas):
-            path = layout.join(self.path, name)
-            info = self.store.fs.get_file_info(path)
-            if info.type == pafs.FileType.File:
-                out[name] = info.size
-            elif name.endswith("/") and info.type == pafs.FileType.Directory:
-                found = self.store.fs.get_file_info(pafs.FileSelector(path, recursive=True))
-                out[name] = sum(f.size for f in found if f.type == pafs.FileType.File)
-        return out
-

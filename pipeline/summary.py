@@ -1,8 +1,9 @@
-"""Per-stage counters and timings of one run, and how they are printed."""
+"""Per-stage counters and timings of one run, the store's per-stage status, and how both are printed."""
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 
 def plural(count: int, noun: str) -> str:
@@ -48,7 +49,7 @@ class RunSummary:
     def failed(self) -> bool:
         return bool(self.failures)
 
-    def to_json(self) -> dict:
+    def to_json(self) -> dict[str, Any]:
         return asdict(self)
 
     def render(self) -> str:
@@ -60,6 +61,30 @@ class RunSummary:
             per_video = f"{c.seconds / c.done:.2f}" if c.done else "-"
             fps = f"{c.frames / c.seconds:.1f}" if c.frames and c.seconds > 0 else "-"
             lines.append(f"{name:<14}{c.done:>6}{c.cached:>8}{c.failed:>8}{c.blocked:>9}{per_video:>10}{fps:>10}")
+        for f in self.failures:
+            lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
+        return "\n".join(lines)
+
+
+@dataclass
+class StageStatus:
+    done: int = 0
+    failed: int = 0
+    pending: int = 0
+
+
+@dataclass
+class StatusReport:
+    """Per stage, how many videos are done / failed / pending for a config as it is now, and why each failure failed."""
+
+    videos: int
+    stages: dict[str, StageStatus]
+    failures: list[Failure] = field(default_factory=list)
+
+    def render(self) -> str:
+        lines = [plural(self.videos, "video"), f"{'stage':<14}{'done':>6}{'failed':>8}{'pending':>9}"]
+        for name, s in self.stages.items():
+            lines.append(f"{name:<14}{s.done:>6}{s.failed:>8}{s.pending:>9}")
         for f in self.failures:
             lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
         return "\n".join(lines)

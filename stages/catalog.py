@@ -8,20 +8,24 @@ from __future__ import annotations
 
 import pyarrow as pa
 
+from pipeline.artifact import Artifact
 from pipeline.stage import CorpusContext, Resources, Stage
-from stages.decode import VIDEO_SCHEMA
+from stages.decode import VIDEO
+from workers.formats import VIDEO_SCHEMA
+
+CATALOG = Artifact("catalog", "catalog.parquet", VIDEO_SCHEMA)
 
 
 class Catalog(Stage):
     name = "catalog"
     version = "1"
     scope = "corpus"
-    inputs = ("decode",)
-    outputs = {"catalog.parquet": VIDEO_SCHEMA}
+    inputs = (VIDEO,)
+    outputs = (CATALOG,)
     resources = Resources(num_cpus=0.25)
 
     def process_corpus(self, ctx: CorpusContext) -> None:
-        decoded = ctx.inputs["decode"]
-        tables = [decoded[video_id].read_table("video.parquet") for video_id in sorted(decoded)]
+        ids = sorted(v.video_id for v in ctx.videos if ctx.has(v.video_id, VIDEO))
+        tables = [ctx.inputs(video_id).read_table(VIDEO) for video_id in ids]
         table = pa.concat_tables(tables) if tables else VIDEO_SCHEMA.empty_table()
-        ctx.output.write_table("catalog.parquet", table.cast(VIDEO_SCHEMA))
+        ctx.output.write_table(CATALOG, table.cast(VIDEO_SCHEMA))

@@ -6,10 +6,10 @@ Outputs, one row per decoded frame or consecutive frame pair:
   ``R_0 = I`` (no object template: the object frame is the first frame's camera-aligned one);
 - ``pairs.parquet`` (``PAIRS_SCHEMA``): per pair i -> i+1, R_obj, R_hand, alpha, the fused rotation
   and the 21 joint weights, from which the eval rebuilds the alpha = 0 / 1 / 0.5 variants;
-- ``translation.parquet``: per frame the point-cloud centroid ``centroid_xyz_m``, the learned residual
-  ``delta_xyz_m`` and whether the frame had object points (``observed``);
-- ``compose.json``: the checkpoint used (directory and weights digest), so later stages that run
-  the same network (anchor) use the same model.
+- ``translation.parquet`` (``TRANSLATION_SCHEMA``): per frame the point-cloud centroid, the learned
+  residual and whether the frame had object points;
+- ``compose.json`` (``ComposeInfo``): the checkpoint used (directory and weights digest), so later
+  stages that run the same network (anchor) use the same model.
 The checkpoint is a local directory written by ``compose train`` or a hub id; the default is the
 ``cpu`` checkpoint shipped in ``workers/compose/checkpoints/cpu``.
 """
@@ -18,17 +18,30 @@ from __future__ import annotations
 
 import hashlib
 import os
-from typing import Literal
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
-from pipeline.stage import Resources, Stage, StageError, StageParams, VideoContext
+from pipeline.artifact import Artifact
+from pipeline.stage import Inputs, Resources, Stage, StageError, StageParams, VideoContext
+from stages.decode import FRAMES, VIDEO, read_frames
+from stages.hands import HANDS, read_hands
+from stages.mask import MASKS, read_masks
+from stages.pointmap import POINTS, read_points
+from workers.compose import SHIPPED_CPU_CHECKPOINT
+from workers.compose.inputs import VideoInputs, build_inputs
 from workers.compose.object_cue import ObjectCueParams
-from workers.tables import NUM_JOINTS, PAIRS_SCHEMA, QUAT, TRAJECTORY_SCHEMA, VEC3, fixed_list, trajectory_table
+from workers.devices import Device
+from workers.formats import PAIRS_SCHEMA, QUAT, TRAJECTORY_SCHEMA, TRANSLATION_SCHEMA, VEC3, ComposeInfo, fixed_list, trajectory_table
+from workers.geometry.hand import NUM_JOINTS
 
-TRANSLATION_SCHEMA = pa.schema([("frame_index", pa.int32()), ("centroid_xyz_m", VEC3), ("delta_xyz_m", VEC3), ("observed", pa.bool_())])
+TRAJECTORY = Artifact("compose", "trajectory.parquet", TRAJECTORY_SCHEMA)
+PAIRS = Artifact("compose", "pairs.parquet", PAIRS_SCHEMA)
+TRANSLATION = Artifact("compose", "translation.parquet", TRANSLATION_SCHEMA)
+INFO = Artifact("compose", "compose.json", ComposeInfo)
+NETWORK_INPUTS = (FRAMES, VIDEO, MASKS, POINTS, HANDS)
 CHECKPOINT_KEY = "stages.compose.checkpoint"
 
 
@@ -38,14 +51,15 @@ class ComposeParams(StageParams):
     window: int = Field(3, ge=2, description="frames per network window; windows slide by one frame")
     batch_size: int = Field(32, ge=1, description="windows per network call")
     crop_margin: float = Field(1.3, ge=1.0)
-    device: Literal["cpu", "cuda", "auto"] = "auto"
+    device: Device = "auto"
     object_cue: ObjectCueParams = ObjectCueParams()
 
 
 _HASHES: dict[tuple[str, int, int], str] = {}
 
 
-def _file_digest(path: str) -> str:
+def file_digest(path: str) -> str:
+    """SHA-256 of a file, computed once per process for each (path, size, mtime)."""
     stat = os.stat(path)
     key = (path, stat.st_size, stat.st_mtime_ns)
     if key not in _HASHES:
@@ -54,25 +68,29 @@ def _file_digest(path: str) -> str:
     return _HASHES[key]
 
 
+def read_video_inputs(inputs: Inputs, crop_size: int, margin: float = 1.3, min_object_points: int = 30,
+                      cloud_points: int = 128) -> VideoInputs:
+    """The network's inputs for one video, from a reader of ``NETWORK_INPUTS``."""
+    return build_inputs(read_frames(inputs), read_masks(inputs), read_points(inputs), read_hands(inputs), crop_size, margin,
+                        min_object_points, cloud_points)
+
+
 class Compose(Stage):
     name = "compose"
     version = "2"
-    inputs = ("decode", "mask", "pointmap", "hands")
-    outputs = {"trajectory.parquet": TRAJECTORY_SCHEMA, "pairs.parquet": PAIRS_SCHEMA, "translation.parquet": TRANSLATION_SCHEMA,
-               "compose.json": None}
+    inputs = NETWORK_INPUTS
+    outputs = (TRAJECTORY, PAIRS, TRANSLATION, INFO)
     Params = ComposeParams
     resources = Resources(num_cpus=1.0)
     params: ComposeParams
 
     def checkpoint_name(self) -> str:
-        from workers.compose.checkpoint import SHIPPED_CPU_CHECKPOINT
-
         return self.params.checkpoint or SHIPPED_CPU_CHECKPOINT
 
-    def identity(self) -> dict:
+    def identity(self) -> dict[str, Any]:
         name = self.checkpoint_name()
         weights = os.path.join(name, "model.safetensors")
-        return {"checkpoint": _file_digest(weights) if os.path.isfile(weights) else name}
+        return {"checkpoint": file_digest(weights) if os.path.isfile(weights) else name}
 
     def setup(self) -> None:
         from workers.compose.checkpoint import CheckpointError, load_model, resolve_checkpoint
@@ -87,30 +105,29 @@ class Compose(Stage):
 
     def process(self, ctx: VideoContext) -> None:
         from workers.compose.inference import predict_video
-        from workers.compose.inputs import gather_inputs
         from workers.geometry.rotations import matrix_to_quat
 
         p = self.params
-        inputs = gather_inputs(ctx.inputs["decode"], ctx.inputs["mask"], ctx.inputs["pointmap"], ctx.inputs["hands"],
-                               self.model.config.crop_size, p.crop_margin, p.object_cue.min_points, self.model.config.cloud_points)
+        inputs = read_video_inputs(ctx.inputs, self.model.config.crop_size, p.crop_margin, p.object_cue.min_points,
+                                   self.model.config.cloud_points)
         if len(inputs) < 2:
             raise StageError("too_short", f"ComPose needs at least 2 decoded frames, this video has {len(inputs)}")
         if not inputs.obj_ok.any() and not inputs.hand_ok.any():
             raise StageError("no_cues", "no frame has object points or a detected hand: check the mask, pointmap and hands outputs")
         pred = predict_video(self.model, inputs, p.window, p.batch_size, p.object_cue, self.device)
-        ctx.output.write_table("trajectory.parquet", trajectory_table(
+        ctx.output.write_table(TRAJECTORY, trajectory_table(
             inputs.frame_index, inputs.source_frame_index, inputs.timestamp_s, matrix_to_quat(pred.rotations), pred.translations, pred.valid))
-        ctx.output.write_table("pairs.parquet", pa.Table.from_arrays([
+        ctx.output.write_table(PAIRS, pa.Table.from_arrays([
             pa.array(inputs.frame_index[:-1].astype(np.int32)), pa.array(inputs.frame_index[1:].astype(np.int32)),
             fixed_list(matrix_to_quat(pred.r_obj), QUAT), fixed_list(matrix_to_quat(pred.r_hand), QUAT),
             pa.array(pred.alpha, pa.float64()), fixed_list(matrix_to_quat(pred.r_fused), QUAT),
             pa.array(pred.obj_ok), fixed_list(pred.weights, pa.list_(pa.float64(), NUM_JOINTS)),
         ], schema=PAIRS_SCHEMA))
-        ctx.output.write_table("translation.parquet", pa.Table.from_arrays([
+        ctx.output.write_table(TRANSLATION, pa.Table.from_arrays([
             pa.array(inputs.frame_index.astype(np.int32)), fixed_list(np.nan_to_num(pred.centroid), VEC3),
             fixed_list(pred.delta, VEC3), pa.array(inputs.obj_ok),
         ], schema=TRANSLATION_SCHEMA))
-        ctx.output.write_json("compose.json", {
-            "checkpoint": self.checkpoint_dir, "weights_sha256": _file_digest(os.path.join(self.checkpoint_dir, "model.safetensors")),
-            "backbone_id": p.backbone_id, "window": p.window, "crop_margin": p.crop_margin})
+        ctx.output.write_json(INFO, ComposeInfo(
+            checkpoint=self.checkpoint_dir, weights_sha256=file_digest(os.path.join(self.checkpoint_dir, "model.safetensors")),
+            backbone_id=p.backbone_id, window=p.window, crop_margin=p.crop_margin))
         ctx.frames = len(inputs)

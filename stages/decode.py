@@ -26,47 +26,21 @@ from __future__ import annotations
 
 import math
 import os
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.fs as pafs
 from pydantic import Field
 
+from pipeline.artifact import Artifact
 from pipeline.corpus import VideoItem
-from pipeline.stage import Resources, Stage, StageError, StageParams, VideoContext
-from pipeline.store import ArtifactDir
+from pipeline.stage import Inputs, Resources, Stage, StageError, StageParams, VideoContext
+from workers.formats import FRAMES_SCHEMA, VIDEO_SCHEMA, encode_frame
+from workers.tracks import Frames
 
-FRAMES_SCHEMA = pa.schema(
-    [
-        ("frame_index", pa.int32()),
-        ("source_frame_index", pa.int32()),
-        ("timestamp_s", pa.float64()),
-        ("jpeg", pa.binary()),
-    ]
-)
-
-VIDEO_SCHEMA = pa.schema(
-    [
-        ("video_id", pa.string()),
-        ("uri", pa.string()),
-        ("prompt", pa.string()),
-        ("width", pa.int32()),
-        ("height", pa.int32()),
-        ("source_width", pa.int32()),
-        ("source_height", pa.int32()),
-        ("rotation_deg", pa.int32()),
-        ("num_frames", pa.int32()),
-        ("num_source_frames", pa.int32()),
-        ("source_fps", pa.float64()),
-        ("duration_s", pa.float64()),
-        ("fx", pa.float64()),
-        ("fy", pa.float64()),
-        ("cx", pa.float64()),
-        ("cy", pa.float64()),
-        ("intrinsics_source", pa.string()),
-        ("depth_uri", pa.string()),
-    ]
-)
+FRAMES = Artifact("decode", "frames.parquet", FRAMES_SCHEMA)
+VIDEO = Artifact("decode", "video.parquet", VIDEO_SCHEMA)
 
 _CONTAINER_MAGIC: tuple[tuple[int, bytes], ...] = (
     (4, b"ftyp"),  # MP4 / MOV / M4V / 3GP
@@ -113,7 +87,7 @@ def output_size(width: int, height: int, long_side: int) -> tuple[int, int]:
     return max(2, int(round(width * scale / 2)) * 2), max(2, int(round(height * scale / 2)) * 2)
 
 
-def _open_source(uri: str):
+def _open_source(uri: str) -> Any:
     """Check the file behind ``uri`` and open it; each way of being unusable has its own error code.
 
     Returns what ``av.open`` takes: the local path, or an open pyarrow file for remote stores.
@@ -153,7 +127,7 @@ class Decode(Stage):
 
     name = "decode"
     version = "1"
-    outputs = {"frames.parquet": FRAMES_SCHEMA, "video.parquet": VIDEO_SCHEMA}
+    outputs = (FRAMES, VIDEO)
     Params = DecodeParams
     resources = Resources(num_cpus=1.0)
     params: DecodeParams
@@ -176,12 +150,12 @@ class Decode(Stage):
             container.seek(0)
             keep = subsample_indices(num_source, self.params.max_frames)
             frames, meta = self._decode(container, stream, keep, num_source, video, cv2)
-        ctx.output.write_table("frames.parquet", pa.Table.from_pydict(frames, schema=FRAMES_SCHEMA))
-        ctx.output.write_table("video.parquet", pa.Table.from_pylist([meta], schema=VIDEO_SCHEMA))
+        ctx.output.write_table(FRAMES, pa.Table.from_pydict(frames, schema=FRAMES_SCHEMA))
+        ctx.output.write_table(VIDEO, pa.Table.from_pylist([meta], schema=VIDEO_SCHEMA))
         ctx.frames = len(frames["frame_index"])
 
     @staticmethod
-    def _count_frames(container, stream, uri: str) -> int:
+    def _count_frames(container: Any, stream: Any, uri: str) -> int:
         """Frames in the stream, by demuxing packets (exact, and far cheaper than decoding)."""
         import av
 
@@ -193,7 +167,8 @@ class Decode(Stage):
             raise StageError("corrupt", f"video file {uri!r} has a video stream with no frames")
         return count
 
-    def _decode(self, container, stream, keep: np.ndarray, num_source: int, video: VideoItem, cv2):
+    def _decode(self, container: Any, stream: Any, keep: np.ndarray, num_source: int, video: VideoItem,
+                cv2: Any) -> tuple[dict[str, list[Any]], dict[str, Any]]:
         import av
 
         stream.thread_type = "AUTO"
@@ -207,7 +182,6 @@ class Decode(Stage):
         first_time: float | None = None
         src_w = src_h = out_w = out_h = 0
         ordinal = -1
-        encode_args = [int(cv2.IMWRITE_JPEG_QUALITY), self.params.jpeg_quality]
         try:
             for frame in container.decode(stream):
                 ordinal += 1
@@ -225,13 +199,10 @@ class Decode(Stage):
                 out_w, out_h = output_size(src_w, src_h, self.params.long_side)
                 if (out_w, out_h) != (src_w, src_h):
                     rgb = cv2.resize(rgb, (out_w, out_h), interpolation=cv2.INTER_AREA)
-                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), encode_args)
-                if not ok:
-                    raise StageError("error", f"JPEG encoding failed at frame {ordinal}")
                 frame_idx.append(len(frame_idx))
                 source_idx.append(ordinal)
                 times.append((frame.time - first_time) if frame.time is not None else math.nan)
-                jpegs.append(buf.tobytes())
+                jpegs.append(encode_frame(rgb, self.params.jpeg_quality))
                 if ordinal >= last_wanted:
                     break
         except av.error.FFmpegError as exc:
@@ -249,7 +220,7 @@ class Decode(Stage):
             span = times[-1] - times[0]
             source_fps = (source_idx[-1] - source_idx[0]) / span if span > 0 else 30.0
         fx, fy, cx, cy, intrinsics_source = self._intrinsics(video, src_w, src_h, out_w, out_h)
-        meta = {
+        meta: dict[str, Any] = {
             "video_id": video.video_id,
             "uri": video.uri,
             "prompt": video.prompt,
@@ -269,10 +240,11 @@ class Decode(Stage):
             "intrinsics_source": intrinsics_source,
             "depth_uri": video.depth_uri,
         }
-        frames = {"frame_index": frame_idx, "source_frame_index": source_idx, "timestamp_s": times, "jpeg": jpegs}
+        frames: dict[str, list[Any]] = {"frame_index": frame_idx, "source_frame_index": source_idx, "timestamp_s": times,
+                                        "jpeg": jpegs}
         return frames, meta
 
-    def _intrinsics(self, video: VideoItem, src_w: int, src_h: int, out_w: int, out_h: int):
+    def _intrinsics(self, video: VideoItem, src_w: int, src_h: int, out_w: int, out_h: int) -> tuple[float, float, float, float, str]:
         sx, sy = out_w / src_w, out_h / src_h
         if video.intrinsics is not None:
             fx, fy, cx, cy = video.intrinsics
@@ -281,12 +253,15 @@ class Decode(Stage):
         return f, f, (out_w - 1) / 2.0, (out_h - 1) / 2.0, "default_hfov"
 
 
-def read_frames_rgb(decoded: ArtifactDir, indices: list[int] | None = None) -> list[np.ndarray]:
-    """Decode stored frames (all, or the given ``frame_index`` values) back to RGB arrays (H, W, 3) uint8."""
-    import cv2
-
-    table = decoded.read_table("frames.parquet", columns=["frame_index", "jpeg"])
-    jpegs = table.column("jpeg").to_pylist()
-    chosen = range(len(jpegs)) if indices is None else indices
-    return [cv2.cvtColor(cv2.imdecode(np.frombuffer(jpegs[i], np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
-            for i in chosen]
+def read_frames(inputs: Inputs) -> Frames:
+    """The decoded video of a reader that declares ``FRAMES`` and ``VIDEO``; pixels are read when first used."""
+    table = inputs.read_table(FRAMES, columns=["frame_index", "source_frame_index", "timestamp_s"])
+    meta = inputs.read_table(VIDEO).to_pylist()[0]
+    return Frames(
+        frame_index=table.column("frame_index").to_numpy(), source_frame_index=table.column("source_frame_index").to_numpy(),
+        timestamp_s=table.column("timestamp_s").to_numpy(), width=int(meta["width"]), height=int(meta["height"]),
+        source_width=int(meta["source_width"]), source_height=int(meta["source_height"]),
+        intrinsics=(float(meta["fx"]), float(meta["fy"]), float(meta["cx"]), float(meta["cy"])),
+        intrinsics_source=str(meta["intrinsics_source"]),
+        load_jpegs=lambda: inputs.read_table(FRAMES, columns=["jpeg"]).column("jpeg").to_pylist(),
+    )

@@ -22,9 +22,16 @@ Outputs: ``robot.parquet`` (per frame) and ``feasibility.json``: ``passed``, ``r
 
 from __future__ import annotations
 
+from typing import Any
+
+from pipeline.artifact import Artifact
 from pipeline.stage import Resources, Stage, StageError, StageParams, VideoContext
-from workers.robot.feasibility import ROBOT_SCHEMA, FeasibilityParams
-from workers.tables import column_array
+from stages.anchor import WORLD
+from workers.formats import ROBOT_SCHEMA, FeasibilityVerdict, column_array
+from workers.robot.feasibility import FeasibilityParams
+
+ROBOT = Artifact("feasibility", "robot.parquet", ROBOT_SCHEMA)
+VERDICT = Artifact("feasibility", "feasibility.json", FeasibilityVerdict)
 
 
 class FeasibilityStageParams(StageParams, FeasibilityParams):
@@ -34,8 +41,8 @@ class FeasibilityStageParams(StageParams, FeasibilityParams):
 class Feasibility(Stage):
     name = "feasibility"
     version = "1"
-    inputs = ("anchor",)
-    outputs = {"robot.parquet": ROBOT_SCHEMA, "feasibility.json": None}
+    inputs = (WORLD,)
+    outputs = (ROBOT, VERDICT)
     Params = FeasibilityStageParams
     resources = Resources(num_cpus=1.0)
     params: FeasibilityStageParams
@@ -43,10 +50,10 @@ class Feasibility(Stage):
     def setup(self) -> None:
         from workers.robot.panda import PandaKinematics
 
-        self.envs = {}
+        self.envs: dict[float, Any] = {}
         self.kinematics = PandaKinematics.from_env(self.env_for(24.0))
 
-    def env_for(self, fps: float):
+    def env_for(self, fps: float) -> Any:
         """The robosuite scene whose control rate is ``fps`` (one per distinct video frame rate)."""
         from workers.robot.panda import make_env
 
@@ -63,12 +70,12 @@ class Feasibility(Stage):
         from workers.geometry.rotations import quat_to_matrix
         from workers.robot.feasibility import assess
 
-        table = ctx.inputs["anchor"].read_table("world_trajectory.parquet")
+        table = ctx.inputs.read_table(WORLD)
         if len(table) < 2:
             raise StageError("too_short", f"the trajectory has {len(table)} frames; feasibility needs at least 2")
-        robot, report = assess(self.kinematics, self.env_for, table.column("frame_index").to_numpy(),
-                               table.column("timestamp_s").to_numpy(), quat_to_matrix(column_array(table, "quat_xyzw", (4,))),
-                               column_array(table, "t_xyz_m", (3,)), self.params)
-        ctx.output.write_table("robot.parquet", robot)
-        ctx.output.write_json("feasibility.json", report)
+        robot, verdict = assess(self.kinematics, self.env_for, table.column("frame_index").to_numpy(),
+                                table.column("timestamp_s").to_numpy(), quat_to_matrix(column_array(table, "quat_xyzw", (4,))),
+                                column_array(table, "t_xyz_m", (3,)), self.params)
+        ctx.output.write_table(ROBOT, robot)
+        ctx.output.write_json(VERDICT, verdict)
         ctx.frames = len(table)

@@ -1,64 +1,71 @@
 """hands: per-frame 21 hand joints (MediaPipe / OpenPose order) in pixels and camera metres.
 
-Output ``hands.parquet``, one row per decoded frame: ``detected`` (False: no hand found, joints
-are NaN, never invented), ``joints_px`` (decoded-frame pixels), ``joints_cam_m`` (OpenCV camera
-frame), ``handedness`` and ``score``.
+Output ``hands.parquet`` (``HANDS_SCHEMA``), one row per decoded frame: ``detected`` (False: no
+hand found, joints are NaN, never invented), ``joints_px`` (decoded-frame pixels), ``joints_cam_m``
+(OpenCV camera frame), ``handedness`` and ``score``. Backends: ``workers.backends.hands``.
 """
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
-from pydantic import Field
+from pydantic import Field, SerializeAsAny, field_validator
 
-from pipeline.stage import Resources, StageParams, VideoContext
+from pipeline.artifact import Artifact
+from pipeline.stage import Inputs, Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
-from workers.mediapipe_hands import MediaPipeHandsParams
-from workers.provided import ProvidedHandsParams
-from workers.synthetic.hands import SyntheticHandsParams
-from workers.wilor_hands import WiLoRHandsParams
-from workers.tables import JOINTS_2D, JOINTS_3D, fixed_list
+from stages.decode import FRAMES, VIDEO, read_frames
+from workers.backends import BackendParams
+from workers.backends.hands import HANDS_BACKENDS
+from workers.formats import HANDS_SCHEMA, JOINTS_2D, JOINTS_3D, column_array, fixed_list
+from workers.geometry.hand import NUM_JOINTS
+from workers.tracks import HandTrack
 
-HANDS_SCHEMA = pa.schema(
-    [
-        ("frame_index", pa.int32()),
-        ("detected", pa.bool_()),
-        ("joints_px", JOINTS_2D),
-        ("joints_cam_m", JOINTS_3D),
-        ("handedness", pa.string()),
-        ("score", pa.float32()),
-    ]
-)
+HANDS = Artifact("hands", "hands.parquet", HANDS_SCHEMA)
 
 
 class HandsParams(StageParams):
-    backend: Annotated[SyntheticHandsParams | ProvidedHandsParams | MediaPipeHandsParams | WiLoRHandsParams,
-                       Field(discriminator="name")] = Field(
-        default_factory=MediaPipeHandsParams, description="which estimator (its ``name``), and its settings")
+    backend: SerializeAsAny[BackendParams] = Field(default_factory=HANDS_BACKENDS.default_params,
+                                                   description=f"which estimator (its name: {', '.join(HANDS_BACKENDS.names())}), and its settings")
+
+    @field_validator("backend", mode="before")
+    @classmethod
+    def _backend(cls, value: Any) -> BackendParams:
+        return HANDS_BACKENDS.parse(value)
 
 
-def hands_table(frame_index, detected, joints_px, joints_cam, handedness, score) -> pa.Table:
+def hands_table(frame_index: np.ndarray, track: HandTrack) -> pa.Table:
     return pa.Table.from_arrays(
-        [pa.array(np.asarray(frame_index, np.int32)), pa.array(np.asarray(detected, bool)), fixed_list(joints_px, JOINTS_2D),
-         fixed_list(joints_cam, JOINTS_3D), pa.array(list(handedness), pa.string()), pa.array(np.asarray(score, np.float32))],
+        [pa.array(np.asarray(frame_index, np.int32)), pa.array(np.asarray(track.detected, bool)), fixed_list(track.joints_px, JOINTS_2D),
+         fixed_list(track.joints_cam, JOINTS_3D), pa.array(list(track.handedness), pa.string()),
+         pa.array(np.asarray(track.score, np.float32))],
         schema=HANDS_SCHEMA,
     )
+
+
+def read_hands(inputs: Inputs) -> HandTrack:
+    table = inputs.read_table(HANDS)
+    return HandTrack(detected=table.column("detected").to_numpy(zero_copy_only=False).astype(bool),
+                     joints_px=column_array(table, "joints_px", (NUM_JOINTS, 2)),
+                     joints_cam=column_array(table, "joints_cam_m", (NUM_JOINTS, 3)),
+                     handedness=[str(h) for h in table.column("handedness").to_pylist()],
+                     score=table.column("score").to_numpy().astype(np.float64))
 
 
 class Hands(BackendStage):
     name = "hands"
     version = "1"
-    inputs = ("decode",)
-    outputs = {"hands.parquet": HANDS_SCHEMA}
+    inputs = (FRAMES, VIDEO)
+    outputs = (HANDS,)
     Params = HandsParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.hands:SyntheticHands", "provided": "workers.provided:ProvidedHands",
-                "mediapipe": "workers.mediapipe_hands:MediaPipeHands", "wilor": "workers.wilor_hands:WiLoRHands"}
+    registry = HANDS_BACKENDS
     params: HandsParams
 
     def process(self, ctx: VideoContext) -> None:
-        result = self.backend.run(ctx.video, ctx.inputs["decode"])
-        ctx.output.write_table("hands.parquet", hands_table(*result))
-        ctx.frames = len(result[0])
+        frames = read_frames(ctx.inputs)
+        track = self.backend.estimate(ctx.video, frames)
+        ctx.output.write_table(HANDS, hands_table(frames.frame_index, track))
+        ctx.frames = len(frames)

@@ -10,18 +10,30 @@ quaternion xyzw), ``observation.hand_joints`` (21 x 3 camera metres, zeros witho
 letterboxed to ``image_size``). The task string is the video's prompt.
 
 Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
-(exported and skipped videos, with the reasons).
+(``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
+out of the store and validates it against its own metadata before it is committed.
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Callable, Literal
 
 import numpy as np
 from pydantic import Field
 
-from pipeline.stage import CorpusContext, Resources, Stage, StageParams
+from pipeline.artifact import Artifact
+from pipeline.stage import CorpusContext, PublishContext, PublishError, Resources, Stage, StageParams
+from stages.anchor import FINAL
+from stages.decode import FRAMES, VIDEO, read_frames
+from stages.feasibility import ROBOT, VERDICT
+from stages.hands import HANDS, read_hands
+from stages.mask import MASKS, read_masks
+from workers.formats import EpisodeRecord, ExportRecord, FeasibilityVerdict, column_array
+from workers.geometry.hand import NUM_JOINTS
+from workers.tracks import Frames
 
+DATASET = Artifact("lerobot", "dataset/")
+EXPORT = Artifact("lerobot", "export.json", ExportRecord)
 NAMES_POSE = ["x", "y", "z", "qx", "qy", "qz", "qw"]
 
 
@@ -45,63 +57,62 @@ def letterbox(image: np.ndarray, width: int, height: int) -> np.ndarray:
     return out
 
 
+def export_frames(frames: Frames, width: int, height: int) -> Callable[[], list[np.ndarray]]:
+    """A loader of the video's frames letterboxed to the export size (run when the episode is written)."""
+    return lambda: [letterbox(f, width, height) for f in frames.images]
+
+
 class LeRobot(Stage):
     name = "lerobot"
     version = "2"
     scope = "corpus"
-    inputs = ("decode", "mask", "hands", "anchor", "feasibility")
-    outputs = {"dataset/": None, "export.json": None}
+    inputs = (FRAMES, VIDEO, MASKS, HANDS, FINAL, ROBOT, VERDICT)
+    outputs = (DATASET, EXPORT)
     Params = LeRobotParams
     resources = Resources(num_cpus=1.0)
     params: LeRobotParams
 
     def process_corpus(self, ctx: CorpusContext) -> None:
-        from stages.decode import read_frames_rgb
-        from stages.mask import decode_mask
         from workers.export.gripper import gripper_command, holding
         from workers.export.lerobot import Episode, FeatureSpec, write_lerobot
-        from workers.tables import NUM_JOINTS, column_array
 
         p = self.params
-        exported, skipped = [], {}
+        exported: list[str] = []
+        skipped: dict[str, str] = {}
         episodes: list[Episode] = []
         rates = []
         for video in sorted(ctx.videos, key=lambda v: v.video_id):
             vid = video.video_id
-            missing = [n for n in self.inputs if vid not in ctx.inputs[n]]
-            if missing:
+            if missing := ctx.missing(vid):
                 skipped[vid] = f"no finished {', '.join(missing)} output"
                 continue
-            verdict = ctx.inputs["feasibility"][vid].read_json("feasibility.json") or {}
-            if not verdict.get("passed") and not p.include_failed:
-                skipped[vid] = "feasibility failed: " + "; ".join(verdict.get("reasons", []))
+            inputs = ctx.inputs(vid)
+            verdict = inputs.read_json(VERDICT, FeasibilityVerdict)
+            if not verdict.passed and not p.include_failed:
+                skipped[vid] = "feasibility failed: " + "; ".join(verdict.reasons)
                 continue
-            robot = ctx.inputs["feasibility"][vid].read_table("robot.parquet")
-            trajectory = ctx.inputs["anchor"][vid].read_table("trajectory.parquet")
-            hands = ctx.inputs["hands"][vid].read_table("hands.parquet")
-            masks = [decode_mask(b) for b in ctx.inputs["mask"][vid].read_table("masks.parquet", columns=["mask_png"]).column("mask_png").to_pylist()]
-            detected = hands.column("detected").to_numpy(zero_copy_only=False)
-            joints_px = np.nan_to_num(column_array(hands, "joints_px", (NUM_JOINTS, 2)))
-            gripper = gripper_command(holding(masks, joints_px, detected))[:, None]
+            robot = inputs.read_table(ROBOT)
+            trajectory = inputs.read_table(FINAL)
+            hands = read_hands(inputs)
+            joints_px = np.nan_to_num(hands.joints_px)
+            gripper = gripper_command(holding(read_masks(inputs).masks, joints_px, hands.detected))[:, None]
             if p.state == "joints":
                 state = np.hstack([column_array(robot, "joint_pos_rad", (7,)), gripper])
             else:
                 state = np.hstack([column_array(robot, "eef_t_xyz_m", (3,)), column_array(robot, "eef_quat_xyzw", (4,)), gripper])
             action = np.vstack([state[1:], state[-1:]])
             object_pose = np.hstack([column_array(trajectory, "t_xyz_m", (3,)), column_array(trajectory, "quat_xyzw", (4,))])
-            joints = np.nan_to_num(column_array(hands, "joints_cam_m", (NUM_JOINTS, 3))).reshape(len(hands), -1)
+            joints = np.nan_to_num(hands.joints_cam).reshape(len(hands), -1)
             timestamps = trajectory.column("timestamp_s").to_numpy()
             if len(timestamps) > 1:
                 rates.append(1.0 / float(np.median(np.diff(timestamps))))
-            decoded = ctx.inputs["decode"][vid]
-            prompt = decoded.read_table("video.parquet", columns=["prompt"]).column("prompt")[0].as_py()
-            width, height = p.image_size
+            prompt = inputs.read_table(VIDEO, columns=["prompt"]).column("prompt")[0].as_py()
             episodes.append(Episode(
                 task=prompt or p.default_task,
                 vectors={"observation.state": state, "action": action, "observation.object_pose": object_pose,
-                         "observation.hand_joints": joints, "observation.hand_detected": detected.astype(np.float32)[:, None]},
-                frames=lambda decoded=decoded, w=width, h=height: [letterbox(f, w, h) for f in read_frames_rgb(decoded)],
-                source={"video_id": vid, "passed": bool(verdict.get("passed"))},
+                         "observation.hand_joints": joints, "observation.hand_detected": hands.detected.astype(np.float32)[:, None]},
+                frames=export_frames(read_frames(inputs), *p.image_size),
+                source={"video_id": vid, "passed": verdict.passed},
             ))
             exported.append(vid)
         state_names = [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
@@ -114,11 +125,27 @@ class LeRobot(Stage):
         info = None
         if episodes:
             fps = int(round(float(np.median(rates)))) if rates else 30
-            info = write_lerobot(lambda path, data: ctx.output.write_bytes(f"dataset/{path}", data), episodes, features, fps,
+            info = write_lerobot(lambda path, data: ctx.output.write_bytes(DATASET, data, member=path), episodes, features, fps,
                                  p.camera, p.image_size, p.robot_type)
-        ctx.output.write_json("export.json", {
-            "exported": exported, "skipped": skipped, "total_frames": info["total_frames"] if info else 0,
-            "fps": info["fps"] if info else None,
-            "episodes": [{"episode_index": k, **e.source, "task": e.task, "length": e.length} for k, e in enumerate(episodes)],
-        })
+        ctx.output.write_json(EXPORT, ExportRecord(
+            exported=exported, skipped=skipped, total_frames=info["total_frames"] if info else 0, fps=info["fps"] if info else None,
+            episodes=[EpisodeRecord(episode_index=k, video_id=e.source["video_id"], passed=e.source["passed"], task=e.task,
+                                    length=e.length) for k, e in enumerate(episodes)]))
         ctx.frames = info["total_frames"] if info else 0
+
+    def publish(self, ctx: PublishContext) -> list[str]:
+        from workers.export.lerobot import validate_lerobot
+
+        assert ctx.corpus is not None
+        record = ctx.corpus.read_json(EXPORT, ExportRecord)
+        if not record.exported:
+            reasons = "; ".join(f"{k}: {v}" for k, v in sorted(record.skipped.items()))
+            raise PublishError(f"no video passed the feasibility check, nothing to export ({reasons}); "
+                               "--set include_failed=true exports them anyway")
+        ctx.corpus.download(DATASET, ctx.staging)
+        try:
+            validate_lerobot(ctx.staging)
+        except ValueError as exc:
+            raise PublishError(f"the written dataset failed validation, nothing was published: {exc}") from exc
+        lines = [f"skipped {video_id}: {reason}" for video_id, reason in sorted(record.skipped.items())]
+        return lines + [f"{len(record.exported)} episodes, {record.total_frames} frames at {record.fps} fps"]

@@ -1,95 +1,84 @@
-"""mask: per-frame mask of the manipulated object.
+"""mask: per-frame mask of the manipulated object, found at the hand.
 
-Output ``masks.parquet``, one row per decoded frame: ``frame_index``, ``mask_png`` (8-bit PNG,
+Output ``masks.parquet`` (``MASKS_SCHEMA``), one row per decoded frame: ``mask_png`` (8-bit PNG,
 255 = object, at the decoded frame size; empty bytes when there is no mask), ``area_px``,
 ``bbox_xyxy`` (pixels, inclusive-exclusive; zeros without a mask) and ``score``. As in the paper,
-masks under ``min_area_px`` pixels are dropped as noise.
+masks under ``min_area_px`` pixels are dropped as noise. Backends (``workers.backends.mask``) see the
+frames and the hands stage's joints: the hand is how they tell the held object from the rest.
 """
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
-from pydantic import Field
+from pydantic import Field, SerializeAsAny, field_validator
 
-from pipeline.stage import Resources, StageParams, VideoContext
+from pipeline.artifact import Artifact
+from pipeline.stage import Inputs, Resources, StageParams, VideoContext
 from stages.backend_stage import BackendStage
-from workers.classical_mask import ClassicalMaskParams
-from workers.provided import ProvidedMaskParams
-from workers.sam_masks import Sam2MaskParams, Sam3MaskParams
-from workers.synthetic.mask import SyntheticMaskParams
+from stages.decode import FRAMES, VIDEO, read_frames
+from stages.hands import HANDS, read_hands
+from workers.backends import BackendParams
+from workers.backends.mask import MASK_BACKENDS
+from workers.formats import MASKS_SCHEMA, decode_mask, encode_mask
+from workers.tracks import MaskTrack
 
-MASKS_SCHEMA = pa.schema(
-    [
-        ("frame_index", pa.int32()),
-        ("mask_png", pa.binary()),
-        ("area_px", pa.int32()),
-        ("bbox_xyxy", pa.list_(pa.int32(), 4)),
-        ("score", pa.float32()),
-    ]
-)
+MASKS = Artifact("mask", "masks.parquet", MASKS_SCHEMA)
 
 
 class MaskParams(StageParams):
-    backend: Annotated[SyntheticMaskParams | ProvidedMaskParams | ClassicalMaskParams | Sam3MaskParams | Sam2MaskParams,
-                       Field(discriminator="name")] = Field(
-        default_factory=ClassicalMaskParams, description="which estimator (its ``name``), and its settings")
+    backend: SerializeAsAny[BackendParams] = Field(default_factory=MASK_BACKENDS.default_params,
+                                                   description=f"which estimator (its name: {', '.join(MASK_BACKENDS.names())}), and its settings")
     min_area_px: int = Field(100, ge=0, description="masks with fewer pixels are dropped as noise")
 
-
-def encode_mask(mask: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", np.where(mask, 255, 0).astype(np.uint8))
-    return buf.tobytes()
+    @field_validator("backend", mode="before")
+    @classmethod
+    def _backend(cls, value: Any) -> BackendParams:
+        return MASK_BACKENDS.parse(value)
 
 
-def decode_mask(data: bytes) -> np.ndarray | None:
-    """(H, W) bool mask, or None for a frame without one."""
-    import cv2
+def kept(track: MaskTrack, min_area_px: int) -> MaskTrack:
+    """The track without masks under ``min_area_px`` pixels (at least one): those frames get no mask and score 0."""
+    masks: list[np.ndarray | None] = []
+    scores = []
+    for mask, score in zip(track.masks, track.scores):
+        big = mask is not None and int(mask.sum()) >= max(1, min_area_px)
+        masks.append(mask if big else None)
+        scores.append(float(score) if big else 0.0)
+    return MaskTrack(masks, np.array(scores))
 
-    if not data:
-        return None
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) > 127
 
-
-def masks_table(frame_index: np.ndarray, masks: list[np.ndarray | None], scores: list[float], min_area_px: int) -> pa.Table:
-    pngs, areas, boxes, kept_scores = [], [], [], []
-    for mask, score in zip(masks, scores):
-        area = int(mask.sum()) if mask is not None else 0
-        if mask is None or area < max(1, min_area_px):
-            pngs.append(b"")
-            areas.append(0)
-            boxes.append([0, 0, 0, 0])
-            kept_scores.append(0.0)
-            continue
-        ys, xs = np.nonzero(mask)
-        pngs.append(encode_mask(mask))
-        areas.append(area)
-        boxes.append([int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1])
-        kept_scores.append(float(score))
+def masks_table(frame_index: np.ndarray, track: MaskTrack) -> pa.Table:
+    boxes = track.boxes()
     return pa.Table.from_pydict(
-        {"frame_index": pa.array(frame_index, pa.int32()), "mask_png": pngs, "area_px": pa.array(areas, pa.int32()),
-         "bbox_xyxy": pa.array(boxes, pa.list_(pa.int32(), 4)), "score": pa.array(kept_scores, pa.float32())},
+        {"frame_index": pa.array(np.asarray(frame_index), pa.int32()),
+         "mask_png": [b"" if m is None else encode_mask(m) for m in track.masks],
+         "area_px": pa.array([0 if m is None else int(m.sum()) for m in track.masks], pa.int32()),
+         "bbox_xyxy": pa.array(boxes.tolist(), pa.list_(pa.int32(), 4)), "score": pa.array(np.asarray(track.scores), pa.float32())},
         schema=MASKS_SCHEMA,
     )
+
+
+def read_masks(inputs: Inputs) -> MaskTrack:
+    table = inputs.read_table(MASKS, columns=["mask_png", "score"])
+    return MaskTrack([decode_mask(png) for png in table.column("mask_png").to_pylist()],
+                     table.column("score").to_numpy().astype(np.float64))
 
 
 class Mask(BackendStage):
     name = "mask"
     version = "1"
-    inputs = ("decode",)
-    outputs = {"masks.parquet": MASKS_SCHEMA}
+    inputs = (FRAMES, VIDEO, HANDS)
+    outputs = (MASKS,)
     Params = MaskParams
     resources = Resources(num_cpus=1.0)
-    backends = {"synthetic": "workers.synthetic.mask:SyntheticMask", "provided": "workers.provided:ProvidedMask",
-                "classical": "workers.classical_mask:ClassicalMask", "sam3": "workers.sam_masks:Sam3Mask",
-                "sam2": "workers.sam_masks:Sam2Mask"}
+    registry = MASK_BACKENDS
     params: MaskParams
 
     def process(self, ctx: VideoContext) -> None:
-        frame_index, masks, scores = self.backend.run(ctx.video, ctx.inputs["decode"])
-        ctx.output.write_table("masks.parquet", masks_table(frame_index, masks, scores, self.params.min_area_px))
-        ctx.frames = len(frame_index)
+        frames = read_frames(ctx.inputs)
+        track = self.backend.segment(ctx.video, frames, read_hands(ctx.inputs))
+        ctx.output.write_table(MASKS, masks_table(frames.frame_index, kept(track, self.params.min_area_px)))
+        ctx.frames = len(frames)

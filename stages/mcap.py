@@ -1,6 +1,6 @@
-"""mcap: one ``<video_id>.mcap`` per video for Foxglove (camera, object pose, hand skeleton, object
-points, alpha and joint weights, and the end effector when retargeted); see
-``workers.export.mcap_writer`` for the topics."""
+"""mcap: one MCAP file per video for Foxglove (camera, object pose, hand skeleton, object points,
+alpha and joint weights, and the end effector when retargeted); see ``workers.export.mcap_writer``
+for the topics. ``compose export mcap`` publishes them as ``<video_id>.mcap``."""
 
 from __future__ import annotations
 
@@ -9,29 +9,38 @@ import tempfile
 
 import numpy as np
 
-from pipeline.stage import Resources, Stage, StageParams, VideoContext
+from pipeline.artifact import Artifact
+from pipeline.stage import PublishContext, Resources, Stage, StageParams, VideoContext
+from stages.anchor import FINAL
+from stages.compose import PAIRS
+from stages.decode import FRAMES
+from stages.feasibility import ROBOT, VERDICT
+from stages.hands import HANDS
+from stages.pointmap import POINTS
+from workers.formats import FeasibilityVerdict, column_array
+from workers.geometry.hand import NUM_JOINTS
+
+MCAP = Artifact("mcap", "video.mcap")
 
 
 class Mcap(Stage):
     name = "mcap"
     version = "1"
-    inputs = ("decode", "hands", "pointmap", "compose", "anchor", "feasibility")
-    outputs = {"video.mcap": None}
+    inputs = (FRAMES, HANDS, POINTS, PAIRS, FINAL, ROBOT, VERDICT)
+    outputs = (MCAP,)
     Params = StageParams
     resources = Resources(num_cpus=0.5)
 
     def process(self, ctx: VideoContext) -> None:
         from workers.export.mcap_writer import VideoStreams, write_video_mcap
-        from workers.tables import NUM_JOINTS, column_array
 
-        frames = ctx.inputs["decode"].read_table("frames.parquet", columns=["frame_index", "timestamp_s", "jpeg"])
-        trajectory = ctx.inputs["anchor"].read_table("trajectory.parquet")
-        hands = ctx.inputs["hands"].read_table("hands.parquet")
-        points = ctx.inputs["pointmap"].read_table("points.parquet", columns=["points_xyz_m"])
-        pairs = ctx.inputs["compose"].read_table("pairs.parquet")
-        robot = ctx.inputs["feasibility"].read_table("robot.parquet")
-        verdict = ctx.inputs["feasibility"].read_json("feasibility.json") or {}
-        camera = verdict.get("T_base_cam")
+        frames = ctx.inputs.read_table(FRAMES, columns=["frame_index", "timestamp_s", "jpeg"])
+        trajectory = ctx.inputs.read_table(FINAL)
+        hands = ctx.inputs.read_table(HANDS)
+        points = ctx.inputs.read_table(POINTS, columns=["points_xyz_m"])
+        pairs = ctx.inputs.read_table(PAIRS)
+        robot = ctx.inputs.read_table(ROBOT)
+        camera = ctx.inputs.read_json(VERDICT, FeasibilityVerdict).T_base_cam
         streams = VideoStreams(
             timestamps_s=frames.column("timestamp_s").to_numpy(), frame_index=frames.column("frame_index").to_numpy(),
             jpegs=frames.column("jpeg").to_pylist(),
@@ -39,12 +48,18 @@ class Mcap(Stage):
             joints_cam_m=column_array(hands, "joints_cam_m", (NUM_JOINTS, 3)),
             points=[np.asarray(p, np.float32) for p in points.column("points_xyz_m").to_pylist()],
             alpha=pairs.column("alpha").to_numpy(), joint_weights=column_array(pairs, "joint_weights", (NUM_JOINTS,)),
-            base_cam=(np.array(camera["quat_xyzw"]), np.array(camera["t_xyz_m"])) if camera else None,
+            base_cam=(np.array(camera.quat_xyzw), np.array(camera.t_xyz_m)),
             eef_quat_xyzw=column_array(robot, "eef_quat_xyzw", (4,)), eef_t_m=column_array(robot, "eef_t_xyz_m", (3,)),
         )
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "video.mcap")
             write_video_mcap(path, streams)
             with open(path, "rb") as f:
-                ctx.output.write_bytes("video.mcap", f.read())
+                ctx.output.write_bytes(MCAP, f.read())
         ctx.frames = len(frames)
+
+    def publish(self, ctx: PublishContext) -> list[str]:
+        for video_id, slot in sorted(ctx.videos.items()):
+            with open(os.path.join(ctx.staging, f"{video_id}.mcap"), "wb") as f:
+                f.write(slot.read_bytes(MCAP))
+        return [f"wrote {len(ctx.videos)} MCAP files (<video_id>.mcap; open them in Foxglove)"]

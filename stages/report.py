@@ -1,40 +1,47 @@
-"""report: the per-video figures of the HTML report (``compose report CONFIG`` assembles the page).
+"""report: the per-video figures of the HTML report, and the page itself (``compose export report``).
 
 Outputs: ``trajectory.png`` (translation and rotation over time, ground truth dashed when the corpus
 has it, aligned like the metrics: rotations at the first frame, translations by Umeyama with scale),
 ``alpha.png`` (alpha over time under frame thumbnails), ``weights.png`` (the 21 joint weights over
-time) and ``report.json`` (the feasibility verdict and the numbers shown).
+time) and ``report.json`` (``VideoReport``: the feasibility verdict and the numbers shown). Publishing
+writes ``index.html`` with the run's status and timings above every finished video's section.
 """
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 from pydantic import Field
 
-from pipeline.stage import Resources, Stage, StageParams, VideoContext
+from pipeline.artifact import Artifact
+from pipeline.corpus import VideoItem
+from pipeline.stage import PublishContext, PublishError, Resources, Stage, StageParams, VideoContext
+from stages.anchor import FINAL
+from stages.compose import PAIRS
+from stages.decode import FRAMES, VIDEO, read_frames
+from stages.feasibility import VERDICT
+from workers.formats import FeasibilityVerdict, VideoReport, column_array
+from workers.geometry.hand import NUM_JOINTS
+
+TRAJECTORY_PNG = Artifact("report", "trajectory.png")
+ALPHA_PNG = Artifact("report", "alpha.png")
+WEIGHTS_PNG = Artifact("report", "weights.png")
+VIDEO_REPORT = Artifact("report", "report.json", VideoReport)
 
 
 class ReportParams(StageParams):
     thumbnails: int = Field(6, ge=0, le=12, description="frame thumbnails above the alpha plot")
 
 
-def ground_truth_for(video_uri: str, video_id: str, source_frames: np.ndarray):
-    """(rotations, translations) of the ground truth at the given source frames, or None without any.
-
-    The corpus is the folder above the video's ``videos/`` folder (the layout ``compose synth`` and
-    ``compose import`` write).
-    """
-    from workers.datasets.gt_corpus import gt_poses_at
+def ground_truth_at(video: VideoItem, source_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(rotations, translations) of the ground truth at the given source frames, or None without any."""
+    from workers.datasets.gt_corpus import GroundTruth
     from workers.geometry.rotations import quat_to_matrix
 
-    corpus_dir = os.path.dirname(os.path.dirname(video_uri))
-    if not os.path.isfile(os.path.join(corpus_dir, "gt", video_id, "object_pose.parquet")):
+    if video.gt_uri is None:
         return None
     try:
-        poses = gt_poses_at(corpus_dir, video_id, source_frames)
-    except ValueError:
+        poses = GroundTruth.of(video, "report").poses_at(source_frames)
+    except (ValueError, OSError):
         return None
     return quat_to_matrix(poses.quat_xyzw), poses.t_xyz_m
 
@@ -42,47 +49,64 @@ def ground_truth_for(video_uri: str, video_id: str, source_frames: np.ndarray):
 class Report(Stage):
     name = "report"
     version = "1"
-    inputs = ("decode", "compose", "anchor", "feasibility")
-    outputs = {"trajectory.png": None, "alpha.png": None, "weights.png": None, "report.json": None}
+    inputs = (FRAMES, VIDEO, PAIRS, FINAL, VERDICT)
+    outputs = (TRAJECTORY_PNG, ALPHA_PNG, WEIGHTS_PNG, VIDEO_REPORT)
     Params = ReportParams
     resources = Resources(num_cpus=0.5)
     params: ReportParams
 
+    def side_inputs(self) -> tuple[str, ...]:
+        return ("gt_uri",)
+
     def process(self, ctx: VideoContext) -> None:
         from scipy.spatial.transform import Rotation
 
-        from stages.decode import read_frames_rgb
         from workers.evaluation.metrics import align_rotations_first_frame, align_translations, are_deg, ate
         from workers.export.plots import alpha_png, trajectory_png, weights_png
         from workers.geometry.rotations import quat_to_matrix
-        from workers.tables import NUM_JOINTS, column_array
 
-        trajectory = ctx.inputs["anchor"].read_table("trajectory.parquet")
-        pairs = ctx.inputs["compose"].read_table("pairs.parquet")
-        verdict = ctx.inputs["feasibility"].read_json("feasibility.json") or {}
+        trajectory = ctx.inputs.read_table(FINAL)
+        pairs = ctx.inputs.read_table(PAIRS)
+        verdict = ctx.inputs.read_json(VERDICT, FeasibilityVerdict)
         time_s = trajectory.column("timestamp_s").to_numpy()
         rotations = quat_to_matrix(column_array(trajectory, "quat_xyzw", (4,)))
         translations = column_array(trajectory, "t_xyz_m", (3,))
-        relative = lambda r: Rotation.from_matrix(np.swapaxes(r[:1], -1, -2) @ r).as_euler("xyz", degrees=True)  # noqa: E731
-        gt = ground_truth_for(ctx.video.uri, ctx.video.video_id, trajectory.column("source_frame_index").to_numpy())
-        numbers = {}
+
+        def relative(r: np.ndarray) -> np.ndarray:
+            """Roll / pitch / yaw (degrees) of each rotation relative to the first."""
+            angles: np.ndarray = Rotation.from_matrix(np.swapaxes(r[:1], -1, -2) @ r).as_euler("xyz", degrees=True)
+            return angles
+
+        gt = ground_truth_at(ctx.video, trajectory.column("source_frame_index").to_numpy())
+        errors: dict[str, float] = {}
         if gt is not None:
             gt_r, gt_t = gt
             aligned_r = align_rotations_first_frame(rotations, gt_r)
             aligned_t = align_translations(translations, gt_t)
-            numbers = {"ARE_deg": are_deg(gt_r, aligned_r), "ATE_m": ate(gt_t, aligned_t)}
-            ctx.output.write_bytes("trajectory.png", trajectory_png(time_s, aligned_t, relative(aligned_r), gt_t, relative(gt_r)))
+            errors = {"ARE_deg": are_deg(gt_r, aligned_r), "ATE_m": ate(gt_t, aligned_t)}
+            ctx.output.write_bytes(TRAJECTORY_PNG, trajectory_png(time_s, aligned_t, relative(aligned_r), gt_t, relative(gt_r)))
         else:
-            ctx.output.write_bytes("trajectory.png", trajectory_png(time_s, translations, relative(rotations)))
+            ctx.output.write_bytes(TRAJECTORY_PNG, trajectory_png(time_s, translations, relative(rotations)))
 
         alpha = pairs.column("alpha").to_numpy()
-        pair_time = time_s[:-1]
-        picks = np.linspace(0, len(time_s) - 1, self.params.thumbnails).round().astype(int) if self.params.thumbnails else []
-        frames = read_frames_rgb(ctx.inputs["decode"], [int(k) for k in picks]) if len(picks) else []
-        ctx.output.write_bytes("alpha.png", alpha_png(pair_time, alpha, [(time_s[k], f) for k, f in zip(picks, frames)]))
-        ctx.output.write_bytes("weights.png", weights_png(pair_time, column_array(pairs, "joint_weights", (NUM_JOINTS,))))
-        ctx.output.write_json("report.json", {
-            "video_id": ctx.video.video_id, "frames": len(trajectory), "passed": verdict.get("passed"),
-            "reasons": verdict.get("reasons", []), "mean_alpha": float(alpha.mean()) if len(alpha) else None,
-            "feasibility": verdict.get("summary", {}), "scale": verdict.get("scale"), **numbers})
+        frames = read_frames(ctx.inputs)
+        picks: list[int] = np.linspace(0, len(time_s) - 1, self.params.thumbnails).round().astype(int).tolist() if self.params.thumbnails else []
+        thumbnails = [(float(time_s[k]), frames.image(int(k))) for k in picks]
+        ctx.output.write_bytes(ALPHA_PNG, alpha_png(time_s[:-1], alpha, thumbnails))
+        ctx.output.write_bytes(WEIGHTS_PNG, weights_png(time_s[:-1], column_array(pairs, "joint_weights", (NUM_JOINTS,))))
+        ctx.output.write_json(VIDEO_REPORT, VideoReport(
+            video_id=ctx.video.video_id, frames=len(trajectory), passed=verdict.passed, reasons=verdict.reasons,
+            mean_alpha=float(alpha.mean()) if len(alpha) else None, feasibility=verdict.summary, scale=verdict.scale, **errors))
         ctx.frames = len(trajectory)
+
+    def publish(self, ctx: PublishContext) -> list[str]:
+        from workers.export.html_report import FIGURES, VideoSection, write_report
+
+        if ctx.status is None:
+            raise PublishError("the report needs the run's status")
+        figures = {"trajectory.png": TRAJECTORY_PNG, "alpha.png": ALPHA_PNG, "weights.png": WEIGHTS_PNG}
+        videos = [VideoSection(video_id, slot.read_json(VIDEO_REPORT, VideoReport),
+                               {name: slot.read_bytes(figures[name]) for name in FIGURES})
+                  for video_id, slot in sorted(ctx.videos.items())]
+        write_report(ctx.staging, ctx.config_path, ctx.store_uri, ctx.status, ctx.runs, videos)
+        return [f"wrote the report of {len(videos)} videos: open index.html in the output folder"]

@@ -15,24 +15,50 @@ from conftest import run_cli, write_config
 BIN = Path(sys.executable).parent
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+PORT_FLAGS = ("--port", "--ray-client-server-port", "--dashboard-port", "--dashboard-agent-listen-port",
+              "--dashboard-agent-grpc-port", "--metrics-export-port", "--runtime-env-agent-port", "--node-manager-port",
+              "--object-manager-port")
+
+
+def free_ports(count: int) -> list[int]:
+    """``count`` distinct ports free now, plus a range of 20 more for workers (all held until returned together)."""
+    sockets = []
+    try:
+        for _ in range(count):
+            s = socket.socket()
+            s.bind(("127.0.0.1", 0))
+            sockets.append(s)
+        return [s.getsockname()[1] for s in sockets]
+    finally:
+        for s in sockets:
+            s.close()
+
+
+def start_head(env: dict) -> dict[str, int]:
+    """``ray start --head`` on loopback with every port chosen here (none left at Ray's defaults, which a
+    session's other Ray instance may hold); ports that another process takes in between cause one retry."""
+    failure = ""
+    for _ in range(2):
+        ports = dict(zip(PORT_FLAGS, free_ports(len(PORT_FLAGS))))
+        worker_low = 20000 + (ports["--port"] % 20000)
+        args = [str(BIN / "ray"), "start", "--head", "--node-ip-address", "127.0.0.1", "--dashboard-host", "127.0.0.1",
+                "--include-dashboard", "true", "--num-cpus", "2", "--disable-usage-stats",
+                "--min-worker-port", str(worker_low), "--max-worker-port", str(worker_low + 200)]
+        args += [part for flag, port in ports.items() for part in (flag, str(port))]
+        result = subprocess.run(args, env=env, capture_output=True, text=True, timeout=180)
+        if result.returncode == 0:
+            return ports
+        failure = result.stdout[-2000:] + result.stderr[-4000:]
+        subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env, capture_output=True, timeout=120)
+    raise AssertionError(f"ray start --head failed twice:\n{failure}")
 
 
 @pytest.fixture
 def cluster(tmp_path):
-    gcs, dashboard = free_port(), free_port()
     env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}", "RAY_USAGE_STATS_ENABLED": "0"}
-    subprocess.run(
-        [str(BIN / "ray"), "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(gcs),
-         "--dashboard-host", "127.0.0.1", "--dashboard-port", str(dashboard), "--include-dashboard", "true",
-         "--num-cpus", "2", "--disable-usage-stats"],
-        check=True, env=env, capture_output=True, timeout=180,
-    )
+    ports = start_head(env)
     try:
-        yield f"http://127.0.0.1:{dashboard}"
+        yield f"http://127.0.0.1:{ports['--dashboard-port']}"
     finally:
         subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env, capture_output=True, timeout=120)
 

@@ -50,7 +50,7 @@ def test_missing_config_file(tmp_path):
 
 def test_stage_without_its_input_is_a_graph_error(tmp_path, small_corpus):
     config = write_config(tmp_path / "run.yaml", small_corpus, {"catalog": {}})
-    with pytest.raises(GraphError, match="stage 'catalog' reads 'decode', which is not listed"):
+    with pytest.raises(GraphError, match="stage 'catalog' reads decode/video.parquet, but stage 'decode' is not listed"):
         InProcessExecutor(load_config(str(config)))
 
 

@@ -15,8 +15,9 @@ from scipy.spatial.transform import Rotation
 from pipeline.corpus import load_corpus
 from workers.datasets import dexycb, ho3d, oakink
 from workers.datasets.common import MANO_TO_OPENPOSE
-from workers.datasets.gt_corpus import decode_depth_png, decode_mask_png, project, read_gt_poses, write_gt_corpus
-from workers.tables import column_array
+from workers.datasets.gt_corpus import GroundTruth, write_gt_corpus
+from workers.formats import column_array, decode_depth, decode_labels
+from workers.geometry.camera import project
 
 W, H, FRAMES = 64, 48, 3
 K = np.array([[60.0, 0, 31.5], [0, 62.0, 23.5], [0, 0, 1]])
@@ -66,7 +67,7 @@ def test_dexycb(tmp_path):
     [video] = load_corpus(str(out / "manifest.csv"))
     assert video.video_id == "20200709-subject-01_20200709_141754_836212060125"
     assert video.prompt == "pick up the mug" and video.intrinsics == (60.0, 62.0, 31.5, 23.5)
-    poses = read_gt_poses(str(out), video.video_id)
+    poses = GroundTruth(str(out / "gt" / video.video_id)).poses()
     assert poses.valid.tolist() == [True, False, True], "an all-zero pose_y is 'not annotated'"
     for i in (0, 2):
         r, t = _pose(i)
@@ -77,8 +78,8 @@ def test_dexycb(tmp_path):
     assert np.allclose(joints[0], _joints(0))
     assert np.allclose(column_array(hands, "joints_px", (21, 2))[0], project(_joints(0), (60.0, 62.0, 31.5, 23.5)))
     depth = pq.read_table(out / "gt" / video.video_id / "depth.parquet").to_pylist()
-    assert decode_depth_png(depth[1]["depth_png"], depth[1]["depth_scale_m"])[0, 0] == pytest.approx(0.501)
-    mask = decode_mask_png(pq.read_table(out / "gt" / video.video_id / "masks.parquet").to_pylist()[0]["mask_png"])
+    assert decode_depth(depth[1]["depth_png"], depth[1]["depth_scale_m"])[0, 0] == pytest.approx(0.501)
+    mask = decode_labels(pq.read_table(out / "gt" / video.video_id / "masks.parquet").to_pylist()[0]["mask_png"])
     assert mask[15, 15] == 1 and mask[35, 35] == 2 and mask[2, 2] == 0, "only the grasped object is label 1"
 
 
@@ -110,7 +111,7 @@ def test_ho3d_converts_opengl_to_opencv(tmp_path, version):
     write_gt_corpus(str(out), ho3d.iter_videos(str(tmp_path / "ho3d")), "ho3d", "test fixture")
     [video] = load_corpus(str(out / "manifest.csv"))
     assert video.video_id == "ho3d_train_ABF10" and video.prompt == "pick up the mustard bottle"
-    poses = read_gt_poses(str(out), video.video_id)
+    poses = GroundTruth(str(out / "gt" / video.video_id)).poses()
     assert poses.valid.tolist() == [True, False, True], "objRot None is invalid"
     r, t = _pose(2)
     assert np.allclose(Rotation.from_quat(poses.quat_xyzw[2]).as_matrix(), r) and np.allclose(poses.t_xyz_m[2], t)
@@ -125,7 +126,7 @@ def test_ho3d_converts_opengl_to_opencv(tmp_path, version):
     hands = pq.read_table(out / "gt" / video.video_id / "hand_joints.parquet")
     assert np.allclose(column_array(hands, "joints_cam_m", (21, 3))[0], _joints(0)), "MANO order -> OpenPose order"
     depth = pq.read_table(out / "gt" / video.video_id / "depth.parquet").to_pylist()[2]
-    assert decode_depth_png(depth["depth_png"], depth["depth_scale_m"])[0, 0] == pytest.approx(4002 * ho3d.DEPTH_SCALE_M, abs=1e-4)
+    assert decode_depth(depth["depth_png"], depth["depth_scale_m"])[0, 0] == pytest.approx(4002 * ho3d.DEPTH_SCALE_M, abs=1e-4)
 
 
 def make_oakink(root):
@@ -159,7 +160,7 @@ def test_oakink_orders_frames_and_skips_handover(tmp_path):
     [video] = load_corpus(str(out / "manifest.csv"))
     assert video.video_id == "oakink_A01001_0001_0000_2021-09-26-19-59-58_south_east"
     assert video.prompt == "use the object"
-    poses = read_gt_poses(str(out), video.video_id)
+    poses = GroundTruth(str(out / "gt" / video.video_id)).poses()
     for i in range(FRAMES):
         r, t = _pose(i)
         assert np.allclose(Rotation.from_quat(poses.quat_xyzw[i]).as_matrix(), r, atol=1e-6), "frames sorted by index"

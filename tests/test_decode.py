@@ -12,7 +12,8 @@ from helpers.media import set_display_rotation, write_clip
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.plan import Plan
-from stages.decode import output_size, read_frames_rgb, subsample_indices
+from pipeline.stage import Inputs
+from stages.decode import FRAMES, VIDEO, output_size, read_frames, subsample_indices
 
 
 def decode_one(tmp_path, clip, decode_params=None, **manifest_fields):
@@ -24,7 +25,7 @@ def decode_one(tmp_path, clip, decode_params=None, **manifest_fields):
     plan = Plan(loaded)
     spec = plan.graph.by_name["decode"]
     out = plan.artifacts(plan.video_slot(spec, plan.videos[0], {}))
-    return out.read_table("frames.parquet").to_pydict(), out.read_table("video.parquet").to_pylist()[0], out
+    return out.read_table(FRAMES).to_pydict(), out.read_table(VIDEO).to_pylist()[0], Inputs({"decode": out}, (FRAMES, VIDEO))
 
 
 def test_subsample_indices():
@@ -51,7 +52,7 @@ def test_all_frames_kept_with_timestamps_and_sizes(tmp_path):
     assert frames["timestamp_s"] == pytest.approx([i / 25 for i in range(12)], abs=1e-6)
     assert (meta["width"], meta["height"], meta["num_frames"], meta["num_source_frames"]) == (64, 48, 12, 12)
     assert meta["source_fps"] == pytest.approx(25) and meta["duration_s"] == pytest.approx(12 / 25)
-    images = read_frames_rgb(out)
+    images = read_frames(out).images
     assert images[0].shape == (48, 64, 3)
     brightness = [float(img[30:, 30:].mean()) for img in images]
     assert brightness == pytest.approx([(i * 7) % 200 + 20 for i in range(12)], abs=4), "frames in source order"
@@ -65,7 +66,7 @@ def test_long_clip_is_subsampled_uniformly(tmp_path):
     assert frames["frame_index"] == list(range(7))
     assert frames["timestamp_s"] == pytest.approx([i / 10 for i in expected], abs=1e-6)
     assert (meta["num_frames"], meta["num_source_frames"]) == (7, 30)
-    brightness = [float(img[30:, 30:].mean()) for img in read_frames_rgb(out)]
+    brightness = [float(img[30:, 30:].mean()) for img in read_frames(out).images]
     assert brightness == pytest.approx([(i * 7) % 200 + 20 for i in expected], abs=4), "the right frames were kept"
 
 
@@ -76,7 +77,7 @@ def test_resize_scales_manifest_intrinsics(tmp_path):
     assert meta["intrinsics_source"] == "manifest"
     assert (meta["fx"], meta["fy"]) == pytest.approx((50.0, 55.0))
     assert (meta["cx"], meta["cy"]) == pytest.approx((31.5, 23.5)), "principal point stays at the centre pixel"
-    assert read_frames_rgb(out, [0])[0].shape == (48, 64, 3)
+    assert read_frames(out).image(0).shape == (48, 64, 3)
 
 
 def test_default_intrinsics_from_field_of_view(tmp_path):
@@ -99,7 +100,7 @@ def test_rotation_metadata_gives_upright_frames(tmp_path, clockwise):
     clip = write_clip(tmp_path / "c.mp4", frames=3, width=64, height=48)
     set_display_rotation(clip, clockwise)
     _, meta, out = decode_one(tmp_path, clip)
-    image = read_frames_rgb(out, [0])[0]
+    image = read_frames(out).image(0)
     swapped = clockwise in (90, 270)
     assert (meta["width"], meta["height"]) == ((48, 64) if swapped else (64, 48))
     assert image.shape[:2] == (meta["height"], meta["width"])

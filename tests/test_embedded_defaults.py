@@ -8,11 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from conftest import run_cli, write_config
-from stages.hands import HANDS_SCHEMA
-from stages.mask import MASKS_SCHEMA, decode_mask
-from stages.pointmap import POINTS_SCHEMA
-from workers.datasets.gt_corpus import decode_mask_png
-from workers.tables import TRAJECTORY_SCHEMA
+from workers.formats import HANDS_SCHEMA, MASKS_SCHEMA, POINTS_SCHEMA, TRAJECTORY_SCHEMA, decode_labels, decode_mask
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +36,6 @@ def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip,
     truth = pq.read_table(next((clip / "gt").iterdir()) / "masks.parquet").column("mask_png").to_pylist()
     ious = []
     for png, gt_png in zip(tables["masks.parquet"].column("mask_png").to_pylist(), truth):
-        mask, object_pixels = decode_mask(png), decode_mask_png(gt_png) == 1
+        mask, object_pixels = decode_mask(png), decode_labels(gt_png) == 1
         ious.append(0.0 if mask is None else (mask & object_pixels).sum() / max(1, (mask | object_pixels).sum()))
     assert np.mean(ious) > 0.6, f"mean IoU {np.mean(ious):.2f} against the visible object"

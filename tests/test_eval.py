@@ -14,7 +14,8 @@ from conftest import run_cli, write_config, write_manifest
 from helpers.media import write_clip
 from workers.datasets.gt_corpus import GTVideo, write_gt_corpus
 from workers.geometry.rotations import matrix_to_quat
-from workers.tables import NUM_JOINTS, PAIRS_SCHEMA, QUAT, fixed_list, trajectory_table
+from workers.formats import PAIRS_SCHEMA, QUAT, fixed_list, trajectory_table
+from workers.geometry.hand import NUM_JOINTS
 
 FRAMES = 20
 

@@ -48,7 +48,7 @@ def test_full_run_writes_every_stage_and_a_rerun_is_cached(finished_run):
 
 def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_corpus, tmp_path):
     out = tmp_path / "dataset"
-    result = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--include-failed", check=True)
+    result = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
     assert "2 episodes" in result.stdout
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 24
@@ -72,26 +72,45 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     assert stats["observation.state"]["count"] == [32] and len(stats["observation.images.front"]["mean"]) == 3
     assert not list(tmp_path.glob(".dataset.partial-*"))
 
-    again = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--include-failed")
+    again = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true")
     assert again.returncode == 2 and "--overwrite" in again.stderr
 
 
-def test_a_dataset_that_fails_validation_is_never_published(finished_run, tmp_path):
-    import pyarrow.fs as pafs
-
-    from pipeline.cli import _publish
-
-    source = tmp_path / "source"
-    source.mkdir()
-    (source / "file.txt").write_text("x")
+def test_a_dataset_that_fails_validation_is_never_published(finished_run, tmp_path, monkeypatch):
+    """The engine's export path: the stage's publish fills a staging folder and checks it; a failed check
+    leaves nothing at --out and no staging folder behind (and an existing --out untouched)."""
+    from pipeline.config import load_config
+    from pipeline.publish import export
+    from pipeline.stage import PublishError
+    from workers.export import lerobot as lerobot_export
 
     def reject(path):
-        assert os.path.isfile(os.path.join(path, "file.txt"))
+        assert os.path.isfile(os.path.join(path, "meta", "info.json")), "validation sees the complete staged dataset"
         raise ValueError("bad dataset")
 
-    with pytest.raises(ValueError, match="bad dataset"):
-        _publish(pafs.LocalFileSystem(), str(source), str(tmp_path / "out"), False, reject)
-    assert not (tmp_path / "out").exists() and [p.name for p in tmp_path.iterdir()] == ["source"]
+    monkeypatch.setattr(lerobot_export, "validate_lerobot", reject)
+    loaded = load_config(str(finished_run))
+    with pytest.raises(PublishError, match="failed validation, nothing was published: bad dataset"):
+        export(loaded, "lerobot", str(tmp_path / "out"), overrides={"include_failed": True}, progress=False)
+    assert not (tmp_path / "out").exists() and list(tmp_path.iterdir()) == []
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "keep.txt").write_text("old")
+    with pytest.raises(PublishError):
+        export(loaded, "lerobot", str(tmp_path / "out"), overwrite=True, overrides={"include_failed": True}, progress=False)
+    assert (tmp_path / "out" / "keep.txt").read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_a_publish_killed_between_its_two_renames_is_recovered(tmp_path):
+    from pipeline.publish import recover, staging_dir
+
+    target = tmp_path / "dataset"
+    parked = tmp_path / ".dataset.old-1234abcd"
+    parked.mkdir()
+    (parked / "info.json").write_text("previous")
+    leftover = staging_dir(str(target))
+    recover(str(target))
+    assert (target / "info.json").read_text() == "previous", "the parked dataset is back in place"
+    assert not parked.exists() and not os.path.exists(leftover), "leftovers of the killed publish are gone"
 
 
 def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, tmp_path):
@@ -122,7 +141,7 @@ def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_pa
     if chromium is None:
         pytest.skip("Debian's chromium package is not installed (scripts/setup.sh installs it)")
     out = tmp_path / "report"
-    run_cli("report", str(finished_run), "--out", str(out), check=True)
+    run_cli("export", "report", str(finished_run), "--out", str(out), check=True)
     page = (out / "index.html").read_text()
     assert page.count("<img ") == 6 and "Status and timings" in page
     probe = out / "probe.html"
@@ -141,7 +160,7 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
             pytest.fail("LEROBOT_PYTHON must name the lerobot environment's python in CI (`make test` builds it)")
         pytest.skip("set LEROBOT_PYTHON to a python with lerobot 0.4.x (`make test` builds .venv-lerobot)")
     out = tmp_path / "dataset"
-    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--include-failed", check=True)
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
     helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     result = subprocess.run([python, str(helper), str(out)], capture_output=True, text=True, timeout=600, cwd=tmp_path,
@@ -162,5 +181,5 @@ def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, 
     config.write_text(yaml.safe_dump(strict))
     result = run_cli("export", "lerobot", str(config), "--out", str(tmp_path / "dataset"))
     assert result.returncode == 2 and "no video passed the feasibility check" in result.stderr
-    assert result.stderr.count("OSC tracking error over tolerance") == 2 and "--include-failed" in result.stderr
+    assert result.stderr.count("OSC tracking error over tolerance") == 2 and "--set include_failed=true" in result.stderr
     assert not (tmp_path / "dataset").exists() and not list(tmp_path.glob(".dataset.partial-*"))

@@ -57,26 +57,26 @@ def test_placement_puts_the_start_at_the_chosen_point_and_scales_long_paths():
 
 def test_slow_line_in_front_of_the_robot_passes_both_checks(scene):
     table, report = run(scene, *line(0.12))
-    assert report["passed"], report["reasons"]
+    assert report.passed, report.reasons
     assert table.column("reachable").to_numpy(zero_copy_only=False).all()
-    assert report["summary"]["max_position_residual_m"] < 1e-3
-    assert report["summary"]["max_tracking_position_error_m"] < 0.03
-    assert report["scale"] == 1.0 and len(report["grasp_search"]) == 24
+    assert report.summary.max_position_residual_m < 1e-3
+    assert report.summary.max_tracking_position_error_m < 0.03
+    assert report.scale == 1.0 and len(report.grasp_search) == 24
 
 
 def test_leaving_the_workspace_fails_as_unreachable_with_the_frame_range(scene):
     table, report = run(scene, *line(1.2), scale=1.0, dynamic=False)
-    assert not report["passed"]
+    assert not report.passed
     reachable = table.column("reachable").to_numpy(zero_copy_only=False)
     first_bad = int(np.flatnonzero(~reachable)[0])
     assert 0 < first_bad < FRAMES - 1 and not reachable[first_bad:].any()
-    assert f"unreachable at frames {first_bad}-{FRAMES - 1}" in report["reasons"]
+    assert f"unreachable at frames {first_bad}-{FRAMES - 1}" in report.reasons
 
 
 def test_a_flip_between_two_frames_fails_on_joint_velocity(scene):
     rotations, translations = line(0.05)
     rotations[FRAMES // 2 :] = Rotation.from_euler("z", 180, degrees=True).as_matrix()
     _, report = run(scene, rotations, translations, dynamic=False)
-    assert not report["passed"]
-    velocity = [r for r in report["reasons"] if " velocity " in r]
-    assert velocity and all(r.startswith("joint ") for r in velocity), report["reasons"]
+    assert not report.passed
+    velocity = [r for r in report.reasons if " velocity " in r]
+    assert velocity and all(r.startswith("joint ") for r in velocity), report.reasons

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from conftest import run_cli, write_config, write_manifest
-from workers.mediapipe_hands import MediaPipeHands, MediaPipeHandsParams
+from workers.backends.hands.mediapipe import Backend as MediaPipeHands
+from workers.backends.hands.mediapipe import Params as MediaPipeHandsParams
 
 REALDATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "realdata"
 KEYPOINTS = REALDATA / "mmpose_hand_kpts"

@@ -25,7 +25,7 @@ def tiny_depth_anything(folder, depth_type: str = "metric"):
 
 def test_monocular_depth_backend_runs_a_saved_depth_anything_model(synth_corpus, tmp_path):
     model = tiny_depth_anything(tmp_path / "depth-anything-tiny")
-    stages = {"decode": {}, "mask": {"backend": {"name": "synthetic", "miss_probability": 0.0}},
+    stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}}, "mask": {"backend": {"name": "synthetic", "miss_probability": 0.0}},
               "pointmap": {"max_points": 800, "backend": {"name": "depth", "model": str(model), "batch_size": 3}}}
     config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages)
     run_cli("run", str(config), check=True)
@@ -45,7 +45,8 @@ def test_monocular_depth_backend_runs_a_saved_depth_anything_model(synth_corpus,
 def test_depth_backend_refuses_relative_models_and_missing_ones(synth_corpus, tmp_path):
     relative = tiny_depth_anything(tmp_path / "relative", depth_type="relative")
     for model, code in ((relative, "not_metric"), (tmp_path / "missing", "no_checkpoint")):
-        stages = {"decode": {}, "mask": {"backend": {"name": "synthetic"}}, "pointmap": {"backend": {"name": "depth", "model": str(model)}}}
+        stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}}, "mask": {"backend": {"name": "synthetic"}},
+                  "pointmap": {"backend": {"name": "depth", "model": str(model)}}}
         config = write_config(tmp_path / f"{code}.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / code)
         assert run_cli("run", str(config)).returncode == 1
         status = run_cli("status", str(config)).stdout

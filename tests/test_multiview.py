@@ -8,7 +8,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from conftest import run_cli, write_config
-from workers.multiview import chunk_ranges, from_extrinsics, from_pi3, join_chunks
+from workers.backends.pointmap.multiview import chunk_ranges, from_extrinsics, from_pi3, join_chunks
 
 FRAMES, SIDE = 23, 6
 
@@ -95,7 +95,8 @@ def test_vggt_format_chunks_join_and_noisy_pixels_are_outvoted_by_confidence():
 
 
 def test_missing_model_package_fails_with_the_install_hint(synth_corpus, tmp_path):
-    stages = {"decode": {}, "mask": {"backend": {"name": "synthetic"}}, "pointmap": {"backend": {"name": "vggt", "checkpoint": "facebook/VGGT-1B"}}}
+    stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}}, "mask": {"backend": {"name": "synthetic"}},
+              "pointmap": {"backend": {"name": "vggt", "checkpoint": "facebook/VGGT-1B"}}}
     config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages)
     assert run_cli("run", str(config)).returncode == 1
     status = run_cli("status", str(config)).stdout

@@ -9,8 +9,8 @@ import pyarrow.parquet as pq
 import pytest
 
 from conftest import run_cli, write_config
-from stages.mask import MASKS_SCHEMA, decode_mask
-from workers.sam_masks import nearest_track, object_phrase
+from workers.backends.mask.sam3 import nearest_track, object_phrase
+from workers.formats import MASKS_SCHEMA, decode_mask
 
 
 def byte_level_vocab() -> dict[str, int]:
@@ -111,13 +111,13 @@ def test_the_track_nearest_the_hand_is_chosen_over_frames_seen_with_it():
 def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_the_hand(clip, tmp_path):
     from pipeline.config import load_config
     from pipeline.plan import Plan
-    from stages.decode import read_frames_rgb
-    from workers.hand_prompts import grasp_centre, track_hands
-    from workers.sam_masks import Sam3Mask, Sam3MaskParams, mask_centroid
-    from workers.synthetic.ground_truth import decoded_frames
+    from stages.decode import FRAMES, VIDEO, read_frames
+    from stages.hands import HANDS, read_hands
+    from workers.backends.mask.sam3 import Backend, Params, mask_centroid
+    from workers.geometry.hand import grasp_centre
 
     model = tiny_sam3(tmp_path / "sam3-tiny")
-    stages = {"decode": {}, "mask": {"min_area_px": 0, "backend": {"name": "sam3", "model": str(model), "device": "cpu"}}}
+    stages = {"decode": {}, "hands": {}, "mask": {"min_area_px": 0, "backend": {"name": "sam3", "model": str(model), "device": "cpu"}}}
     config = write_config(tmp_path / "run.yaml", clip / "manifest.csv", stages)
     run_cli("run", str(config), check=True)
     table = pq.read_table(next((tmp_path / "store" / "mask").rglob("masks.parquet")))
@@ -130,13 +130,13 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
 
     plan = Plan(load_config(str(config)))
     video = plan.videos[0]
-    decoded = plan.artifacts(plan.video_slots(video)["decode"])
-    images = read_frames_rgb(decoded)
-    backend = Sam3Mask(Sam3MaskParams(model=str(model), device="cpu"))
+    reader = plan.finished_inputs(video, (FRAMES, VIDEO, HANDS), "the test")
+    images = read_frames(reader).images
+    backend = Backend(Params(model=str(model), device="cpu"))
     packed, _, centroids = backend.tracks(images, object_phrase(video.prompt))
     assert len(packed) > 1, "the random detector proposes several instances to choose from"
-    hands = track_hands(images, decoded_frames(decoded).intrinsics)
-    hand = np.array([grasp_centre(h.joints_px) if h else [np.nan, np.nan] for h in hands])
+    hands = read_hands(reader)
+    hand = np.array([grasp_centre(j) if (j := hands.joints_px_at(k)) is not None else [np.nan, np.nan] for k in range(len(images))])
     unpack = lambda bits: np.unpackbits(bits, count=240 * 320).reshape(240, 320).astype(bool)  # noqa: E731
     distance = {t: np.nanmedian([np.linalg.norm(mask_centroid(unpack(m)) - hand[k]) for k, m in enumerate(ms) if m is not None])
                 for t, ms in packed.items()}
@@ -160,10 +160,10 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
 
 
 def test_sam2_backend_prompts_at_the_hand_and_propagates_both_ways(clip, tmp_path):
-    from workers.sam_masks import Sam2Mask, Sam2MaskParams
+    from workers.backends.mask.sam2 import Backend, Params
 
     model = tiny_sam2(tmp_path / "sam2-tiny")
-    backend = Sam2Mask(Sam2MaskParams(model=str(model), device="cpu"))
+    backend = Backend(Params(model=str(model), device="cpu"))
     images = list(np.random.default_rng(0).integers(0, 255, (6, 60, 80, 3), dtype=np.uint8))
     results = backend.propagate(images, 3, np.array([[40.0, 30.0], [10.0, 50.0]]), [1, 0])
     assert len(results) == 6
@@ -171,7 +171,7 @@ def test_sam2_backend_prompts_at_the_hand_and_propagates_both_ways(clip, tmp_pat
     assert all((mask is None) == (score < 0.5) for mask, score in results)
     assert all(mask.shape == (60, 80) and mask.dtype == bool for mask, _ in results if mask is not None)
 
-    stages = {"decode": {}, "mask": {"backend": {"name": "sam2", "model": str(model), "device": "cpu"}}}
+    stages = {"decode": {}, "hands": {}, "mask": {"backend": {"name": "sam2", "model": str(model), "device": "cpu"}}}
     config = write_config(tmp_path / "run.yaml", clip / "manifest.csv", stages)
     run_cli("run", str(config), check=True)
     table = pq.read_table(next((tmp_path / "store" / "mask").rglob("masks.parquet")))
@@ -180,7 +180,8 @@ def test_sam2_backend_prompts_at_the_hand_and_propagates_both_ways(clip, tmp_pat
 
 def test_sam_backends_name_the_config_key_when_the_checkpoint_is_missing(clip, tmp_path):
     for name in ("sam3", "sam2"):
-        stages = {"decode": {}, "mask": {"backend": {"name": name, "model": str(tmp_path / "missing"), "device": "cpu"}}}
+        stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}},
+                  "mask": {"backend": {"name": name, "model": str(tmp_path / "missing"), "device": "cpu"}}}
         config = write_config(tmp_path / f"{name}.yaml", clip / "manifest.csv", stages, store=tmp_path / name)
         assert run_cli("run", str(config)).returncode == 1
         status = run_cli("status", str(config)).stdout

@@ -11,10 +11,10 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from conftest import run_cli, write_config
-from workers.datasets.gt_corpus import decode_depth_png, decode_mask_png, read_gt_poses
+from workers.datasets.gt_corpus import GroundTruth
 from workers.synth import SynthSpec, write_corpus
 from workers.synth.motion import PHASES
-from workers.tables import column_array
+from workers.formats import column_array, decode_depth, decode_labels
 
 SPEC = SynthSpec(videos=3, seed=5, frames=20, width=96, height=72)
 
@@ -50,10 +50,10 @@ def _mesh_surface_points(path: Path, count: int = 3000) -> np.ndarray:
 def test_projected_ground_truth_lands_on_the_right_pixels(corpus):
     for video_id in _video_ids(corpus):
         gt = corpus / "gt" / video_id
-        poses = read_gt_poses(str(corpus), video_id)
+        poses = GroundTruth(str(corpus / "gt" / video_id)).poses()
         manifest = {row.split(",")[1]: row.split(",") for row in (corpus / "manifest.csv").read_text().splitlines()[1:]}
         fx, fy, cx, cy = (float(v) for v in manifest[video_id][4:8])
-        masks = [decode_mask_png(b) for b in pq.read_table(gt / "masks.parquet").column("mask_png").to_pylist()]
+        masks = [decode_labels(b) for b in pq.read_table(gt / "masks.parquet").column("mask_png").to_pylist()]
         depth_rows = pq.read_table(gt / "depth.parquet").to_pylist()
         hands = pq.read_table(gt / "hand_joints.parquet")
         joints_px = column_array(hands, "joints_px", (21, 2))
@@ -62,7 +62,7 @@ def test_projected_ground_truth_lands_on_the_right_pixels(corpus):
         object_hits = hand_hits = total_object = total_hand = depth_checked = 0
         for t in range(SPEC.frames):
             labels = masks[t]
-            depth = decode_depth_png(depth_rows[t]["depth_png"], depth_rows[t]["depth_scale_m"])
+            depth = decode_depth(depth_rows[t]["depth_png"], depth_rows[t]["depth_scale_m"])
             rotation = Rotation.from_quat(poses.quat_xyzw[t]).as_matrix()
             points = vertices @ rotation.T + poses.t_xyz_m[t]
             u = np.round(fx * points[:, 0] / points[:, 2] + cx).astype(int)
@@ -134,7 +134,7 @@ def test_pipeline_runs_on_the_synthetic_corpus_with_synthetic_backends(corpus, t
     points = pq.read_table(next((store / "pointmap" / video_id).glob("*/points.parquet")))
     assert max(points.column("num_points").to_pylist()) <= 500
     centroid = column_array(points, "centroid_xyz_m", (3,))
-    gt = read_gt_poses(str(corpus), video_id)
+    gt = GroundTruth(str(corpus / "gt" / video_id)).poses()
     ratio = np.nanmedian(centroid[:, 2] / gt.t_xyz_m[:, 2])
     assert 0.6 < ratio < 1.5, "centroid depth follows the object up to the per-video scale"
     hands = pq.read_table(next((store / "hands" / video_id).glob("*/hands.parquet")))
@@ -155,7 +155,7 @@ def test_synthetic_backend_without_ground_truth_fails_clearly(tmp_path):
     config = write_config(tmp_path / "run.yaml", folder, {"decode": {}, "hands": {"backend": {"name": "synthetic"}}})
     result = run_cli("run", str(config), "--no-progress")
     assert result.returncode == 1
-    assert "[no_ground_truth]" in result.stdout and "stages.hands.backend.gt_root" in result.stdout
+    assert "[no_ground_truth]" in result.stdout and "'gt_uri' column" in result.stdout
 
 
 def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path):
@@ -165,16 +165,16 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
     run_cli("run", str(config), "--no-progress", check=True)
     store = tmp_path / "store"
     video_id = _video_ids(corpus)[0]
-    from stages.mask import decode_mask
+    from workers.formats import decode_mask
 
     masks = pq.read_table(next((store / "mask" / video_id).glob("*/masks.parquet"))).column("mask_png").to_pylist()
-    truth = [decode_mask_png(b) == 1 for b in pq.read_table(corpus / "gt" / video_id / "masks.parquet").column("mask_png").to_pylist()]
+    truth = [decode_labels(b) == 1 for b in pq.read_table(corpus / "gt" / video_id / "masks.parquet").column("mask_png").to_pylist()]
     for blob, expected in zip(masks, truth):
         got = decode_mask(blob)
         assert (got is None and expected.sum() < 100) or np.array_equal(got, expected)
     points = pq.read_table(next((store / "pointmap" / video_id).glob("*/points.parquet")))
     assert not any(points.column("cam_pose_valid").to_pylist()), "depth alone gives no camera motion"
-    gt = read_gt_poses(str(corpus), video_id)
+    gt = GroundTruth(str(corpus / "gt" / video_id)).poses()
     depth_z = column_array(points, "centroid_xyz_m", (3,))[:, 2]
     visible = ~np.isnan(depth_z)
     assert np.all(np.abs(depth_z[visible] - gt.t_xyz_m[visible, 2]) < 0.06), "metric: no unknown scale"
@@ -188,8 +188,10 @@ def test_rgbd_without_depth_says_what_to_do(corpus, tmp_path):
     from conftest import write_manifest
 
     video_id = _video_ids(corpus)[0]
-    manifest = write_manifest(tmp_path / "no_depth.csv", [{"uri": str(corpus / "videos" / f"{video_id}.mp4")}])
-    stages = {"decode": {}, "mask": {"backend": {"name": "provided"}}, "pointmap": {"backend": {"name": "rgbd"}}}
+    manifest = write_manifest(tmp_path / "no_depth.csv", [{"uri": str(corpus / "videos" / f"{video_id}.mp4"),
+                                                           "gt_uri": str(corpus / "gt" / video_id)}])
+    stages = {"decode": {}, "hands": {"backend": {"name": "provided"}}, "mask": {"backend": {"name": "provided"}},
+              "pointmap": {"backend": {"name": "rgbd"}}}
     result = run_cli("run", str(write_config(tmp_path / "run.yaml", manifest, stages)), "--no-progress")
     assert result.returncode == 1
     assert f"FAILED pointmap {video_id} [no_depth]" in result.stdout and "'depth_uri' column" in result.stdout

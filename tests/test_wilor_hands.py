@@ -11,7 +11,9 @@ import pytest
 from scipy.optimize import least_squares
 
 from pipeline.stage import StageError
-from workers.wilor_hands import WEIGHT_FILES, WiLoRHands, WiLoRHandsParams, hand_from_wilor
+from workers.backends.hands.wilor import WEIGHT_FILES, hand_from_wilor
+from workers.backends.hands.wilor import Backend as WiLoRHands
+from workers.backends.hands.wilor import Params as WiLoRHandsParams
 
 
 def project(points: np.ndarray, focal: float, centre: np.ndarray) -> np.ndarray:

@@ -1,8 +1,24 @@
-"""Loading a transformers model and its processor for a backend, with the error users need."""
+"""Pretrained weights for backends: loading a transformers model with the error users need, and a cheap
+identity of the weights for the cache key."""
 
 from __future__ import annotations
 
+import os
+from typing import Any
+
 from pipeline.stage import StageError
+
+
+def weights_identity(name: str) -> Any:
+    """What identifies weights named by a local file or folder (the size and modification time of each
+    file) or by a hub id (the id itself: the hub's revision is not pinned here). Never reads the weights."""
+    path = os.path.expanduser(name)
+    if os.path.isfile(path):
+        stat = os.stat(path)
+        return {"size": stat.st_size, "mtime_ns": stat.st_mtime_ns}
+    if os.path.isdir(path):
+        return {entry: weights_identity(os.path.join(path, entry)) for entry in sorted(os.listdir(path))}
+    return name
 
 
 def load_pretrained(model_cls, processor_cls, name: str, what: str, config_key: str, device: str):

@@ -17,11 +17,18 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from pydantic import Field
 
+from pipeline.artifact import Artifact
 from pipeline.registry import register_stage
 from pipeline.stage import CorpusContext, Stage, StageParams, VideoContext
+from stages.decode import FRAMES
+from workers.formats import TRAJECTORY_SCHEMA
 
 TALLY_SCHEMA = pa.schema([("frame_index", pa.int32()), ("value", pa.float64())])
 SUMMARY_SCHEMA = pa.schema([("video_id", pa.string()), ("total", pa.float64())])
+PART1 = Artifact("tally", "part1.parquet", TALLY_SCHEMA)
+PART2 = Artifact("tally", "part2.parquet", TALLY_SCHEMA)
+SUMMARY = Artifact("tally_summary", "summary.parquet", SUMMARY_SCHEMA)
+REPLAYED = Artifact("gt_replay", "trajectory.parquet", TRAJECTORY_SCHEMA)
 
 
 def record_call(stage: str, video_id: str, folder: str | None = None) -> None:
@@ -50,16 +57,16 @@ class Tally(Stage):
     """Per-video: one value per decoded frame (its timestamp times ``scale``), written in two files."""
 
     name = "tally"
-    inputs = ("decode",)
-    outputs = {"part1.parquet": TALLY_SCHEMA, "part2.parquet": TALLY_SCHEMA}
+    inputs = (FRAMES,)
+    outputs = (PART1, PART2)
     Params = TallyParams
 
     def process(self, ctx: VideoContext) -> None:
         record_call(self.name, ctx.video.video_id, self.params.calls_dir)
-        frames = ctx.inputs["decode"].read_table("frames.parquet", columns=["frame_index", "timestamp_s"])
+        frames = ctx.inputs.read_table(FRAMES, columns=["frame_index", "timestamp_s"])
         values = pc.multiply(frames.column("timestamp_s"), self.params.scale)
         table = pa.table({"frame_index": frames.column("frame_index"), "value": values}, schema=TALLY_SCHEMA)
-        ctx.output.write_table("part1.parquet", table)
+        ctx.output.write_table(PART1, table)
         crash = crash_requested(ctx.video.video_id, self.params.crash, self.params.calls_dir)
         if crash == "kill":
             os.kill(os.getpid(), signal.SIGKILL)
@@ -67,7 +74,7 @@ class Tally(Stage):
             time.sleep(600)
         if crash == "raise":
             raise RuntimeError(f"injected failure for {ctx.video.video_id}")
-        ctx.output.write_table("part2.parquet", table)
+        ctx.output.write_table(PART2, table)
         ctx.frames = table.num_rows
 
 
@@ -77,16 +84,16 @@ class TallySummary(Stage):
 
     name = "tally_summary"
     scope = "corpus"
-    inputs = ("tally",)
-    outputs = {"summary.parquet": SUMMARY_SCHEMA}
+    inputs = (PART2,)
+    outputs = (SUMMARY,)
 
     def process_corpus(self, ctx: CorpusContext) -> None:
         record_call(self.name, "_corpus")
         rows = []
-        for video_id, artifacts in sorted(ctx.inputs["tally"].items()):
-            total = pc.sum(artifacts.read_table("part2.parquet").column("value")).as_py() or 0.0
+        for video_id in sorted(v.video_id for v in ctx.videos if ctx.has(v.video_id, PART2)):
+            total = pc.sum(ctx.inputs(video_id).read_table(PART2).column("value")).as_py() or 0.0
             rows.append({"video_id": video_id, "total": total})
-        ctx.output.write_table("summary.parquet", pa.Table.from_pylist(rows, schema=SUMMARY_SCHEMA))
+        ctx.output.write_table(SUMMARY, pa.Table.from_pylist(rows, schema=SUMMARY_SCHEMA))
 
 
 class GTReplayParams(StageParams):
@@ -98,25 +105,22 @@ class GTReplay(Stage):
     """Per-video: writes the ground-truth trajectory at the decoded frames, as a perfect tracker would."""
 
     name = "gt_replay"
-    inputs = ("decode",)
+    inputs = (FRAMES,)
+    outputs = (REPLAYED,)
     Params = GTReplayParams
-
-    from workers.tables import TRAJECTORY_SCHEMA as _schema
-
-    outputs = {"trajectory.parquet": _schema}
 
     def process(self, ctx: VideoContext) -> None:
         import numpy as np
 
-        from workers.datasets.gt_corpus import read_gt_poses
-        from workers.tables import trajectory_table
+        from workers.datasets.gt_corpus import GroundTruth
+        from workers.formats import trajectory_table
 
-        frames = ctx.inputs["decode"].read_table("frames.parquet", columns=["frame_index", "source_frame_index", "timestamp_s"])
-        gt = read_gt_poses(self.params.gt_corpus, ctx.video.video_id)
+        frames = ctx.inputs.read_table(FRAMES, columns=["frame_index", "source_frame_index", "timestamp_s"])
+        gt = GroundTruth(os.path.join(self.params.gt_corpus, "gt", ctx.video.video_id)).poses()
         source = frames.column("source_frame_index").to_numpy()
         table = trajectory_table(frames.column("frame_index").to_numpy(), source, frames.column("timestamp_s").to_numpy(),
                                  gt.quat_xyzw[source], gt.t_xyz_m[source], np.ones(len(source), bool))
-        ctx.output.write_table("trajectory.parquet", table)
+        ctx.output.write_table(REPLAYED, table)
 
 
 def crash_requested(video_id: str, spec: str | None = None, calls_dir: str | None = None) -> str | None:

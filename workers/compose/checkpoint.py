@@ -10,11 +10,12 @@ from __future__ import annotations
 import json
 import os
 
+from workers.compose import SHIPPED_CPU_CHECKPOINT
 from workers.compose.network import ComPoseConfig, ComPoseNet
 
+__all__ = ["SHIPPED_CPU_CHECKPOINT", "CheckpointError", "load_model", "resolve_checkpoint", "save_checkpoint"]
 WEIGHTS_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
-SHIPPED_CPU_CHECKPOINT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "checkpoints", "cpu")
 
 
 class CheckpointError(FileNotFoundError):

@@ -127,3 +127,19 @@ def predict_video(model: ComPoseNet, inputs: VideoInputs, window: int = 3, batch
         r_fused=r_fused, rotations=np.stack(rotations), centroid=inputs.centroid, delta=delta,
         translations=translations, valid=inputs.obj_ok.copy(),
     )
+
+
+@torch.no_grad()
+def direct_rotations(model: ComPoseNet, inputs: VideoInputs, spans: list[tuple[int, int]], init: np.ndarray,
+                     object_cue: ObjectCueParams = ObjectCueParams(), device: str = "cpu") -> np.ndarray:
+    """(S, 3, 3) fused rotations from each span's first frame s to its last frame e, estimated directly
+    (not chained): ICP between the two frames started from ``init`` (S, 3, 3), weighted Procrustes between
+    their joints, fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists."""
+    frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
+    r_obj, obj_ok = object_rotations(inputs.points, spans, object_cue, init=init)
+    weights, alpha, _ = model(**window_tensors(inputs, frames, device), pairs=[(0, 2)])
+    joints = torch.from_numpy(inputs.joints_cam[frames])
+    r_hand = hand_rotations(joints, weights.double().cpu(), [(0, 2)])[:, 0].numpy()
+    hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]
+    fused, _, _ = fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
+    return fused

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pipeline.store import ArtifactDir
-from workers.tables import NUM_JOINTS, column_array
+from workers.geometry.camera import Intrinsics
+from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
 
 @dataclass
@@ -35,7 +35,7 @@ class VideoInputs:
     obj_ok: np.ndarray  # (T,) bool
     points: list[np.ndarray]  # per frame (K, 3) float32
     object_cloud: np.ndarray  # (T, C, 3) float32 sample of the cloud, centred, in units of the spread; 0 where no object
-    intrinsics: tuple[float, float, float, float]
+    intrinsics: Intrinsics
     width: int
     height: int
 
@@ -80,58 +80,41 @@ def object_clouds(points: list[np.ndarray], centroid: np.ndarray, spread: np.nda
     return out
 
 
-def gather_inputs(decoded: ArtifactDir, masks: ArtifactDir, points: ArtifactDir, hands: ArtifactDir,
-                  crop_size: int, margin: float = 1.3, min_object_points: int = 30, cloud_points: int = 128) -> VideoInputs:
+def build_inputs(frames: Frames, masks: MaskTrack, points: PointTrack, hands: HandTrack, crop_size: int, margin: float = 1.3,
+                 min_object_points: int = 30, cloud_points: int = 128) -> VideoInputs:
+    """The network's inputs for one video from the perception stages' tracks (one row per decoded frame each)."""
     import cv2
 
-    from stages.decode import read_frames_rgb
-    from stages.mask import decode_mask
-
-    frames = decoded.read_table("frames.parquet", columns=["frame_index", "source_frame_index", "timestamp_s"])
-    meta = decoded.read_table("video.parquet").to_pylist()[0]
-    width, height = int(meta["width"]), int(meta["height"])
-    mask_table = masks.read_table("masks.parquet")
-    point_table = points.read_table("points.parquet")
-    hand_table = hands.read_table("hands.parquet")
     count = len(frames)
-    for name, table in (("masks", mask_table), ("points", point_table), ("hands", hand_table)):
-        if len(table) != count:
-            raise ValueError(f"{name} has {len(table)} rows for {count} decoded frames")
-
-    images = read_frames_rgb(decoded)
-    mask_pngs = mask_table.column("mask_png").to_pylist()
-    boxes = column_array(mask_table, "bbox_xyxy", (4,))
-    detected = hand_table.column("detected").to_numpy(zero_copy_only=False).astype(bool)
-    joints_px = column_array(hand_table, "joints_px", (NUM_JOINTS, 2))
-    joints_cam = column_array(hand_table, "joints_cam_m", (NUM_JOINTS, 3))
-    hand_ok = detected & np.isfinite(joints_px).all(axis=(1, 2)) & np.isfinite(joints_cam).all(axis=(1, 2))
+    for name, track in (("masks", masks), ("points", points), ("hands", hands)):
+        if len(track) != count:
+            raise ValueError(f"{name} has {len(track)} rows for {count} decoded frames")
+    width, height = frames.width, frames.height
+    boxes = masks.boxes()
+    hand_ok = hands.detected & np.isfinite(hands.joints_px).all(axis=(1, 2)) & np.isfinite(hands.joints_cam).all(axis=(1, 2))
 
     crops = np.zeros((count, crop_size, crop_size, 3), np.uint8)
     mask_crops = np.zeros((count, crop_size, crop_size), np.float32)
-    joints_uv = np.zeros((count, NUM_JOINTS, 2))
+    joints_uv = np.zeros((count, hands.joints_px.shape[1], 2))
     for i in range(count):
-        mask = decode_mask(mask_pngs[i])
-        box = crop_box(boxes[i] if mask is not None else None, joints_px[i] if hand_ok[i] else None, width, height, margin)
+        mask = masks.masks[i]
+        box = crop_box(boxes[i] if mask is not None else None, hands.joints_px[i] if hand_ok[i] else None, width, height, margin)
         affine = crop_affine(box, crop_size)
-        crops[i] = cv2.warpAffine(images[i], affine, (crop_size, crop_size), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_CONSTANT)
+        crops[i] = cv2.warpAffine(frames.image(i), affine, (crop_size, crop_size), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_CONSTANT)
         if mask is not None:
             mask_crops[i] = cv2.warpAffine(mask.astype(np.float32), affine, (crop_size, crop_size), flags=cv2.INTER_LINEAR)
         if hand_ok[i]:
-            uv = joints_px[i] @ affine[:, :2].T + affine[:, 2]
+            uv = hands.joints_px[i] @ affine[:, :2].T + affine[:, 2]
             joints_uv[i] = uv / (crop_size / 2.0) - 1.0
 
-    clouds = [np.asarray(c, np.float32).reshape(-1, 3) for c in point_table.column("points_xyz_m").to_pylist()]
-    centroid = column_array(point_table, "centroid_xyz_m", (3,))
-    spread = point_table.column("spread_m").to_numpy(zero_copy_only=False).astype(np.float64)
-    num_points = point_table.column("num_points").to_numpy()
-    obj_ok = (num_points >= min_object_points) & np.isfinite(centroid).all(axis=1) & (spread > 0)
+    clouds = [np.asarray(c, np.float32).reshape(-1, 3) for c in points.points]
+    num_points = np.array([len(c) for c in clouds])
+    obj_ok = (num_points >= min_object_points) & np.isfinite(points.centroid).all(axis=1) & (points.spread > 0)
     return VideoInputs(
-        frame_index=frames.column("frame_index").to_numpy(),
-        source_frame_index=frames.column("source_frame_index").to_numpy(),
-        timestamp_s=frames.column("timestamp_s").to_numpy(),
+        frame_index=frames.frame_index, source_frame_index=frames.source_frame_index, timestamp_s=frames.timestamp_s,
         crops=crops, mask_crops=mask_crops, joints_uv=joints_uv,
-        joints_cam=np.where(hand_ok[:, None, None], np.nan_to_num(joints_cam), 0.0), hand_ok=hand_ok,
-        centroid=centroid, spread=spread, obj_ok=obj_ok, points=clouds,
-        object_cloud=object_clouds(clouds, centroid, spread, obj_ok, cloud_points),
-        intrinsics=(float(meta["fx"]), float(meta["fy"]), float(meta["cx"]), float(meta["cy"])), width=width, height=height,
+        joints_cam=np.where(hand_ok[:, None, None], np.nan_to_num(hands.joints_cam), 0.0), hand_ok=hand_ok,
+        centroid=points.centroid, spread=points.spread, obj_ok=obj_ok, points=clouds,
+        object_cloud=object_clouds(clouds, points.centroid, points.spread, obj_ok, cloud_points),
+        intrinsics=frames.intrinsics, width=width, height=height,
     )

@@ -1,9 +1,10 @@
-"""Training ComPose on any corpus with ground truth (``compose train CONFIG``).
+"""Training ComPose on any corpus with ground truth (the library behind ``compose train CONFIG``).
 
 The training config names a run config whose stages produce the network's inputs (decode, mask,
-pointmap, hands); ``compose train`` runs those through the engine first (cached like any run), then
-trains on three-frame windows a < b < c with gaps drawn from 1..``max_gap``, supervising the pairs
-(a, b), (b, c), (a, c) with the paper's losses (``workers.compose.losses``).
+pointmap, hands); the command runs those through the engine first (cached like any run) and hands
+each video's inputs and ground truth here (``TrainVideo``). Training draws three-frame windows
+a < b < c with gaps from 1..``max_gap`` and supervises the pairs (a, b), (b, c), (a, c) with the
+paper's losses (``workers.compose.losses``).
 
 AdamW (lr 1e-4, weight decay 1e-4) with a cosine schedule over all steps, as in the paper. With
 ``data.colour_augment`` a share of the training windows is recoloured (``recolour``). After every
@@ -23,6 +24,7 @@ import math
 import os
 import time
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 import torch
@@ -32,14 +34,12 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from workers.compose.checkpoint import CONFIG_FILE, WEIGHTS_FILE, save_checkpoint
 from workers.compose.fusion import fuse_rotations, hand_rotations, translations
 from workers.compose.inference import window_tensors
-from workers.compose.inputs import VideoInputs, gather_inputs
+from workers.compose.inputs import VideoInputs
 from workers.compose.losses import PAIRS_ABC, compose_loss, geodesic
 from workers.compose.network import ComPoseConfig, ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
-from workers.geometry.rotations import quat_to_matrix
 
 log = logging.getLogger("compose.train")
-INPUT_STAGES = ("decode", "mask", "pointmap", "hands")
 OPTIMIZER_FILE = "optimizer.safetensors"
 
 
@@ -58,7 +58,6 @@ class DataSection(Strict):
     val_videos: int = Field(2, ge=0, description="the last N videos (by id) are held out for validation")
     crop_margin: float = Field(1.3, ge=1.0)
     colour_augment: float = Field(0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)")
-    gt_root: str | None = Field(None, description="ground-truth corpus folder holding gt/<video_id>/ (default: the manifest's folder)")
 
 
 class OptimSection(Strict):
@@ -95,8 +94,7 @@ def load_train_config(path: str) -> TrainConfig:
         raise ConfigError(f"{path}: {details}") from None
     base = os.path.dirname(os.path.abspath(path))
     resolve = lambda p: p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))  # noqa: E731
-    data = config.data.model_copy(update={"gt_root": resolve(config.data.gt_root)}) if config.data.gt_root else config.data
-    return config.model_copy(update={"run": resolve(config.run), "out": resolve(config.out), "data": data})
+    return config.model_copy(update={"run": resolve(config.run), "out": resolve(config.out)})
 
 
 @dataclass
@@ -109,43 +107,15 @@ class TrainVideo:
     r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
 
 
-def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[TrainVideo]:
-    """Run the input stages (cached), then gather every finished video's inputs, ground truth and ICP cues."""
-    from tqdm import tqdm
-
-    from pipeline.config import load_config
-    from pipeline.executor import InProcessExecutor
-    from pipeline.plan import Plan
-    from workers.datasets.gt_corpus import gt_poses_at
-
-    loaded = load_config(config.run)
-    names = {s.name for s in loaded.stages}
-    if missing := [n for n in INPUT_STAGES if n not in names]:
-        raise ValueError(f"{config.run}: training needs the stages {', '.join(INPUT_STAGES)}; missing: {', '.join(missing)}")
-    summary = InProcessExecutor(loaded, only={"pointmap", "hands"}).run()
-    log.info("input stages: %s", summary.render().splitlines()[-1] if summary.render() else "done")
-    plan = Plan(loaded)
-    corpus_dir = config.data.gt_root or os.path.dirname(loaded.run.corpus)
-    videos = []
-    for video in tqdm(plan.videos, desc="preparing windows", unit="video", disable=None):
-        slots = plan.video_slots(video)
-        if any(plan.completion(slots[n]) is None for n in INPUT_STAGES):
-            log.warning("video %s: input stages did not finish; skipped", video.video_id)
-            continue
-        arts = {n: plan.artifacts(slots[n]) for n in INPUT_STAGES}
-        inputs = gather_inputs(arts["decode"], arts["mask"], arts["pointmap"], arts["hands"], model_config.crop_size,
-                               config.data.crop_margin, config.object_cue.min_points, model_config.cloud_points)
-        gt = gt_poses_at(corpus_dir, video.video_id, inputs.source_frame_index)
-        r_gt, t_gt = quat_to_matrix(gt.quat_xyzw), gt.t_xyz_m
-        usable = inputs.hand_ok & inputs.obj_ok & gt.valid
-        reach = 2 * config.data.max_gap
-        pairs = [(i, j) for i in range(len(inputs)) for j in range(i + 1, min(len(inputs), i + reach + 1)) if usable[i] and usable[j]]
-        rotations, ok = object_rotations(inputs.points, pairs, config.object_cue)
-        r_obj = {pair: rotations[k] for k, pair in enumerate(pairs) if ok[k]}
-        videos.append(TrainVideo(video.video_id, inputs, r_gt, t_gt, usable, r_obj))
-    if not videos:
-        raise ValueError(f"{config.run}: no video finished the input stages; see `compose status {config.run}`")
-    return videos
+def train_video(video_id: str, inputs: VideoInputs, r_gt: np.ndarray, t_gt: np.ndarray, gt_valid: np.ndarray,
+                config: TrainConfig) -> TrainVideo:
+    """One training video: its inputs, ground truth, and the ICP cue of every frame pair a window can use."""
+    usable = inputs.hand_ok & inputs.obj_ok & gt_valid
+    reach = 2 * config.data.max_gap
+    pairs = [(i, j) for i in range(len(inputs)) for j in range(i + 1, min(len(inputs), i + reach + 1)) if usable[i] and usable[j]]
+    rotations, ok = object_rotations(inputs.points, pairs, config.object_cue)
+    r_obj = {pair: rotations[k] for k, pair in enumerate(pairs) if ok[k]}
+    return TrainVideo(video_id, inputs, r_gt, t_gt, usable, r_obj)
 
 
 def candidate_windows(video: TrainVideo, max_gap: int) -> np.ndarray:
@@ -261,8 +231,9 @@ def _lr_at(step: int, total: int, base: float) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * min(step, total) / max(1, total)))
 
 
-def train(config: TrainConfig, progress: bool | None = None) -> str:
-    """Train (or resume) as configured; returns the finished checkpoint directory."""
+def train(config: TrainConfig, prepare: Callable[[ComPoseConfig], list[TrainVideo]], progress: bool | None = None) -> str:
+    """Train (or resume) as configured on the videos ``prepare(model_config)`` returns (called only when
+    there is training left to do); returns the finished checkpoint directory."""
     from tqdm import tqdm
 
     torch.manual_seed(config.seed)
@@ -290,7 +261,7 @@ def train(config: TrainConfig, progress: bool | None = None) -> str:
         log.info("training already finished (%d epochs)", start_epoch)
         return os.path.join(config.out, "model")
 
-    videos = prepare_videos(config, model_config)
+    videos = prepare(model_config)
     videos.sort(key=lambda v: v.video_id)
     held_out = config.data.val_videos if len(videos) > config.data.val_videos else 0
     train_videos, val_videos = videos[: len(videos) - held_out], videos[len(videos) - held_out :]

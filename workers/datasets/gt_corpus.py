@@ -2,7 +2,7 @@
 
 Layout (``<corpus>`` is what ``compose run`` and ``compose eval --gt`` take)::
 
-    <corpus>/manifest.csv                  uri, video_id, prompt, fps, fx, fy, cx, cy, depth_uri
+    <corpus>/manifest.csv                  uri, video_id, prompt, fps, fx, fy, cx, cy, depth_uri, gt_uri
     <corpus>/dataset.json                  {"name": ..., "format": "compose-gt/1", "source": ...}
     <corpus>/videos/<video_id>.mp4         the RGB frames, H.264
     <corpus>/gt/<video_id>/object_pose.parquet   GT_POSE_SCHEMA  (T_cam_obj, OpenCV camera frame)
@@ -12,7 +12,8 @@ Layout (``<corpus>`` is what ``compose run`` and ``compose eval --gt`` take)::
     <corpus>/gt/<video_id>/object_mesh.ply       the object's mesh in its own frame, when known
 
 Ground truth is indexed by ``frame_index`` = the frame's ordinal in the video, the same number
-decode stores as ``source_frame_index``. Depth and masks are optional.
+decode stores as ``source_frame_index``. Depth and masks are optional. The manifest's ``gt_uri``
+names each video's folder; ``GroundTruth.of(video)`` is the one way the pipeline reads it.
 """
 
 from __future__ import annotations
@@ -27,16 +28,21 @@ from typing import Iterable, Iterator
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
-from workers.video_io import encode_mp4
-from workers.tables import (
-    GT_DEPTH_SCHEMA, GT_HAND_SCHEMA, GT_MASK_SCHEMA, GT_POSE_SCHEMA, JOINTS_2D, JOINTS_3D, QUAT, VEC3,
-    column_array, fixed_list,
+from pipeline.corpus import VideoItem
+from pipeline.stage import StageError
+from workers.formats import (
+    GT_DEPTH_SCHEMA, GT_HAND_SCHEMA, GT_MASK_SCHEMA, GT_POSE_SCHEMA, JOINTS_2D, JOINTS_3D, QUAT, VEC3, column_array,
+    encode_depth, encode_labels, fixed_list,
 )
+from workers.geometry.camera import project
+from workers.geometry.hand import NUM_JOINTS
+from workers.video_io import encode_mp4
 
 FORMAT = "compose-gt/1"
-MANIFEST_FIELDS = ("uri", "video_id", "prompt", "fps", "fx", "fy", "cx", "cy", "depth_uri")
+MANIFEST_FIELDS = ("uri", "video_id", "prompt", "fps", "fx", "fy", "cx", "cy", "depth_uri", "gt_uri")
 DEFAULT_DEPTH_SCALE_M = 1e-4
 
 
@@ -68,28 +74,6 @@ class GTVideo:
     """The object's (V, 3) vertices and (F, 3) triangles in its own frame, written as object_mesh.ply."""
 
 
-def project(points_cam: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
-    """Pinhole projection of (..., 3) camera-frame points to (..., 2) pixels."""
-    fx, fy, cx, cy = intrinsics
-    z = np.where(np.abs(points_cam[..., 2]) < 1e-9, np.nan, points_cam[..., 2])
-    return np.stack([fx * points_cam[..., 0] / z + cx, fy * points_cam[..., 1] / z + cy], axis=-1)
-
-
-def _png(image: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", image)
-    if not ok:
-        raise ValueError("PNG encoding failed")
-    return buf.tobytes()
-
-
-def encode_depth_png(depth_m: np.ndarray, scale_m: float) -> bytes:
-    depth = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
-    units = np.clip(np.round(depth / scale_m), 0, 65535).astype(np.uint16)
-    return _png(units)
-
-
 def write_ply(path: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
     """ASCII PLY of a triangle mesh (metres, object frame): readable by open3d, trimesh, MeshLab."""
     with open(path, "w") as f:
@@ -97,20 +81,6 @@ def write_ply(path: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
                 f"property float z\nelement face {len(triangles)}\nproperty list uchar int vertex_indices\nend_header\n")
         f.writelines(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in vertices)
         f.writelines(f"3 {a} {b} {c}\n" for a, b, c in triangles)
-
-
-def decode_depth_png(data: bytes, scale_m: float) -> np.ndarray:
-    """(H, W) float32 depth in metres; 0 where there is none."""
-    import cv2
-
-    units = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
-    return units.astype(np.float32) * np.float32(scale_m)
-
-
-def decode_mask_png(data: bytes) -> np.ndarray:
-    import cv2
-
-    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
 
 
 def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
@@ -125,9 +95,9 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
     def rgb_frames():
         for rgb, depth, mask in video.frames:
             if depth is not None:
-                depth_blobs.append(encode_depth_png(depth, video.depth_scale_m))
+                depth_blobs.append(encode_depth(depth, video.depth_scale_m))
             if mask is not None:
-                mask_blobs.append(_png(np.asarray(mask, np.uint8)))
+                mask_blobs.append(encode_labels(mask))
             yield rgb
 
     frames = encode_mp4(os.path.join(corpus_dir, uri), rgb_frames(), video.fps)
@@ -179,7 +149,7 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
         write_ply(os.path.join(gt_dir, "object_mesh.ply"), *video.mesh)
     fx, fy, cx, cy = video.intrinsics
     return {"uri": uri, "video_id": video.video_id, "prompt": video.prompt, "fps": video.fps,
-            "fx": fx, "fy": fy, "cx": cx, "cy": cy, "depth_uri": depth_uri}
+            "fx": fx, "fy": fy, "cx": cx, "cy": cy, "depth_uri": depth_uri, "gt_uri": f"gt/{video.video_id}"}
 
 
 def write_gt_corpus(corpus_dir: str, videos: Iterator[GTVideo], name: str, source: str) -> str:
@@ -232,23 +202,87 @@ def dataset_name(corpus_dir: str) -> str:
         return os.path.basename(os.path.normpath(corpus_dir))
 
 
-def read_gt_poses(corpus_dir: str, video_id: str) -> GTPoses:
-    table = pq.read_table(os.path.join(corpus_dir, "gt", video_id, "object_pose.parquet"))
-    return GTPoses(
-        frame_index=table.column("frame_index").to_numpy(),
-        quat_xyzw=column_array(table, "quat_xyzw", (4,)),
-        t_xyz_m=column_array(table, "t_xyz_m", (3,)),
-        valid=table.column("valid").to_numpy(zero_copy_only=False),
-    )
-
-
-def gt_poses_at(corpus_dir: str, video_id: str, source_frames: np.ndarray) -> GTPoses:
-    """The ground-truth poses of the given source frames (in their order); ValueError names missing ones."""
-    poses = read_gt_poses(corpus_dir, video_id)
-    rows = {int(f): k for k, f in enumerate(poses.frame_index)}
+def _rows_of(frame_index: np.ndarray, source_frames: np.ndarray, what: str) -> np.ndarray:
+    rows = {int(f): k for k, f in enumerate(frame_index)}
     missing = [int(f) for f in source_frames if int(f) not in rows]
     if missing:
-        raise ValueError(f"video {video_id}: ground truth has no pose for source frames {missing[:5]}")
-    take = np.array([rows[int(f)] for f in source_frames], dtype=np.int64)
-    return GTPoses(poses.frame_index[take], poses.quat_xyzw[take], poses.t_xyz_m[take], poses.valid[take].astype(bool))
+        raise ValueError(f"{what} has no row for source frames {missing[:5]}")
+    return np.array([rows[int(f)] for f in source_frames], dtype=np.int64)
 
+
+class GroundTruth:
+    """A video's ground-truth folder (``object_pose.parquet`` and the optional tables of the layout above),
+    read at given source frames. The folder is the manifest's ``gt_uri``: a local path or a pyarrow.fs URI."""
+
+    def __init__(self, uri: str, video_id: str = ""):
+        self.uri = uri
+        self.video_id = video_id
+        self.fs, self.root = pafs.FileSystem.from_uri(uri if "://" in uri else os.path.abspath(uri))
+
+    @classmethod
+    def of(cls, video: VideoItem, needed_by: str) -> GroundTruth:
+        """The video's ground truth, or a ``no_ground_truth`` failure saying what needs it and how to provide it."""
+        if video.gt_uri is None:
+            raise StageError("no_ground_truth", f"{needed_by} needs ground truth, but video {video.video_id!r} has none: give the "
+                                                "manifest a 'gt_uri' column (compose synth and compose import write it)")
+        truth = cls(video.gt_uri, video.video_id)
+        if not truth.has("object_pose.parquet"):
+            raise StageError("no_ground_truth", f"{needed_by} needs ground truth, but {video.gt_uri!r} (the manifest's gt_uri of "
+                                                f"{video.video_id!r}) holds no object_pose.parquet")
+        return truth
+
+    def has(self, name: str) -> bool:
+        return self.fs.get_file_info(f"{self.root}/{name}").type == pafs.FileType.File
+
+    def table(self, name: str, columns: list[str] | None = None) -> pa.Table:
+        return pq.read_table(f"{self.root}/{name}", columns=columns, filesystem=self.fs)
+
+    def _at(self, name: str, columns: list[str] | None, source_frames: np.ndarray) -> pa.Table:
+        table = self.table(name, columns)
+        rows = _rows_of(table.column("frame_index").to_numpy(), source_frames, f"{self.video_id} {name}")
+        return table.take(pa.array(rows))
+
+    def poses(self) -> GTPoses:
+        table = self.table("object_pose.parquet", ["frame_index", "quat_xyzw", "t_xyz_m", "valid"])
+        return GTPoses(frame_index=table.column("frame_index").to_numpy(), quat_xyzw=column_array(table, "quat_xyzw", (4,)),
+                       t_xyz_m=column_array(table, "t_xyz_m", (3,)), valid=table.column("valid").to_numpy(zero_copy_only=False).astype(bool))
+
+    def poses_at(self, source_frames: np.ndarray) -> GTPoses:
+        """``T_cam_obj`` at the given source frames (in their order); ValueError names missing ones."""
+        poses = self.poses()
+        take = _rows_of(poses.frame_index, source_frames, f"video {self.video_id}: ground truth")
+        return GTPoses(poses.frame_index[take], poses.quat_xyzw[take], poses.t_xyz_m[take], poses.valid[take])
+
+    def camera_poses_at(self, source_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """The camera's world pose (xyzw, metres) at the given frames, when the corpus records it."""
+        table = self.table("object_pose.parquet")
+        if "cam_quat_xyzw" not in table.column_names:
+            return None
+        take = _rows_of(table.column("frame_index").to_numpy(), source_frames, f"{self.video_id} camera poses")
+        return column_array(table, "cam_quat_xyzw", (4,))[take], column_array(table, "cam_t_xyz_m", (3,))[take]
+
+    def hands_at(self, source_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+        """(joints (T, 21, 3) camera metres, valid (T,), handedness) at the given frames."""
+        table = self._at("hand_joints.parquet", None, source_frames)
+        return (column_array(table, "joints_cam_m", (NUM_JOINTS, 3)), table.column("valid").to_numpy(zero_copy_only=False).astype(bool),
+                str(table.column("handedness")[0].as_py()) if len(table) else "right")
+
+    def labels_at(self, source_frames: np.ndarray) -> list[bytes]:
+        """Per frame the PNG of its labels (0 background, 1 object, 2 hand)."""
+        return self._at("masks.parquet", ["frame_index", "mask_png"], source_frames).column("mask_png").to_pylist()
+
+    def depth_at(self, source_frames: np.ndarray) -> tuple[list[bytes], float]:
+        """Per frame the 16-bit depth PNG, and its metric scale."""
+        return read_depth_table(f"{self.uri.rstrip('/')}/depth.parquet", source_frames)
+
+
+def read_depth_table(uri: str, source_frames: np.ndarray) -> tuple[list[bytes], float]:
+    """A depth file (``GT_DEPTH_SCHEMA``: a manifest's ``depth_uri`` or a ground truth's ``depth.parquet``)
+    at the given source frames: per frame the 16-bit PNG, and the metric size of its unit."""
+    fs, path = pafs.FileSystem.from_uri(uri if "://" in uri else os.path.abspath(uri))
+    if fs.get_file_info(path).type != pafs.FileType.File:
+        raise FileNotFoundError(f"no depth file at {uri!r}")
+    table = pq.read_table(path, columns=["frame_index", "depth_png", "depth_scale_m"], filesystem=fs)
+    table = table.take(pa.array(_rows_of(table.column("frame_index").to_numpy(), source_frames, f"depth file {uri!r}")))
+    scale = float(table.column("depth_scale_m")[0].as_py()) if len(table) else 1.0
+    return table.column("depth_png").to_pylist(), scale

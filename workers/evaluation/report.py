@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workers.datasets.gt_corpus import dataset_name, read_gt_poses
+from workers.datasets.gt_corpus import GTPoses
 from workers.evaluation.metrics import METRIC_NAMES, trajectory_errors
 from workers.evaluation.predictions import PredictedVideo
 from workers.evaluation.variants import BASELINES, VARIANT_LABELS, VARIANTS, build_variants
@@ -70,15 +70,14 @@ def _comparison(variants: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
-def evaluate(predictions: dict[str, PredictedVideo], gt_corpora: list[str]) -> EvalReport:
+def evaluate(predictions: dict[str, PredictedVideo], truths: dict[str, dict[str, GTPoses]]) -> EvalReport:
+    """Score every prediction against ``truths[dataset][video_id]``; one column group per dataset."""
     report = EvalReport()
-    for corpus in gt_corpora:
-        name = dataset_name(corpus)
+    for name, poses_by_video in truths.items():
         per_variant: dict[str, list[dict]] = {}
         for video_id, pred in sorted(predictions.items()):
-            try:
-                gt = read_gt_poses(corpus, video_id)
-            except FileNotFoundError:
+            gt = poses_by_video.get(video_id)
+            if gt is None:
                 continue
             gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
             for variant, trajectory in build_variants(pred).items():
@@ -101,7 +100,7 @@ def evaluate(predictions: dict[str, PredictedVideo], gt_corpora: list[str]) -> E
                 for variant, records in per_variant.items()
             }
         else:
-            report.skipped.append(f"{name}: no predicted video has ground truth in {corpus!r}")
+            report.skipped.append(f"{name}: no predicted video has ground truth there")
     return report
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from workers.tables import FINGERTIPS
+from workers.geometry.hand import FINGERTIPS
 
 CLOSED, OPEN = 1.0, -1.0
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workers.tables import HAND_BONES, KNUCKLE_LINE
+from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
 
 SKELETON = HAND_BONES + KNUCKLE_LINE
 FUSION_SCHEMA = {

@@ -5,29 +5,13 @@ See ``stages.feasibility`` for what is checked and what the outputs hold.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pyarrow as pa
 from pydantic import BaseModel, ConfigDict, Field
 
-from workers.tables import QUAT, VEC3, fixed_list
+from workers.formats import JOINTS7, QUAT, ROBOT_SCHEMA, VEC3, FeasibilitySummary, FeasibilityVerdict, GraspScore, Pose, fixed_list
 
-JOINTS7 = pa.list_(pa.float64(), 7)
-ROBOT_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()), ("timestamp_s", pa.float64()),
-    ("eef_quat_xyzw", QUAT), ("eef_t_xyz_m", VEC3), ("joint_pos_rad", JOINTS7), ("joint_vel_rad_s", JOINTS7),
-    ("position_residual_m", pa.float64()), ("rotation_residual_deg", pa.float64()), ("joint_limit_margin_rad", pa.float64()),
-    ("manipulability", pa.float64()), ("reachable", pa.bool_()), ("singular", pa.bool_()),
-    ("self_collision", pa.bool_()), ("table_collision", pa.bool_()),
-    ("tracking_position_error_m", pa.float64()), ("tracking_rotation_error_deg", pa.float64()),
-])
-
-
-class Pose(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    quat_xyzw: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
-    t_xyz_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+__all__ = ["FeasibilityParams", "Pose", "assess"]
 
 
 class FeasibilityParams(BaseModel):
@@ -52,15 +36,15 @@ class FeasibilityParams(BaseModel):
     gripper: float = Field(1.0, ge=-1, le=1, description="gripper command during the replay (1 closed, -1 open)")
 
 
-def _pose_dict(rotation: np.ndarray, translation: np.ndarray) -> dict:
+def _pose(rotation: np.ndarray, translation: np.ndarray) -> Pose:
     from workers.geometry.rotations import matrix_to_quat
 
-    return {"quat_xyzw": matrix_to_quat(rotation).round(6).tolist(), "t_xyz_m": np.asarray(translation).round(6).tolist()}
+    return Pose(quat_xyzw=tuple(matrix_to_quat(rotation).round(6).tolist()), t_xyz_m=tuple(np.asarray(translation).round(6).tolist()))
 
 
 def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: np.ndarray, t_cam_obj: np.ndarray,
-           p: FeasibilityParams) -> tuple[pa.Table, dict]:
-    """Retarget and check one trajectory; returns the per-frame table and the report."""
+           p: FeasibilityParams) -> tuple[pa.Table, FeasibilityVerdict]:
+    """Retarget and check one trajectory; returns the per-frame table and the verdict."""
     from workers.geometry.rotations import quat_to_matrix
     from workers.robot.checks import describe_runs, joint_rates, limit_reasons
     from workers.robot.ik import IKParams, solve_trajectory
@@ -70,7 +54,6 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
 
     count = len(frames)
     timestamps = np.asarray(timestamps, dtype=np.float64) * p.time_scale
-    began = time.monotonic()
 
     placement = place_camera(t_cam_obj, np.array(p.start_point_m), p.camera_pitch_deg, p.max_extent_m, p.scale)
     if p.camera is not None:
@@ -95,7 +78,6 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
 
     positions, rotations = eef_targets(r_base_obj, t_base_obj, r_eef_obj, t_eef_obj)
     ik = solve_trajectory(kin, positions, rotations)
-    kinematic_seconds = time.monotonic() - began
     rot_res_deg = np.degrees(ik.rotation_residual_rad)
     reachable = (ik.position_residual_m <= p.position_tolerance_m) & (rot_res_deg <= p.rotation_tolerance_deg)
     singular = ik.manipulability < p.min_manipulability
@@ -112,12 +94,9 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
 
     tracking_pos = np.full(count, np.nan)
     tracking_rot = np.full(count, np.nan)
-    replay_seconds = 0.0
     if p.dynamic:
         fps = (len(timestamps) - 1) / max(1e-9, timestamps[-1] - timestamps[0])
-        started = time.monotonic()
         result = replay(env_for(fps), ik.q[0], positions, rotations, p.gripper)
-        replay_seconds = time.monotonic() - started
         tracking_pos, tracking_rot = result.position_error_m, np.degrees(result.rotation_error_rad)
         off = (tracking_pos > p.tracking_position_tolerance_m) | (tracking_rot > p.tracking_rotation_tolerance_deg)
         reasons += describe_runs("OSC tracking error over tolerance", frames, off)
@@ -131,18 +110,17 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
         pa.array(ik.manipulability), pa.array(reachable), pa.array(singular), pa.array(collisions[:, 0]),
         pa.array(collisions[:, 1]), pa.array(tracking_pos), pa.array(tracking_rot),
     ], schema=ROBOT_SCHEMA)
-    report = {
-        "passed": not reasons, "reasons": reasons, "scale": placement.scale,
-        "T_base_cam": _pose_dict(placement.rotation, placement.translation), "T_eef_obj": _pose_dict(r_eef_obj, t_eef_obj),
-        "grasp_search": [{"reachable_fraction": a, "min_manipulability": b} for a, b in search],
-        "summary": {
-            "max_position_residual_m": float(ik.position_residual_m.max()), "max_rotation_residual_deg": float(rot_res_deg.max()),
-            "min_manipulability": float(ik.manipulability.min()), "min_joint_limit_margin_rad": float(margin.min()),
-            "max_velocity_ratio": float((np.abs(velocity) / VELOCITY_LIMITS).max()),
-            "max_acceleration_ratio": float((np.abs(acceleration) / ACCELERATION_LIMITS).max()),
-            "max_tracking_position_error_m": float(np.nanmax(tracking_pos)) if p.dynamic else None,
-            "mean_tracking_position_error_m": float(np.nanmean(tracking_pos)) if p.dynamic else None,
-            "kinematic_seconds": kinematic_seconds, "replay_seconds": replay_seconds,
-        },
-    }
-    return robot_table, report
+    verdict = FeasibilityVerdict(
+        passed=not reasons, reasons=reasons, scale=placement.scale,
+        T_base_cam=_pose(placement.rotation, placement.translation), T_eef_obj=_pose(r_eef_obj, t_eef_obj),
+        grasp_search=[GraspScore(reachable_fraction=a, min_manipulability=b) for a, b in search],
+        summary=FeasibilitySummary(
+            max_position_residual_m=float(ik.position_residual_m.max()), max_rotation_residual_deg=float(rot_res_deg.max()),
+            min_manipulability=float(ik.manipulability.min()), min_joint_limit_margin_rad=float(margin.min()),
+            max_velocity_ratio=float((np.abs(velocity) / VELOCITY_LIMITS).max()),
+            max_acceleration_ratio=float((np.abs(acceleration) / ACCELERATION_LIMITS).max()),
+            max_tracking_position_error_m=float(np.nanmax(tracking_pos)) if p.dynamic else None,
+            mean_tracking_position_error_m=float(np.nanmean(tracking_pos)) if p.dynamic else None,
+        ),
+    )
+    return robot_table, verdict

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workers.tables import HAND_BONES, NUM_JOINTS
+from workers.geometry.hand import HAND_BONES, NUM_JOINTS
 
 FINGERS = {
     # name: (first joint index, base position in the hand frame, bone lengths, splay angle in degrees)

@@ -14,19 +14,18 @@ confident one, or the left / right one.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageParams
-from pipeline.store import ArtifactDir
-from workers.tables import NUM_JOINTS
+from workers.backends import BackendParams
+from workers.geometry.camera import Intrinsics
+from workers.tracks import Frames, HandDetection, HandTrack
 
 
-class MediaPipeHandsParams(StageParams):
+class Params(BackendParams):
     name: Literal["mediapipe"] = "mediapipe"
     model_complexity: Literal[0, 1] = Field(1, description="0: the lite landmark model, 1: the full one")
     min_detection_confidence: float = Field(0.5, ge=0, le=1)
@@ -35,16 +34,13 @@ class MediaPipeHandsParams(StageParams):
     select: Literal["most_confident", "left", "right"] = "most_confident"
     mirrored: bool = Field(False, description="the footage is mirrored (selfie view): keep MediaPipe's handedness labels")
 
+    def identity(self) -> dict:
+        from importlib.metadata import version
 
-@dataclass
-class HandDetection:
-    joints_px: np.ndarray  # (21, 2)
-    joints_cam: np.ndarray  # (21, 3) metres
-    handedness: str
-    score: float
+        return {"mediapipe": version("mediapipe")}
 
 
-def camera_joints(world: np.ndarray, pixels: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray | None:
+def camera_joints(world: np.ndarray, pixels: np.ndarray, intrinsics: Intrinsics) -> np.ndarray | None:
     """Camera-frame joints from metric hand-frame landmarks and their pixels (PnP); None if PnP fails."""
     import cv2
 
@@ -60,8 +56,8 @@ def camera_joints(world: np.ndarray, pixels: np.ndarray, intrinsics: tuple[float
     return joints if ok and (joints[:, 2] > 0).all() else None
 
 
-class MediaPipeHands:
-    def __init__(self, params: MediaPipeHandsParams):
+class Backend:
+    def __init__(self, params: Params):
         self.params = params
 
     def tracker(self, static_images: bool):
@@ -72,7 +68,7 @@ class MediaPipeHands:
                                         model_complexity=p.model_complexity, min_detection_confidence=p.min_detection_confidence,
                                         min_tracking_confidence=p.min_tracking_confidence)
 
-    def detect(self, tracker, rgb: np.ndarray, intrinsics: tuple[float, float, float, float]) -> HandDetection | None:
+    def detect(self, tracker, rgb: np.ndarray, intrinsics: Intrinsics) -> HandDetection | None:
         """The selected hand in one RGB frame (H, W, 3) uint8, or None."""
         result = tracker.process(np.ascontiguousarray(rgb))
         if not result.multi_hand_landmarks:
@@ -96,26 +92,6 @@ class MediaPipeHands:
             return None
         return HandDetection(pixels, joints, label, score)
 
-    def run(self, video: VideoItem, decoded: ArtifactDir):
-        from stages.decode import read_frames_rgb
-        from workers.synthetic.ground_truth import decoded_frames
-
-        frames = decoded_frames(decoded)
+    def estimate(self, video: VideoItem, frames: Frames) -> HandTrack:
         with self.tracker(static_images=False) as tracker:
-            hands = [self.detect(tracker, rgb, frames.intrinsics) for rgb in read_frames_rgb(decoded)]
-        return frames.frame_index, *hand_columns(hands)
-
-
-def hand_columns(hands: list[HandDetection | None]):
-    """Per-frame detections as the hands stage's columns: detected, joints_px and joints_cam (NaN
-    where no hand was found), handedness and score."""
-    count = len(hands)
-    pixels = np.full((count, NUM_JOINTS, 2), np.nan)
-    joints = np.full((count, NUM_JOINTS, 3), np.nan)
-    detected = np.zeros(count, bool)
-    handedness, score = [""] * count, np.zeros(count)
-    for i, hand in enumerate(hands):
-        if hand is not None:
-            pixels[i], joints[i], detected[i] = hand.joints_px, hand.joints_cam, True
-            handedness[i], score[i] = hand.handedness, hand.score
-    return detected, pixels, joints, handedness, score
+            return HandTrack.from_detections([self.detect(tracker, rgb, frames.intrinsics) for rgb in frames.images])

@@ -1,7 +1,7 @@
 """mask ``classical``: the held object's mask without any learned segmenter weights.
 
-Seeded at the hand, as the paper picks the instance nearest the hand: MediaPipe Hands (whose models
-ship in its wheel) finds the hand; the object is assumed to sit between the palm and the fingertips,
+Seeded at the hand, as the paper picks the instance nearest the hand: the hands stage's joints say
+where the hand is; the object is assumed to sit between the palm and the fingertips,
 so GrabCut (OpenCV) starts from a disc there as probable foreground, the hand's skeleton drawn thick
 as certain background, and a box around both. The frame whose seed gives the most confident result
 (the share of the seed disc that GrabCut keeps, less the share of the mask touching the box's edge)
@@ -24,15 +24,14 @@ import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageParams
-from pipeline.store import ArtifactDir
-from workers.hand_prompts import grasp_centre, hand_scale, track_hands
-from workers.tables import HAND_BONES, KNUCKLE_LINE
+from workers.backends import BackendParams
+from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE, grasp_centre, hand_scale
+from workers.tracks import Frames, HandTrack, MaskTrack
 
 SKELETON = HAND_BONES + KNUCKLE_LINE
 
 
-class ClassicalMaskParams(StageParams):
+class Params(BackendParams):
     name: Literal["classical"] = "classical"
     grabcut_iterations: int = Field(4, ge=1)
     seed_radius: float = Field(0.6, gt=0, description="seed disc radius as a fraction of the wrist-to-fingertips distance")
@@ -124,8 +123,8 @@ def warp(mask: np.ndarray, previous_gray: np.ndarray, gray: np.ndarray) -> np.nd
     return carried > 0.5
 
 
-class ClassicalMask:
-    def __init__(self, params: ClassicalMaskParams):
+class Backend:
+    def __init__(self, params: Params):
         self.params = params
 
     def seed(self, rgb: np.ndarray, joints: np.ndarray) -> tuple[np.ndarray, float]:
@@ -140,21 +139,17 @@ class ClassicalMask:
         touching = (mask & edge).sum() / max(1, edge.sum())
         return mask, float(kept - touching)
 
-    def run(self, video: VideoItem, decoded: ArtifactDir) -> tuple[np.ndarray, list[np.ndarray | None], list[float]]:
+    def segment(self, video: VideoItem, frames: Frames, hands: HandTrack) -> MaskTrack:
         import cv2
 
-        from stages.decode import read_frames_rgb
-        from workers.synthetic.ground_truth import decoded_frames
-
-        frames = decoded_frames(decoded)
-        images = read_frames_rgb(decoded)
+        images = frames.images
         grays = [cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in images]
-        joints = [getattr(hand, "joints_px", None) for hand in track_hands(images, frames.intrinsics)]
+        joints = [hands.joints_px_at(k) for k in range(len(images))]
         seeds = {k: self.seed(images[k], j) for k, j in enumerate(joints) if j is not None}
         masks: list[np.ndarray | None] = [None] * len(images)
         scores = [0.0] * len(images)
         if not seeds:
-            return frames.frame_index, masks, scores
+            return MaskTrack(masks, np.array(scores))
         anchor = max(seeds, key=lambda k: seeds[k][1])
         masks[anchor], scores[anchor] = seeds[anchor][0], max(0.0, seeds[anchor][1])
         for order in (range(anchor + 1, len(images)), range(anchor - 1, -1, -1)):
@@ -173,4 +168,4 @@ class ClassicalMask:
                 union = (mask | prior).sum()
                 scores[k] = float((mask & prior).sum() / union) if union else 0.0
                 previous = k
-        return frames.frame_index, masks, scores
+        return MaskTrack(masks, np.array(scores))

@@ -25,26 +25,32 @@ import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageError, StageParams
-from pipeline.store import ArtifactDir
-from workers.devices import DeviceResources
-from workers.mediapipe_hands import HandDetection, camera_joints, hand_columns
-from workers.tables import NUM_JOINTS
+from pipeline.stage import StageError
+from workers.backends import BackendParams
+from workers.backends.hands.mediapipe import camera_joints
+from workers.devices import DeviceParams
+from workers.geometry.camera import Intrinsics
+from workers.geometry.hand import NUM_JOINTS
+from workers.pretrained import weights_identity
+from workers.tracks import Frames, HandDetection, HandTrack
 
 WEIGHTS_KEY = "stages.hands.backend.pretrained_dir"
 WEIGHT_FILES = ("wilor_final.ckpt", "detector.pt", "MANO_RIGHT.pkl", "mano_mean_params.npz")
 INSTALL_HINT = "pip install git+https://github.com/warmshao/WiLoR-mini"
 
 
-class WiLoRHandsParams(DeviceResources, StageParams):
+class Params(DeviceParams, BackendParams):
     name: Literal["wilor"] = "wilor"
     pretrained_dir: str = Field(description="folder whose pretrained_models/ holds " + ", ".join(WEIGHT_FILES))
     hand_conf: float = Field(0.3, ge=0, le=1, description="the hand detector's confidence threshold")
     select: Literal["most_confident", "left", "right"] = "most_confident"
-    device: Literal["cpu", "cuda", "auto"] = "auto"
+
+    def identity(self) -> dict:
+        folder = os.path.join(os.path.expanduser(self.pretrained_dir), "pretrained_models")
+        return {"weights": {name: weights_identity(os.path.join(folder, name)) for name in WEIGHT_FILES}}
 
 
-def hand_from_wilor(preds: dict, is_right: float, score: float, intrinsics: tuple[float, float, float, float]) -> HandDetection | None:
+def hand_from_wilor(preds: dict, is_right: float, score: float, intrinsics: Intrinsics) -> HandDetection | None:
     """One WiLoR-mini prediction (its ``wilor_preds`` dict) as a hand in the video's camera, or None if PnP fails."""
     shape = np.asarray(preds["pred_keypoints_3d"], np.float64).reshape(NUM_JOINTS, 3)
     pixels = np.asarray(preds["pred_keypoints_2d"], np.float64).reshape(NUM_JOINTS, 2)
@@ -54,8 +60,8 @@ def hand_from_wilor(preds: dict, is_right: float, score: float, intrinsics: tupl
     return HandDetection(pixels, joints, "right" if is_right >= 0.5 else "left", float(score))
 
 
-class WiLoRHands:
-    def __init__(self, params: WiLoRHandsParams):
+class Backend:
+    def __init__(self, params: Params):
         from workers.devices import torch_device
 
         self.params = params
@@ -74,7 +80,7 @@ class WiLoRHands:
         self.pipe = WiLorHandPose3dEstimationPipeline(device=torch.device(torch_device(params.device)), dtype=torch.float32,
                                                       wilor_pretrained_dir=os.path.expanduser(params.pretrained_dir), verbose=False)
 
-    def detect(self, rgb: np.ndarray, intrinsics: tuple[float, float, float, float]) -> HandDetection | None:
+    def detect(self, rgb: np.ndarray, intrinsics: Intrinsics) -> HandDetection | None:
         boxes = self.pipe.hand_detector(rgb, conf=self.params.hand_conf, verbose=False)[0].boxes.data.cpu().numpy()
         if self.params.select != "most_confident":
             boxes = boxes[(boxes[:, 5] >= 0.5) == (self.params.select == "right")]
@@ -84,9 +90,5 @@ class WiLoRHands:
         prediction = self.pipe.predict_with_bboxes(rgb, best[None, :4], [float(best[5])])[0]
         return hand_from_wilor(prediction["wilor_preds"], float(best[5]), float(best[4]), intrinsics)
 
-    def run(self, video: VideoItem, decoded: ArtifactDir):
-        from stages.decode import read_frames_rgb
-        from workers.synthetic.ground_truth import decoded_frames
-
-        frames = decoded_frames(decoded)
-        return frames.frame_index, *hand_columns([self.detect(rgb, frames.intrinsics) for rgb in read_frames_rgb(decoded)])
+    def estimate(self, video: VideoItem, frames: Frames) -> HandTrack:
+        return HandTrack.from_detections([self.detect(rgb, frames.intrinsics) for rgb in frames.images])

@@ -18,24 +18,29 @@ import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageError, StageParams
-from pipeline.store import ArtifactDir
-from workers.devices import DeviceResources
+from pipeline.stage import StageError
+from workers.backends import BackendParams
+from workers.devices import DeviceParams
+from workers.geometry.camera import backproject
+from workers.pretrained import weights_identity
+from workers.tracks import Frames, MaskTrack, PointTrack
 
 MODEL_KEY = "stages.pointmap.backend.model"
 
 
-class MonocularDepthParams(DeviceResources, StageParams):
+class Params(DeviceParams, BackendParams):
     name: Literal["depth"] = "depth"
     model: str = Field("depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
                        description="metric depth checkpoint: a local directory or a hub id")
     batch_size: int = Field(4, ge=1)
-    device: Literal["cpu", "cuda", "auto"] = "auto"
     use_predicted_focal: bool = Field(True, description="Depth Pro: use its focal length when the manifest had no intrinsics")
 
+    def identity(self) -> dict:
+        return {"model": weights_identity(self.model)}
 
-class MonocularDepth:
-    def __init__(self, params: MonocularDepthParams):
+
+class Backend:
+    def __init__(self, params: Params):
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
 
         from workers.devices import torch_device
@@ -62,16 +67,8 @@ class MonocularDepth:
         focals = [float(p["focal_length"]) if p.get("focal_length") is not None else None for p in post]
         return depths, focals
 
-    def run(self, video: VideoItem, decoded: ArtifactDir, masks: ArtifactDir):
-        from stages.decode import read_frames_rgb
-        from stages.mask import decode_mask
-        from workers.synthetic.ground_truth import decoded_frames
-        from workers.synthetic.pointmap import backproject
-
-        frames = decoded_frames(decoded)
-        meta = decoded.read_table("video.parquet", columns=["intrinsics_source"]).to_pylist()[0]
-        images = read_frames_rgb(decoded)
-        mask_pngs = masks.read_table("masks.parquet", columns=["mask_png"]).column("mask_png").to_pylist()
+    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
+        images = frames.images
         depths, focals = [], []
         for begin in range(0, len(images), self.params.batch_size):
             d, f = self.predict(images[begin : begin + self.params.batch_size])
@@ -79,12 +76,11 @@ class MonocularDepth:
             focals += f
         intrinsics = frames.intrinsics
         known = [f for f in focals if f]
-        if self.params.use_predicted_focal and known and meta["intrinsics_source"] != "manifest":
+        if self.params.use_predicted_focal and known and frames.intrinsics_source != "manifest":
             focal = float(np.median(known))
             intrinsics = (focal, focal, intrinsics[2], intrinsics[3])
         points, confidence = [], []
-        for depth, png in zip(depths, mask_pngs):
-            mask = decode_mask(png)
+        for depth, mask in zip(depths, masks.masks):
             if mask is None:
                 points.append(np.zeros((0, 3)))
                 confidence.append(0.0)
@@ -92,5 +88,4 @@ class MonocularDepth:
             valid = np.isfinite(depth) & (depth > 0)
             points.append(backproject(np.where(valid, depth, 0.0), mask, intrinsics))
             confidence.append(float((valid & mask).sum() / max(1, mask.sum())))
-        count = len(points)
-        return frames.frame_index, points, confidence, np.tile([0.0, 0.0, 0.0, 1.0], (count, 1)), np.zeros((count, 3)), np.zeros(count, bool)
+        return PointTrack.from_clouds(points, confidence)

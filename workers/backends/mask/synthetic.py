@@ -1,4 +1,4 @@
-"""Synthetic masks: the ground-truth visible-object mask with segmentation-model-like errors.
+"""mask ``synthetic``: the ground-truth masks (``provided``) with segmentation-model-like errors.
 
 Defaults, and what they stand for:
 - ``boundary_px = 2``: per-frame erosion or dilation up to 2 px at 640-px frames, the order of the
@@ -17,17 +17,13 @@ import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageParams
-from pipeline.store import ArtifactDir
-from workers.datasets.gt_corpus import decode_mask_png
-from workers.synthetic.ground_truth import decoded_frames, gt_dir_for, read_gt_images, resize_nearest, video_rng
-
-OBJECT_LABEL = 1
+from workers.backends.mask import provided
+from workers.seeding import video_rng
+from workers.tracks import Frames, HandTrack, MaskTrack
 
 
-class SyntheticMaskParams(StageParams):
-    name: Literal["synthetic"] = "synthetic"
-    gt_root: str | None = Field(None, description="ground-truth folder (default: gt/ beside the corpus's videos/)")
+class Params(provided.Params):
+    name: Literal["synthetic"] = "synthetic"  # type: ignore[assignment]
     seed: int = 0
     boundary_px: int = Field(2, ge=0, description="largest per-frame erosion / dilation, pixels at a 640-px long side")
     flicker_probability: float = Field(0.05, ge=0, le=1)
@@ -44,27 +40,23 @@ def _morph(mask: np.ndarray, radius: int) -> np.ndarray:
     return op(mask.astype(np.uint8), kernel) > 0
 
 
-class SyntheticMask:
-    def __init__(self, params: SyntheticMaskParams):
-        self.params = params
+class Backend(provided.Backend):
+    params: Params
 
-    def run(self, video: VideoItem, decoded: ArtifactDir) -> tuple[np.ndarray, list[np.ndarray | None], list[float]]:
+    def segment(self, video: VideoItem, frames: Frames, hands: HandTrack) -> MaskTrack:
         p = self.params
-        gt_dir = gt_dir_for(video, p.gt_root, "stages.mask.backend.gt_root")
-        frames = decoded_frames(decoded)
+        exact = super().segment(video, frames, hands)
         rng = video_rng(p.seed, video.video_id, "mask")
         scale = max(frames.width, frames.height) / 640.0
         masks: list[np.ndarray | None] = []
         scores: list[float] = []
-        for blob in read_gt_images(gt_dir, "masks.parquet", "mask_png", frames.source_frame_index):
-            labels = resize_nearest(decode_mask_png(blob), frames.width, frames.height)
-            mask = labels == OBJECT_LABEL
+        for mask in exact.masks:
             if rng.uniform() < p.miss_probability:
                 masks.append(None)
                 scores.append(0.0)
                 continue
             limit = p.boundary_px * (3 if rng.uniform() < p.flicker_probability else 1)
             radius = int(round(rng.uniform(-limit, limit) * scale))
-            masks.append(_morph(mask, radius))
+            masks.append(_morph(mask, radius))  # type: ignore[arg-type]
             scores.append(float(np.clip(0.95 - 0.1 * abs(radius) / max(1, limit), 0.0, 1.0)))
-        return frames.frame_index, masks, scores
+        return MaskTrack(masks, np.array(scores))

@@ -27,9 +27,11 @@ import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageError, StageParams
-from pipeline.store import ArtifactDir
-from workers.devices import DeviceResources
+from pipeline.stage import StageError
+from workers.backends import BackendParams
+from workers.devices import DeviceParams
+from workers.pretrained import weights_identity
+from workers.tracks import Frames, MaskTrack, PointTrack
 
 INSTALL = {
     "vggt": "install VGGT from its repository (github.com/facebookresearch/vggt: clone, then pip install -e .)",
@@ -137,17 +139,19 @@ def join_chunks(ranges: list[tuple[int, int]], chunks: list[ChunkGeometry], keep
     return ChunkGeometry(np.concatenate(points), np.concatenate(conf), np.concatenate(poses))
 
 
-class MultiViewParams(DeviceResources, StageParams):
+class Params(DeviceParams, BackendParams):
     name: Literal["vggt", "pi3", "flow3r"]
     checkpoint: str = Field(description="weights: a local file (.pt / .bin / .safetensors) or, for vggt and pi3, a hub id")
     chunk: int = Field(60, ge=2, description="frames per forward pass")
     overlap: int = Field(10, ge=1, description="frames shared by consecutive chunks (their Sim(3) join)")
     long_side: int = Field(518, ge=14, description="model input long side in pixels (rounded to a multiple of 14)")
-    device: Literal["cpu", "cuda", "auto"] = "auto"
+
+    def identity(self) -> dict:
+        return {"checkpoint": weights_identity(self.checkpoint)}
 
 
-class MultiView:
-    def __init__(self, params: MultiViewParams):
+class Backend:
+    def __init__(self, params: Params):
         import importlib
 
         from workers.devices import torch_device
@@ -193,29 +197,23 @@ class MultiView:
                 return from_vggt(self.model(images.to(self.device)), tuple(images.shape[-2:]))
             return from_pi3(self.model(images[None].to(self.device)))
 
-    def run(self, video: VideoItem, decoded: ArtifactDir, masks: ArtifactDir):
+    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
         import cv2
         import torch
 
-        from stages.decode import read_frames_rgb
-        from stages.mask import decode_mask
         from workers.geometry.rotations import matrix_to_quat
-        from workers.synthetic.ground_truth import decoded_frames
 
         p = self.params
-        frames = decoded_frames(decoded)
-        images = read_frames_rgb(decoded)
+        images = frames.images
         scale = p.long_side / max(frames.width, frames.height)
         width, height = (max(14, int(round(v * scale / 14)) * 14) for v in (frames.width, frames.height))
         batch = torch.from_numpy(np.stack([cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA) for img in images]))
         batch = batch.permute(0, 3, 1, 2).float() / 255.0
         ranges = chunk_ranges(len(images), p.chunk, p.overlap)
         geometry = join_chunks(ranges, [self.predict(batch[a:b]) for a, b in ranges])
-        mask_pngs = masks.read_table("masks.parquet", columns=["mask_png"]).column("mask_png").to_pylist()
         world_from_cam0 = np.linalg.inv(geometry.cam_to_world[0])
         points, confidence = [], []
-        for k, png in enumerate(mask_pngs):
-            mask = decode_mask(png)
+        for k, mask in enumerate(masks.masks):
             if mask is None:
                 points.append(np.zeros((0, 3)))
                 confidence.append(0.0)
@@ -226,5 +224,5 @@ class MultiView:
             points.append(world @ cam_from_world[:3, :3].T + cam_from_world[:3, 3])
             confidence.append(float(np.mean(geometry.confidence[k][small])) if small.any() else 0.0)
         cam0_from_cam = world_from_cam0 @ geometry.cam_to_world
-        return (frames.frame_index, points, confidence, matrix_to_quat(cam0_from_cam[:, :3, :3]), cam0_from_cam[:, :3, 3],
-                np.ones(len(points), bool))
+        return PointTrack.from_clouds(points, confidence, matrix_to_quat(cam0_from_cam[:, :3, :3]), cam0_from_cam[:, :3, 3],
+                                      np.ones(len(points), bool))

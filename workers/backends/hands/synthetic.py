@@ -1,4 +1,4 @@
-"""Synthetic hand joints: the ground-truth joints with hand-estimator-like errors.
+"""hands ``synthetic``: the ground-truth joints (``provided``) with hand-estimator-like errors.
 
 Defaults, and what they stand for:
 - ``joint_noise_m = 0.004``: 4 mm of independent jitter per joint, the order of the PA-MPJPE
@@ -13,24 +13,21 @@ Defaults, and what they stand for:
 
 from __future__ import annotations
 
-import os
 from typing import Literal
 
 import numpy as np
-import pyarrow.parquet as pq
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageParams
-from pipeline.store import ArtifactDir
-from workers.datasets.gt_corpus import project
-from workers.synthetic.ground_truth import decoded_frames, gt_dir_for, video_rng
-from workers.tables import NUM_JOINTS, column_array
+from workers.backends.hands import provided
+from workers.geometry.camera import project
+from workers.geometry.hand import NUM_JOINTS
+from workers.seeding import video_rng
+from workers.tracks import Frames, HandTrack
 
 
-class SyntheticHandsParams(StageParams):
-    name: Literal["synthetic"] = "synthetic"
-    gt_root: str | None = Field(None, description="ground-truth folder (default: gt/ beside the corpus's videos/)")
+class Params(provided.Params):
+    name: Literal["synthetic"] = "synthetic"  # type: ignore[assignment]
     seed: int = 0
     joint_noise_m: float = Field(0.004, ge=0)
     articulation_bias_m: float = Field(0.003, ge=0)
@@ -39,30 +36,23 @@ class SyntheticHandsParams(StageParams):
     drop_probability: float = Field(0.03, ge=0, le=1)
 
 
-class SyntheticHands:
-    def __init__(self, params: SyntheticHandsParams):
-        self.params = params
+class Backend(provided.Backend):
+    score = 0.9
+    params: Params
 
-    def run(self, video: VideoItem, decoded: ArtifactDir):
+    def estimate(self, video: VideoItem, frames: Frames) -> HandTrack:
         p = self.params
-        gt_dir = gt_dir_for(video, p.gt_root, "stages.hands.backend.gt_root")
-        frames = decoded_frames(decoded)
-        table = pq.read_table(os.path.join(gt_dir, "hand_joints.parquet"))
-        by_frame = {int(f): i for i, f in enumerate(table.column("frame_index").to_pylist())}
-        rows = np.array([by_frame[int(f)] for f in frames.source_frame_index])
-        joints = column_array(table, "joints_cam_m", (NUM_JOINTS, 3))[rows]
-        valid = table.column("valid").to_numpy(zero_copy_only=False)[rows]
-        handedness = table.column("handedness").to_pylist()[0]
+        exact = super().estimate(video, frames)
         rng = video_rng(p.seed, video.video_id, "hands")
-        count = len(rows)
+        count = len(exact)
         bias = rng.normal(scale=p.articulation_bias_m, size=(1, NUM_JOINTS, 3))
         bias[:, 0] = 0.0
         root = rng.normal(scale=p.root_noise_m, size=(count, 1, 3)) * np.array([0.3, 0.3, 1.0])
-        noisy = joints + bias + root + rng.normal(scale=p.joint_noise_m, size=joints.shape)
+        noisy = exact.joints_cam + bias + root + rng.normal(scale=p.joint_noise_m, size=exact.joints_cam.shape)
         pixel_scale = max(frames.width, frames.height) / 640.0
         pixels = project(noisy, frames.intrinsics) + rng.normal(scale=p.pixel_noise * pixel_scale, size=(count, NUM_JOINTS, 2))
-        detected = valid & (rng.uniform(size=count) >= p.drop_probability)
+        detected = exact.detected & (rng.uniform(size=count) >= p.drop_probability)
         noisy[~detected] = np.nan
         pixels[~detected] = np.nan
-        score = np.where(detected, 0.9, 0.0)
-        return frames.frame_index, detected, pixels, noisy, [handedness] * count, score
+        return HandTrack(detected=detected, joints_px=pixels, joints_cam=noisy, handedness=exact.handedness,
+                         score=np.where(detected, self.score, 0.0))

@@ -1,0 +1,34 @@
+"""``compose import``: convert a public hand-object dataset in its official layout into a corpus with ground truth."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from pipeline.console import die
+
+DATASET_FORMATS = ("dexycb", "ho3d", "oakink")
+
+
+def import_dataset(
+    dataset: Annotated[str, typer.Argument(help="dexycb, ho3d or oakink")],
+    src: Annotated[str, typer.Option(help="the dataset's root directory, in its official layout")],
+    out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
+    limit: Annotated[int | None, typer.Option(min=1, help="convert at most this many videos")] = None,
+    split: Annotated[str, typer.Option(help="HO-3D split: train or evaluation")] = "train",
+) -> None:
+    """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
+    import importlib
+
+    from workers.datasets.gt_corpus import write_gt_corpus
+
+    if dataset not in DATASET_FORMATS:
+        die(f"unknown dataset {dataset!r}; choose one of {', '.join(DATASET_FORMATS)}")
+    loader = importlib.import_module(f"workers.datasets.{dataset}")
+    options = {"limit": limit, **({"split": split} if dataset == "ho3d" else {})}
+    try:
+        manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
+    except (FileNotFoundError, ValueError) as exc:
+        die(str(exc))
+    typer.echo(f"wrote {manifest}")

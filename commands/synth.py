@@ -1,0 +1,28 @@
+"""``compose synth``: render a synthetic corpus with ground truth."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from pipeline.console import die
+
+
+def synth(
+    out: Annotated[str, typer.Option(help="output directory (videos + manifest.csv)")],
+    videos: Annotated[int, typer.Option(min=1, help="number of clips")] = 3,
+    seed: Annotated[int, typer.Option(help="random seed; the same seed gives the same bytes")] = 0,
+    frames: Annotated[int, typer.Option(min=2, help="frames per clip")] = 48,
+    size: Annotated[str, typer.Option(help="frame size WxH")] = "320x240",
+    fps: Annotated[float, typer.Option(min=1, help="frame rate")] = 24.0,
+) -> None:
+    """Write a small synthetic corpus of videos and its manifest, ready for `compose run`."""
+    from workers.synth import SynthSpec, write_corpus
+
+    try:
+        width, height = (int(v) for v in size.lower().split("x"))
+    except ValueError:
+        die(f"--size must look like 320x240, got {size!r}")
+    manifest = write_corpus(out, SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps))
+    typer.echo(f"wrote {videos} videos and {manifest}")

@@ -1,0 +1,73 @@
+"""``compose train``: train the ComPose network on a corpus with ground truth; rerunning the same command resumes."""
+
+from __future__ import annotations
+
+import logging
+from typing import TYPE_CHECKING, Annotated
+
+import typer
+
+from pipeline.console import ProgressOption, VerboseOption, die, setup_logging
+
+if TYPE_CHECKING:
+    from workers.compose.network import ComPoseConfig
+    from workers.compose.training import TrainConfig, TrainVideo
+
+log = logging.getLogger("compose.train")
+
+
+def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[TrainVideo]:
+    """Run the input stages of ``config.run`` (cached), then each finished video's network inputs and ground truth."""
+    from tqdm import tqdm
+
+    from pipeline.config import load_config
+    from pipeline.executor import InProcessExecutor
+    from pipeline.plan import Plan
+    from pipeline.stage import StageError
+    from stages.compose import NETWORK_INPUTS, read_video_inputs
+    from workers.compose.training import train_video
+    from workers.datasets.gt_corpus import GroundTruth
+    from workers.geometry.rotations import quat_to_matrix
+
+    loaded = load_config(config.run)
+    needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
+    if missing := [n for n in needed if n not in {s.name for s in loaded.stages}]:
+        raise ValueError(f"{config.run}: training needs the stages {', '.join(needed)}; missing: {', '.join(missing)}")
+    summary = InProcessExecutor(loaded, only=set(needed)).run()
+    log.info("input stages: %s", summary.render().splitlines()[-1])
+    plan = Plan(loaded)
+    videos = []
+    for video in tqdm(plan.videos, desc="preparing windows", unit="video", disable=None):
+        reader = plan.finished_inputs(video, NETWORK_INPUTS, "compose train")
+        if reader is None:
+            log.warning("video %s: input stages did not finish; skipped", video.video_id)
+            continue
+        inputs = read_video_inputs(reader, model_config.crop_size, config.data.crop_margin, config.object_cue.min_points,
+                                   model_config.cloud_points)
+        try:
+            gt = GroundTruth.of(video, "compose train").poses_at(inputs.source_frame_index)
+        except StageError as exc:
+            raise ValueError(exc.message) from None
+        videos.append(train_video(video.video_id, inputs, quat_to_matrix(gt.quat_xyzw), gt.t_xyz_m, gt.valid, config))
+    if not videos:
+        raise ValueError(f"{config.run}: no video finished the input stages; see `compose status {config.run}`")
+    return videos
+
+
+def train(
+    config: Annotated[str, typer.Argument(help="training config YAML, e.g. configs/train_cpu.yaml")],
+    progress: ProgressOption = None,
+    verbose: VerboseOption = False,
+) -> None:
+    """Train the ComPose network on a corpus with ground truth; rerun the same command to resume."""
+    from pipeline.config import ConfigError
+    from workers.compose.training import load_train_config
+    from workers.compose.training import train as run_training
+
+    setup_logging(verbose)
+    try:
+        loaded = load_train_config(config)
+        final = run_training(loaded, lambda model_config: prepare_videos(loaded, model_config), progress=progress)
+    except (ConfigError, ValueError, FileNotFoundError) as exc:
+        die(str(exc))
+    typer.echo(f"checkpoint: {final}")
