@@ -3,7 +3,7 @@ VENV := .venv
 LEROBOT_VENV := .venv-lerobot
 export MUJOCO_GL ?= osmesa
 
-.PHONY: setup demo test bench clean
+.PHONY: setup demo test test-fast check bench clean
 
 setup: $(VENV)/.installed
 
@@ -24,6 +24,16 @@ demo: setup
 
 test: setup $(LEROBOT_VENV)/.installed
 	LEROBOT_PYTHON=$(abspath $(LEROBOT_VENV))/bin/python $(VENV)/bin/python -m pytest -q
+
+# The quick tier while editing: no Ray, no lerobot, nothing that takes several seconds.
+test-fast: setup
+	$(VENV)/bin/python -m pytest -q -m "not slow and not ray and not lerobot"
+
+# Lint, formatting and types (mypy strict on the engine and the stages).
+check: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 bench: setup
 	$(VENV)/bin/python bench/run.py

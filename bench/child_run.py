@@ -24,14 +24,28 @@ def main() -> None:
     from pipeline.launch import make_executor
 
     loaded = load_config(args.config)
-    selection = {"force": set(args.stage) or {s.name for s in loaded.stages}} if args.force else {"only": set(args.stage) or None}
+    selection = (
+        {"force": set(args.stage) or {s.name for s in loaded.stages}}
+        if args.force
+        else {"only": set(args.stage) or None}
+    )
     started = time.perf_counter()
     summary = make_executor(loaded, address="local" if args.ray else None, progress=False, **selection).run()
     wall = time.perf_counter() - started
-    stages = {name: {"done": c.done, "cached": c.cached, "failed": c.failed, "seconds": c.seconds, "frames": c.frames}
-              for name, c in summary.stages.items()}
-    print(json.dumps({"wall_s": wall, "run_s": summary.seconds, "stages": stages,
-                      "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+    stages = {
+        name: {"done": c.done, "cached": c.cached, "failed": c.failed, "seconds": c.seconds, "frames": c.frames}
+        for name, c in summary.stages.items()
+    }
+    print(
+        json.dumps(
+            {
+                "wall_s": wall,
+                "run_s": summary.seconds,
+                "stages": stages,
+                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

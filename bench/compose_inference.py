@@ -40,11 +40,22 @@ def main() -> None:
     from workers.synth import SynthSpec, write_corpus
 
     with tempfile.TemporaryDirectory() as tmp:
-        manifest = write_corpus(os.path.join(tmp, "corpus"), SynthSpec(videos=1, seed=11, frames=args.frames, width=320, height=240))
+        manifest = write_corpus(
+            os.path.join(tmp, "corpus"), SynthSpec(videos=1, seed=11, frames=args.frames, width=320, height=240)
+        )
         config = os.path.join(tmp, "run.yaml")
         with open(config, "w") as f:
-            yaml.safe_dump({"store": os.path.join(tmp, "store"), "corpus": manifest, "stages": {
-                "decode": {}, **{n: {"backend": {"name": "synthetic"}} for n in ("mask", "pointmap", "hands")}}}, f)
+            yaml.safe_dump(
+                {
+                    "store": os.path.join(tmp, "store"),
+                    "corpus": manifest,
+                    "stages": {
+                        "decode": {},
+                        **{n: {"backend": {"name": "synthetic"}} for n in ("mask", "pointmap", "hands")},
+                    },
+                },
+                f,
+            )
         loaded = load_config(config)
         InProcessExecutor(loaded, progress=False).run()
         plan = Plan(loaded)
@@ -76,18 +87,28 @@ def main() -> None:
         total_s = best(lambda: predict_video(model, inputs))
 
     rows = {
-        "input gathering (crops, masks, joints)": gather_s, "network (sliding windows of 3)": network_s,
-        "ICP of consecutive frames (object-only baseline)": icp_s, "whole compose inference": total_s,
+        "input gathering (crops, masks, joints)": gather_s,
+        "network (sliding windows of 3)": network_s,
+        "ICP of consecutive frames (object-only baseline)": icp_s,
+        "whole compose inference": total_s,
     }
-    print(f"ComPose inference on CPU ({args.threads} threads), {count} frames at 320x240, preset {model.config.preset}\n")
+    print(
+        f"ComPose inference on CPU ({args.threads} threads), {count} frames at 320x240, preset {model.config.preset}\n"
+    )
     print("| part | ms / frame |\n|---|---:|")
     for name, seconds in rows.items():
         print(f"| {name} | {1000 * seconds / count:.2f} |")
-    print(f"\nnetwork share of the compose inference: {100 * network_s / total_s:.0f} %; "
-          f"compose costs {total_s / icp_s:.2f}x the object-only ICP")
+    print(
+        f"\nnetwork share of the compose inference: {100 * network_s / total_s:.0f} %; "
+        f"compose costs {total_s / icp_s:.2f}x the object-only ICP"
+    )
     os.makedirs("bench/results", exist_ok=True)
     with open("bench/results/compose_inference.json", "w") as f:
-        json.dump({"frames": count, "threads": args.threads, "ms_per_frame": {k: 1000 * v / count for k, v in rows.items()}}, f, indent=2)
+        json.dump(
+            {"frames": count, "threads": args.threads, "ms_per_frame": {k: 1000 * v / count for k, v in rows.items()}},
+            f,
+            indent=2,
+        )
 
 
 if __name__ == "__main__":

@@ -54,23 +54,36 @@ def main() -> None:
     assess(kin, lambda fps: env, np.arange(args.frames), s * (args.frames - 1) / args.fps, r_cam, t_cam, fixed)
     fixed_s = time.perf_counter() - started
     started = time.perf_counter()
-    _, report = assess(kin, lambda fps: env, np.arange(args.frames), s * (args.frames - 1) / args.fps, r_cam, t_cam,
-                       FeasibilityParams(dynamic=False))
+    _, report = assess(
+        kin,
+        lambda fps: env,
+        np.arange(args.frames),
+        s * (args.frames - 1) / args.fps,
+        r_cam,
+        t_cam,
+        FeasibilityParams(dynamic=False),
+    )
     kinematic_s = time.perf_counter() - started
     started = time.perf_counter()
     tracked = replay(env, ik.q[0], positions, rotations, 1.0)
     replay_s = time.perf_counter() - started
 
-    rows = {"IK only (DLS, warm-started)": ik_s, "kinematic check, grasp given (IK, limits, collisions, rates)": fixed_s,
-            "kinematic check with grasp search (24 candidates)": kinematic_s,
-            "robosuite OSC_POSE replay": replay_s}
+    rows = {
+        "IK only (DLS, warm-started)": ik_s,
+        "kinematic check, grasp given (IK, limits, collisions, rates)": fixed_s,
+        "kinematic check with grasp search (24 candidates)": kinematic_s,
+        "robosuite OSC_POSE replay": replay_s,
+    }
     print(f"Robot checks, {args.frames} frames at {args.fps:g} fps (one trajectory)\n")
     print("| part | frames / s | ms / frame |\n|---|---:|---:|")
     for name, seconds in rows.items():
         print(f"| {name} | {args.frames / seconds:.0f} | {1000 * seconds / args.frames:.2f} |")
-    print(f"\nreplay / kinematic check per frame: {replay_s / fixed_s:.1f}x with the grasp given, {replay_s / kinematic_s:.1f}x with "
-          f"the grasp search; kinematic check passed: {report.passed} "
-          f"({'; '.join(report.reasons) or 'no reasons'}); mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm")
+    print(
+        f"\nreplay / kinematic check per frame: {replay_s / fixed_s:.1f}x with the grasp given, "
+        f"{replay_s / kinematic_s:.1f}x with the grasp search; kinematic check passed: {report.passed} "
+        f"({'; '.join(report.reasons) or 'no reasons'}); "
+        f"mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm"
+    )
     os.makedirs("bench/results", exist_ok=True)
     with open("bench/results/robot_checks.json", "w") as f:
         json.dump({"frames": args.frames, "fps": args.fps, "seconds": rows}, f, indent=2)

@@ -65,7 +65,12 @@ def corpus(videos: int, frames: int, work: Path) -> Path:
         source_id, video_id = row["video_id"], f"v{i:03d}_f{frames}"
         shutil.copy(base / row["uri"], folder / "videos" / f"{video_id}.mp4")
         shutil.copytree(base / "gt" / source_id, folder / "gt" / video_id)
-        row.update(uri=f"videos/{video_id}.mp4", video_id=video_id, depth_uri=f"gt/{video_id}/depth.parquet", gt_uri=f"gt/{video_id}")
+        row.update(
+            uri=f"videos/{video_id}.mp4",
+            video_id=video_id,
+            depth_uri=f"gt/{video_id}/depth.parquet",
+            gt_uri=f"gt/{video_id}",
+        )
         out_rows.append(row)
     with open(folder / "manifest.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(out_rows[0]))
@@ -76,7 +81,12 @@ def corpus(videos: int, frames: int, work: Path) -> Path:
 
 def config(manifest: Path, store: Path, executor: dict | None = None) -> Path:
     path = store.parent / f"{store.name}.yaml"
-    data = {"store": str(store), "corpus": str(manifest), "stages": STAGES, "executor": executor or {"kind": "inprocess"}}
+    data = {
+        "store": str(store),
+        "corpus": str(manifest),
+        "stages": STAGES,
+        "executor": executor or {"kind": "inprocess"},
+    }
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
 
@@ -84,8 +94,13 @@ def config(manifest: Path, store: Path, executor: dict | None = None) -> Path:
 def child(config_path: Path, *args: str) -> dict:
     """Run the pipeline in a fresh process (so its peak memory is its own) and return its figures."""
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "osmesa")}
-    result = subprocess.run([sys.executable, str(HERE / "child_run.py"), str(config_path), *args],
-                            capture_output=True, text=True, env=env, timeout=1800)
+    result = subprocess.run(
+        [sys.executable, str(HERE / "child_run.py"), str(config_path), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=1800,
+    )
     if result.returncode != 0:
         raise RuntimeError(f"benchmark run failed:\n{result.stdout}\n{result.stderr}")
     return json.loads(result.stdout.strip().splitlines()[-1])
@@ -113,10 +128,10 @@ def stage_seconds(run: dict) -> float:
 
 def kernels(quick: bool) -> dict:
     import torch
+    from scipy.spatial.transform import Rotation
 
     from workers.geometry.icp import ICPParams, icp_relative_rotation
     from workers.geometry.procrustes import weighted_procrustes
-    from scipy.spatial.transform import Rotation
 
     rng = np.random.default_rng(0)
     out: dict = {"icp_ms": {}}
@@ -171,25 +186,38 @@ def main() -> None:
         }
     cached = child(config(manifest, work / "inprocess"))
     late = child(config(manifest, work / "inprocess"), "--stage", "pointmap", "--force")
-    report["cache"] = {"cached_over_first": cached["run_s"] / first["run_s"],
-                       "late_stage_over_first": late["run_s"] / first["run_s"]}
+    report["cache"] = {
+        "cached_over_first": cached["run_s"] / first["run_s"],
+        "late_stage_over_first": late["run_s"] / first["run_s"],
+    }
     ray_first = child(config(manifest, work / "ray2", {"kind": "ray", "num_cpus": 2}), "--ray")
     ray_one = child(config(manifest, work / "ray1", {"kind": "ray", "num_cpus": 1}), "--ray")
     report["executors"] = {
-        "inprocess": {"run_s": first["run_s"], "over_floor": first["run_s"] / report["floor_s"],
-                      "bookkeeping_share": 1 - stage_seconds(first) / first["run_s"]},
-        "ray": {"run_s": ray_first["run_s"], "over_floor": ray_first["run_s"] / report["floor_s"],
-                "bookkeeping_share": 1 - stage_seconds(ray_first) / ray_first["run_s"],
-                "speedup_2_over_1_cpu": ray_one["run_s"] / ray_first["run_s"]},
+        "inprocess": {
+            "run_s": first["run_s"],
+            "over_floor": first["run_s"] / report["floor_s"],
+            "bookkeeping_share": 1 - stage_seconds(first) / first["run_s"],
+        },
+        "ray": {
+            "run_s": ray_first["run_s"],
+            "over_floor": ray_first["run_s"] / report["floor_s"],
+            "bookkeeping_share": 1 - stage_seconds(ray_first) / ray_first["run_s"],
+            "speedup_2_over_1_cpu": ray_one["run_s"] / ray_first["run_s"],
+        },
     }
     growth = {}
-    for videos, frames_per in ([(1, 60), (4, 60)] if args.quick else [(1, 60), (4, 60), (16, 60)]) + \
-            ([(1, 150)] if args.quick else [(1, 150), (1, 300)]):
+    for videos, frames_per in ([(1, 60), (4, 60)] if args.quick else [(1, 60), (4, 60), (16, 60)]) + (
+        [(1, 150)] if args.quick else [(1, 150), (1, 300)]
+    ):
         m = corpus(videos, frames_per, work)
         run = child(config(m, work / f"growth_v{videos}_f{frames_per}"))
-        growth[f"{videos}x{frames_per}"] = {"videos": videos, "frames": frames_per, "run_s": run["run_s"],
-                                            "s_per_frame": run["run_s"] / (videos * frames_per),
-                                            "peak_rss_mb": run["peak_rss_mb"]}
+        growth[f"{videos}x{frames_per}"] = {
+            "videos": videos,
+            "frames": frames_per,
+            "run_s": run["run_s"],
+            "s_per_frame": run["run_s"] / (videos * frames_per),
+            "peak_rss_mb": run["peak_rss_mb"],
+        }
     report["growth"] = growth
     report["kernels"] = kernels(args.quick)
     report["targets"] = targets(report)
@@ -208,24 +236,43 @@ def targets(report: dict) -> dict:
     }
     growth = report["growth"]
     if "16x60" in growth:
-        out["memory_flat_4_to_16_videos_within_10pct"] = growth["16x60"]["peak_rss_mb"] <= 1.10 * growth["4x60"]["peak_rss_mb"]
+        out["memory_flat_4_to_16_videos_within_10pct"] = (
+            growth["16x60"]["peak_rss_mb"] <= 1.10 * growth["4x60"]["peak_rss_mb"]
+        )
     return out
 
 
 def render(r: dict) -> str:
-    lines = [f"## compose-pipeline benchmark ({r['size']} synthetic clips, synthetic backends, {r['cpus']} CPUs)", "",
-             "| stage | frames/s | s/video | peak RSS (MB, own process) |", "|---|---|---|---|"]
+    lines = [
+        f"## compose-pipeline benchmark ({r['size']} synthetic clips, synthetic backends, {r['cpus']} CPUs)",
+        "",
+        "| stage | frames/s | s/video | peak RSS (MB, own process) |",
+        "|---|---|---|---|",
+    ]
     for name, s in r["per_stage"].items():
         lines.append(f"| {name} | {s['frames_per_s']:.0f} | {s['s_per_video']:.3f} | {s['peak_rss_mb']:.0f} |")
     e = r["executors"]
-    lines += ["", "| executor | run (s) | over decode floor | bookkeeping share |", "|---|---|---|---|",
-              f"| decode floor (PyAV) | {r['floor_s']:.2f} | 1.00 | - |"]
+    lines += [
+        "",
+        "| executor | run (s) | over decode floor | bookkeeping share |",
+        "|---|---|---|---|",
+        f"| decode floor (PyAV) | {r['floor_s']:.2f} | 1.00 | - |",
+    ]
     for name in ("inprocess", "ray"):
-        lines.append(f"| {name} | {e[name]['run_s']:.2f} | {e[name]['over_floor']:.2f} | {100 * e[name]['bookkeeping_share']:.1f}% |")
-    lines += ["", f"Ray on 2 CPUs vs 1: speed-up {e['ray']['speedup_2_over_1_cpu']:.2f}x.", "",
-              f"Cache: fully cached rerun = {100 * r['cache']['cached_over_first']:.2f}% of the first run; "
-              f"re-running pointmap = {100 * r['cache']['late_stage_over_first']:.1f}% of it.", "",
-              "| growth (videos x frames) | run (s) | s per frame | peak RSS (MB) |", "|---|---|---|---|"]
+        lines.append(
+            f"| {name} | {e[name]['run_s']:.2f} | {e[name]['over_floor']:.2f} "
+            f"| {100 * e[name]['bookkeeping_share']:.1f}% |"
+        )
+    lines += [
+        "",
+        f"Ray on 2 CPUs vs 1: speed-up {e['ray']['speedup_2_over_1_cpu']:.2f}x.",
+        "",
+        f"Cache: fully cached rerun = {100 * r['cache']['cached_over_first']:.2f}% of the first run; "
+        f"re-running pointmap = {100 * r['cache']['late_stage_over_first']:.1f}% of it.",
+        "",
+        "| growth (videos x frames) | run (s) | s per frame | peak RSS (MB) |",
+        "|---|---|---|---|",
+    ]
     for key, g in r["growth"].items():
         lines.append(f"| {key} | {g['run_s']:.2f} | {1000 * g['s_per_frame']:.2f} ms | {g['peak_rss_mb']:.0f} |")
     k = r["kernels"]
@@ -234,7 +281,9 @@ def render(r: dict) -> str:
         lines.append(f"| ICP, {int(n) // 1000}k points, point-to-point | {ms:.1f} ms per frame pair |")
     lines.append(f"| weighted Procrustes, batched | {k['procrustes_us_per_frame']:.1f} us per frame |")
     lines.append("| compose network | not measured: the network is not in this tree yet |")
-    lines += ["", "| target | met |", "|---|---|"] + [f"| {name} | {'yes' if ok else 'NO'} |" for name, ok in r["targets"].items()]
+    lines += ["", "| target | met |", "|---|---|"] + [
+        f"| {name} | {'yes' if ok else 'NO'} |" for name, ok in r["targets"].items()
+    ]
     return "\n".join(lines) + "\n"
 
 

@@ -41,8 +41,11 @@ def main() -> None:
         total_s = time.perf_counter() - started
 
     results = {
-        "size": args.size, "videos": args.videos, "frames_per_video": args.frames,
-        "render_fps": frames / render_s, "generation_fps": frames / total_s,
+        "size": args.size,
+        "videos": args.videos,
+        "frames_per_video": args.frames,
+        "render_fps": frames / render_s,
+        "generation_fps": frames / total_s,
         "render_share": render_s / total_s,
     }
     os.makedirs(os.path.join(os.path.dirname(__file__), "results"), exist_ok=True)

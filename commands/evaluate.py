@@ -1,4 +1,4 @@
-"""``compose eval``: score a run's (or a folder's) trajectories against ground-truth corpora with the paper's metrics."""
+"""``compose eval``: score a run's (or a folder's) trajectories against ground-truth corpora (the paper's metrics)."""
 
 from __future__ import annotations
 
@@ -33,16 +33,26 @@ def predictions_of_run(config_path: str) -> dict[str, PredictedVideo]:
     final, pairs = last_writing("trajectory.parquet"), last_writing("pairs.parquet")
     if final is None:
         raise ValueError(f"{config_path}: no configured stage writes trajectory.parquet; nothing to evaluate")
-    beside = next((a for a in plan.graph.by_name[pairs.stage].cls.outputs if a.name == "trajectory.parquet"), final) if pairs else None
+    beside = (
+        next((a for a in plan.graph.by_name[pairs.stage].cls.outputs if a.name == "trajectory.parquet"), final)
+        if pairs
+        else None
+    )
     videos = {}
     for video in plan.videos:
         reader = plan.finished_inputs(video, (final,), "compose eval")
         if reader is None:
             continue
-        cues = plan.finished_inputs(video, (pairs, beside), "compose eval") if pairs is not None and beside is not None else None
+        cues = (
+            plan.finished_inputs(video, (pairs, beside), "compose eval")
+            if pairs is not None and beside is not None
+            else None
+        )
         videos[video.video_id] = PredictedVideo(
-            final=reader.read_table(final), pairs=cues.read_table(pairs) if cues and pairs else None,
-            pairs_trajectory=cues.read_table(beside) if cues and beside else None)
+            final=reader.read_table(final),
+            pairs=cues.read_table(pairs) if cues and pairs else None,
+            pairs_trajectory=cues.read_table(beside) if cues and beside else None,
+        )
     if not videos:
         raise FileNotFoundError(f"{config_path}: no video has a finished {final.stage!r} output; run it first")
     return videos
@@ -55,13 +65,19 @@ def ground_truth_of(corpus: str) -> dict:
 
     manifest = os.path.join(corpus, "manifest.csv") if os.path.isdir(corpus) else corpus
     if not os.path.isfile(manifest):
-        raise FileNotFoundError(f"--gt {corpus!r} holds no manifest.csv: give a corpus written by compose synth or compose import")
-    return {v.video_id: GroundTruth(v.gt_uri, v.video_id).poses() for v in load_corpus(manifest) if v.gt_uri is not None}
+        raise FileNotFoundError(
+            f"--gt {corpus!r} holds no manifest.csv: give a corpus written by compose synth or compose import"
+        )
+    return {
+        v.video_id: GroundTruth(v.gt_uri, v.video_id).poses() for v in load_corpus(manifest) if v.gt_uri is not None
+    }
 
 
 def evaluate(
     pred: Annotated[str, typer.Option(help="a run config (.yaml) or a directory of <video_id>/trajectory.parquet")],
-    gt: Annotated[list[str], typer.Option(help="a ground-truth corpus directory; repeat for one column group per dataset")],
+    gt: Annotated[
+        list[str], typer.Option(help="a ground-truth corpus directory; repeat for one column group per dataset")
+    ],
     out: Annotated[str | None, typer.Option(help="write the results as JSON here")] = None,
 ) -> None:
     """Score trajectories against ground truth: RRE, RTE, ARE, ATE, TCC per method variant and dataset."""

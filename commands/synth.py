@@ -24,5 +24,7 @@ def synth(
         width, height = (int(v) for v in size.lower().split("x"))
     except ValueError:
         die(f"--size must look like 320x240, got {size!r}")
-    manifest = write_corpus(out, SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps))
+    manifest = write_corpus(
+        out, SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps)
+    )
     typer.echo(f"wrote {videos} videos and {manifest}")

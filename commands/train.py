@@ -42,8 +42,13 @@ def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[Tra
         if reader is None:
             log.warning("video %s: input stages did not finish; skipped", video.video_id)
             continue
-        inputs = read_video_inputs(reader, model_config.crop_size, config.data.crop_margin, config.object_cue.min_points,
-                                   model_config.cloud_points)
+        inputs = read_video_inputs(
+            reader,
+            model_config.crop_size,
+            config.data.crop_margin,
+            config.object_cue.min_points,
+            model_config.cloud_points,
+        )
         try:
             gt = GroundTruth.of(video, "compose train").poses_at(inputs.source_frame_index)
         except StageError as exc:

@@ -66,7 +66,9 @@ class ArtifactDir:
     def file(self, artifact: Artifact, member: str = "") -> str:
         """The full store path of ``artifact`` (of ``member`` inside a folder artifact)."""
         if artifact not in self.outputs:
-            raise KeyError(f"stage {self.stage!r} declares no artifact {artifact}; it declares {[str(a) for a in self.outputs]}")
+            raise KeyError(
+                f"stage {self.stage!r} declares no artifact {artifact}; it declares {[str(a) for a in self.outputs]}"
+            )
         if member and not artifact.is_folder:
             raise KeyError(f"{artifact} is a file, not a folder: it has no member {member!r}")
         return layout.join(self.path, artifact.name, member)
@@ -76,7 +78,9 @@ class ArtifactDir:
         if not isinstance(artifact.schema, pa.Schema):
             raise TypeError(f"{artifact} is not a table artifact")
         if not table.schema.equals(artifact.schema, check_metadata=False):
-            raise TypeError(f"stage {self.stage!r} wrote {artifact} with schema\n{table.schema}\nbut declares\n{artifact.schema}")
+            raise TypeError(
+                f"stage {self.stage!r} wrote {artifact} with schema\n{table.schema}\nbut declares\n{artifact.schema}"
+            )
         self.store.write_table(path, table)
 
     def read_table(self, artifact: Artifact, columns: list[str] | None = None) -> pa.Table:
@@ -85,7 +89,9 @@ class ArtifactDir:
     def write_json(self, artifact: Artifact, value: BaseModel) -> None:
         path = self.file(artifact)
         if not artifact.is_json or not isinstance(value, artifact.schema):  # type: ignore[arg-type]
-            raise TypeError(f"stage {self.stage!r} wrote {artifact} as {type(value).__name__}, but it declares {artifact.schema}")
+            raise TypeError(
+                f"stage {self.stage!r} wrote {artifact} as {type(value).__name__}, but it declares {artifact.schema}"
+            )
         self.store.write_json_atomic(path, value.model_dump(mode="json"))
 
     def read_json(self, artifact: Artifact, model: type[Model]) -> Model:
@@ -105,7 +111,12 @@ class ArtifactDir:
 
     def download(self, artifact: Artifact, local_dir: str) -> None:
         """Copy a folder artifact's files into ``local_dir`` on this machine (from any store)."""
-        pafs.copy_files(self.file(artifact), local_dir, source_filesystem=self.store.fs, destination_filesystem=pafs.LocalFileSystem())
+        pafs.copy_files(
+            self.file(artifact),
+            local_dir,
+            source_filesystem=self.store.fs,
+            destination_filesystem=pafs.LocalFileSystem(),
+        )
 
     def sizes(self) -> dict[str, int]:
         """Size in bytes of every declared artifact that exists (a folder: the sum of its files)."""

@@ -18,17 +18,31 @@ import typer
 from pipeline.console import ConfigArg, ProgressOption, VerboseOption, die, load, parse_assignments, setup_logging
 
 COMMAND_GROUP = "compose.commands"
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="Turn videos of hands handling objects into robot demonstration datasets.")
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    help="Turn videos of hands handling objects into robot demonstration datasets.",
+)
 
 
 @app.command()
 def run(
     config: ConfigArg,
-    stage: Annotated[list[str] | None, typer.Option("--stage", help="run only this stage and what it needs; with --force, recompute it and everything downstream")] = None,
-    force: Annotated[bool, typer.Option(help="recompute instead of using cached results (all stages, or --stage and its downstream)")] = False,
+    stage: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--stage",
+            help="run only this stage and what it needs; with --force, recompute it and everything downstream",
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option(help="recompute instead of using cached results (all stages, or --stage and its downstream)")
+    ] = False,
     progress: ProgressOption = None,
-    address: Annotated[str | None, typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")] = None,
+    address: Annotated[
+        str | None, typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")
+    ] = None,
     verbose: VerboseOption = False,
 ) -> None:
     """Run the configured stages over the corpus; cached results are reused."""
@@ -50,8 +64,17 @@ def run(
         raise typer.Exit(1)
 
 
-SUBMIT_EXCLUDES = [".venv", ".git", "data", "runs", "bench/results", "*.egg-info", "__pycache__", ".pytest_cache",
-                   ".hypothesis"]
+SUBMIT_EXCLUDES = [
+    ".venv",
+    ".git",
+    "data",
+    "runs",
+    "bench/results",
+    "*.egg-info",
+    "__pycache__",
+    ".pytest_cache",
+    ".hypothesis",
+]
 
 
 @app.command()
@@ -114,9 +137,14 @@ def status(config: ConfigArg) -> None:
 def export(
     stage: Annotated[str, typer.Argument(help="the stage whose result to publish, e.g. lerobot, mcap, report")],
     config: ConfigArg,
-    out: Annotated[str, typer.Option(help="folder to write; replaced as a whole, only once the new one is complete and valid")],
+    out: Annotated[
+        str, typer.Option(help="folder to write; replaced as a whole, only once the new one is complete and valid")
+    ],
     overwrite: Annotated[bool, typer.Option(help="replace an existing folder at --out")] = False,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="override a parameter of the stage, KEY=VALUE (YAML value); repeatable")] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="override a parameter of the stage, KEY=VALUE (YAML value); repeatable"),
+    ] = None,
     progress: ProgressOption = None,
     verbose: VerboseOption = False,
 ) -> None:
@@ -161,14 +189,14 @@ def stages() -> None:
 
 
 def register_commands(target: typer.Typer) -> None:
-    """Add every command of the ``compose.commands`` entry-point group; one that cannot load is skipped with a warning."""
+    """Add every command of the ``compose.commands`` entry-point group; one that fails to load is skipped."""
     taken = {c.name or getattr(c.callback, "__name__", "") for c in target.registered_commands}
     for ep in sorted(entry_points(group=COMMAND_GROUP), key=lambda e: e.name):
         if ep.name in taken:
             continue
         try:
             target.command(ep.name)(ep.load())
-        except Exception as exc:  # deliberate: a broken plugin must not take the whole CLI down
+        except Exception as exc:  # noqa: BLE001  (deliberate: a broken plugin must not take the whole CLI down)
             logging.getLogger("compose").warning("command %r (%s) could not be loaded: %s", ep.name, ep.value, exc)
         taken.add(ep.name)
 

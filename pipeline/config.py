@@ -45,9 +45,13 @@ class StageOptions(BaseModel):
 class ExecutorConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     kind: Literal["inprocess", "ray"] = Field("inprocess", description="where stages run")
-    address: str | None = Field(None, description="Ray cluster to join: 'auto', 'ray://head:10001', or none for a local one")
+    address: str | None = Field(
+        None, description="Ray cluster to join: 'auto', 'ray://head:10001', or none for a local one"
+    )
     num_cpus: int | None = Field(None, ge=1, description="CPUs of a local Ray instance (default: all)")
-    quarantine_after: int = Field(3, ge=1, description="attempts that die with their worker before a video is quarantined")
+    quarantine_after: int = Field(
+        3, ge=1, description="attempts that die with their worker before a video is quarantined"
+    )
     stages: dict[str, StageOptions] = Field(default_factory=dict, description="per-stage Ray scheduling")
 
 
@@ -157,4 +161,3 @@ def with_stage(loaded: LoadedConfig, name: str, overrides: dict[str, Any] | None
     position = next((i for i, s in enumerate(loaded.stages) if s.name == name), len(specs))
     specs.insert(position, StageSpec(cls=cls, params=validated))
     return LoadedConfig(path=loaded.path, run=loaded.run, stages=tuple(specs))
-

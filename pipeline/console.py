@@ -1,4 +1,4 @@
-"""What every ``compose`` command shares: logging set-up, loading a config with its errors said once, exiting with a message."""
+"""What every ``compose`` command shares: logging set-up, loading a config, exiting with a message."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ import typer
 from pipeline.config import LoadedConfig
 
 ConfigArg = Annotated[str, typer.Argument(help="run config YAML, e.g. configs/local.yaml")]
-ProgressOption = Annotated[bool | None, typer.Option("--progress/--no-progress", help="progress bars (default: when stderr is a terminal)")]
+ProgressOption = Annotated[
+    bool | None, typer.Option("--progress/--no-progress", help="progress bars (default: when stderr is a terminal)")
+]
 VerboseOption = Annotated[bool, typer.Option("--verbose", "-v", help="log debug messages")]
 
 

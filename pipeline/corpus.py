@@ -85,8 +85,13 @@ def file_stamp(uri: str | None) -> dict[str, Any] | None:
         info = fs.get_file_info(path)
         if info.type == pafs.FileType.Directory:
             found = fs.get_file_info(pafs.FileSelector(path, recursive=True))
-            return {"files": {f.path[len(path):].lstrip("/"): [f.size, f.mtime_ns] for f in sorted(found, key=lambda f: f.path)
-                              if f.type == pafs.FileType.File}}
+            return {
+                "files": {
+                    f.path[len(path) :].lstrip("/"): [f.size, f.mtime_ns]
+                    for f in sorted(found, key=lambda f: f.path)
+                    if f.type == pafs.FileType.File
+                }
+            }
     except (OSError, ValueError) as exc:
         return {"error": str(exc)}
     if info.type == pafs.FileType.NotFound:
@@ -186,7 +191,9 @@ def _items_from_manifest(path: str) -> list[VideoItem]:
         fields: dict[str, Any] = {c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS}
         fields.update({c: None if row.get(c) is None else _resolve(str(row[c]), base) for c in URI_COLUMNS})
         prompt = None if row.get("prompt") is None else str(row["prompt"])
-        items.append(VideoItem(video_id=video_id, uri=uri, prompt=prompt, fps=_positive(row.get("fps"), "fps", where), **fields))
+        items.append(
+            VideoItem(video_id=video_id, uri=uri, prompt=prompt, fps=_positive(row.get("fps"), "fps", where), **fields)
+        )
     return items
 
 
@@ -217,4 +224,3 @@ def _check_unique(items: list[VideoItem], spec: str) -> None:
                 f"{item.uri!r}); give each video a unique video_id in a manifest"
             )
         seen[item.video_id] = item.uri
-

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import time
 import uuid
-from datetime import datetime, timezone
-from typing import Iterable
+from collections.abc import Iterable
+from datetime import UTC, datetime
 
 from tqdm import tqdm
 
@@ -25,8 +25,13 @@ from pipeline.summary import Failure, RunSummary, StageCounters
 class Executor:
     """What both executors share: the plan, stage selection, run records and the summary."""
 
-    def __init__(self, config: LoadedConfig, force: set[str] | None = None, only: set[str] | None = None,
-                 progress: bool | None = None):
+    def __init__(
+        self,
+        config: LoadedConfig,
+        force: set[str] | None = None,
+        only: set[str] | None = None,
+        progress: bool | None = None,
+    ):
         self.plan = Plan(config)
         graph = self.plan.graph
         self.force = graph.downstream(force) if force else set()
@@ -38,7 +43,7 @@ class Executor:
 
     def run(self) -> RunSummary:
         plan = self.plan
-        run_id = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
+        run_id = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
         names = self.video_stages + self.corpus_stages
         summary = RunSummary(run_id=run_id, videos=len(plan.videos), stages={n: StageCounters() for n in names})
         started = time.perf_counter()
@@ -48,8 +53,13 @@ class Executor:
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
         runner = StageRunner(plan, self.force, self.quarantine_after)
         try:
-            bar = tqdm(total=len(plan.videos), unit="video", desc="videos", leave=False,
-                       disable=None if self.progress is None else not self.progress)
+            bar = tqdm(
+                total=len(plan.videos),
+                unit="video",
+                desc="videos",
+                leave=False,
+                disable=None if self.progress is None else not self.progress,
+            )
             for outcomes in self.video_outcomes(runner):
                 for outcome in outcomes:
                     record(summary, outcome)
@@ -100,7 +110,9 @@ def record(summary: RunSummary, outcome: Outcome) -> None:
         counters.blocked += 1
     else:
         counters.add_failure(outcome.code or "error")
-        summary.failures.append(Failure(outcome.stage, outcome.video_id, outcome.code or "error", outcome.message or ""))
+        summary.failures.append(
+            Failure(outcome.stage, outcome.video_id, outcome.code or "error", outcome.message or "")
+        )
 
 
 def progress_line(summary: RunSummary, stages: list[str]) -> str:

@@ -38,7 +38,9 @@ class StageGraph:
                         f"(it writes {[str(a) for a in producer.cls.outputs]})"
                     )
                 if spec.cls.scope == "video" and producer.cls.scope == "corpus":
-                    raise GraphError(f"{where}: per-video stage {spec.name!r} cannot read corpus-level stage {artifact.stage!r}")
+                    raise GraphError(
+                        f"{where}: per-video stage {spec.name!r} cannot read corpus-level stage {artifact.stage!r}"
+                    )
         self.by_name = by_name
         self.order = self._topological(specs, where)
 

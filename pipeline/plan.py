@@ -86,8 +86,9 @@ class Plan:
         key = cache_key(spec, self.identities[spec.name], inputs)
         return Slot(spec, key, layout.corpus_artifact_dir(self.store.root, spec.name, key), None)
 
-    def corpus_inputs(self, spec: StageSpec, done_keys: dict[str, dict[str, str]],
-                      corpus_keys: dict[str, str]) -> dict[str, dict[str, str]] | None:
+    def corpus_inputs(
+        self, spec: StageSpec, done_keys: dict[str, dict[str, str]], corpus_keys: dict[str, str]
+    ) -> dict[str, dict[str, str]] | None:
         """The key-relevant inputs of a corpus-level stage: ``{upstream: {video_id: key}}`` of the
         finished videos, or ``{upstream: {"_corpus": key}}`` for a corpus-level upstream; None
         while a corpus-level upstream has not finished."""

@@ -87,12 +87,22 @@ def run_summaries(config: LoadedConfig) -> list[dict[str, Any]]:
     runs_dir = layout.join(store.root, layout.RUNS_DIR)
     if not store.exists(runs_dir):
         return []
-    runs = sorted(info.path for info in store.fs.get_file_info(pafs.FileSelector(runs_dir)) if info.type == pafs.FileType.Directory)
+    runs = sorted(
+        info.path
+        for info in store.fs.get_file_info(pafs.FileSelector(runs_dir))
+        if info.type == pafs.FileType.Directory
+    )
     return [s for s in (store.read_json(layout.join(run, "summary.json")) for run in runs) if s]
 
 
-def export(config: LoadedConfig, stage: str, out: str, overwrite: bool = False, overrides: dict[str, Any] | None = None,
-           progress: bool | None = None) -> ExportResult:
+def export(
+    config: LoadedConfig,
+    stage: str,
+    out: str,
+    overwrite: bool = False,
+    overrides: dict[str, Any] | None = None,
+    progress: bool | None = None,
+) -> ExportResult:
     """Run ``stage`` (cached), then publish its finished outputs at ``out`` through ``Stage.publish``.
 
     Raises ``PublishError`` (nothing published) when ``out`` exists without ``overwrite``, when the
@@ -118,9 +128,14 @@ def export(config: LoadedConfig, stage: str, out: str, overwrite: bool = False, 
     staging = staging_dir(out)
     try:
         ctx = PublishContext(
-            staging=staging, config_path=loaded.path, store_uri=loaded.run.store,
-            videos={} if spec.cls.scope == "corpus" else finished, corpus=finished.get(layout.CORPUS_SCOPE_DIR),
-            status=collect_status(loaded), runs=run_summaries(loaded))
+            staging=staging,
+            config_path=loaded.path,
+            store_uri=loaded.run.store,
+            videos={} if spec.cls.scope == "corpus" else finished,
+            corpus=finished.get(layout.CORPUS_SCOPE_DIR),
+            status=collect_status(loaded),
+            runs=run_summaries(loaded),
+        )
         lines = spec.build().publish(ctx)
         swap_into_place(staging, out)
     except BaseException:

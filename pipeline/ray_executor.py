@@ -14,8 +14,9 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass
-from typing import Any, Iterable
+from typing import Any
 
 from pipeline.config import LoadedConfig, StageOptions
 from pipeline.corpus import VideoItem
@@ -55,7 +56,12 @@ class _Worker:
         keys = json.loads(row["keys"])
         outcomes = json.loads(row["outcomes"])
         outcomes.extend(asdict(o) for o in self.runner.run_video(video, keys, self.stages))
-        return {"video_id": row["video_id"], "video": row["video"], "keys": json.dumps(keys), "outcomes": json.dumps(outcomes)}
+        return {
+            "video_id": row["video_id"],
+            "video": row["video"],
+            "keys": json.dumps(keys),
+            "outcomes": json.dumps(outcomes),
+        }
 
 
 class StageActor(_Worker):
@@ -69,8 +75,9 @@ class StageActor(_Worker):
 _task_workers: dict[tuple[str, tuple[str, ...], tuple[str, ...]], _Worker] = {}
 
 
-def _run_task(row: dict[str, Any], config: LoadedConfig, stages: tuple[str, ...], force: set[str],
-              quarantine_after: int) -> dict[str, Any]:
+def _run_task(
+    row: dict[str, Any], config: LoadedConfig, stages: tuple[str, ...], force: set[str], quarantine_after: int
+) -> dict[str, Any]:
     """``map`` function for stages without a model: a worker per process, reused across rows."""
     token = (json.dumps(config.resolved(), sort_keys=True), stages, tuple(sorted(force)))
     if token not in _task_workers:
@@ -97,8 +104,12 @@ class RayExecutor(Executor):
         if self.address:
             ray.init(address=self.address, logging_level=logging.WARNING)
         else:
-            ray.init(address="local", num_cpus=self.plan.config.run.executor.num_cpus, include_dashboard=False,
-                     logging_level=logging.WARNING)
+            ray.init(
+                address="local",
+                num_cpus=self.plan.config.run.executor.num_cpus,
+                include_dashboard=False,
+                logging_level=logging.WARNING,
+            )
 
     def operators(self, cluster_cpus: float) -> list[Operator]:
         """The Ray Data operators: consecutive stages with default scheduling and the same needs
@@ -117,8 +128,12 @@ class RayExecutor(Executor):
             num_gpus = options.num_gpus if options.num_gpus is not None else spec.resources.num_gpus
             actor = uses_actor(spec, options)
             last = operators[-1] if operators else None
-            if (last is not None and name not in self.options and last.stages[-1] not in self.options
-                    and (last.actor, last.num_gpus) == (actor, num_gpus)):
+            if (
+                last is not None
+                and name not in self.options
+                and last.stages[-1] not in self.options
+                and (last.actor, last.num_gpus) == (actor, num_gpus)
+            ):
                 operators[-1] = Operator(last.stages + (name,), actor, max(last.num_cpus, num_cpus), num_gpus, options)
             else:
                 operators.append(Operator((name,), actor, num_cpus, num_gpus, options))
@@ -126,8 +141,12 @@ class RayExecutor(Executor):
         if demand > cluster_cpus:
             scale = cluster_cpus / demand
             log.info("scaled default CPUs per worker by %.2f to fit %.0f CPUs", scale, cluster_cpus)
-            operators = [op if op.options.num_cpus is not None else
-                         Operator(op.stages, op.actor, op.num_cpus * scale, op.num_gpus, op.options) for op in operators]
+            operators = [
+                op
+                if op.options.num_cpus is not None
+                else Operator(op.stages, op.actor, op.num_cpus * scale, op.num_gpus, op.options)
+                for op in operators
+            ]
         return operators
 
     def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
@@ -140,15 +159,22 @@ class RayExecutor(Executor):
         logging.getLogger("ray.data").setLevel(logging.WARNING)
         if not self.plan.videos:
             return
-        rows = [{"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in self.plan.videos]
+        rows = [
+            {"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"}
+            for v in self.plan.videos
+        ]
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
         for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0))):
             args = (self.plan.config, op.stages, self.force, self.quarantine_after)
             if op.actor:
                 dataset = dataset.map_batches(
-                    StageActor, fn_constructor_args=args, batch_size=op.options.batch_size, batch_format="default",
+                    StageActor,
+                    fn_constructor_args=args,
+                    batch_size=op.options.batch_size,
+                    batch_format="default",
                     compute=ray.data.ActorPoolStrategy(size=op.options.concurrency or 1),
-                    num_cpus=op.num_cpus, num_gpus=op.num_gpus or None,
+                    num_cpus=op.num_cpus,
+                    num_gpus=op.num_gpus or None,
                 )
             else:
                 compute = ray.data.TaskPoolStrategy(size=op.options.concurrency) if op.options.concurrency else None

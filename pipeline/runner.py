@@ -11,11 +11,13 @@ quarantined with the reason instead of being tried again, until it is forced or 
 
 from __future__ import annotations
 
+import functools
 import logging
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Literal
 
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
@@ -60,17 +62,20 @@ class StageRunner:
                 outcomes.append(Outcome(name, video.video_id, "blocked"))
                 continue
             slot = self.plan.video_slot(spec, video, keys)
-            inputs = {u: self.plan.artifacts(self.plan.slot_at(self.plan.graph.by_name[u], video.video_id, keys[u]))
-                      for u in upstream}
+            inputs = {
+                u: self.plan.artifacts(self.plan.slot_at(self.plan.graph.by_name[u], video.video_id, keys[u]))
+                for u in upstream
+            }
             reader = Inputs(inputs, spec.cls.inputs, f"stage {name!r}")
-            outcome = self.execute(slot, lambda out: VideoContext(video=video, inputs=reader, output=out),
-                                   {u: keys[u] for u in upstream})
+            outcome = self.execute(slot, functools.partial(VideoContext, video, reader), {u: keys[u] for u in upstream})
             if outcome.state in ("done", "cached"):
                 keys[name] = slot.key
             outcomes.append(outcome)
         return outcomes
 
-    def run_corpus(self, name: str, inputs: dict[str, dict[str, str]], corpus_slots: dict[str, Slot]) -> tuple[Outcome, Slot]:
+    def run_corpus(
+        self, name: str, inputs: dict[str, dict[str, str]], corpus_slots: dict[str, Slot]
+    ) -> tuple[Outcome, Slot]:
         """Run a corpus-level stage over the finished inputs ``inputs[stage][video_id] = key``."""
         plan = self.plan
         spec = plan.graph.by_name[name]
@@ -89,8 +94,12 @@ class StageRunner:
 
         return self.execute(slot, context, inputs), slot
 
-    def execute(self, slot: Slot, make_context: Callable[[ArtifactDir], VideoContext | CorpusContext],
-                recorded_inputs: dict[str, Any]) -> Outcome:
+    def execute(
+        self,
+        slot: Slot,
+        make_context: Callable[[ArtifactDir], VideoContext | CorpusContext],
+        recorded_inputs: dict[str, Any],
+    ) -> Outcome:
         plan, name = self.plan, slot.spec.name
         forced = name in self.force
         if not forced and plan.completion(slot) is not None:
@@ -101,8 +110,10 @@ class StageRunner:
         attempts_path = slot.path + ".attempts.json"
         died = 0 if forced else int((plan.store.read_json(attempts_path) or {}).get("died", 0))
         if died >= self.quarantine_after:
-            message = (f"quarantined after {died} attempts that ended with their worker process (crash, kill or "
-                       f"out of memory); fix the input or the stage, then rerun with --force --stage {name}")
+            message = (
+                f"quarantined after {died} attempts that ended with their worker process (crash, kill or "
+                f"out of memory); fix the input or the stage, then rerun with --force --stage {name}"
+            )
             plan.store.delete_file(attempts_path)
             return self._failed(slot, QUARANTINED, message, None)
         plan.store.reset_dir(slot.path)
@@ -125,7 +136,7 @@ class StageRunner:
         except StageError as exc:
             plan.store.delete_file(attempts_path)
             return self._failed(slot, exc.code, exc.message, None)
-        except Exception as exc:  # deliberate: any stage bug fails this slot only, with its traceback
+        except Exception as exc:  # noqa: BLE001  (deliberate: any stage bug fails this slot only, with its traceback)
             plan.store.delete_file(attempts_path)
             return self._failed(slot, "error", f"{type(exc).__name__}: {exc}", traceback.format_exc())
         except BaseException:  # an interrupt (Ctrl-C, SystemExit) ends the run; it is no crash of this slot
@@ -134,9 +145,16 @@ class StageRunner:
         seconds = time.perf_counter() - started
         plan.store.write_json_atomic(
             layout.join(slot.path, layout.COMPLETE_RECORD),
-            {"key": slot.key, "stage": name, "version": slot.spec.cls.version, "video_id": slot.video_id,
-             "params": slot.spec.params.model_dump(mode="json"), "inputs": recorded_inputs,
-             "outputs": ctx.output.sizes(), "frames": ctx.frames},
+            {
+                "key": slot.key,
+                "stage": name,
+                "version": slot.spec.cls.version,
+                "video_id": slot.video_id,
+                "params": slot.spec.params.model_dump(mode="json"),
+                "inputs": recorded_inputs,
+                "outputs": ctx.output.sizes(),
+                "frames": ctx.frames,
+            },
         )
         plan.store.delete_file(attempts_path)
         return Outcome(name, slot.video_id, "done", key=slot.key, seconds=seconds, frames=ctx.frames)
@@ -150,8 +168,15 @@ class StageRunner:
             plan.store.reset_dir(slot.path)
             plan.store.write_json_atomic(
                 layout.join(slot.path, layout.FAILED_RECORD),
-                {"key": slot.key, "stage": name, "video_id": slot.video_id, "code": code, "message": message,
-                 "attempts": int(previous.get("attempts", 0)) + 1, "traceback": tb},
+                {
+                    "key": slot.key,
+                    "stage": name,
+                    "video_id": slot.video_id,
+                    "code": code,
+                    "message": message,
+                    "attempts": int(previous.get("attempts", 0)) + 1,
+                    "traceback": tb,
+                },
             )
         return Outcome(name, slot.video_id, "failed", key=slot.key, code=code, message=message)
 

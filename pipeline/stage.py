@@ -120,7 +120,11 @@ class CorpusContext:
 
     def missing(self, video_id: str) -> list[str]:
         """The upstream stages that have not finished for ``video_id``."""
-        return [stage for stage in dict.fromkeys(a.stage for a in self.declared) if video_id not in self.slots.get(stage, {})]
+        return [
+            stage
+            for stage in dict.fromkeys(a.stage for a in self.declared)
+            if video_id not in self.slots.get(stage, {})
+        ]
 
     def inputs(self, video_id: str) -> Inputs:
         """The declared inputs of one video, from the stages that finished for it."""

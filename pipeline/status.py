@@ -6,7 +6,7 @@ now would find this cached", and a video whose source or parameters changed show
 
 from __future__ import annotations
 
-from typing import Iterator
+from collections.abc import Iterator
 
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
@@ -47,7 +47,9 @@ def collect_status(config: LoadedConfig) -> StatusReport:
         setattr(counts, state, getattr(counts, state) + 1)
         if state == "failed" and slot is not None:
             record = plan.failure(slot) or {}
-            report.failures.append(Failure(spec.name, slot.video_id, record.get("code", "error"), record.get("message", "")))
+            report.failures.append(
+                Failure(spec.name, slot.video_id, record.get("code", "error"), record.get("message", ""))
+            )
     return report
 
 
@@ -55,5 +57,8 @@ def finished_artifacts(config: LoadedConfig, stage: str) -> dict[str, ArtifactDi
     """The finished outputs of ``stage`` for its current cache keys: video id -> artifacts, or
     ``{"_corpus": artifacts}`` for a corpus-level stage (empty when it has not finished)."""
     plan = Plan(config)
-    return {video_id or layout.CORPUS_SCOPE_DIR: plan.artifacts(slot) for spec, video_id, slot, state in walk_slots(plan)
-            if spec.name == stage and state == "done" and slot is not None}
+    return {
+        video_id or layout.CORPUS_SCOPE_DIR: plan.artifacts(slot)
+        for spec, video_id, slot, state in walk_slots(plan)
+        if spec.name == stage and state == "done" and slot is not None
+    }

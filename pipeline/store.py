@@ -18,7 +18,6 @@ import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
 
-
 def _is_uri(text: str) -> bool:
     return "://" in text
 

@@ -69,7 +69,9 @@ class Anchor(Stage):
 
         key = f"{info.checkpoint}|{info.weights_sha256}|{info.backbone_id}"
         if key not in self.models:
-            self.models[key] = load_model(info.checkpoint, CHECKPOINT_KEY, torch_device(self.params.device), info.backbone_id)
+            self.models[key] = load_model(
+                info.checkpoint, CHECKPOINT_KEY, torch_device(self.params.device), info.backbone_id
+            )
         return self.models[key]
 
     def process(self, ctx: VideoContext) -> None:
@@ -84,34 +86,52 @@ class Anchor(Stage):
         info = ctx.inputs.read_json(INFO, ComposeInfo)
         rotations = quat_to_matrix(column_array(table, "quat_xyzw", (4,)))
         translations = column_array(table, "t_xyz_m", (3,))
-        frame_index, source_frame_index, timestamp_s = (table.column(n).to_numpy() for n in ("frame_index", "source_frame_index", "timestamp_s"))
+        frame_index, source_frame_index, timestamp_s = (
+            table.column(n).to_numpy() for n in ("frame_index", "source_frame_index", "timestamp_s")
+        )
         valid = table.column("valid").to_numpy(zero_copy_only=False)
         spans = segments(len(table), p.every)
         directs: list[np.ndarray] = []
         if spans:
             model = self.model_for(info)
-            inputs = read_video_inputs(ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points,
-                                       model.config.cloud_points)
+            inputs = read_video_inputs(
+                ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
+            )
             init = np.stack([rotations[e] @ rotations[s].T for s, e in spans])
             directs = list(direct_rotations(model, inputs, spans, init, p.object_cue, torch_device(p.device)))
         anchored, corrections = reanchor(rotations, [(s, e, d) for (s, e), d in zip(spans, directs)])
         q_anchored = matrix_to_quat(anchored)
-        ctx.output.write_table(ANCHORED, trajectory_table(frame_index, source_frame_index, timestamp_s, q_anchored, translations, valid))
+        ctx.output.write_table(
+            ANCHORED, trajectory_table(frame_index, source_frame_index, timestamp_s, q_anchored, translations, valid)
+        )
         q_final = smooth_quaternions(q_anchored, p.rotation_window)
         t_final = moving_average(translations, p.translation_window)
-        ctx.output.write_table(FINAL, trajectory_table(frame_index, source_frame_index, timestamp_s, q_final, t_final, valid))
+        ctx.output.write_table(
+            FINAL, trajectory_table(frame_index, source_frame_index, timestamp_s, q_final, t_final, valid)
+        )
 
         points = ctx.inputs.read_table(POINTS, columns=["cam_quat_xyzw", "cam_t_xyz_m", "cam_pose_valid"])
         cam_valid = points.column("cam_pose_valid").to_numpy(zero_copy_only=False)
         moving = bool(cam_valid.all())
-        r_world_cam = quat_to_matrix(column_array(points, "cam_quat_xyzw", (4,))) if moving else np.tile(np.eye(3), (len(table), 1, 1))
+        r_world_cam = (
+            quat_to_matrix(column_array(points, "cam_quat_xyzw", (4,)))
+            if moving
+            else np.tile(np.eye(3), (len(table), 1, 1))
+        )
         t_world_cam = column_array(points, "cam_t_xyz_m", (3,)) if moving else np.zeros((len(table), 3))
         r_final = quat_to_matrix(q_final)
         world_r = r_world_cam @ r_final
         world_t = np.einsum("tij,tj->ti", r_world_cam, t_final) + t_world_cam
-        ctx.output.write_table(WORLD, trajectory_table(frame_index, source_frame_index, timestamp_s, matrix_to_quat(world_r), world_t,
-                                                       valid))
-        ctx.output.write_json(ANCHOR_INFO, AnchorInfo(
-            segments=[(int(s), int(e)) for s, e in spans], correction_deg=np.degrees(corrections).round(4).tolist(),
-            camera_poses=moving))
+        ctx.output.write_table(
+            WORLD,
+            trajectory_table(frame_index, source_frame_index, timestamp_s, matrix_to_quat(world_r), world_t, valid),
+        )
+        ctx.output.write_json(
+            ANCHOR_INFO,
+            AnchorInfo(
+                segments=[(int(s), int(e)) for s, e in spans],
+                correction_deg=np.degrees(corrections).round(4).tolist(),
+                camera_poses=moving,
+            ),
+        )
         ctx.frames = len(table)

@@ -11,24 +11,36 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from pipeline.stage import Stage
+from pydantic import SerializeAsAny, field_validator
+
+from pipeline.stage import Stage, StageParams
 from workers.backends import BackendParams, BackendRegistry
+
+
+class BackendStageParams(StageParams):
+    """Params of a backend stage: ``backend`` is parsed by the stage's ``registry`` (by its ``name``).
+
+    Subclasses set ``registry`` and give ``backend`` its default (``registry.default_params``)."""
+
+    registry: ClassVar[BackendRegistry]
+    backend: SerializeAsAny[BackendParams]
+
+    @field_validator("backend", mode="before")
+    @classmethod
+    def _parse_backend(cls, value: Any) -> BackendParams:
+        return cls.registry.parse(value)
 
 
 class BackendStage(Stage):
     registry: ClassVar[BackendRegistry]
+    params: BackendStageParams
     backend: Any
 
-    @property
-    def backend_params(self) -> BackendParams:
-        params: BackendParams = getattr(self.params, "backend")
-        return params
-
     def identity(self) -> dict[str, Any]:
-        return self.backend_params.identity()
+        return self.params.backend.identity()
 
     def side_inputs(self) -> tuple[str, ...]:
-        return self.backend_params.side_inputs
+        return self.params.backend.side_inputs
 
     def setup(self) -> None:
-        self.backend = self.registry.build(self.backend_params)
+        self.backend = self.registry.build(self.params.backend)

@@ -34,7 +34,16 @@ from workers.compose import SHIPPED_CPU_CHECKPOINT
 from workers.compose.inputs import VideoInputs, build_inputs
 from workers.compose.object_cue import ObjectCueParams
 from workers.devices import Device
-from workers.formats import PAIRS_SCHEMA, QUAT, TRAJECTORY_SCHEMA, TRANSLATION_SCHEMA, VEC3, ComposeInfo, fixed_list, trajectory_table
+from workers.formats import (
+    PAIRS_SCHEMA,
+    QUAT,
+    TRAJECTORY_SCHEMA,
+    TRANSLATION_SCHEMA,
+    VEC3,
+    ComposeInfo,
+    fixed_list,
+    trajectory_table,
+)
 from workers.geometry.hand import NUM_JOINTS
 
 TRAJECTORY = Artifact("compose", "trajectory.parquet", TRAJECTORY_SCHEMA)
@@ -46,8 +55,12 @@ CHECKPOINT_KEY = "stages.compose.checkpoint"
 
 
 class ComposeParams(StageParams):
-    checkpoint: str | None = Field(None, description="checkpoint directory or hub id (default: the shipped cpu checkpoint)")
-    backbone_id: str | None = Field(None, description="paper preset: DINOv2 weights (local directory or hub id) replacing the checkpoint's")
+    checkpoint: str | None = Field(
+        None, description="checkpoint directory or hub id (default: the shipped cpu checkpoint)"
+    )
+    backbone_id: str | None = Field(
+        None, description="paper preset: DINOv2 weights (local directory or hub id) replacing the checkpoint's"
+    )
     window: int = Field(3, ge=2, description="frames per network window; windows slide by one frame")
     batch_size: int = Field(32, ge=1, description="windows per network call")
     crop_margin: float = Field(1.3, ge=1.0)
@@ -68,11 +81,20 @@ def file_digest(path: str) -> str:
     return _HASHES[key]
 
 
-def read_video_inputs(inputs: Inputs, crop_size: int, margin: float = 1.3, min_object_points: int = 30,
-                      cloud_points: int = 128) -> VideoInputs:
+def read_video_inputs(
+    inputs: Inputs, crop_size: int, margin: float = 1.3, min_object_points: int = 30, cloud_points: int = 128
+) -> VideoInputs:
     """The network's inputs for one video, from a reader of ``NETWORK_INPUTS``."""
-    return build_inputs(read_frames(inputs), read_masks(inputs), read_points(inputs), read_hands(inputs), crop_size, margin,
-                        min_object_points, cloud_points)
+    return build_inputs(
+        read_frames(inputs),
+        read_masks(inputs),
+        read_points(inputs),
+        read_hands(inputs),
+        crop_size,
+        margin,
+        min_object_points,
+        cloud_points,
+    )
 
 
 class Compose(Stage):
@@ -108,26 +130,67 @@ class Compose(Stage):
         from workers.geometry.rotations import matrix_to_quat
 
         p = self.params
-        inputs = read_video_inputs(ctx.inputs, self.model.config.crop_size, p.crop_margin, p.object_cue.min_points,
-                                   self.model.config.cloud_points)
+        inputs = read_video_inputs(
+            ctx.inputs,
+            self.model.config.crop_size,
+            p.crop_margin,
+            p.object_cue.min_points,
+            self.model.config.cloud_points,
+        )
         if len(inputs) < 2:
             raise StageError("too_short", f"ComPose needs at least 2 decoded frames, this video has {len(inputs)}")
         if not inputs.obj_ok.any() and not inputs.hand_ok.any():
-            raise StageError("no_cues", "no frame has object points or a detected hand: check the mask, pointmap and hands outputs")
+            raise StageError(
+                "no_cues", "no frame has object points or a detected hand: check the mask, pointmap and hands outputs"
+            )
         pred = predict_video(self.model, inputs, p.window, p.batch_size, p.object_cue, self.device)
-        ctx.output.write_table(TRAJECTORY, trajectory_table(
-            inputs.frame_index, inputs.source_frame_index, inputs.timestamp_s, matrix_to_quat(pred.rotations), pred.translations, pred.valid))
-        ctx.output.write_table(PAIRS, pa.Table.from_arrays([
-            pa.array(inputs.frame_index[:-1].astype(np.int32)), pa.array(inputs.frame_index[1:].astype(np.int32)),
-            fixed_list(matrix_to_quat(pred.r_obj), QUAT), fixed_list(matrix_to_quat(pred.r_hand), QUAT),
-            pa.array(pred.alpha, pa.float64()), fixed_list(matrix_to_quat(pred.r_fused), QUAT),
-            pa.array(pred.obj_ok), fixed_list(pred.weights, pa.list_(pa.float64(), NUM_JOINTS)),
-        ], schema=PAIRS_SCHEMA))
-        ctx.output.write_table(TRANSLATION, pa.Table.from_arrays([
-            pa.array(inputs.frame_index.astype(np.int32)), fixed_list(np.nan_to_num(pred.centroid), VEC3),
-            fixed_list(pred.delta, VEC3), pa.array(inputs.obj_ok),
-        ], schema=TRANSLATION_SCHEMA))
-        ctx.output.write_json(INFO, ComposeInfo(
-            checkpoint=self.checkpoint_dir, weights_sha256=file_digest(os.path.join(self.checkpoint_dir, "model.safetensors")),
-            backbone_id=p.backbone_id, window=p.window, crop_margin=p.crop_margin))
+        ctx.output.write_table(
+            TRAJECTORY,
+            trajectory_table(
+                inputs.frame_index,
+                inputs.source_frame_index,
+                inputs.timestamp_s,
+                matrix_to_quat(pred.rotations),
+                pred.translations,
+                pred.valid,
+            ),
+        )
+        ctx.output.write_table(
+            PAIRS,
+            pa.Table.from_arrays(
+                [
+                    pa.array(inputs.frame_index[:-1].astype(np.int32)),
+                    pa.array(inputs.frame_index[1:].astype(np.int32)),
+                    fixed_list(matrix_to_quat(pred.r_obj), QUAT),
+                    fixed_list(matrix_to_quat(pred.r_hand), QUAT),
+                    pa.array(pred.alpha, pa.float64()),
+                    fixed_list(matrix_to_quat(pred.r_fused), QUAT),
+                    pa.array(pred.obj_ok),
+                    fixed_list(pred.weights, pa.list_(pa.float64(), NUM_JOINTS)),
+                ],
+                schema=PAIRS_SCHEMA,
+            ),
+        )
+        ctx.output.write_table(
+            TRANSLATION,
+            pa.Table.from_arrays(
+                [
+                    pa.array(inputs.frame_index.astype(np.int32)),
+                    fixed_list(np.nan_to_num(pred.centroid), VEC3),
+                    fixed_list(pred.delta, VEC3),
+                    pa.array(inputs.obj_ok),
+                ],
+                schema=TRANSLATION_SCHEMA,
+            ),
+        )
+        ctx.output.write_json(
+            INFO,
+            ComposeInfo(
+                checkpoint=self.checkpoint_dir,
+                weights_sha256=file_digest(os.path.join(self.checkpoint_dir, "model.safetensors")),
+                backbone_id=p.backbone_id,
+                window=p.window,
+                crop_margin=p.crop_margin,
+            ),
+        )
         ctx.frames = len(inputs)

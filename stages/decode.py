@@ -60,15 +60,19 @@ _TS_SYNC = 0x47
 
 def looks_like_video_container(head: bytes) -> bool:
     """Whether the first bytes of a file carry the signature of a video container we can decode."""
-    if any(head[offset:offset + len(magic)] == magic for offset, magic in _CONTAINER_MAGIC):
+    if any(head[offset : offset + len(magic)] == magic for offset, magic in _CONTAINER_MAGIC):
         return True
     return len(head) > 376 and head[0] == head[188] == head[376] == _TS_SYNC  # MPEG transport stream
 
 
 class DecodeParams(StageParams):
     max_frames: int = Field(300, ge=1, description="clips with more frames are subsampled uniformly to this many")
-    long_side: int = Field(640, ge=0, description="resize so the longer side has this many pixels (0: keep); never upscales")
-    default_hfov_deg: float = Field(65.0, gt=0, lt=180, description="horizontal field of view when the manifest has no intrinsics")
+    long_side: int = Field(
+        640, ge=0, description="resize so the longer side has this many pixels (0: keep); never upscales"
+    )
+    default_hfov_deg: float = Field(
+        65.0, gt=0, lt=180, description="horizontal field of view when the manifest has no intrinsics"
+    )
     jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality of the stored frames")
 
 
@@ -167,12 +171,13 @@ class Decode(Stage):
             raise StageError("corrupt", f"video file {uri!r} has a video stream with no frames")
         return count
 
-    def _decode(self, container: Any, stream: Any, keep: np.ndarray, num_source: int, video: VideoItem,
-                cv2: Any) -> tuple[dict[str, list[Any]], dict[str, Any]]:
+    def _decode(
+        self, container: Any, stream: Any, keep: np.ndarray, num_source: int, video: VideoItem, cv2: Any
+    ) -> tuple[dict[str, list[Any]], dict[str, Any]]:
         import av
 
         stream.thread_type = "AUTO"
-        wanted = set(int(i) for i in keep)
+        wanted = {int(i) for i in keep}
         last_wanted = int(keep[-1])
         frame_idx: list[int] = []
         source_idx: list[int] = []
@@ -240,11 +245,17 @@ class Decode(Stage):
             "intrinsics_source": intrinsics_source,
             "depth_uri": video.depth_uri,
         }
-        frames: dict[str, list[Any]] = {"frame_index": frame_idx, "source_frame_index": source_idx, "timestamp_s": times,
-                                        "jpeg": jpegs}
+        frames: dict[str, list[Any]] = {
+            "frame_index": frame_idx,
+            "source_frame_index": source_idx,
+            "timestamp_s": times,
+            "jpeg": jpegs,
+        }
         return frames, meta
 
-    def _intrinsics(self, video: VideoItem, src_w: int, src_h: int, out_w: int, out_h: int) -> tuple[float, float, float, float, str]:
+    def _intrinsics(
+        self, video: VideoItem, src_w: int, src_h: int, out_w: int, out_h: int
+    ) -> tuple[float, float, float, float, str]:
         sx, sy = out_w / src_w, out_h / src_h
         if video.intrinsics is not None:
             fx, fy, cx, cy = video.intrinsics
@@ -258,9 +269,13 @@ def read_frames(inputs: Inputs) -> Frames:
     table = inputs.read_table(FRAMES, columns=["frame_index", "source_frame_index", "timestamp_s"])
     meta = inputs.read_table(VIDEO).to_pylist()[0]
     return Frames(
-        frame_index=table.column("frame_index").to_numpy(), source_frame_index=table.column("source_frame_index").to_numpy(),
-        timestamp_s=table.column("timestamp_s").to_numpy(), width=int(meta["width"]), height=int(meta["height"]),
-        source_width=int(meta["source_width"]), source_height=int(meta["source_height"]),
+        frame_index=table.column("frame_index").to_numpy(),
+        source_frame_index=table.column("source_frame_index").to_numpy(),
+        timestamp_s=table.column("timestamp_s").to_numpy(),
+        width=int(meta["width"]),
+        height=int(meta["height"]),
+        source_width=int(meta["source_width"]),
+        source_height=int(meta["source_height"]),
         intrinsics=(float(meta["fx"]), float(meta["fy"]), float(meta["cx"]), float(meta["cy"])),
         intrinsics_source=str(meta["intrinsics_source"]),
         load_jpegs=lambda: inputs.read_table(FRAMES, columns=["jpeg"]).column("jpeg").to_pylist(),

@@ -73,9 +73,15 @@ class Feasibility(Stage):
         table = ctx.inputs.read_table(WORLD)
         if len(table) < 2:
             raise StageError("too_short", f"the trajectory has {len(table)} frames; feasibility needs at least 2")
-        robot, verdict = assess(self.kinematics, self.env_for, table.column("frame_index").to_numpy(),
-                                table.column("timestamp_s").to_numpy(), quat_to_matrix(column_array(table, "quat_xyzw", (4,))),
-                                column_array(table, "t_xyz_m", (3,)), self.params)
+        robot, verdict = assess(
+            self.kinematics,
+            self.env_for,
+            table.column("frame_index").to_numpy(),
+            table.column("timestamp_s").to_numpy(),
+            quat_to_matrix(column_array(table, "quat_xyzw", (4,))),
+            column_array(table, "t_xyz_m", (3,)),
+            self.params,
+        )
         ctx.output.write_table(ROBOT, robot)
         ctx.output.write_json(VERDICT, verdict)
         ctx.frames = len(table)

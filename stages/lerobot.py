@@ -16,7 +16,8 @@ out of the store and validates it against its own metadata before it is committe
 
 from __future__ import annotations
 
-from typing import Callable, Literal
+from collections.abc import Callable
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
@@ -99,25 +100,39 @@ class LeRobot(Stage):
             if p.state == "joints":
                 state = np.hstack([column_array(robot, "joint_pos_rad", (7,)), gripper])
             else:
-                state = np.hstack([column_array(robot, "eef_t_xyz_m", (3,)), column_array(robot, "eef_quat_xyzw", (4,)), gripper])
+                state = np.hstack(
+                    [column_array(robot, "eef_t_xyz_m", (3,)), column_array(robot, "eef_quat_xyzw", (4,)), gripper]
+                )
             action = np.vstack([state[1:], state[-1:]])
-            object_pose = np.hstack([column_array(trajectory, "t_xyz_m", (3,)), column_array(trajectory, "quat_xyzw", (4,))])
+            object_pose = np.hstack(
+                [column_array(trajectory, "t_xyz_m", (3,)), column_array(trajectory, "quat_xyzw", (4,))]
+            )
             joints = np.nan_to_num(hands.joints_cam).reshape(len(hands), -1)
             timestamps = trajectory.column("timestamp_s").to_numpy()
             if len(timestamps) > 1:
                 rates.append(1.0 / float(np.median(np.diff(timestamps))))
             prompt = inputs.read_table(VIDEO, columns=["prompt"]).column("prompt")[0].as_py()
-            episodes.append(Episode(
-                task=prompt or p.default_task,
-                vectors={"observation.state": state, "action": action, "observation.object_pose": object_pose,
-                         "observation.hand_joints": joints, "observation.hand_detected": hands.detected.astype(np.float32)[:, None]},
-                frames=export_frames(read_frames(inputs), *p.image_size),
-                source={"video_id": vid, "passed": verdict.passed},
-            ))
+            episodes.append(
+                Episode(
+                    task=prompt or p.default_task,
+                    vectors={
+                        "observation.state": state,
+                        "action": action,
+                        "observation.object_pose": object_pose,
+                        "observation.hand_joints": joints,
+                        "observation.hand_detected": hands.detected.astype(np.float32)[:, None],
+                    },
+                    frames=export_frames(read_frames(inputs), *p.image_size),
+                    source={"video_id": vid, "passed": verdict.passed},
+                )
+            )
             exported.append(vid)
-        state_names = [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
+        state_names = (
+            [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
+        )
         features = {
-            "observation.state": FeatureSpec(state_names), "action": FeatureSpec(state_names),
+            "observation.state": FeatureSpec(state_names),
+            "action": FeatureSpec(state_names),
             "observation.object_pose": FeatureSpec(NAMES_POSE),
             "observation.hand_joints": FeatureSpec([f"j{j}_{a}" for j in range(NUM_JOINTS) for a in "xyz"]),
             "observation.hand_detected": FeatureSpec(["detected"]),
@@ -125,12 +140,34 @@ class LeRobot(Stage):
         info = None
         if episodes:
             fps = int(round(float(np.median(rates)))) if rates else 30
-            info = write_lerobot(lambda path, data: ctx.output.write_bytes(DATASET, data, member=path), episodes, features, fps,
-                                 p.camera, p.image_size, p.robot_type)
-        ctx.output.write_json(EXPORT, ExportRecord(
-            exported=exported, skipped=skipped, total_frames=info["total_frames"] if info else 0, fps=info["fps"] if info else None,
-            episodes=[EpisodeRecord(episode_index=k, video_id=e.source["video_id"], passed=e.source["passed"], task=e.task,
-                                    length=e.length) for k, e in enumerate(episodes)]))
+            info = write_lerobot(
+                lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
+                episodes,
+                features,
+                fps,
+                p.camera,
+                p.image_size,
+                p.robot_type,
+            )
+        ctx.output.write_json(
+            EXPORT,
+            ExportRecord(
+                exported=exported,
+                skipped=skipped,
+                total_frames=info["total_frames"] if info else 0,
+                fps=info["fps"] if info else None,
+                episodes=[
+                    EpisodeRecord(
+                        episode_index=k,
+                        video_id=e.source["video_id"],
+                        passed=e.source["passed"],
+                        task=e.task,
+                        length=e.length,
+                    )
+                    for k, e in enumerate(episodes)
+                ],
+            ),
+        )
         ctx.frames = info["total_frames"] if info else 0
 
     def publish(self, ctx: PublishContext) -> list[str]:
@@ -140,8 +177,10 @@ class LeRobot(Stage):
         record = ctx.corpus.read_json(EXPORT, ExportRecord)
         if not record.exported:
             reasons = "; ".join(f"{k}: {v}" for k, v in sorted(record.skipped.items()))
-            raise PublishError(f"no video passed the feasibility check, nothing to export ({reasons}); "
-                               "--set include_failed=true exports them anyway")
+            raise PublishError(
+                f"no video passed the feasibility check, nothing to export ({reasons}); "
+                "--set include_failed=true exports them anyway"
+            )
         ctx.corpus.download(DATASET, ctx.staging)
         try:
             validate_lerobot(ctx.staging)

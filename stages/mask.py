@@ -9,15 +9,13 @@ frames and the hands stage's joints: the hand is how they tell the held object f
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pyarrow as pa
-from pydantic import Field, SerializeAsAny, field_validator
+from pydantic import Field, SerializeAsAny
 
 from pipeline.artifact import Artifact
-from pipeline.stage import Inputs, Resources, StageParams, VideoContext
-from stages.backend_stage import BackendStage
+from pipeline.stage import Inputs, Resources, VideoContext
+from stages.backend_stage import BackendStage, BackendStageParams
 from stages.decode import FRAMES, VIDEO, read_frames
 from stages.hands import HANDS, read_hands
 from workers.backends import BackendParams
@@ -28,15 +26,13 @@ from workers.tracks import MaskTrack
 MASKS = Artifact("mask", "masks.parquet", MASKS_SCHEMA)
 
 
-class MaskParams(StageParams):
-    backend: SerializeAsAny[BackendParams] = Field(default_factory=MASK_BACKENDS.default_params,
-                                                   description=f"which estimator (its name: {', '.join(MASK_BACKENDS.names())}), and its settings")
+class MaskParams(BackendStageParams):
+    registry = MASK_BACKENDS
+    backend: SerializeAsAny[BackendParams] = Field(
+        default_factory=MASK_BACKENDS.default_params,
+        description=f"which estimator (its name: {', '.join(MASK_BACKENDS.names())}), and its settings",
+    )
     min_area_px: int = Field(100, ge=0, description="masks with fewer pixels are dropped as noise")
-
-    @field_validator("backend", mode="before")
-    @classmethod
-    def _backend(cls, value: Any) -> BackendParams:
-        return MASK_BACKENDS.parse(value)
 
 
 def kept(track: MaskTrack, min_area_px: int) -> MaskTrack:
@@ -53,18 +49,23 @@ def kept(track: MaskTrack, min_area_px: int) -> MaskTrack:
 def masks_table(frame_index: np.ndarray, track: MaskTrack) -> pa.Table:
     boxes = track.boxes()
     return pa.Table.from_pydict(
-        {"frame_index": pa.array(np.asarray(frame_index), pa.int32()),
-         "mask_png": [b"" if m is None else encode_mask(m) for m in track.masks],
-         "area_px": pa.array([0 if m is None else int(m.sum()) for m in track.masks], pa.int32()),
-         "bbox_xyxy": pa.array(boxes.tolist(), pa.list_(pa.int32(), 4)), "score": pa.array(np.asarray(track.scores), pa.float32())},
+        {
+            "frame_index": pa.array(np.asarray(frame_index), pa.int32()),
+            "mask_png": [b"" if m is None else encode_mask(m) for m in track.masks],
+            "area_px": pa.array([0 if m is None else int(m.sum()) for m in track.masks], pa.int32()),
+            "bbox_xyxy": pa.array(boxes.tolist(), pa.list_(pa.int32(), 4)),
+            "score": pa.array(np.asarray(track.scores), pa.float32()),
+        },
         schema=MASKS_SCHEMA,
     )
 
 
 def read_masks(inputs: Inputs) -> MaskTrack:
     table = inputs.read_table(MASKS, columns=["mask_png", "score"])
-    return MaskTrack([decode_mask(png) for png in table.column("mask_png").to_pylist()],
-                     table.column("score").to_numpy().astype(np.float64))
+    return MaskTrack(
+        [decode_mask(png) for png in table.column("mask_png").to_pylist()],
+        table.column("score").to_numpy().astype(np.float64),
+    )
 
 
 class Mask(BackendStage):

@@ -42,14 +42,18 @@ class Mcap(Stage):
         robot = ctx.inputs.read_table(ROBOT)
         camera = ctx.inputs.read_json(VERDICT, FeasibilityVerdict).T_base_cam
         streams = VideoStreams(
-            timestamps_s=frames.column("timestamp_s").to_numpy(), frame_index=frames.column("frame_index").to_numpy(),
+            timestamps_s=frames.column("timestamp_s").to_numpy(),
+            frame_index=frames.column("frame_index").to_numpy(),
             jpegs=frames.column("jpeg").to_pylist(),
-            object_quat_xyzw=column_array(trajectory, "quat_xyzw", (4,)), object_t_m=column_array(trajectory, "t_xyz_m", (3,)),
+            object_quat_xyzw=column_array(trajectory, "quat_xyzw", (4,)),
+            object_t_m=column_array(trajectory, "t_xyz_m", (3,)),
             joints_cam_m=column_array(hands, "joints_cam_m", (NUM_JOINTS, 3)),
             points=[np.asarray(p, np.float32) for p in points.column("points_xyz_m").to_pylist()],
-            alpha=pairs.column("alpha").to_numpy(), joint_weights=column_array(pairs, "joint_weights", (NUM_JOINTS,)),
+            alpha=pairs.column("alpha").to_numpy(),
+            joint_weights=column_array(pairs, "joint_weights", (NUM_JOINTS,)),
             base_cam=(np.array(camera.quat_xyzw), np.array(camera.t_xyz_m)),
-            eef_quat_xyzw=column_array(robot, "eef_quat_xyzw", (4,)), eef_t_m=column_array(robot, "eef_t_xyz_m", (3,)),
+            eef_quat_xyzw=column_array(robot, "eef_quat_xyzw", (4,)),
+            eef_t_m=column_array(robot, "eef_t_xyz_m", (3,)),
         )
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "video.mcap")

@@ -11,15 +11,13 @@ with ``cam_pose_valid`` when the backend estimates camera motion.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pyarrow as pa
-from pydantic import Field, SerializeAsAny, field_validator
+from pydantic import Field, SerializeAsAny
 
 from pipeline.artifact import Artifact
-from pipeline.stage import Inputs, Resources, StageParams, VideoContext
-from stages.backend_stage import BackendStage
+from pipeline.stage import Inputs, Resources, VideoContext
+from stages.backend_stage import BackendStage, BackendStageParams
 from stages.decode import FRAMES, VIDEO, read_frames
 from stages.mask import MASKS, read_masks
 from workers.backends import BackendParams
@@ -31,32 +29,40 @@ from workers.tracks import PointTrack
 POINTS = Artifact("pointmap", "points.parquet", POINTS_SCHEMA)
 
 
-class PointmapParams(StageParams):
-    backend: SerializeAsAny[BackendParams] = Field(default_factory=POINTMAP_BACKENDS.default_params,
-                                                   description=f"which estimator (its name: {', '.join(POINTMAP_BACKENDS.names())}), and its settings")
+class PointmapParams(BackendStageParams):
+    registry = POINTMAP_BACKENDS
+    backend: SerializeAsAny[BackendParams] = Field(
+        default_factory=POINTMAP_BACKENDS.default_params,
+        description=f"which estimator (its name: {', '.join(POINTMAP_BACKENDS.names())}), and its settings",
+    )
     max_points: int = Field(5000, ge=1, description="masked points kept per frame (uniform random subset, seeded)")
     seed: int = Field(0, description="seed of the point subsampling")
-
-    @field_validator("backend", mode="before")
-    @classmethod
-    def _backend(cls, value: Any) -> BackendParams:
-        return POINTMAP_BACKENDS.parse(value)
 
 
 def subsampled(track: PointTrack, max_points: int, rng: np.random.Generator) -> PointTrack:
     """At most ``max_points`` points per frame (a uniform subset in the original order), statistics recomputed."""
-    clouds = [cloud[np.sort(rng.choice(len(cloud), max_points, replace=False))] if len(cloud) > max_points else cloud
-              for cloud in track.points]
-    return PointTrack.from_clouds(clouds, track.confidence, track.cam_quat_xyzw, track.cam_t_xyz_m, track.cam_pose_valid)
+    clouds = [
+        cloud[np.sort(rng.choice(len(cloud), max_points, replace=False))] if len(cloud) > max_points else cloud
+        for cloud in track.points
+    ]
+    return PointTrack.from_clouds(
+        clouds, track.confidence, track.cam_quat_xyzw, track.cam_t_xyz_m, track.cam_pose_valid
+    )
 
 
 def points_table(frame_index: np.ndarray, track: PointTrack) -> pa.Table:
     return pa.Table.from_arrays(
-        [pa.array(np.asarray(frame_index, np.int32)),
-         pa.array([np.asarray(c, np.float32).reshape(-1) for c in track.points], pa.list_(pa.float32())),
-         pa.array([len(c) for c in track.points], pa.int32()), fixed_list(track.centroid.reshape(-1, 3), VEC3),
-         pa.array(track.spread, pa.float64()), pa.array(np.asarray(track.confidence, np.float32)),
-         fixed_list(track.cam_quat_xyzw, QUAT), fixed_list(track.cam_t_xyz_m, VEC3), pa.array(np.asarray(track.cam_pose_valid, bool))],
+        [
+            pa.array(np.asarray(frame_index, np.int32)),
+            pa.array([np.asarray(c, np.float32).reshape(-1) for c in track.points], pa.list_(pa.float32())),
+            pa.array([len(c) for c in track.points], pa.int32()),
+            fixed_list(track.centroid.reshape(-1, 3), VEC3),
+            pa.array(track.spread, pa.float64()),
+            pa.array(np.asarray(track.confidence, np.float32)),
+            fixed_list(track.cam_quat_xyzw, QUAT),
+            fixed_list(track.cam_t_xyz_m, VEC3),
+            pa.array(np.asarray(track.cam_pose_valid, bool)),
+        ],
         schema=POINTS_SCHEMA,
     )
 
@@ -65,9 +71,12 @@ def read_points(inputs: Inputs) -> PointTrack:
     table = inputs.read_table(POINTS)
     return PointTrack(
         points=[np.asarray(c, np.float32).reshape(-1, 3) for c in table.column("points_xyz_m").to_pylist()],
-        centroid=column_array(table, "centroid_xyz_m", (3,)), spread=table.column("spread_m").to_numpy(zero_copy_only=False).astype(np.float64),
-        confidence=table.column("confidence").to_numpy().astype(np.float64), cam_quat_xyzw=column_array(table, "cam_quat_xyzw", (4,)),
-        cam_t_xyz_m=column_array(table, "cam_t_xyz_m", (3,)), cam_pose_valid=table.column("cam_pose_valid").to_numpy(zero_copy_only=False).astype(bool),
+        centroid=column_array(table, "centroid_xyz_m", (3,)),
+        spread=table.column("spread_m").to_numpy(zero_copy_only=False).astype(np.float64),
+        confidence=table.column("confidence").to_numpy().astype(np.float64),
+        cam_quat_xyzw=column_array(table, "cam_quat_xyzw", (4,)),
+        cam_t_xyz_m=column_array(table, "cam_t_xyz_m", (3,)),
+        cam_pose_valid=table.column("cam_pose_valid").to_numpy(zero_copy_only=False).astype(bool),
     )
 
 

@@ -84,19 +84,37 @@ class Report(Stage):
             aligned_r = align_rotations_first_frame(rotations, gt_r)
             aligned_t = align_translations(translations, gt_t)
             errors = {"ARE_deg": are_deg(gt_r, aligned_r), "ATE_m": ate(gt_t, aligned_t)}
-            ctx.output.write_bytes(TRAJECTORY_PNG, trajectory_png(time_s, aligned_t, relative(aligned_r), gt_t, relative(gt_r)))
+            ctx.output.write_bytes(
+                TRAJECTORY_PNG, trajectory_png(time_s, aligned_t, relative(aligned_r), gt_t, relative(gt_r))
+            )
         else:
             ctx.output.write_bytes(TRAJECTORY_PNG, trajectory_png(time_s, translations, relative(rotations)))
 
         alpha = pairs.column("alpha").to_numpy()
         frames = read_frames(ctx.inputs)
-        picks: list[int] = np.linspace(0, len(time_s) - 1, self.params.thumbnails).round().astype(int).tolist() if self.params.thumbnails else []
+        picks: list[int] = (
+            np.linspace(0, len(time_s) - 1, self.params.thumbnails).round().astype(int).tolist()
+            if self.params.thumbnails
+            else []
+        )
         thumbnails = [(float(time_s[k]), frames.image(int(k))) for k in picks]
         ctx.output.write_bytes(ALPHA_PNG, alpha_png(time_s[:-1], alpha, thumbnails))
-        ctx.output.write_bytes(WEIGHTS_PNG, weights_png(time_s[:-1], column_array(pairs, "joint_weights", (NUM_JOINTS,))))
-        ctx.output.write_json(VIDEO_REPORT, VideoReport(
-            video_id=ctx.video.video_id, frames=len(trajectory), passed=verdict.passed, reasons=verdict.reasons,
-            mean_alpha=float(alpha.mean()) if len(alpha) else None, feasibility=verdict.summary, scale=verdict.scale, **errors))
+        ctx.output.write_bytes(
+            WEIGHTS_PNG, weights_png(time_s[:-1], column_array(pairs, "joint_weights", (NUM_JOINTS,)))
+        )
+        ctx.output.write_json(
+            VIDEO_REPORT,
+            VideoReport(
+                video_id=ctx.video.video_id,
+                frames=len(trajectory),
+                passed=verdict.passed,
+                reasons=verdict.reasons,
+                mean_alpha=float(alpha.mean()) if len(alpha) else None,
+                feasibility=verdict.summary,
+                scale=verdict.scale,
+                **errors,
+            ),
+        )
         ctx.frames = len(trajectory)
 
     def publish(self, ctx: PublishContext) -> list[str]:
@@ -105,8 +123,13 @@ class Report(Stage):
         if ctx.status is None:
             raise PublishError("the report needs the run's status")
         figures = {"trajectory.png": TRAJECTORY_PNG, "alpha.png": ALPHA_PNG, "weights.png": WEIGHTS_PNG}
-        videos = [VideoSection(video_id, slot.read_json(VIDEO_REPORT, VideoReport),
-                               {name: slot.read_bytes(figures[name]) for name in FIGURES})
-                  for video_id, slot in sorted(ctx.videos.items())]
+        videos = [
+            VideoSection(
+                video_id,
+                slot.read_json(VIDEO_REPORT, VideoReport),
+                {name: slot.read_bytes(figures[name]) for name in FIGURES},
+            )
+            for video_id, slot in sorted(ctx.videos.items())
+        ]
         write_report(ctx.staging, ctx.config_path, ctx.store_uri, ctx.status, ctx.runs, videos)
         return [f"wrote the report of {len(videos)} videos: open index.html in the output folder"]

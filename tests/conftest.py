@@ -58,7 +58,9 @@ def run_cli(*args: str, env: dict | None = None, check: bool = False) -> subproc
     compose = os.path.join(os.path.dirname(sys.executable), "compose")
     result = subprocess.run([compose, *args], capture_output=True, text=True, env=full_env, timeout=300)
     if check and result.returncode != 0:
-        raise AssertionError(f"compose {' '.join(args)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}")
+        raise AssertionError(
+            f"compose {' '.join(args)} failed ({result.returncode}):\n{result.stdout}\n{result.stderr}"
+        )
     return result
 
 

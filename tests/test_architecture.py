@@ -42,7 +42,9 @@ def import_graph() -> dict[str, set[str]]:
             elif isinstance(node, ast.ImportFrom):
                 base = node.module or ""
                 if node.level:
-                    base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+                    base = ".".join(
+                        package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else [])
+                    )
                 targets = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in known else base for alias in node.names]
             for target in targets:
                 while target and target not in known:
@@ -93,17 +95,24 @@ def test_no_import_circles():
 
 
 def test_imports_only_go_down_the_floors():
-    upward = [f"{m} -> {t}" for m, targets in import_graph().items() for t in targets
-              if FLOORS[t.split(".")[0]] > FLOORS[m.split(".")[0]]]
+    upward = [
+        f"{m} -> {t}"
+        for m, targets in import_graph().items()
+        for t in targets
+        if FLOORS[t.split(".")[0]] > FLOORS[m.split(".")[0]]
+    ]
     assert upward == [], "imports climbing a floor:\n" + "\n".join(sorted(upward))
 
 
 def test_the_engine_and_the_stage_modules_import_no_model_library():
     """``compose --help``, status and cached runs stay light: importing every stage loads no torch or transformers."""
-    code = ("import sys, pipeline.cli, pipeline.registry as r\n"
-            "[r.get(n) for n in r.available()]\n"
-            "heavy = sorted(m for m in ('torch', 'transformers', 'mediapipe', 'open3d', 'robosuite', 'mujoco') if m in sys.modules)\n"
-            "print(','.join(heavy))")
+    code = (
+        "import sys, pipeline.cli, pipeline.registry as r\n"
+        "[r.get(n) for n in r.available()]\n"
+        "heavy = ('torch', 'transformers', 'mediapipe', 'open3d', 'robosuite', 'mujoco')\n"
+        "heavy = sorted(m for m in heavy if m in sys.modules)\n"
+        "print(','.join(heavy))"
+    )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO)
     assert result.stdout.strip() == "", f"imported at stage import time: {result.stdout}"
 
@@ -140,14 +149,21 @@ def test_a_new_mask_backend_is_one_file_and_one_registry_line(synth_corpus, tmp_
     import pyarrow.parquet as pq
 
     (tmp_path / "toy_mask.py").write_text(TOY_BACKEND)
-    stages = {"decode": {}, "hands": {"backend": {"name": "synthetic", "drop_probability": 0.0}},
-              "mask": {"min_area_px": 0, "backend": {"name": "toy", "fill": 0.5}}}
+    stages = {
+        "decode": {},
+        "hands": {"backend": {"name": "synthetic", "drop_probability": 0.0}},
+        "mask": {"min_area_px": 0, "backend": {"name": "toy", "fill": 0.5}},
+    }
     config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages, plugins=["toy_mask"])
     run_cli("run", str(config), "--no-progress", env={"PYTHONPATH": f"{tmp_path}:{Path(__file__).parent}"}, check=True)
     table = pq.read_table(next((tmp_path / "store" / "mask").rglob("masks.parquet")))
     assert np.allclose(table.column("score").to_numpy(), 0.5) and (table.column("area_px").to_numpy() == 128 * 96).all()
 
-    bad = write_config(tmp_path / "bad.yaml", synth_corpus / "manifest.csv", {**stages, "mask": {"backend": {"name": "tyo"}}},
-                       plugins=["toy_mask"])
+    bad = write_config(
+        tmp_path / "bad.yaml",
+        synth_corpus / "manifest.csv",
+        {**stages, "mask": {"backend": {"name": "tyo"}}},
+        plugins=["toy_mask"],
+    )
     result = run_cli("run", str(bad), env={"PYTHONPATH": f"{tmp_path}:{Path(__file__).parent}"})
     assert result.returncode == 2 and "unknown mask backend 'tyo'; did you mean 'toy'?" in result.stderr

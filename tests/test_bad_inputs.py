@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from conftest import run_cli, write_config, write_manifest
-from helpers.media import write_bad_inputs, write_clip
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.status import collect_status
+
+from conftest import run_cli, write_config, write_manifest
+from helpers.media import write_bad_inputs, write_clip
 
 EXPECTED_MESSAGE = {
     "corrupt": "is damaged",

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import yaml
 
-from conftest import write_config
-from helpers.plugin_stages import read_calls
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
+
+from conftest import write_config
+from helpers.plugin_stages import read_calls
 
 STAGES = {"decode": {"max_frames": 300}, "tally": {"scale": 1.0}, "tally_summary": {}}
 

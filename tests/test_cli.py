@@ -16,8 +16,11 @@ SMALL = ("--videos", "2", "--seed", "3", "--frames", "12", "--size", "96x72")
 
 
 def _digests(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -27,12 +30,15 @@ def demo_corpus(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.mark.slow
 def test_synth_is_deterministic(demo_corpus, tmp_path):
     again = tmp_path / "again"
     run_cli("synth", "--out", str(again), *SMALL, check=True)
     assert _digests(again) == _digests(demo_corpus)
     other = tmp_path / "other"
-    run_cli("synth", "--out", str(other), "--videos", "2", "--seed", "4", "--frames", "12", "--size", "96x72", check=True)
+    run_cli(
+        "synth", "--out", str(other), "--videos", "2", "--seed", "4", "--frames", "12", "--size", "96x72", check=True
+    )
     assert _digests(other)["manifest.csv"] != _digests(demo_corpus)["manifest.csv"]
 
 
@@ -85,7 +91,13 @@ def test_shipped_configs_load(tmp_path):
             assert load_config(config.run).stages, path
         else:
             assert load_config(str(path)).stages, path
-    assert {p.name for p in paths} >= {"local.yaml", "cluster.yaml", "heldout.yaml", "train_cpu.yaml", "train_corpus.yaml"}
+    assert {p.name for p in paths} >= {
+        "local.yaml",
+        "cluster.yaml",
+        "heldout.yaml",
+        "train_cpu.yaml",
+        "train_corpus.yaml",
+    }
 
 
 def test_stages_command_lists_installed_stages():
@@ -93,6 +105,7 @@ def test_stages_command_lists_installed_stages():
     assert "decode" in out and "catalog" in out
 
 
+@pytest.mark.slow
 def test_regenerating_the_same_corpus_keeps_the_run_cached(tmp_path):
     out = tmp_path / "demo"
     args = ("synth", "--out", str(out), "--videos", "1", "--frames", "6", "--size", "64x48")

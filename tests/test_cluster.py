@@ -12,12 +12,22 @@ import pytest
 
 from conftest import run_cli, write_config
 
+pytestmark = [pytest.mark.ray, pytest.mark.slow]
+
 BIN = Path(sys.executable).parent
 
 
-PORT_FLAGS = ("--port", "--ray-client-server-port", "--dashboard-port", "--dashboard-agent-listen-port",
-              "--dashboard-agent-grpc-port", "--metrics-export-port", "--runtime-env-agent-port", "--node-manager-port",
-              "--object-manager-port")
+PORT_FLAGS = (
+    "--port",
+    "--ray-client-server-port",
+    "--dashboard-port",
+    "--dashboard-agent-listen-port",
+    "--dashboard-agent-grpc-port",
+    "--metrics-export-port",
+    "--runtime-env-agent-port",
+    "--node-manager-port",
+    "--object-manager-port",
+)
 
 
 def free_ports(count: int) -> list[int]:
@@ -41,9 +51,24 @@ def start_head(env: dict) -> dict[str, int]:
     for _ in range(2):
         ports = dict(zip(PORT_FLAGS, free_ports(len(PORT_FLAGS))))
         worker_low = 20000 + (ports["--port"] % 20000)
-        args = [str(BIN / "ray"), "start", "--head", "--node-ip-address", "127.0.0.1", "--dashboard-host", "127.0.0.1",
-                "--include-dashboard", "true", "--num-cpus", "2", "--disable-usage-stats",
-                "--min-worker-port", str(worker_low), "--max-worker-port", str(worker_low + 200)]
+        args = [
+            str(BIN / "ray"),
+            "start",
+            "--head",
+            "--node-ip-address",
+            "127.0.0.1",
+            "--dashboard-host",
+            "127.0.0.1",
+            "--include-dashboard",
+            "true",
+            "--num-cpus",
+            "2",
+            "--disable-usage-stats",
+            "--min-worker-port",
+            str(worker_low),
+            "--max-worker-port",
+            str(worker_low + 200),
+        ]
         args += [part for flag, port in ports.items() for part in (flag, str(port))]
         result = subprocess.run(args, env=env, capture_output=True, text=True, timeout=180)
         if result.returncode == 0:
@@ -64,8 +89,7 @@ def cluster(tmp_path):
 
 
 def test_submit_runs_the_job_on_the_cluster(cluster, small_corpus, tmp_path):
-    config = write_config(tmp_path / "run.yaml", small_corpus, {"decode": {}, "catalog": {}},
-                          executor={"kind": "ray"})
+    config = write_config(tmp_path / "run.yaml", small_corpus, {"decode": {}, "catalog": {}}, executor={"kind": "ray"})
     submitted = run_cli("submit", str(config), "--address", cluster, "--wait", "--timeout", "300")
     assert submitted.returncode == 0, submitted.stdout + submitted.stderr
     job_id = submitted.stdout.splitlines()[0]

@@ -13,11 +13,12 @@ import torch
 import yaml
 from scipy.spatial.transform import Rotation
 
-from conftest import PERCEPTION_STAGES, run_cli, write_config
 from workers.compose.checkpoint import CheckpointError, load_model, resolve_checkpoint, save_checkpoint
 from workers.compose.fusion import fuse_rotations, hand_rotations, translations
 from workers.compose.losses import PAIRS_ABC, compose_loss, geodesic
 from workers.compose.network import ComPoseConfig, ComPoseNet
+
+from conftest import PERCEPTION_STAGES, run_cli, write_config
 
 
 def window_batch(config: ComPoseConfig, batch: int = 2, frames: int = 3, seed: int = 0):
@@ -28,10 +29,17 @@ def window_batch(config: ComPoseConfig, batch: int = 2, frames: int = 3, seed: i
         "masks": (torch.rand(batch, frames, s, s, generator=g) > 0.5).float(),
         "offsets": torch.tensor([[0.0, 2.0, 3.0]]).expand(batch, frames),
         "joints_uv": torch.rand(batch, frames, 21, 2, generator=g) * 2 - 1,
-        "joints_cam": torch.rand(batch, frames, 21, 3, generator=g, dtype=torch.float64) * 0.1 + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
-        "centroid": torch.rand(batch, frames, 3, generator=g, dtype=torch.float64) * 0.1 + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
-        "scene": torch.cat([torch.randn(batch, frames, config.cloud_points + 21, 3, generator=g),
-                            torch.ones(batch, frames, config.cloud_points + 21, 2)], dim=-1),
+        "joints_cam": torch.rand(batch, frames, 21, 3, generator=g, dtype=torch.float64) * 0.1
+        + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
+        "centroid": torch.rand(batch, frames, 3, generator=g, dtype=torch.float64) * 0.1
+        + torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64),
+        "scene": torch.cat(
+            [
+                torch.randn(batch, frames, config.cloud_points + 21, 3, generator=g),
+                torch.ones(batch, frames, config.cloud_points + 21, 2),
+            ],
+            dim=-1,
+        ),
     }
 
 
@@ -48,7 +56,9 @@ def test_cpu_preset_shapes_and_untrained_start():
     model = ComPoseNet(config)
     weights, alpha, delta = model(**window_batch(config), pairs=PAIRS_ABC)
     check_outputs(weights, alpha, delta, 2, 3, 3)
-    assert torch.allclose(weights, torch.full_like(weights, 1 / 21)) and torch.allclose(alpha, torch.full_like(alpha, 0.5))
+    assert torch.allclose(weights, torch.full_like(weights, 1 / 21)) and torch.allclose(
+        alpha, torch.full_like(alpha, 0.5)
+    )
     assert torch.count_nonzero(delta) == 0
 
 
@@ -57,8 +67,16 @@ def test_paper_preset_runs_a_saved_random_dinov2_and_keeps_it_out_of_the_checkpo
 
     torch.manual_seed(0)
     backbone_dir = tmp_path / "dinov2-tiny"
-    Dinov2Model(Dinov2Config(hidden_size=384, num_hidden_layers=1, num_attention_heads=6, intermediate_size=96,
-                             patch_size=14, image_size=224)).save_pretrained(backbone_dir)
+    Dinov2Model(
+        Dinov2Config(
+            hidden_size=384,
+            num_hidden_layers=1,
+            num_attention_heads=6,
+            intermediate_size=96,
+            patch_size=14,
+            image_size=224,
+        )
+    ).save_pretrained(backbone_dir)
     config = ComPoseConfig.preset_config("paper", backbone_id=str(backbone_dir), attention_pairs=1, joint_blocks=1)
     model = ComPoseNet(config)
     assert config.tokens_per_frame == 256 and config.dim == 384
@@ -79,25 +97,29 @@ def test_paper_preset_runs_a_saved_random_dinov2_and_keeps_it_out_of_the_checkpo
 
 
 def test_missing_checkpoints_name_the_config_key(tmp_path, monkeypatch):
-    with pytest.raises(CheckpointError, match="stages.compose.checkpoint: .*does not exist"):
+    with pytest.raises(CheckpointError, match=r"stages\.compose\.checkpoint: .*does not exist"):
         resolve_checkpoint(str(tmp_path / "nowhere"), "stages.compose.checkpoint")
     (tmp_path / "empty").mkdir()
-    with pytest.raises(CheckpointError, match="has no model.safetensors"):
+    with pytest.raises(CheckpointError, match=r"has no model\.safetensors"):
         resolve_checkpoint(str(tmp_path / "empty"), "stages.compose.checkpoint")
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
-    with pytest.raises(CheckpointError, match="stages.compose.checkpoint: cannot fetch .*from the hub"):
+    with pytest.raises(CheckpointError, match=r"stages\.compose\.checkpoint: cannot fetch .*from the hub"):
         resolve_checkpoint("someone/compose-cpu", "stages.compose.checkpoint")
 
 
 def random_rotations(count: int, seed: int, scale: float = 0.3) -> torch.Tensor:
-    return torch.from_numpy(Rotation.from_rotvec(np.random.default_rng(seed).normal(scale=scale, size=(count, 3))).as_matrix())
+    return torch.from_numpy(
+        Rotation.from_rotvec(np.random.default_rng(seed).normal(scale=scale, size=(count, 3))).as_matrix()
+    )
 
 
 def test_losses_vanish_on_exact_consistent_predictions_and_not_otherwise():
     r_a, r_b, r_c = (random_rotations(4, s) for s in (1, 2, 3))
-    rel = lambda x, y: y @ x.transpose(-1, -2)  # noqa: E731
+    rel = lambda x, y: y @ x.transpose(-1, -2)
     r_gt = torch.stack([rel(r_a, r_b), rel(r_b, r_c), rel(r_a, r_c)], dim=1)
-    t = torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64) + torch.arange(3, dtype=torch.float64)[None, :, None] * 0.01 * torch.ones(4, 3, 3, dtype=torch.float64)
+    t = torch.tensor([0.0, 0.0, 0.5], dtype=torch.float64) + torch.arange(3, dtype=torch.float64)[
+        None, :, None
+    ] * 0.01 * torch.ones(4, 3, 3, dtype=torch.float64)
     gaps = torch.tensor([[1, 1]] * 4)
     spread = torch.full((4, 3), 0.05, dtype=torch.float64)
     total, terms = compose_loss(r_gt, r_gt, t, t, torch.zeros(4, 3, 3, dtype=torch.float64), spread, gaps)
@@ -131,12 +153,27 @@ def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_mi
     cloud = object_clouds(points, centroid, spread, obj_ok, 64)
     assert cloud.shape == (3, 64, 3) and not cloud[2].any()
     assert np.allclose(cloud[0].std(axis=0), 1.0, atol=0.25), "in units of the spread"
-    assert {tuple(p) for p in cloud[1]} <= {tuple(p) for p in ((points[1] - centroid[1]) / spread[1]).astype(np.float32)}
-    inputs = VideoInputs(frame_index=np.arange(3), source_frame_index=np.arange(3), timestamp_s=np.arange(3) / 30.0,
-                         crops=np.zeros((3, 8, 8, 3), np.uint8), mask_crops=np.zeros((3, 8, 8), np.float32),
-                         joints_uv=np.zeros((3, 21, 2)), joints_cam=np.where(hand_ok[:, None, None], joints, 0.0), hand_ok=hand_ok,
-                         centroid=centroid, spread=spread, obj_ok=obj_ok, points=points, object_cloud=cloud,
-                         intrinsics=(100.0, 100.0, 4.0, 4.0), width=8, height=8)
+    assert {tuple(p) for p in cloud[1]} <= {
+        tuple(p) for p in ((points[1] - centroid[1]) / spread[1]).astype(np.float32)
+    }
+    inputs = VideoInputs(
+        frame_index=np.arange(3),
+        source_frame_index=np.arange(3),
+        timestamp_s=np.arange(3) / 30.0,
+        crops=np.zeros((3, 8, 8, 3), np.uint8),
+        mask_crops=np.zeros((3, 8, 8), np.float32),
+        joints_uv=np.zeros((3, 21, 2)),
+        joints_cam=np.where(hand_ok[:, None, None], joints, 0.0),
+        hand_ok=hand_ok,
+        centroid=centroid,
+        spread=spread,
+        obj_ok=obj_ok,
+        points=points,
+        object_cloud=cloud,
+        intrinsics=(100.0, 100.0, 4.0, 4.0),
+        width=8,
+        height=8,
+    )
     scene = scene_points(inputs, np.array([[0, 1, 2]]))[0]
     assert scene.shape == (3, 64 + 21, 5) and scene.dtype == np.float32
     assert np.allclose(scene[0, 64:, :3], (joints[0] - centroid[0]) / spread[0], atol=1e-6)
@@ -156,11 +193,18 @@ def test_model_is_the_best_validation_epoch_or_the_last(tmp_path):
     for name, epoch, value in (("best", 2, 1.0), ("last", 3, 2.0)):
         with torch.no_grad():
             model.alpha_head[-1].bias.fill_(value)
-        save_checkpoint(str(tmp_path / name), model, {"train": config.model_dump(), "epoch": epoch, "metrics": {"val_loss": value}})
+        save_checkpoint(
+            str(tmp_path / name), model, {"train": config.model_dump(), "epoch": epoch, "metrics": {"val_loss": value}}
+        )
     for select, epoch, value in (("val_loss", 2, 1.0), ("last", 3, 2.0)):
-        _publish_model(config.model_copy(update={"select": select}), model, str(tmp_path / "last"), str(tmp_path / "best"))
+        _publish_model(
+            config.model_copy(update={"select": select}), model, str(tmp_path / "last"), str(tmp_path / "best")
+        )
         info = json.loads((tmp_path / "model" / "config.json").read_text())
-        assert info["epoch"] == epoch and float(load_file(str(tmp_path / "model" / "model.safetensors"))["alpha_head.2.bias"]) == value
+        assert (
+            info["epoch"] == epoch
+            and float(load_file(str(tmp_path / "model" / "model.safetensors"))["alpha_head.2.bias"]) == value
+        )
 
 
 def test_geometric_outputs_follow_the_cues():
@@ -173,8 +217,14 @@ def test_geometric_outputs_follow_the_cues():
     for alpha, target in ((0.0, r_obj[0, 0]), (1.0, turn)):
         fused = fuse_rotations(r_obj, r_hand, torch.tensor([[alpha]], dtype=torch.float64))
         assert float(geodesic(fused[0, 0], target)) < 1e-6
-    t, delta = translations(torch.ones(1, 3, dtype=torch.float64), torch.tensor([0.5], dtype=torch.float64), torch.ones(1, 3, dtype=torch.float64))
-    assert torch.allclose(delta, torch.full((1, 3), 0.5, dtype=torch.float64)) and torch.allclose(t, torch.full((1, 3), 1.5, dtype=torch.float64))
+    t, delta = translations(
+        torch.ones(1, 3, dtype=torch.float64),
+        torch.tensor([0.5], dtype=torch.float64),
+        torch.ones(1, 3, dtype=torch.float64),
+    )
+    assert torch.allclose(delta, torch.full((1, 3), 0.5, dtype=torch.float64)) and torch.allclose(
+        t, torch.full((1, 3), 1.5, dtype=torch.float64)
+    )
 
 
 def test_training_steps_reduce_the_loss_on_a_fixed_batch():
@@ -186,12 +236,17 @@ def test_training_steps_reduce_the_loss_on_a_fixed_batch():
     model = ComPoseNet(config)
     batch = window_batch(config, batch=4)
     truth = random_rotations(12, 5).reshape(4, 3, 3, 3)
-    batch.update(r_obj=truth, r_gt=truth, t_gt=batch["centroid"].clone(), spread=torch.full((4, 3), 0.05, dtype=torch.float64),
-                 gaps=torch.tensor([[2, 1]] * 4))
+    batch.update(
+        r_obj=truth,
+        r_gt=truth,
+        t_gt=batch["centroid"].clone(),
+        spread=torch.full((4, 3), 0.05, dtype=torch.float64),
+        gaps=torch.tensor([[2, 1]] * 4),
+    )
     optimizer = torch.optim.AdamW(model.parameters(), lr=3e-3)
     first = None
     for _ in range(25):
-        loss, terms, *_ = forward_batch(model, batch)
+        loss, *_ = forward_batch(model, batch)
         first = float(loss.detach()) if first is None else first
         optimizer.zero_grad()
         loss.backward()
@@ -200,12 +255,19 @@ def test_training_steps_reduce_the_loss_on_a_fixed_batch():
 
 
 def _write_train_config(path, run_config, out, epochs=3):
-    path.write_text(yaml.safe_dump({
-        "run": str(run_config), "out": str(out), "seed": 0, "threads": 1,
-        "model": {"preset": "cpu", "overrides": {"attention_pairs": 1, "joint_blocks": 1}},
-        "data": {"max_gap": 2, "windows_per_video": 16, "val_videos": 1},
-        "optim": {"epochs": epochs, "batch_size": 4},
-    }))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "run": str(run_config),
+                "out": str(out),
+                "seed": 0,
+                "threads": 1,
+                "model": {"preset": "cpu", "overrides": {"attention_pairs": 1, "joint_blocks": 1}},
+                "data": {"max_gap": 2, "windows_per_video": 16, "val_videos": 1},
+                "optim": {"epochs": epochs, "batch_size": 4},
+            }
+        )
+    )
     return path
 
 
@@ -214,6 +276,7 @@ def _metric_epochs(out) -> list[str]:
         return [row["epoch"] for row in csv.DictReader(f)]
 
 
+@pytest.mark.slow
 def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_use_it(synth_corpus, tmp_path):
     import signal
     import subprocess
@@ -222,14 +285,18 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
 
     from safetensors.torch import load_file
 
-    run_config = write_config(tmp_path / "inputs.yaml", synth_corpus / "manifest.csv", PERCEPTION_STAGES, store=tmp_path / "store")
+    run_config = write_config(
+        tmp_path / "inputs.yaml", synth_corpus / "manifest.csv", PERCEPTION_STAGES, store=tmp_path / "store"
+    )
     straight = _write_train_config(tmp_path / "straight.yaml", run_config, tmp_path / "straight")
     assert "checkpoint:" in run_cli("train", str(straight), "--no-progress", check=True).stdout
     assert _metric_epochs(tmp_path / "straight") == ["1", "2", "3"]
 
     killed = _write_train_config(tmp_path / "killed.yaml", run_config, tmp_path / "killed")
     compose = os.path.join(os.path.dirname(sys.executable), "compose")
-    child = subprocess.Popen([compose, "train", str(killed), "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    child = subprocess.Popen(
+        [compose, "train", str(killed), "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 120
     while not (tmp_path / "killed" / "metrics.csv").exists() and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -253,11 +320,14 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
         rows = list(csv.DictReader(f))
     best = min(rows, key=lambda r: float(r["val_loss"]))
     assert info["model"]["attention_pairs"] == 1 and info["epochs"] == 3
-    assert info["epoch"] == int(best["epoch"]) and info["metrics"]["val_loss"] == pytest.approx(float(best["val_loss"])), \
-        "model/ is the epoch with the lowest validation loss"
+    assert info["epoch"] == int(best["epoch"]) and info["metrics"]["val_loss"] == pytest.approx(
+        float(best["val_loss"])
+    ), "model/ is the epoch with the lowest validation loss"
 
     stages = {**PERCEPTION_STAGES, "compose": {"checkpoint": str(tmp_path / "straight" / "model")}}
-    pipeline_config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / "store")
+    pipeline_config = write_config(
+        tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / "store"
+    )
     run_cli("run", str(pipeline_config), check=True)
     store = tmp_path / "store" / "compose"
     video_dir = sorted(store.iterdir())[0]
@@ -274,6 +344,7 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
         assert label in report.stdout
 
 
+@pytest.mark.slow
 def test_shipped_checkpoint_loads_and_a_missing_one_fails_the_video_clearly(synth_corpus, tmp_path):
     model = load_model(resolve_checkpoint(os.path.join("workers", "compose", "checkpoints", "cpu"), "k"), "k")
     assert model.config.preset == "cpu"
@@ -285,10 +356,15 @@ def test_shipped_checkpoint_loads_and_a_missing_one_fails_the_video_clearly(synt
     assert "no_checkpoint" in status and "stages.compose.checkpoint" in status
 
 
+@pytest.mark.slow
 def test_videos_the_compose_stage_cannot_track_fail_with_their_own_code(synth_corpus, tmp_path):
     one_frame = {**PERCEPTION_STAGES, "decode": {"max_frames": 1}, "compose": {}}
-    blind = {**PERCEPTION_STAGES, "mask": {"backend": {"name": "synthetic", "miss_probability": 1.0}},
-             "hands": {"backend": {"name": "synthetic", "drop_probability": 1.0}}, "compose": {}}
+    blind = {
+        **PERCEPTION_STAGES,
+        "mask": {"backend": {"name": "synthetic", "miss_probability": 1.0}},
+        "hands": {"backend": {"name": "synthetic", "drop_probability": 1.0}},
+        "compose": {},
+    }
     for name, stages, code in (("short", one_frame, "too_short"), ("blind", blind, "no_cues")):
         config = write_config(tmp_path / f"{name}.yaml", synth_corpus / "manifest.csv", stages, store=tmp_path / name)
         result = run_cli("run", str(config))
@@ -298,13 +374,18 @@ def test_videos_the_compose_stage_cannot_track_fail_with_their_own_code(synth_co
         assert len(list((tmp_path / name / "hands").rglob("_COMPLETE.json"))) == 2, "upstream work stays finished"
 
 
+@pytest.mark.slow
 def test_training_config_errors_name_the_file_and_what_is_wrong(synth_corpus, tmp_path):
     bad_key = tmp_path / "bad.yaml"
     bad_key.write_text(yaml.safe_dump({"run": "x.yaml", "out": "o", "optim": {"epoch": 3}}))
     result = run_cli("train", str(bad_key))
     assert result.returncode == 2 and f"{bad_key}: optim.epoch" in result.stderr
-    no_hands = write_config(tmp_path / "inputs.yaml", synth_corpus / "manifest.csv",
-                            {k: v for k, v in PERCEPTION_STAGES.items() if k != "hands"}, store=tmp_path / "store")
+    no_hands = write_config(
+        tmp_path / "inputs.yaml",
+        synth_corpus / "manifest.csv",
+        {k: v for k, v in PERCEPTION_STAGES.items() if k != "hands"},
+        store=tmp_path / "store",
+    )
     missing = _write_train_config(tmp_path / "train.yaml", no_hands, tmp_path / "out")
     result = run_cli("train", str(missing))
     assert result.returncode == 2 and "needs the stages decode, mask, pointmap, hands; missing: hands" in result.stderr

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from conftest import run_cli, write_config
 from pipeline.config import ConfigError, load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.graph import GraphError
+
+from conftest import run_cli, write_config
 
 
 def _config(tmp_path, text: str):
@@ -24,15 +25,24 @@ BASE = "store: store\ncorpus: corpus\n"
     [
         (BASE + "stages: {decode: {}}\nstgaes: {}\n", "bad.yaml: stgaes: unknown key"),
         (BASE + "stages: {decode: {max_frame: 10}}\n", "bad.yaml: stages.decode.max_frame: unknown key"),
-        (BASE + "stages: {decode: {max_frames: lots}}\n", "bad.yaml: stages.decode.max_frames: Input should be a valid integer"),
-        (BASE + "stages: {decode: {max_frames: 0}}\n", "bad.yaml: stages.decode.max_frames: Input should be greater than or equal to 1"),
+        (
+            BASE + "stages: {decode: {max_frames: lots}}\n",
+            "bad.yaml: stages.decode.max_frames: Input should be a valid integer",
+        ),
+        (
+            BASE + "stages: {decode: {max_frames: 0}}\n",
+            "bad.yaml: stages.decode.max_frames: Input should be greater than or equal to 1",
+        ),
         (BASE + "stages: {decode: {default_hfov_deg: 200}}\n", "bad.yaml: stages.decode.default_hfov_deg"),
         (BASE + "stages: {decod: {}}\n", "bad.yaml: stages.decod: no stage named 'decod'"),
         (BASE + "stages: {}\n", "bad.yaml: stages: list at least one stage"),
         ("corpus: c\nstages: {decode: {}}\n", "bad.yaml: store: Field required"),
         (BASE + "seed: one\nstages: {decode: {}}\n", "bad.yaml: seed: Input should be a valid integer"),
         (BASE + "executor: {kind: slurm}\nstages: {decode: {}}\n", "bad.yaml: executor.kind"),
-        (BASE + "plugins: [no_such_module_here]\nstages: {decode: {}}\n", "bad.yaml: plugins: cannot import 'no_such_module_here'"),
+        (
+            BASE + "plugins: [no_such_module_here]\nstages: {decode: {}}\n",
+            "bad.yaml: plugins: cannot import 'no_such_module_here'",
+        ),
         ("store: [unclosed\n", "bad.yaml: not valid YAML"),
         ("- a list\n", "bad.yaml: the top level must be a mapping"),
     ],
@@ -50,7 +60,9 @@ def test_missing_config_file(tmp_path):
 
 def test_stage_without_its_input_is_a_graph_error(tmp_path, small_corpus):
     config = write_config(tmp_path / "run.yaml", small_corpus, {"catalog": {}})
-    with pytest.raises(GraphError, match="stage 'catalog' reads decode/video.parquet, but stage 'decode' is not listed"):
+    with pytest.raises(
+        GraphError, match=r"stage 'catalog' reads decode/video\.parquet, but stage 'decode' is not listed"
+    ):
         InProcessExecutor(load_config(str(config)))
 
 

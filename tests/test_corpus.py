@@ -8,8 +8,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import write_manifest
 from pipeline.corpus import CorpusError, load_corpus, sanitise_id
+
+from conftest import write_manifest
 
 
 def test_directory_corpus_sanitises_file_names(tmp_path):
@@ -48,10 +49,26 @@ def test_duplicate_ids_are_rejected(tmp_path):
 
 def test_manifest_formats_agree(tmp_path):
     rows = [
-        {"uri": "clips/a.mp4", "video_id": "a", "prompt": "pick up the mug", "fps": 30.0,
-         "fx": 500.0, "fy": 500.0, "cx": 320.0, "cy": 240.0},
-        {"uri": "s3://bucket/b.mp4", "video_id": "b", "prompt": None, "fps": None,
-         "fx": None, "fy": None, "cx": None, "cy": None},
+        {
+            "uri": "clips/a.mp4",
+            "video_id": "a",
+            "prompt": "pick up the mug",
+            "fps": 30.0,
+            "fx": 500.0,
+            "fy": 500.0,
+            "cx": 320.0,
+            "cy": 240.0,
+        },
+        {
+            "uri": "s3://bucket/b.mp4",
+            "video_id": "b",
+            "prompt": None,
+            "fps": None,
+            "fx": None,
+            "fy": None,
+            "cx": None,
+            "cy": None,
+        },
     ]
     csv_path = write_manifest(tmp_path / "m.csv", [{k: ("" if v is None else v) for k, v in r.items()} for r in rows])
     jsonl = tmp_path / "m.jsonl"

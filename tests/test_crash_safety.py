@@ -7,12 +7,13 @@ import glob
 import json
 import os
 
-from conftest import run_cli, write_config
-from helpers.plugin_stages import read_calls
 from pipeline import layout
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.status import collect_status
+
+from conftest import run_cli, write_config
+from helpers.plugin_stages import read_calls
 
 STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
 
@@ -51,7 +52,8 @@ def test_kill_mid_write_leaves_no_record_and_resumes(tmp_path, small_corpus, cal
     assert read_calls(calls_dir) == [("tally", "clip0"), ("tally", "clip1")]
     [slot_dir] = _tally_dirs(tmp_path / "store", "clip1")
     assert os.listdir(slot_dir) == ["part1.parquet"], "the half-written output has no completion record"
-    assert json.loads(open(slot_dir + ".attempts.json").read()) == {"died": 1}
+    with open(slot_dir + ".attempts.json") as f:
+        assert json.load(f) == {"died": 1}
 
     (calls_dir / "calls.log").unlink()
     resumed = run_cli("run", str(config), "--no-progress", check=True)
@@ -63,8 +65,9 @@ def test_kill_mid_write_leaves_no_record_and_resumes(tmp_path, small_corpus, cal
 
 def test_a_video_that_keeps_killing_the_process_is_quarantined(tmp_path, small_corpus, calls_dir):
     stages = {"decode": {}, "tally": {}}
-    config = write_config(tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"],
-                          executor={"quarantine_after": 2})
+    config = write_config(
+        tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"], executor={"quarantine_after": 2}
+    )
     for _ in range(2):
         assert run_cli("run", str(config), "--no-progress", env={"COMPOSE_TEST_CRASH": "kill:clip1"}).returncode == -9
     third = run_cli("run", str(config), "--no-progress", env={"COMPOSE_TEST_CRASH": "kill:clip1"})

@@ -38,12 +38,14 @@ def _joints(i: int) -> np.ndarray:
 def make_dexycb(root):
     (root / "calibration" / "intrinsics").mkdir(parents=True)
     (root / "calibration" / "intrinsics" / "836212060125_640x480.yml").write_text(
-        yaml.safe_dump({"color": {"fx": 60.0, "fy": 62.0, "ppx": 31.5, "ppy": 23.5}}))
+        yaml.safe_dump({"color": {"fx": 60.0, "fy": 62.0, "ppx": 31.5, "ppy": 23.5}})
+    )
     seq = root / "20200709-subject-01" / "20200709_141754"
     cam = seq / "836212060125"
     cam.mkdir(parents=True)
-    (seq / "meta.yml").write_text(yaml.safe_dump({"ycb_ids": [4, 14], "ycb_grasp_ind": 1, "mano_sides": ["right"],
-                                                  "num_frames": FRAMES}))
+    (seq / "meta.yml").write_text(
+        yaml.safe_dump({"ycb_ids": [4, 14], "ycb_grasp_ind": 1, "mano_sides": ["right"], "num_frames": FRAMES})
+    )
     for i in range(FRAMES):
         cv2.imwrite(str(cam / f"color_{i:06d}.jpg"), _image(i))
         cv2.imwrite(str(cam / f"aligned_depth_to_color_{i:06d}.png"), np.full((H, W), 500 + i, np.uint16))
@@ -56,8 +58,14 @@ def make_dexycb(root):
         seg[30:40, 30:40] = 255
         seg[0:5, 0:5] = 4
         joints = _joints(i) if i != 2 else np.full((21, 3), -1.0)
-        np.savez(cam / f"labels_{i:06d}.npz", seg=seg, pose_y=pose_y, joint_3d=joints[None], joint_2d=np.zeros((1, 21, 2)),
-                 pose_m=np.zeros((1, 51)))
+        np.savez(
+            cam / f"labels_{i:06d}.npz",
+            seg=seg,
+            pose_y=pose_y,
+            joint_3d=joints[None],
+            joint_2d=np.zeros((1, 21, 2)),
+            pose_m=np.zeros((1, 51)),
+        )
 
 
 def test_dexycb(tmp_path):
@@ -97,9 +105,13 @@ def make_ho3d(root, version: str):
         cv2.imwrite(str(seq / "depth" / (fid + ".png")), bgr)
         r, t = _pose(i)
         gl = np.diag([1.0, -1.0, -1.0])
-        meta = {"objRot": Rotation.from_matrix(gl @ r).as_rotvec().reshape(3, 1) if i != 1 else None,
-                "objTrans": gl @ t, "objName": "006_mustard_bottle", "camMat": K,
-                "handJoints3D": (_joints(i) @ gl)[np.argsort(MANO_TO_OPENPOSE)]}
+        meta = {
+            "objRot": Rotation.from_matrix(gl @ r).as_rotvec().reshape(3, 1) if i != 1 else None,
+            "objTrans": gl @ t,
+            "objName": "006_mustard_bottle",
+            "camMat": K,
+            "handJoints3D": (_joints(i) @ gl)[np.argsort(MANO_TO_OPENPOSE)],
+        }
         with open(seq / "meta" / (fid + ".pkl"), "wb") as f:
             pickle.dump(meta, f, protocol=2)
 
@@ -118,7 +130,7 @@ def test_ho3d_converts_opengl_to_opencv(tmp_path, version):
     # HO-3D's own projection: flip to OpenCV, then camMat. Ours must land on the same pixel.
     corner_obj = np.array([0.03, -0.02, 0.05])
     corner_gl = (np.diag([1.0, -1, -1]) @ r) @ corner_obj + np.diag([1.0, -1, -1]) @ t
-    ho3d_pixel = (K @ (np.diag([1.0, -1, -1]) @ corner_gl))
+    ho3d_pixel = K @ (np.diag([1.0, -1, -1]) @ corner_gl)
     ho3d_pixel = ho3d_pixel[:2] / ho3d_pixel[2]
     ours = project(Rotation.from_quat(poses.quat_xyzw[2]).as_matrix() @ corner_obj + poses.t_xyz_m[2], video.intrinsics)
     assert np.allclose(ours, ho3d_pixel)
@@ -126,7 +138,9 @@ def test_ho3d_converts_opengl_to_opencv(tmp_path, version):
     hands = pq.read_table(out / "gt" / video.video_id / "hand_joints.parquet")
     assert np.allclose(column_array(hands, "joints_cam_m", (21, 3))[0], _joints(0)), "MANO order -> OpenPose order"
     depth = pq.read_table(out / "gt" / video.video_id / "depth.parquet").to_pylist()[2]
-    assert decode_depth(depth["depth_png"], depth["depth_scale_m"])[0, 0] == pytest.approx(4002 * ho3d.DEPTH_SCALE_M, abs=1e-4)
+    assert decode_depth(depth["depth_png"], depth["depth_scale_m"])[0, 0] == pytest.approx(
+        4002 * ho3d.DEPTH_SCALE_M, abs=1e-4
+    )
 
 
 def make_oakink(root):
@@ -182,10 +196,16 @@ def test_an_imported_rgbd_dataset_runs_with_provided_and_rgbd_backends(tmp_path)
     from conftest import run_cli, write_config
 
     make_dexycb(tmp_path / "dexycb")
-    imported = run_cli("import", "dexycb", "--src", str(tmp_path / "dexycb"), "--out", str(tmp_path / "corpus"), check=True)
+    imported = run_cli(
+        "import", "dexycb", "--src", str(tmp_path / "dexycb"), "--out", str(tmp_path / "corpus"), check=True
+    )
     assert "manifest.csv" in imported.stdout
-    stages = {"decode": {}, "mask": {"backend": {"name": "provided"}}, "pointmap": {"backend": {"name": "rgbd"}},
-              "hands": {"backend": {"name": "provided"}}}
+    stages = {
+        "decode": {},
+        "mask": {"backend": {"name": "provided"}},
+        "pointmap": {"backend": {"name": "rgbd"}},
+        "hands": {"backend": {"name": "provided"}},
+    }
     config = write_config(tmp_path / "run.yaml", tmp_path / "corpus" / "manifest.csv", stages)
     result = run_cli("run", str(config), "--no-progress", check=True)
     assert "pointmap           1       0       0" in result.stdout

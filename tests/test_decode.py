@@ -7,13 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from conftest import write_config, write_manifest
-from helpers.media import set_display_rotation, write_clip
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.plan import Plan
 from pipeline.stage import Inputs
 from stages.decode import FRAMES, VIDEO, output_size, read_frames, subsample_indices
+
+from conftest import write_config, write_manifest
+from helpers.media import set_display_rotation, write_clip
 
 
 def decode_one(tmp_path, clip, decode_params=None, **manifest_fields):
@@ -25,7 +26,11 @@ def decode_one(tmp_path, clip, decode_params=None, **manifest_fields):
     plan = Plan(loaded)
     spec = plan.graph.by_name["decode"]
     out = plan.artifacts(plan.video_slot(spec, plan.videos[0], {}))
-    return out.read_table(FRAMES).to_pydict(), out.read_table(VIDEO).to_pylist()[0], Inputs({"decode": out}, (FRAMES, VIDEO))
+    return (
+        out.read_table(FRAMES).to_pydict(),
+        out.read_table(VIDEO).to_pylist()[0],
+        Inputs({"decode": out}, (FRAMES, VIDEO)),
+    )
 
 
 def test_subsample_indices():
@@ -105,9 +110,11 @@ def test_rotation_metadata_gives_upright_frames(tmp_path, clockwise):
     assert (meta["width"], meta["height"]) == ((48, 64) if swapped else (64, 48))
     assert image.shape[:2] == (meta["height"], meta["width"])
     assert meta["rotation_deg"] == (-clockwise) % 360
-    h, w = image.shape[:2]
+    w = image.shape[1]
     corners = {"tl": image[:4, :4], "tr": image[:4, -4:], "br": image[-4:, -4:], "bl": image[-4:, :4]}
     bright = {name: float(c.mean()) > 200 for name, c in corners.items()}
     expected = {90: "tr", 180: "br", 270: "bl"}[clockwise]
-    assert [n for n, b in bright.items() if b] == [expected], "the source's top-left marker moved as the display rotates"
+    assert [n for n, b in bright.items() if b] == [expected], (
+        "the source's top-left marker moved as the display rotates"
+    )
     assert math.isclose(meta["cx"], (w - 1) / 2)

@@ -7,8 +7,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import run_cli, write_config
 from workers.formats import HANDS_SCHEMA, MASKS_SCHEMA, POINTS_SCHEMA, TRAJECTORY_SCHEMA, decode_labels, decode_mask
+
+from conftest import run_cli, write_config
+
+pytestmark = [pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
@@ -21,17 +24,34 @@ def clip(tmp_path_factory):
 
 
 def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip, tmp_path):
-    stages = {"decode": {}, "mask": {}, "pointmap": {"backend": {"name": "rgbd"}}, "hands": {}, "compose": {}, "anchor": {}}
+    stages = {
+        "decode": {},
+        "mask": {},
+        "pointmap": {"backend": {"name": "rgbd"}},
+        "hands": {},
+        "compose": {},
+        "anchor": {},
+    }
     config = write_config(tmp_path / "run.yaml", clip / "manifest.csv", stages)
     run_cli("run", str(config), check=True)
     store = tmp_path / "store"
-    tables = {name: pq.read_table(next((store / stage).rglob(name)))
-              for stage, name in (("mask", "masks.parquet"), ("pointmap", "points.parquet"), ("hands", "hands.parquet"),
-                                  ("anchor", "trajectory.parquet"))}
+    tables = {
+        name: pq.read_table(next((store / stage).rglob(name)))
+        for stage, name in (
+            ("mask", "masks.parquet"),
+            ("pointmap", "points.parquet"),
+            ("hands", "hands.parquet"),
+            ("anchor", "trajectory.parquet"),
+        )
+    }
     assert tables["masks.parquet"].schema.equals(MASKS_SCHEMA) and tables["points.parquet"].schema.equals(POINTS_SCHEMA)
-    assert tables["hands.parquet"].schema.equals(HANDS_SCHEMA) and tables["trajectory.parquet"].schema.equals(TRAJECTORY_SCHEMA)
+    assert tables["hands.parquet"].schema.equals(HANDS_SCHEMA) and tables["trajectory.parquet"].schema.equals(
+        TRAJECTORY_SCHEMA
+    )
     assert all(len(t) == 48 for t in tables.values())
-    assert tables["hands.parquet"].column("detected").to_numpy(zero_copy_only=False).mean() > 0.4, "MediaPipe finds the rendered hand"
+    assert tables["hands.parquet"].column("detected").to_numpy(zero_copy_only=False).mean() > 0.4, (
+        "MediaPipe finds the rendered hand"
+    )
 
     truth = pq.read_table(next((clip / "gt").iterdir()) / "masks.parquet").column("mask_png").to_pylist()
     ious = []

@@ -10,12 +10,13 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import run_cli, write_config, write_manifest
-from helpers.media import write_clip
 from workers.datasets.gt_corpus import GTVideo, write_gt_corpus
-from workers.geometry.rotations import matrix_to_quat
 from workers.formats import PAIRS_SCHEMA, QUAT, fixed_list, trajectory_table
 from workers.geometry.hand import NUM_JOINTS
+from workers.geometry.rotations import matrix_to_quat
+
+from conftest import run_cli, write_config, write_manifest
+from helpers.media import write_clip
 
 FRAMES = 20
 
@@ -32,9 +33,17 @@ def write_gt(folder, video_ids):
     def videos():
         for seed, video_id in enumerate(video_ids):
             r, t = gt_motion(seed)
-            yield GTVideo(video_id=video_id, frames=((np.zeros((16, 16, 3), np.uint8), None, None) for _ in range(FRAMES)), fps=10.0,
-                          intrinsics=(20.0, 20.0, 7.5, 7.5), prompt="pick up the box", quat_xyzw=matrix_to_quat(r),
-                          t_xyz_m=t, pose_valid=np.ones(FRAMES, bool))
+            yield GTVideo(
+                video_id=video_id,
+                frames=((np.zeros((16, 16, 3), np.uint8), None, None) for _ in range(FRAMES)),
+                fps=10.0,
+                intrinsics=(20.0, 20.0, 7.5, 7.5),
+                prompt="pick up the box",
+                quat_xyzw=matrix_to_quat(r),
+                t_xyz_m=t,
+                pose_valid=np.ones(FRAMES, bool),
+            )
+
     write_gt_corpus(str(folder), videos(), "toyset", "test")
 
 
@@ -49,14 +58,27 @@ def write_prediction(folder, video_id, seed):
     chained = [start]
     for step in relative:
         chained.append(step @ chained[-1])
-    trajectory = trajectory_table(np.arange(FRAMES), np.arange(FRAMES), np.arange(FRAMES) / 10.0,
-                                  matrix_to_quat(np.stack(chained)), 2.0 * t, np.ones(FRAMES, bool))
+    trajectory = trajectory_table(
+        np.arange(FRAMES),
+        np.arange(FRAMES),
+        np.arange(FRAMES) / 10.0,
+        matrix_to_quat(np.stack(chained)),
+        2.0 * t,
+        np.ones(FRAMES, bool),
+    )
     pairs = pa.Table.from_arrays(
-        [pa.array(np.arange(FRAMES - 1, dtype=np.int32)), pa.array(np.arange(1, FRAMES, dtype=np.int32)),
-         fixed_list(q_obj, QUAT), fixed_list(q_hand, QUAT), pa.array(np.full(FRAMES - 1, 0.2)),
-         fixed_list(q_obj, QUAT), pa.array(np.ones(FRAMES - 1, bool)),
-         fixed_list(np.full((FRAMES - 1, NUM_JOINTS), 1 / NUM_JOINTS), PAIRS_SCHEMA.field("joint_weights").type)],
-        schema=PAIRS_SCHEMA)
+        [
+            pa.array(np.arange(FRAMES - 1, dtype=np.int32)),
+            pa.array(np.arange(1, FRAMES, dtype=np.int32)),
+            fixed_list(q_obj, QUAT),
+            fixed_list(q_hand, QUAT),
+            pa.array(np.full(FRAMES - 1, 0.2)),
+            fixed_list(q_obj, QUAT),
+            pa.array(np.ones(FRAMES - 1, bool)),
+            fixed_list(np.full((FRAMES - 1, NUM_JOINTS), 1 / NUM_JOINTS), PAIRS_SCHEMA.field("joint_weights").type),
+        ],
+        schema=PAIRS_SCHEMA,
+    )
     (folder / video_id).mkdir(parents=True)
     pq.write_table(trajectory, folder / video_id / "trajectory.parquet")
     pq.write_table(pairs, folder / video_id / "pairs.parquet")
@@ -67,7 +89,9 @@ def test_eval_builds_all_variants_and_writes_table_and_json(tmp_path):
     for seed, video_id in enumerate(["a", "b"]):
         write_prediction(tmp_path / "pred", video_id, seed)
     out = tmp_path / "eval.json"
-    result = run_cli("eval", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--out", str(out), check=True)
+    result = run_cli(
+        "eval", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--out", str(out), check=True
+    )
     assert "== toyset ==" in result.stdout and "object only (alpha=0)" in result.stdout
     report = json.loads(out.read_text())
     rows = report["datasets"]["toyset"]
@@ -91,12 +115,16 @@ def test_eval_of_a_run_config_reads_the_store(tmp_path):
     write_clip(folder / "a.mp4", frames=FRAMES, width=16, height=16, fps=10)
     manifest = write_manifest(folder / "manifest.csv", [{"uri": "a.mp4", "video_id": "a"}])
     write_gt(tmp_path / "gt", ["a"])
-    config = write_config(tmp_path / "run.yaml", manifest, {"decode": {}, "gt_replay": {"gt_corpus": str(tmp_path / "gt")}},
-                          plugins=["helpers.plugin_stages"])
+    config = write_config(
+        tmp_path / "run.yaml",
+        manifest,
+        {"decode": {}, "gt_replay": {"gt_corpus": str(tmp_path / "gt")}},
+        plugins=["helpers.plugin_stages"],
+    )
     run_cli("run", str(config), "--no-progress", check=True)
     result = run_cli("eval", "--pred", str(config), "--gt", str(tmp_path / "gt"), check=True)
     assert "full pipeline" in result.stdout and "object only" not in result.stdout
-    line = next(l for l in result.stdout.splitlines() if l.startswith("full pipeline"))
+    line = next(row for row in result.stdout.splitlines() if row.startswith("full pipeline"))
     assert [float(v) for v in line.split()[2:6]] == pytest.approx([0, 0, 0, 0], abs=1e-6)
 
 

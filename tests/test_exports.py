@@ -16,6 +16,8 @@ import yaml
 
 from conftest import PERCEPTION_STAGES, run_cli, write_config
 
+pytestmark = [pytest.mark.slow]
+
 ALL_STAGES = {
     **PERCEPTION_STAGES,
     "compose": {},
@@ -48,7 +50,9 @@ def test_full_run_writes_every_stage_and_a_rerun_is_cached(finished_run):
 
 def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_corpus, tmp_path):
     out = tmp_path / "dataset"
-    result = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    result = run_cli(
+        "export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True
+    )
     assert "2 episodes" in result.stdout
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 24
@@ -96,8 +100,12 @@ def test_a_dataset_that_fails_validation_is_never_published(finished_run, tmp_pa
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "keep.txt").write_text("old")
     with pytest.raises(PublishError):
-        export(loaded, "lerobot", str(tmp_path / "out"), overwrite=True, overrides={"include_failed": True}, progress=False)
-    assert (tmp_path / "out" / "keep.txt").read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+        export(
+            loaded, "lerobot", str(tmp_path / "out"), overwrite=True, overrides={"include_failed": True}, progress=False
+        )
+    assert (tmp_path / "out" / "keep.txt").read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "out"
+    ]
 
 
 def test_a_publish_killed_between_its_two_renames_is_recovered(tmp_path):
@@ -128,10 +136,15 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
         times = {}
         for _, channel, message in reader.iter_messages():
             times.setdefault(channel.topic, []).append(message.log_time)
-    assert topics == {"/camera/image": "foxglove.CompressedImage", "/tf/object": "foxglove.FrameTransform",
-                      "/tf/camera": "foxglove.FrameTransform", "/tf/eef": "foxglove.FrameTransform",
-                      "/hand/skeleton": "foxglove.SceneUpdate", "/object/points": "foxglove.PointCloud",
-                      "/compose/fusion": "compose.Fusion"}
+    assert topics == {
+        "/camera/image": "foxglove.CompressedImage",
+        "/tf/object": "foxglove.FrameTransform",
+        "/tf/camera": "foxglove.FrameTransform",
+        "/tf/eef": "foxglove.FrameTransform",
+        "/hand/skeleton": "foxglove.SceneUpdate",
+        "/object/points": "foxglove.PointCloud",
+        "/compose/fusion": "compose.Fusion",
+    }
     assert counts["/compose/fusion"] == 15 and all(counts[t] == 16 for t in topics if t != "/compose/fusion")
     assert times["/camera/image"] == [int(round(k / 24 * 1e9)) for k in range(16)]
 
@@ -145,13 +158,28 @@ def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_pa
     page = (out / "index.html").read_text()
     assert page.count("<img ") == 6 and "Status and timings" in page
     probe = out / "probe.html"
-    probe.write_text(page + '<script>window.addEventListener("load", () => document.body.setAttribute("data-images", '
-                     'Array.from(document.images).map(i => (i.complete && i.naturalWidth > 0) ? "1" : "0").join("")));</script>')
-    dom = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=5000", "--dump-dom",
-                          probe.as_uri()], capture_output=True, text=True, timeout=120).stdout
+    probe.write_text(
+        page + '<script>window.addEventListener("load", () => document.body.setAttribute("data-images", '
+        'Array.from(document.images).map(i => (i.complete && i.naturalWidth > 0) ? "1" : "0").join("")));</script>'
+    )
+    dom = subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=5000",
+            "--dump-dom",
+            probe.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
     assert 'data-images="111111"' in dom
 
 
+@pytest.mark.lerobot
 def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp_path):
     """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`)."""
     python = os.environ.get("LEROBOT_PYTHON")
@@ -163,14 +191,22 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
     run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
     helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    result = subprocess.run([python, str(helper), str(out)], capture_output=True, text=True, timeout=600, cwd=tmp_path,
-                            env={**env, "HF_HOME": str(tmp_path / "hf")})
+    result = subprocess.run(
+        [python, str(helper), str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+        env={**env, "HF_HOME": str(tmp_path / "hf")},
+    )
     assert result.returncode == 0, result.stderr[-3000:]
     seen = json.loads(result.stdout.strip().splitlines()[-1])
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
     assert seen["length"] == 32 and seen["num_episodes"] == 2 and seen["fps"] == 24
     assert seen["boundaries"] == [[0, 16], [16, 32]] and seen["tasks"] == prompts and seen["last_task"] == prompts[-1]
-    assert seen["second_episode_index"] == 1 and seen["image_shape"] == [3, 240, 320] and 0.05 < seen["image_mean"] < 0.95
+    assert (
+        seen["second_episode_index"] == 1 and seen["image_shape"] == [3, 240, 320] and 0.05 < seen["image_mean"] < 0.95
+    )
     assert seen["state_shape"] == [8]
 
 
@@ -181,5 +217,7 @@ def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, 
     config.write_text(yaml.safe_dump(strict))
     result = run_cli("export", "lerobot", str(config), "--out", str(tmp_path / "dataset"))
     assert result.returncode == 2 and "no video passed the feasibility check" in result.stderr
-    assert result.stderr.count("OSC tracking error over tolerance") == 2 and "--set include_failed=true" in result.stderr
+    assert (
+        result.stderr.count("OSC tracking error over tolerance") == 2 and "--set include_failed=true" in result.stderr
+    )
     assert not (tmp_path / "dataset").exists() and not list(tmp_path.glob(".dataset.partial-*"))

@@ -13,7 +13,13 @@ from workers.geometry.alignment import umeyama
 from workers.geometry.icp import ICPParams, icp_relative_rotation
 from workers.geometry.procrustes import weighted_procrustes
 from workers.geometry.rotations import (
-    matrix_to_quat, quat_to_matrix, rotation_angle, slerp, torch_matrix_to_quat, torch_quat_to_matrix, torch_slerp,
+    matrix_to_quat,
+    quat_to_matrix,
+    rotation_angle,
+    slerp,
+    torch_matrix_to_quat,
+    torch_quat_to_matrix,
+    torch_slerp,
 )
 from workers.geometry.smoothing import average_quaternions, moving_average, smooth_quaternions
 
@@ -41,7 +47,9 @@ def test_procrustes_recovers_rotation_from_noise_free_joints(seed_r, seed_j):
     shift = np.array([0.1, -0.2, 0.3])
     joints_j = (joints_i - joints_i[0]) @ r.T + joints_i[0] + shift
     weights = np.random.default_rng(seed_j).uniform(0.1, 1.0, size=21)
-    estimate = weighted_procrustes(torch.tensor(joints_i[None]), torch.tensor(joints_j[None]), torch.tensor(weights[None]))
+    estimate = weighted_procrustes(
+        torch.tensor(joints_i[None]), torch.tensor(joints_j[None]), torch.tensor(weights[None])
+    )
     assert np.degrees(rotation_angle(r.T @ estimate[0].numpy())) < 1e-4, "exact up to the stabilising term"
 
 
@@ -52,7 +60,9 @@ def test_procrustes_uses_the_weights():
     articulated[10:] = joints_i[10:]
     weights = np.zeros(21)
     weights[:10] = 1.0
-    estimate = weighted_procrustes(torch.tensor(joints_i[None]), torch.tensor(articulated[None]), torch.tensor(weights[None]))
+    estimate = weighted_procrustes(
+        torch.tensor(joints_i[None]), torch.tensor(articulated[None]), torch.tensor(weights[None])
+    )
     assert np.degrees(rotation_angle(random_rotation(2).T @ estimate[0].numpy())) < 1e-4
     uniform = weighted_procrustes(torch.tensor(joints_i[None]), torch.tensor(articulated[None]))
     assert np.degrees(rotation_angle(random_rotation(2).T @ uniform[0].numpy())) > 1.0
@@ -63,7 +73,9 @@ def test_procrustes_is_stable_on_degenerate_input(case):
     joints = torch.tensor(hand_like_joints(3)[None].repeat(2, axis=0))
     weights = torch.rand(2, 21, dtype=torch.float64)
     if case == "collinear":
-        line = torch.linspace(0, 0.1, 21, dtype=torch.float64)[:, None] * torch.tensor([1.0, 2.0, 0.5], dtype=torch.float64)
+        line = torch.linspace(0, 0.1, 21, dtype=torch.float64)[:, None] * torch.tensor(
+            [1.0, 2.0, 0.5], dtype=torch.float64
+        )
         joints = line[None].repeat(2, 1, 1)
     elif case == "zero_weights":
         weights = torch.zeros(2, 21, dtype=torch.float64)

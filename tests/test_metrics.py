@@ -95,7 +95,9 @@ def test_tcc_is_one_against_a_scaled_copy(seed, scale):
     # A constant-velocity rotation has constant steps: perturb the speed to give TCC_R something to correlate.
     speeds = 1.0 + 0.5 * np.sin(np.arange(30) / 3.0) + 0.1 * rng.uniform(size=30)
     angles = np.cumsum(speeds)[:, None] * np.array([0.01, 0.02, -0.015])
-    errors = trajectory_errors(Rotation.from_rotvec(angles * scale).as_matrix(), t_gt, Rotation.from_rotvec(angles).as_matrix(), t_gt)
+    errors = trajectory_errors(
+        Rotation.from_rotvec(angles * scale).as_matrix(), t_gt, Rotation.from_rotvec(angles).as_matrix(), t_gt
+    )
     assert errors.tcc_r == pytest.approx(1.0)
 
 

@@ -7,8 +7,9 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from conftest import run_cli, write_config
 from workers.backends.pointmap.multiview import chunk_ranges, from_extrinsics, from_pi3, join_chunks
+
+from conftest import run_cli, write_config
 
 FRAMES, SIDE = 23, 6
 
@@ -39,7 +40,9 @@ def random_sim3(rng):
 
 def in_first_camera(poses, points):
     inv = np.linalg.inv(poses[0])
-    return np.einsum("ij,fj...->fi...", inv[:3, :3], np.moveaxis(points, -1, 1)).transpose(0, 2, 3, 1) + inv[:3, 3], inv @ poses
+    return np.einsum("ij,fj...->fi...", inv[:3, :3], np.moveaxis(points, -1, 1)).transpose(0, 2, 3, 1) + inv[
+        :3, 3
+    ], inv @ poses
 
 
 def check_joined(joined, poses, points):
@@ -61,8 +64,11 @@ def test_pi3_and_flow3r_format_chunks_join_exactly():
         cam_to_world = poses[start:end].copy()
         cam_to_world[:, :3, :3] = r @ cam_to_world[:, :3, :3]
         cam_to_world[:, :3, 3] = s * cam_to_world[:, :3, 3] @ r.T + t
-        outputs = {"points": torch.from_numpy(world_points[None]).float(), "conf": torch.full((1, end - start, SIDE, SIDE, 1), 3.0),
-                   "camera_poses": torch.from_numpy(cam_to_world[None]).float()}
+        outputs = {
+            "points": torch.from_numpy(world_points[None]).float(),
+            "conf": torch.full((1, end - start, SIDE, SIDE, 1), 3.0),
+            "camera_poses": torch.from_numpy(cam_to_world[None]).float(),
+        }
         chunks.append(from_pi3(outputs))
     check_joined(join_chunks(ranges, chunks), poses, points)
 
@@ -95,8 +101,12 @@ def test_vggt_format_chunks_join_and_noisy_pixels_are_outvoted_by_confidence():
 
 
 def test_missing_model_package_fails_with_the_install_hint(synth_corpus, tmp_path):
-    stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}}, "mask": {"backend": {"name": "synthetic"}},
-              "pointmap": {"backend": {"name": "vggt", "checkpoint": "facebook/VGGT-1B"}}}
+    stages = {
+        "decode": {},
+        "hands": {"backend": {"name": "synthetic"}},
+        "mask": {"backend": {"name": "synthetic"}},
+        "pointmap": {"backend": {"name": "vggt", "checkpoint": "facebook/VGGT-1B"}},
+    }
     config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages)
     assert run_cli("run", str(config)).returncode == 1
     status = run_cli("status", str(config)).stdout

@@ -25,8 +25,14 @@ def s3_store(monkeypatch):
     server.start()
     for key, value in CREDENTIALS.items():
         monkeypatch.setenv(key, value)
-    fs = pafs.S3FileSystem(endpoint_override=f"127.0.0.1:{port}", scheme="http", region="us-east-1",
-                           access_key="testing", secret_key="testing", allow_bucket_creation=True)
+    fs = pafs.S3FileSystem(
+        endpoint_override=f"127.0.0.1:{port}",
+        scheme="http",
+        region="us-east-1",
+        access_key="testing",
+        secret_key="testing",
+        allow_bucket_creation=True,
+    )
     fs.create_dir("compose")
     try:
         yield f"s3://compose/store?endpoint_override=127.0.0.1:{port}&scheme=http&region=us-east-1", fs
@@ -44,7 +50,9 @@ def test_run_rerun_and_interrupted_write_on_s3(s3_store, small_corpus, calls_dir
     config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, store=uri, plugins=["helpers.plugin_stages"])
     killed = run_cli("run", str(config), "--no-progress", env={**CREDENTIALS, "COMPOSE_TEST_CRASH": "kill:clip1"})
     assert killed.returncode == -9
-    assert [p.split("/")[3] for p in records(fs, "tally")] == ["clip0"], "the interrupted write left no completion record"
+    assert [p.split("/")[3] for p in records(fs, "tally")] == ["clip0"], (
+        "the interrupted write left no completion record"
+    )
     partial = [i.path for i in fs.get_file_info(pafs.FileSelector("compose/store/tally/clip1", recursive=True))]
     assert any(p.endswith("part1.parquet") for p in partial)
 

@@ -12,15 +12,24 @@ from pathlib import Path
 
 import pytest
 
-from conftest import TESTS_DIR, run_cli, write_config
-from helpers.plugin_stages import read_calls
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.ray_executor import RayExecutor
 from workers.synth import SynthSpec, write_corpus
 
+from conftest import TESTS_DIR, run_cli, write_config
+from helpers.plugin_stages import read_calls
+
+pytestmark = [pytest.mark.ray]
+
 SYNTHETIC = {"backend": {"name": "synthetic"}}
-ALL_STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": {"max_points": 300, **SYNTHETIC}, "hands": SYNTHETIC, "catalog": {}}
+ALL_STAGES = {
+    "decode": {},
+    "mask": SYNTHETIC,
+    "pointmap": {"max_points": 300, **SYNTHETIC},
+    "hands": SYNTHETIC,
+    "catalog": {},
+}
 TALLY_STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
 
 
@@ -47,8 +56,9 @@ def artifact_files(store: Path) -> list[str]:
 
 def test_same_artifacts_byte_for_byte_as_in_process(ray_session, synth_corpus, tmp_path):
     inprocess = write_config(tmp_path / "a.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "a")
-    on_ray = write_config(tmp_path / "b.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "b",
-                          executor={"kind": "ray"})
+    on_ray = write_config(
+        tmp_path / "b.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "b", executor={"kind": "ray"}
+    )
     first = InProcessExecutor(load_config(str(inprocess)), progress=False).run()
     second = RayExecutor(load_config(str(on_ray)), progress=False).run()
     assert not first.failures and not second.failures
@@ -66,17 +76,28 @@ def tally_stages(calls_dir, crash: str) -> dict:
 
 
 def test_a_backend_declared_on_cuda_gets_gpu_workers_of_its_own(synth_corpus, tmp_path):
-    stages = {"decode": {}, "mask": {"backend": {"name": "sam3", "device": "cuda"}},
-              "pointmap": {"backend": {"name": "synthetic"}}, "hands": {"backend": {"name": "synthetic"}}}
+    stages = {
+        "decode": {},
+        "mask": {"backend": {"name": "sam3", "device": "cuda"}},
+        "pointmap": {"backend": {"name": "synthetic"}},
+        "hands": {"backend": {"name": "synthetic"}},
+    }
     config = write_config(tmp_path / "gpu.yaml", synth_corpus / "manifest.csv", stages)
-    operators = {stage: op for op in RayExecutor(load_config(str(config)), progress=False).operators(2.0) for stage in op.stages}
+    operators = {
+        stage: op for op in RayExecutor(load_config(str(config)), progress=False).operators(2.0) for stage in op.stages
+    }
     assert operators["mask"].stages == ("mask",) and operators["mask"].actor and operators["mask"].num_gpus == 1.0
     assert operators["pointmap"].num_gpus == 0.0 and operators["decode"].num_gpus == 0.0
 
 
 def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small_corpus, calls_dir, tmp_path):
-    config = write_config(tmp_path / "run.yaml", small_corpus, tally_stages(calls_dir, "raise:clip0,kill_once:clip1"),
-                          plugins=["helpers.plugin_stages"], executor={"kind": "ray"})
+    config = write_config(
+        tmp_path / "run.yaml",
+        small_corpus,
+        tally_stages(calls_dir, "raise:clip0,kill_once:clip1"),
+        plugins=["helpers.plugin_stages"],
+        executor={"kind": "ray"},
+    )
     summary = RayExecutor(load_config(str(config)), progress=False).run()
     assert summary.stages["tally"].done == 2 and summary.stages["tally"].failed == 1
     assert [(f.video_id, f.code) for f in summary.failures] == [("clip0", "error")]
@@ -88,8 +109,13 @@ def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small
 
 
 def test_a_poison_video_is_quarantined_and_the_rest_completes(ray_session, small_corpus, calls_dir, tmp_path):
-    config = write_config(tmp_path / "run.yaml", small_corpus, tally_stages(calls_dir, "kill:clip2"),
-                          plugins=["helpers.plugin_stages"], executor={"kind": "ray", "quarantine_after": 2})
+    config = write_config(
+        tmp_path / "run.yaml",
+        small_corpus,
+        tally_stages(calls_dir, "kill:clip2"),
+        plugins=["helpers.plugin_stages"],
+        executor={"kind": "ray", "quarantine_after": 2},
+    )
     summary = RayExecutor(load_config(str(config)), progress=False).run()
     assert summary.stages["tally"].done == 2
     [failure] = summary.failures
@@ -99,12 +125,22 @@ def test_a_poison_video_is_quarantined_and_the_rest_completes(ray_session, small
 
 
 def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_path):
-    config = write_config(tmp_path / "run.yaml", small_corpus, TALLY_STAGES, plugins=["helpers.plugin_stages"],
-                          executor={"kind": "ray", "num_cpus": 2, "stages": {"tally": {"concurrency": 1}}})
+    config = write_config(
+        tmp_path / "run.yaml",
+        small_corpus,
+        TALLY_STAGES,
+        plugins=["helpers.plugin_stages"],
+        executor={"kind": "ray", "num_cpus": 2, "stages": {"tally": {"concurrency": 1}}},
+    )
     env = {**os.environ, "PYTHONPATH": str(TESTS_DIR), "COMPOSE_TEST_CRASH": "hang:clip2"}
     compose = os.path.join(os.path.dirname(sys.executable), "compose")
-    driver = subprocess.Popen([compose, "run", str(config), "--no-progress"], env=env, start_new_session=True,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    driver = subprocess.Popen(
+        [compose, "run", str(config), "--no-progress"],
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     store = tmp_path / "store" / "tally"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2:

@@ -8,14 +8,19 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import run_cli, write_config
 from workers.backends.mask.sam3 import nearest_track, object_phrase
 from workers.formats import MASKS_SCHEMA, decode_mask
+
+from conftest import run_cli, write_config
+
+pytestmark = [pytest.mark.slow]
 
 
 def byte_level_vocab() -> dict[str, int]:
     """A CLIP tokenizer vocabulary with only the byte-level characters (no merges): enough to tokenise any text."""
-    printable = list(range(ord("!"), ord("~") + 1)) + list(range(ord("¡"), ord("¬") + 1)) + list(range(ord("®"), ord("ÿ") + 1))
+    printable = (
+        list(range(ord("!"), ord("~") + 1)) + list(range(ord("¡"), ord("¬") + 1)) + list(range(ord("®"), ord("ÿ") + 1))
+    )
     codes, extra = printable[:], 0
     for byte in range(256):
         if byte not in printable:
@@ -28,9 +33,16 @@ def byte_level_vocab() -> dict[str, int]:
 
 def tiny_tracker(size: int, vision: dict | None = None) -> dict:
     grid = size // 16 if vision is None else size // 14
-    return dict(image_size=size, memory_attention_num_layers=1, memory_attention_feed_forward_hidden_size=64,
-                memory_attention_rope_feat_sizes=[grid, grid], memory_fuser_intermediate_dim=64, num_maskmem=3,
-                prompt_encoder_config={"image_size": size}, **({"vision_config": vision} if vision else {}))
+    return dict(
+        image_size=size,
+        memory_attention_num_layers=1,
+        memory_attention_feed_forward_hidden_size=64,
+        memory_attention_rope_feat_sizes=[grid, grid],
+        memory_fuser_intermediate_dim=64,
+        num_maskmem=3,
+        prompt_encoder_config={"image_size": size},
+        **({"vision_config": vision} if vision else {}),
+    )
 
 
 def tiny_sam3(folder, size: int = 112):
@@ -41,39 +53,95 @@ def tiny_sam3(folder, size: int = 112):
 
     torch.manual_seed(0)
     grid = size // 14
-    vit = dict(model_type="sam3_vit_model", hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2,
-               image_size=size, patch_size=14, window_size=4, global_attn_indexes=[1], pretrain_image_size=size)
+    vit = dict(
+        model_type="sam3_vit_model",
+        hidden_size=32,
+        intermediate_size=64,
+        num_hidden_layers=2,
+        num_attention_heads=2,
+        image_size=size,
+        patch_size=14,
+        window_size=4,
+        global_attn_indexes=[1],
+        pretrain_image_size=size,
+    )
     features = [[grid * 4] * 2, [grid * 2] * 2, [grid] * 2]
-    text = dict(model_type="clip_text_model", vocab_size=520, bos_token_id=512, eos_token_id=513, pad_token_id=513, hidden_size=32,
-                intermediate_size=64, projection_dim=32, num_hidden_layers=1, num_attention_heads=2, max_position_embeddings=32)
+    text = dict(
+        model_type="clip_text_model",
+        vocab_size=520,
+        bos_token_id=512,
+        eos_token_id=513,
+        pad_token_id=513,
+        hidden_size=32,
+        intermediate_size=64,
+        projection_dim=32,
+        num_hidden_layers=1,
+        num_attention_heads=2,
+        max_position_embeddings=32,
+    )
     small = dict(num_layers=1, intermediate_size=64)
-    detector = dict(vision_config=dict(backbone_config=vit, backbone_feature_sizes=features), text_config=text,
-                    geometry_encoder_config=small, detr_encoder_config=small, detr_decoder_config={**small, "num_queries": 4})
-    tracker = tiny_tracker(size, dict(model_type="sam3_vision_model", backbone_config=vit, backbone_feature_sizes=features))
-    config = Sam3VideoConfig(detector_config=detector, tracker_config=tracker, low_res_mask_size=grid * 4, hotstart_delay=0,
-                             score_threshold_detection=0.0, new_det_thresh=0.0, det_nms_thresh=0.5)
+    detector = dict(
+        vision_config=dict(backbone_config=vit, backbone_feature_sizes=features),
+        text_config=text,
+        geometry_encoder_config=small,
+        detr_encoder_config=small,
+        detr_decoder_config={**small, "num_queries": 4},
+    )
+    tracker = tiny_tracker(
+        size, dict(model_type="sam3_vision_model", backbone_config=vit, backbone_feature_sizes=features)
+    )
+    config = Sam3VideoConfig(
+        detector_config=detector,
+        tracker_config=tracker,
+        low_res_mask_size=grid * 4,
+        hotstart_delay=0,
+        score_threshold_detection=0.0,
+        new_det_thresh=0.0,
+        det_nms_thresh=0.5,
+    )
     Sam3VideoModel(config).save_pretrained(folder)
-    processor = Sam3VideoProcessor(image_processor=Sam3ImageProcessor(size={"height": size, "width": size}),
-                                   video_processor=Sam2VideoVideoProcessor(size={"height": size, "width": size}),
-                                   tokenizer=CLIPTokenizer(vocab=byte_level_vocab(), merges=[]))
+    processor = Sam3VideoProcessor(
+        image_processor=Sam3ImageProcessor(size={"height": size, "width": size}),
+        video_processor=Sam2VideoVideoProcessor(size={"height": size, "width": size}),
+        tokenizer=CLIPTokenizer(vocab=byte_level_vocab(), merges=[]),
+    )
     processor.save_pretrained(folder)
     return folder
 
 
 def tiny_sam2(folder, size: int = 128):
     import torch
-    from transformers import (Sam2HieraDetConfig, Sam2ImageProcessor, Sam2VideoConfig, Sam2VideoModel, Sam2VideoProcessor,
-                              Sam2VideoVideoProcessor, Sam2VisionConfig)
+    from transformers import (
+        Sam2HieraDetConfig,
+        Sam2ImageProcessor,
+        Sam2VideoConfig,
+        Sam2VideoModel,
+        Sam2VideoProcessor,
+        Sam2VideoVideoProcessor,
+        Sam2VisionConfig,
+    )
 
     torch.manual_seed(0)
-    backbone = Sam2HieraDetConfig(hidden_size=12, embed_dim_per_stage=[12, 24, 48, 96], num_attention_heads_per_stage=[1, 2, 4, 8],
-                                  blocks_per_stage=[1, 1, 2, 1], global_attention_blocks=[3], window_size_per_stage=[8, 4, 4, 4],
-                                  image_size=[size, size])
-    vision = Sam2VisionConfig(backbone_config=backbone, backbone_channel_list=[96, 48, 24, 12], fpn_hidden_size=256,
-                              backbone_feature_sizes=[[size // 4] * 2, [size // 8] * 2, [size // 16] * 2])
+    backbone = Sam2HieraDetConfig(
+        hidden_size=12,
+        embed_dim_per_stage=[12, 24, 48, 96],
+        num_attention_heads_per_stage=[1, 2, 4, 8],
+        blocks_per_stage=[1, 1, 2, 1],
+        global_attention_blocks=[3],
+        window_size_per_stage=[8, 4, 4, 4],
+        image_size=[size, size],
+    )
+    vision = Sam2VisionConfig(
+        backbone_config=backbone,
+        backbone_channel_list=[96, 48, 24, 12],
+        fpn_hidden_size=256,
+        backbone_feature_sizes=[[size // 4] * 2, [size // 8] * 2, [size // 16] * 2],
+    )
     Sam2VideoModel(Sam2VideoConfig(vision_config=vision, **tiny_tracker(size))).save_pretrained(folder)
-    Sam2VideoProcessor(image_processor=Sam2ImageProcessor(size={"height": size, "width": size}),
-                       video_processor=Sam2VideoVideoProcessor(size={"height": size, "width": size})).save_pretrained(folder)
+    Sam2VideoProcessor(
+        image_processor=Sam2ImageProcessor(size={"height": size, "width": size}),
+        video_processor=Sam2VideoVideoProcessor(size={"height": size, "width": size}),
+    ).save_pretrained(folder)
     return folder
 
 
@@ -97,8 +165,12 @@ def test_the_track_nearest_the_hand_is_chosen_over_frames_seen_with_it():
     nan = np.nan
     hand = np.array([[10.0, 10.0], [12.0, 10.0], [nan, nan], [16.0, 10.0]])
     centroids = {
-        7: np.array([[40.0, 10.0], [42.0, 10.0], [1.0, 1.0], [46.0, 10.0]]),  # far, although near "the hand" where none was seen
-        3: np.array([[nan, nan], [14.0, 10.0], [90.0, 90.0], [18.0, 10.0]]),  # 2 px off on the frames it shares with the hand
+        7: np.array(
+            [[40.0, 10.0], [42.0, 10.0], [1.0, 1.0], [46.0, 10.0]]
+        ),  # far, although near "the hand" where none was seen
+        3: np.array(
+            [[nan, nan], [14.0, 10.0], [90.0, 90.0], [18.0, 10.0]]
+        ),  # 2 px off on the frames it shares with the hand
         5: np.array([[nan, nan], [nan, nan], [11.0, 10.0], [nan, nan]]),  # never seen with the hand
     }
     scores = {7: np.full(4, 0.9), 3: np.full(4, 0.2), 5: np.full(4, 0.99)}
@@ -117,7 +189,11 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
     from workers.geometry.hand import grasp_centre
 
     model = tiny_sam3(tmp_path / "sam3-tiny")
-    stages = {"decode": {}, "hands": {}, "mask": {"min_area_px": 0, "backend": {"name": "sam3", "model": str(model), "device": "cpu"}}}
+    stages = {
+        "decode": {},
+        "hands": {},
+        "mask": {"min_area_px": 0, "backend": {"name": "sam3", "model": str(model), "device": "cpu"}},
+    }
     config = write_config(tmp_path / "run.yaml", clip / "manifest.csv", stages)
     run_cli("run", str(config), check=True)
     table = pq.read_table(next((tmp_path / "store" / "mask").rglob("masks.parquet")))
@@ -136,13 +212,19 @@ def test_sam3_backend_segments_the_prompted_object_and_keeps_the_track_nearest_t
     packed, _, centroids = backend.tracks(images, object_phrase(video.prompt))
     assert len(packed) > 1, "the random detector proposes several instances to choose from"
     hands = read_hands(reader)
-    hand = np.array([grasp_centre(j) if (j := hands.joints_px_at(k)) is not None else [np.nan, np.nan] for k in range(len(images))])
-    unpack = lambda bits: np.unpackbits(bits, count=240 * 320).reshape(240, 320).astype(bool)  # noqa: E731
-    distance = {t: np.nanmedian([np.linalg.norm(mask_centroid(unpack(m)) - hand[k]) for k, m in enumerate(ms) if m is not None])
-                for t, ms in packed.items()}
+    hand = np.array(
+        [grasp_centre(j) if (j := hands.joints_px_at(k)) is not None else [np.nan, np.nan] for k in range(len(images))]
+    )
+    unpack = lambda bits: np.unpackbits(bits, count=240 * 320).reshape(240, 320).astype(bool)
+    distance = {
+        t: np.nanmedian([np.linalg.norm(mask_centroid(unpack(m)) - hand[k]) for k, m in enumerate(ms) if m is not None])
+        for t, ms in packed.items()
+    }
     nearest = min(distance, key=distance.get)
     for track, masks_of_track in packed.items():
-        expected_centroids = np.array([mask_centroid(unpack(m)) if m is not None else [np.nan, np.nan] for m in masks_of_track])
+        expected_centroids = np.array(
+            [mask_centroid(unpack(m)) if m is not None else [np.nan, np.nan] for m in masks_of_track]
+        )
         assert np.allclose(centroids[track], expected_centroids, equal_nan=True)
     expected = [unpack(m) if m is not None else None for m in packed[nearest]]
     for written, wanted in zip(masks, expected):
@@ -180,8 +262,11 @@ def test_sam2_backend_prompts_at_the_hand_and_propagates_both_ways(clip, tmp_pat
 
 def test_sam_backends_name_the_config_key_when_the_checkpoint_is_missing(clip, tmp_path):
     for name in ("sam3", "sam2"):
-        stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}},
-                  "mask": {"backend": {"name": name, "model": str(tmp_path / "missing"), "device": "cpu"}}}
+        stages = {
+            "decode": {},
+            "hands": {"backend": {"name": "synthetic"}},
+            "mask": {"backend": {"name": name, "model": str(tmp_path / "missing"), "device": "cpu"}},
+        }
         config = write_config(tmp_path / f"{name}.yaml", clip / "manifest.csv", stages, store=tmp_path / name)
         assert run_cli("run", str(config)).returncode == 1
         status = run_cli("status", str(config)).stdout

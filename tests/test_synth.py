@@ -10,11 +10,12 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.spatial.transform import Rotation
 
-from conftest import run_cli, write_config
 from workers.datasets.gt_corpus import GroundTruth
+from workers.formats import column_array, decode_depth, decode_labels
 from workers.synth import SynthSpec, write_corpus
 from workers.synth.motion import PHASES
-from workers.formats import column_array, decode_depth, decode_labels
+
+from conftest import run_cli, write_config
 
 SPEC = SynthSpec(videos=3, seed=5, frames=20, width=96, height=72)
 
@@ -33,10 +34,10 @@ def _video_ids(corpus: Path) -> list[str]:
 def _mesh_surface_points(path: Path, count: int = 3000) -> np.ndarray:
     """Points spread over the mesh's surface (area-weighted), read from its PLY file."""
     lines = path.read_text().splitlines()
-    vertices_n = int(next(l for l in lines if l.startswith("element vertex")).split()[-1])
+    vertices_n = int(next(row for row in lines if row.startswith("element vertex")).split()[-1])
     start = lines.index("end_header") + 1
-    vertices = np.array([[float(v) for v in l.split()] for l in lines[start : start + vertices_n]])
-    faces = np.array([[int(v) for v in l.split()[1:]] for l in lines[start + vertices_n :] if l.strip()])
+    vertices = np.array([[float(v) for v in row.split()] for row in lines[start : start + vertices_n]])
+    faces = np.array([[int(v) for v in row.split()[1:]] for row in lines[start + vertices_n :] if row.strip()])
     a, b, c = (vertices[faces[:, k]] for k in range(3))
     area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
     rng = np.random.default_rng(0)
@@ -76,7 +77,13 @@ def test_projected_ground_truth_lands_on_the_right_pixels(corpus):
             ju = np.round(joints_px[t, :, 0]).astype(int)
             jv = np.round(joints_px[t, :, 1]).astype(int)
             ok = (ju >= 0) & (ju < SPEC.width) & (jv >= 0) & (jv < SPEC.height)
-            reprojected = np.stack([fx * joints_cam[t, :, 0] / joints_cam[t, :, 2] + cx, fy * joints_cam[t, :, 1] / joints_cam[t, :, 2] + cy], 1)
+            reprojected = np.stack(
+                [
+                    fx * joints_cam[t, :, 0] / joints_cam[t, :, 2] + cx,
+                    fy * joints_cam[t, :, 1] / joints_cam[t, :, 2] + cy,
+                ],
+                1,
+            )
             assert np.allclose(reprojected, joints_px[t])
             for k in np.nonzero(ok)[0]:
                 window = (slice(max(0, jv[k] - 1), jv[k] + 2), slice(max(0, ju[k] - 1), ju[k] + 2))
@@ -103,8 +110,11 @@ def test_ground_truth_tables_carry_labels(corpus):
 def test_same_seed_same_bytes(corpus, tmp_path):
     again = tmp_path / "again"
     write_corpus(str(again), SPEC)
-    digest = lambda root: {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-                           for p in sorted(root.rglob("*")) if p.is_file()}
+    digest = lambda root: {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
     assert digest(again) == digest(corpus)
 
 
@@ -122,8 +132,12 @@ def test_rotation_speed_reaches_tens_of_degrees_per_second(tmp_path):
 
 
 def test_pipeline_runs_on_the_synthetic_corpus_with_synthetic_backends(corpus, tmp_path):
-    stages = {"decode": {}, "mask": {"backend": {"name": "synthetic", "miss_probability": 0.0}},
-              "pointmap": {"max_points": 500, "backend": {"name": "synthetic"}}, "hands": {"backend": {"name": "synthetic"}}}
+    stages = {
+        "decode": {},
+        "mask": {"backend": {"name": "synthetic", "miss_probability": 0.0}},
+        "pointmap": {"max_points": 500, "backend": {"name": "synthetic"}},
+        "hands": {"backend": {"name": "synthetic"}},
+    }
     config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
     result = run_cli("run", str(config), "--no-progress", check=True)
     assert "pointmap           3       0       0" in result.stdout
@@ -159,8 +173,12 @@ def test_synthetic_backend_without_ground_truth_fails_clearly(tmp_path):
 
 
 def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path):
-    stages = {"decode": {}, "mask": {"backend": {"name": "provided"}}, "pointmap": {"backend": {"name": "rgbd"}},
-              "hands": {"backend": {"name": "provided"}}}
+    stages = {
+        "decode": {},
+        "mask": {"backend": {"name": "provided"}},
+        "pointmap": {"backend": {"name": "rgbd"}},
+        "hands": {"backend": {"name": "provided"}},
+    }
     config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
     run_cli("run", str(config), "--no-progress", check=True)
     store = tmp_path / "store"
@@ -168,7 +186,10 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
     from workers.formats import decode_mask
 
     masks = pq.read_table(next((store / "mask" / video_id).glob("*/masks.parquet"))).column("mask_png").to_pylist()
-    truth = [decode_labels(b) == 1 for b in pq.read_table(corpus / "gt" / video_id / "masks.parquet").column("mask_png").to_pylist()]
+    truth = [
+        decode_labels(b) == 1
+        for b in pq.read_table(corpus / "gt" / video_id / "masks.parquet").column("mask_png").to_pylist()
+    ]
     for blob, expected in zip(masks, truth):
         got = decode_mask(blob)
         assert (got is None and expected.sum() < 100) or np.array_equal(got, expected)
@@ -188,10 +209,16 @@ def test_rgbd_without_depth_says_what_to_do(corpus, tmp_path):
     from conftest import write_manifest
 
     video_id = _video_ids(corpus)[0]
-    manifest = write_manifest(tmp_path / "no_depth.csv", [{"uri": str(corpus / "videos" / f"{video_id}.mp4"),
-                                                           "gt_uri": str(corpus / "gt" / video_id)}])
-    stages = {"decode": {}, "hands": {"backend": {"name": "provided"}}, "mask": {"backend": {"name": "provided"}},
-              "pointmap": {"backend": {"name": "rgbd"}}}
+    manifest = write_manifest(
+        tmp_path / "no_depth.csv",
+        [{"uri": str(corpus / "videos" / f"{video_id}.mp4"), "gt_uri": str(corpus / "gt" / video_id)}],
+    )
+    stages = {
+        "decode": {},
+        "hands": {"backend": {"name": "provided"}},
+        "mask": {"backend": {"name": "provided"}},
+        "pointmap": {"backend": {"name": "rgbd"}},
+    }
     result = run_cli("run", str(write_config(tmp_path / "run.yaml", manifest, stages)), "--no-progress")
     assert result.returncode == 1
     assert f"FAILED pointmap {video_id} [no_depth]" in result.stdout and "'depth_uri' column" in result.stdout

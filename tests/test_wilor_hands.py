@@ -29,8 +29,12 @@ def wilor_prediction(joints: np.ndarray, intrinsics, size: tuple[int, int]) -> d
     focal, centre = 5000 / 256 * max(size), np.array(size, float) / 2
     shape = joints - joints[0] + [0.0, 0.0, 0.01]
     fit = least_squares(lambda t: (project(shape + t, focal, centre) - pixels).ravel(), x0=[0.0, 0.0, 10.0])
-    return {"pred_keypoints_3d": shape[None], "pred_cam_t_full": fit.x[None], "scaled_focal_length": focal,
-            "pred_keypoints_2d": project(shape + fit.x, focal, centre)[None]}
+    return {
+        "pred_keypoints_3d": shape[None],
+        "pred_cam_t_full": fit.x[None],
+        "scaled_focal_length": focal,
+        "pred_keypoints_2d": project(shape + fit.x, focal, centre)[None],
+    }
 
 
 def test_wilor_output_is_placed_in_the_videos_camera(synth_corpus):
@@ -57,11 +61,16 @@ def test_wilor_names_the_missing_weights_then_the_missing_package(tmp_path):
     with pytest.raises(StageError) as missing:
         WiLoRHands(WiLoRHandsParams(pretrained_dir=str(tmp_path)))
     assert missing.value.code == "no_checkpoint"
-    assert "stages.hands.backend.pretrained_dir" in missing.value.message and all(f in missing.value.message for f in WEIGHT_FILES)
+    assert "stages.hands.backend.pretrained_dir" in missing.value.message and all(
+        f in missing.value.message for f in WEIGHT_FILES
+    )
 
     (tmp_path / "pretrained_models").mkdir()
     for name in WEIGHT_FILES:
         (tmp_path / "pretrained_models" / name).write_bytes(b"")
     with pytest.raises(StageError) as package:
         WiLoRHands(WiLoRHandsParams(pretrained_dir=str(tmp_path)))
-    assert package.value.code == "missing_package" and "pip install git+https://github.com/warmshao/WiLoR-mini" in package.value.message
+    assert (
+        package.value.code == "missing_package"
+        and "pip install git+https://github.com/warmshao/WiLoR-mini" in package.value.message
+    )

@@ -46,44 +46,132 @@ JOINTS7 = pa.list_(pa.float64(), 7)
 JOINTS_3D = pa.list_(pa.list_(pa.float64(), 3), NUM_JOINTS)
 JOINTS_2D = pa.list_(pa.list_(pa.float64(), 2), NUM_JOINTS)
 
-FRAMES_SCHEMA = pa.schema([("frame_index", pa.int32()), ("source_frame_index", pa.int32()), ("timestamp_s", pa.float64()),
-                           ("jpeg", pa.binary())])
-VIDEO_SCHEMA = pa.schema([
-    ("video_id", pa.string()), ("uri", pa.string()), ("prompt", pa.string()), ("width", pa.int32()), ("height", pa.int32()),
-    ("source_width", pa.int32()), ("source_height", pa.int32()), ("rotation_deg", pa.int32()), ("num_frames", pa.int32()),
-    ("num_source_frames", pa.int32()), ("source_fps", pa.float64()), ("duration_s", pa.float64()), ("fx", pa.float64()),
-    ("fy", pa.float64()), ("cx", pa.float64()), ("cy", pa.float64()), ("intrinsics_source", pa.string()),
-    ("depth_uri", pa.string()),
-])
-MASKS_SCHEMA = pa.schema([("frame_index", pa.int32()), ("mask_png", pa.binary()), ("area_px", pa.int32()),
-                          ("bbox_xyxy", pa.list_(pa.int32(), 4)), ("score", pa.float32())])
-POINTS_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()), ("points_xyz_m", pa.list_(pa.float32())), ("num_points", pa.int32()), ("centroid_xyz_m", VEC3),
-    ("spread_m", pa.float64()), ("confidence", pa.float32()), ("cam_quat_xyzw", QUAT), ("cam_t_xyz_m", VEC3),
-    ("cam_pose_valid", pa.bool_()),
-])
-HANDS_SCHEMA = pa.schema([("frame_index", pa.int32()), ("detected", pa.bool_()), ("joints_px", JOINTS_2D),
-                          ("joints_cam_m", JOINTS_3D), ("handedness", pa.string()), ("score", pa.float32())])
-TRAJECTORY_SCHEMA = pa.schema([("frame_index", pa.int32()), ("source_frame_index", pa.int32()), ("timestamp_s", pa.float64()),
-                               ("quat_xyzw", QUAT), ("t_xyz_m", VEC3), ("valid", pa.bool_())])
-PAIRS_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()), ("next_frame_index", pa.int32()), ("q_obj_xyzw", QUAT), ("q_hand_xyzw", QUAT),
-    ("alpha", pa.float64()), ("q_fused_xyzw", QUAT), ("obj_valid", pa.bool_()), ("joint_weights", pa.list_(pa.float64(), NUM_JOINTS)),
-])
-TRANSLATION_SCHEMA = pa.schema([("frame_index", pa.int32()), ("centroid_xyz_m", VEC3), ("delta_xyz_m", VEC3), ("observed", pa.bool_())])
-ROBOT_SCHEMA = pa.schema([
-    ("frame_index", pa.int32()), ("timestamp_s", pa.float64()),
-    ("eef_quat_xyzw", QUAT), ("eef_t_xyz_m", VEC3), ("joint_pos_rad", JOINTS7), ("joint_vel_rad_s", JOINTS7),
-    ("position_residual_m", pa.float64()), ("rotation_residual_deg", pa.float64()), ("joint_limit_margin_rad", pa.float64()),
-    ("manipulability", pa.float64()), ("reachable", pa.bool_()), ("singular", pa.bool_()),
-    ("self_collision", pa.bool_()), ("table_collision", pa.bool_()),
-    ("tracking_position_error_m", pa.float64()), ("tracking_rotation_error_deg", pa.float64()),
-])
+FRAMES_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("source_frame_index", pa.int32()),
+        ("timestamp_s", pa.float64()),
+        ("jpeg", pa.binary()),
+    ]
+)
+VIDEO_SCHEMA = pa.schema(
+    [
+        ("video_id", pa.string()),
+        ("uri", pa.string()),
+        ("prompt", pa.string()),
+        ("width", pa.int32()),
+        ("height", pa.int32()),
+        ("source_width", pa.int32()),
+        ("source_height", pa.int32()),
+        ("rotation_deg", pa.int32()),
+        ("num_frames", pa.int32()),
+        ("num_source_frames", pa.int32()),
+        ("source_fps", pa.float64()),
+        ("duration_s", pa.float64()),
+        ("fx", pa.float64()),
+        ("fy", pa.float64()),
+        ("cx", pa.float64()),
+        ("cy", pa.float64()),
+        ("intrinsics_source", pa.string()),
+        ("depth_uri", pa.string()),
+    ]
+)
+MASKS_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("mask_png", pa.binary()),
+        ("area_px", pa.int32()),
+        ("bbox_xyxy", pa.list_(pa.int32(), 4)),
+        ("score", pa.float32()),
+    ]
+)
+POINTS_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("points_xyz_m", pa.list_(pa.float32())),
+        ("num_points", pa.int32()),
+        ("centroid_xyz_m", VEC3),
+        ("spread_m", pa.float64()),
+        ("confidence", pa.float32()),
+        ("cam_quat_xyzw", QUAT),
+        ("cam_t_xyz_m", VEC3),
+        ("cam_pose_valid", pa.bool_()),
+    ]
+)
+HANDS_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("detected", pa.bool_()),
+        ("joints_px", JOINTS_2D),
+        ("joints_cam_m", JOINTS_3D),
+        ("handedness", pa.string()),
+        ("score", pa.float32()),
+    ]
+)
+TRAJECTORY_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("source_frame_index", pa.int32()),
+        ("timestamp_s", pa.float64()),
+        ("quat_xyzw", QUAT),
+        ("t_xyz_m", VEC3),
+        ("valid", pa.bool_()),
+    ]
+)
+PAIRS_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("next_frame_index", pa.int32()),
+        ("q_obj_xyzw", QUAT),
+        ("q_hand_xyzw", QUAT),
+        ("alpha", pa.float64()),
+        ("q_fused_xyzw", QUAT),
+        ("obj_valid", pa.bool_()),
+        ("joint_weights", pa.list_(pa.float64(), NUM_JOINTS)),
+    ]
+)
+TRANSLATION_SCHEMA = pa.schema(
+    [("frame_index", pa.int32()), ("centroid_xyz_m", VEC3), ("delta_xyz_m", VEC3), ("observed", pa.bool_())]
+)
+ROBOT_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("timestamp_s", pa.float64()),
+        ("eef_quat_xyzw", QUAT),
+        ("eef_t_xyz_m", VEC3),
+        ("joint_pos_rad", JOINTS7),
+        ("joint_vel_rad_s", JOINTS7),
+        ("position_residual_m", pa.float64()),
+        ("rotation_residual_deg", pa.float64()),
+        ("joint_limit_margin_rad", pa.float64()),
+        ("manipulability", pa.float64()),
+        ("reachable", pa.bool_()),
+        ("singular", pa.bool_()),
+        ("self_collision", pa.bool_()),
+        ("table_collision", pa.bool_()),
+        ("tracking_position_error_m", pa.float64()),
+        ("tracking_rotation_error_deg", pa.float64()),
+    ]
+)
 
-GT_POSE_SCHEMA = pa.schema([("frame_index", pa.int32()), ("timestamp_s", pa.float64()), ("quat_xyzw", QUAT), ("t_xyz_m", VEC3),
-                            ("valid", pa.bool_())])
-GT_HAND_SCHEMA = pa.schema([("frame_index", pa.int32()), ("joints_cam_m", JOINTS_3D), ("joints_px", JOINTS_2D), ("valid", pa.bool_()),
-                            ("handedness", pa.string())])
+GT_POSE_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("timestamp_s", pa.float64()),
+        ("quat_xyzw", QUAT),
+        ("t_xyz_m", VEC3),
+        ("valid", pa.bool_()),
+    ]
+)
+GT_HAND_SCHEMA = pa.schema(
+    [
+        ("frame_index", pa.int32()),
+        ("joints_cam_m", JOINTS_3D),
+        ("joints_px", JOINTS_2D),
+        ("valid", pa.bool_()),
+        ("handedness", pa.string()),
+    ]
+)
 GT_DEPTH_SCHEMA = pa.schema([("frame_index", pa.int32()), ("depth_png", pa.binary()), ("depth_scale_m", pa.float64())])
 GT_MASK_SCHEMA = pa.schema([("frame_index", pa.int32()), ("mask_png", pa.binary())])
 GT_OBJECT_LABEL = 1
@@ -91,6 +179,7 @@ GT_HAND_LABEL = 2
 
 
 # --- JSON side files -------------------------------------------------------------------------------------------
+
 
 class SideFile(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -184,6 +273,7 @@ class ExportRecord(SideFile):
 
 # --- image codecs ----------------------------------------------------------------------------------------------
 
+
 def _png(image: np.ndarray) -> bytes:
     import cv2
 
@@ -266,6 +356,7 @@ def resize_nearest(image: np.ndarray, width: int, height: int) -> np.ndarray:
 
 # --- numpy <-> Arrow -------------------------------------------------------------------------------------------
 
+
 def column_array(table: pa.Table, name: str, shape: tuple[int, ...]) -> np.ndarray:
     """A fixed-size-list column as a float64 array of shape (rows, *shape)."""
     values = table.column(name).combine_chunks()
@@ -290,8 +381,13 @@ def fixed_list(values: np.ndarray, type_: pa.DataType) -> pa.Array:
 
 def trajectory_table(frame_index, source_frame_index, timestamp_s, quat_xyzw, t_xyz_m, valid) -> pa.Table:
     return pa.Table.from_arrays(
-        [pa.array(np.asarray(frame_index, dtype=np.int32)), pa.array(np.asarray(source_frame_index, dtype=np.int32)),
-         pa.array(np.asarray(timestamp_s, dtype=np.float64)), fixed_list(quat_xyzw, QUAT), fixed_list(t_xyz_m, VEC3),
-         pa.array(np.asarray(valid, dtype=bool))],
+        [
+            pa.array(np.asarray(frame_index, dtype=np.int32)),
+            pa.array(np.asarray(source_frame_index, dtype=np.int32)),
+            pa.array(np.asarray(timestamp_s, dtype=np.float64)),
+            fixed_list(quat_xyzw, QUAT),
+            fixed_list(t_xyz_m, VEC3),
+            pa.array(np.asarray(valid, dtype=bool)),
+        ],
         schema=TRAJECTORY_SCHEMA,
     )

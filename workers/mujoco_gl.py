@@ -9,6 +9,7 @@ checks or the renderer can still load a transformers model afterwards.
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 
@@ -16,10 +17,8 @@ def import_mujoco():
     os.environ.setdefault("MUJOCO_GL", "osmesa")
     if os.environ["MUJOCO_GL"] == "osmesa":
         os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
-    try:
+    with contextlib.suppress(ImportError):
         import triton  # noqa: F401  (see the module docstring)
-    except ImportError:
-        pass
     import mujoco
 
     return mujoco

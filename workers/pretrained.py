@@ -29,7 +29,13 @@ def load_pretrained(model_cls, processor_cls, name: str, what: str, config_key: 
     try:
         processor = processor_cls.from_pretrained(name)
         model = model_cls.from_pretrained(name).to(device).eval()
-    except (OSError, ValueError) as exc:  # a missing directory is an OSError, or a ValueError when it is not a valid hub id either
-        raise StageError("no_checkpoint", f"cannot load {what} {name!r} ({exc}); set {config_key} to a local directory "
-                                          "saved with save_pretrained, or to a hub id on a machine that can reach the hub") from exc
+    except (
+        OSError,
+        ValueError,
+    ) as exc:  # a missing directory is an OSError, or a ValueError when it is not a valid hub id either
+        raise StageError(
+            "no_checkpoint",
+            f"cannot load {what} {name!r} ({exc}); set {config_key} to a local directory "
+            "saved with save_pretrained, or to a hub id on a machine that can reach the hub",
+        ) from exc
     return model, processor

@@ -6,9 +6,9 @@ these, never the store. Arrays carry one row per decoded frame, in frame order.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Callable
 
 import numpy as np
 
@@ -138,7 +138,9 @@ class PointTrack:
         return len(self.points)
 
     @classmethod
-    def from_clouds(cls, points: list[np.ndarray], confidence, cam_quat_xyzw=None, cam_t_xyz_m=None, cam_pose_valid=None) -> PointTrack:
+    def from_clouds(
+        cls, points: list[np.ndarray], confidence, cam_quat_xyzw=None, cam_t_xyz_m=None, cam_pose_valid=None
+    ) -> PointTrack:
         """Centroids and spreads computed from the clouds (in float64); no camera poses: a static camera."""
         count = len(points)
         centroid = np.full((count, 3), np.nan)
@@ -149,7 +151,10 @@ class PointTrack:
                 spread[k] = float(np.sqrt(((cloud - centroid[k]) ** 2).sum(axis=1).mean()))
         static = cam_pose_valid is None
         return cls(
-            points=points, centroid=centroid, spread=spread, confidence=np.asarray(confidence, np.float64),
+            points=points,
+            centroid=centroid,
+            spread=spread,
+            confidence=np.asarray(confidence, np.float64),
             cam_quat_xyzw=np.tile(IDENTITY_XYZW, (count, 1)) if static else np.asarray(cam_quat_xyzw, np.float64),
             cam_t_xyz_m=np.zeros((count, 3)) if static else np.asarray(cam_t_xyz_m, np.float64),
             cam_pose_valid=np.zeros(count, bool) if static else np.asarray(cam_pose_valid, bool),

@@ -12,23 +12,29 @@ import sys
 
 os.environ["HF_HUB_OFFLINE"] = "1"
 
-from lerobot.datasets.lerobot_dataset import LeRobotDataset  # noqa: E402
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 root = sys.argv[1]
-dataset = LeRobotDataset("local/compose-export", root=root, video_backend="pyav")  # torchcodec needs system FFmpeg libraries
+dataset = LeRobotDataset(
+    "local/compose-export", root=root, video_backend="pyav"
+)  # torchcodec needs system FFmpeg libraries
 episodes = dataset.meta.episodes
 last = dataset[len(dataset) - 1]
 first_of_second = dataset[int(episodes[1]["dataset_from_index"])] if dataset.num_episodes > 1 else None
 image = dataset[0]["observation.images.front"]
-print(json.dumps({
-    "length": len(dataset),
-    "num_episodes": dataset.num_episodes,
-    "fps": dataset.fps,
-    "boundaries": [[int(e["dataset_from_index"]), int(e["dataset_to_index"])] for e in episodes],
-    "tasks": [dataset[int(e["dataset_from_index"])]["task"] for e in episodes],
-    "last_task": last["task"],
-    "second_episode_index": int(first_of_second["episode_index"]) if first_of_second is not None else None,
-    "image_shape": list(image.shape),
-    "image_mean": float(image.float().mean()),
-    "state_shape": list(dataset[0]["observation.state"].shape),
-}))
+print(
+    json.dumps(
+        {
+            "length": len(dataset),
+            "num_episodes": dataset.num_episodes,
+            "fps": dataset.fps,
+            "boundaries": [[int(e["dataset_from_index"]), int(e["dataset_to_index"])] for e in episodes],
+            "tasks": [dataset[int(e["dataset_from_index"])]["task"] for e in episodes],
+            "last_task": last["task"],
+            "second_episode_index": int(first_of_second["episode_index"]) if first_of_second is not None else None,
+            "image_shape": list(image.shape),
+            "image_mean": float(image.float().mean()),
+            "state_shape": list(dataset[0]["observation.state"].shape),
+        }
+    )
+)

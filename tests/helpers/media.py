@@ -19,8 +19,11 @@ def frame_pattern(i: int, width: int, height: int) -> np.ndarray:
 
 def write_clip(path: Path, frames: int = 10, width: int = 64, height: int = 48, fps: float = 25.0) -> Path:
     with av.open(str(path), mode="w") as container:
-        stream = container.add_stream("libx264", rate=fractions.Fraction(fps).limit_denominator(1001),
-                                      options={"threads": "1", "preset": "ultrafast"})
+        stream = container.add_stream(
+            "libx264",
+            rate=fractions.Fraction(fps).limit_denominator(1001),
+            options={"threads": "1", "preset": "ultrafast"},
+        )
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
         for i in range(frames):
             for packet in stream.encode(av.VideoFrame.from_ndarray(frame_pattern(i, width, height), format="rgb24")):

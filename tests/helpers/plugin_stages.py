@@ -48,7 +48,9 @@ def read_calls(folder) -> list[tuple[str, str]]:
 
 class TallyParams(StageParams):
     scale: float = Field(1.0, description="multiplier on every value")
-    calls_dir: str | None = Field(None, description="overrides COMPOSE_TEST_CALLS (Ray workers do not see later env changes)")
+    calls_dir: str | None = Field(
+        None, description="overrides COMPOSE_TEST_CALLS (Ray workers do not see later env changes)"
+    )
     crash: str | None = Field(None, description="overrides COMPOSE_TEST_CRASH")
 
 
@@ -118,8 +120,14 @@ class GTReplay(Stage):
         frames = ctx.inputs.read_table(FRAMES, columns=["frame_index", "source_frame_index", "timestamp_s"])
         gt = GroundTruth(os.path.join(self.params.gt_corpus, "gt", ctx.video.video_id)).poses()
         source = frames.column("source_frame_index").to_numpy()
-        table = trajectory_table(frames.column("frame_index").to_numpy(), source, frames.column("timestamp_s").to_numpy(),
-                                 gt.quat_xyzw[source], gt.t_xyz_m[source], np.ones(len(source), bool))
+        table = trajectory_table(
+            frames.column("frame_index").to_numpy(),
+            source,
+            frames.column("timestamp_s").to_numpy(),
+            gt.quat_xyzw[source],
+            gt.t_xyz_m[source],
+            np.ones(len(source), bool),
+        )
         ctx.output.write_table(REPLAYED, table)
 
 

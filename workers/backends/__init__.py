@@ -74,7 +74,9 @@ class BackendRegistry:
         if isinstance(value, BackendParams):
             return value
         if not isinstance(value, dict):
-            raise ValueError(f"backend must be a mapping with a 'name' (one of {', '.join(self.names())}), got {value!r}")
+            raise ValueError(
+                f"backend must be a mapping with a 'name' (one of {', '.join(self.names())}), got {value!r}"
+            )
         name = value.get("name", self.default)
         if name not in self.modules:
             raise ValueError(self.unknown(name))

@@ -22,7 +22,9 @@ class CheckpointError(FileNotFoundError):
     pass
 
 
-def save_checkpoint(directory: str, model: ComPoseNet, extra: dict | None = None, extra_files: dict | None = None) -> None:
+def save_checkpoint(
+    directory: str, model: ComPoseNet, extra: dict | None = None, extra_files: dict | None = None
+) -> None:
     """Write the checkpoint atomically: its files land in a temporary folder that is renamed into place.
 
     ``extra_files`` maps a file name to a function that writes that file at the path it is given.
@@ -48,7 +50,9 @@ def resolve_checkpoint(name: str, config_key: str) -> str:
         path = os.path.dirname(path)
     if os.path.isdir(path):
         if not os.path.isfile(os.path.join(path, WEIGHTS_FILE)):
-            raise CheckpointError(f"{config_key}: {name!r} has no {WEIGHTS_FILE}; point it at a directory written by `compose train`")
+            raise CheckpointError(
+                f"{config_key}: {name!r} has no {WEIGHTS_FILE}; point it at a directory written by `compose train`"
+            )
         return path
     looks_like_hub_id = name.count("/") == 1 and not name.startswith((".", "/", "~"))
     if looks_like_hub_id:
@@ -56,13 +60,15 @@ def resolve_checkpoint(name: str, config_key: str) -> str:
             from huggingface_hub import snapshot_download
 
             return snapshot_download(repo_id=name, allow_patterns=[WEIGHTS_FILE, CONFIG_FILE])
-        except Exception as exc:  # noqa: BLE001 - any hub failure means the same thing to the user
+        except Exception as exc:
             raise CheckpointError(
                 f"{config_key}: cannot fetch ComPose checkpoint {name!r} from the hub ({type(exc).__name__}: {exc}); "
-                "set it to a local checkpoint directory (the shipped one is workers/compose/checkpoints/cpu)") from exc
+                "set it to a local checkpoint directory (the shipped one is workers/compose/checkpoints/cpu)"
+            ) from exc
     raise CheckpointError(
         f"{config_key}: ComPose checkpoint {name!r} does not exist; set it to a directory written by `compose train` "
-        "(the shipped one is workers/compose/checkpoints/cpu) or to a hub id")
+        "(the shipped one is workers/compose/checkpoints/cpu) or to a hub id"
+    )
 
 
 def read_checkpoint_config(directory: str) -> dict:
@@ -85,6 +91,9 @@ def load_model(name: str, config_key: str, device: str = "cpu", backbone_id: str
     missing = sorted(set(expected) - set(state))
     unexpected = sorted(set(state) - set(expected))
     if missing or unexpected:
-        raise CheckpointError(f"{config_key}: {name!r} does not match its architecture: missing {missing[:5]}, unexpected {unexpected[:5]}")
+        raise CheckpointError(
+            f"{config_key}: {name!r} does not match its architecture: "
+            f"missing {missing[:5]}, unexpected {unexpected[:5]}"
+        )
     model.load_state_dict(state, strict=False)
     return model.to(device).eval()

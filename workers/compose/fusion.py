@@ -43,7 +43,9 @@ def fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha, fallback):
     return fused, used, r_hand
 
 
-def translations(centroid: torch.Tensor, spread: torch.Tensor, delta_unit: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def translations(
+    centroid: torch.Tensor, spread: torch.Tensor, delta_unit: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
     """t_i = c_i + delta_i with delta_i = sigma_i * the network's unit residual; returns (t, delta)."""
     delta = delta_unit * spread[..., None]
     return centroid + delta, delta

@@ -83,8 +83,14 @@ def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 @torch.no_grad()
-def predict_video(model: ComPoseNet, inputs: VideoInputs, window: int = 3, batch_size: int = 32,
-                  object_cue: ObjectCueParams = ObjectCueParams(), device: str = "cpu") -> VideoPrediction:
+def predict_video(
+    model: ComPoseNet,
+    inputs: VideoInputs,
+    window: int = 3,
+    batch_size: int = 32,
+    object_cue: ObjectCueParams = ObjectCueParams(),
+    device: str = "cpu",
+) -> VideoPrediction:
     count = len(inputs)
     if count < 2:
         raise ValueError(f"ComPose needs at least 2 frames, got {count}")
@@ -114,7 +120,9 @@ def predict_video(model: ComPoseNet, inputs: VideoInputs, window: int = 3, batch
     joints = torch.from_numpy(inputs.joints_cam)
     r_hand = hand_rotations(joints[None], torch.from_numpy(weights)[None], consecutive)[0].numpy()
     hand_pair_ok = inputs.hand_ok[:-1] & inputs.hand_ok[1:]
-    r_fused, used_alpha, r_hand = fuse_cues(r_obj, obj_pair_ok, r_hand, hand_pair_ok, alpha, np.tile(np.eye(3), (count - 1, 1, 1)))
+    r_fused, used_alpha, r_hand = fuse_cues(
+        r_obj, obj_pair_ok, r_hand, hand_pair_ok, alpha, np.tile(np.eye(3), (count - 1, 1, 1))
+    )
 
     rotations = [np.eye(3)]
     for step in r_fused:
@@ -123,15 +131,30 @@ def predict_video(model: ComPoseNet, inputs: VideoInputs, window: int = 3, batch
     delta = np.where(inputs.obj_ok[:, None], delta_sum / frame_hits[:, None] * spread[:, None], 0.0)
     translations = _interpolate(np.where(inputs.obj_ok[:, None], inputs.centroid + delta, 0.0), inputs.obj_ok)
     return VideoPrediction(
-        r_obj=r_obj, obj_ok=obj_pair_ok, r_hand=r_hand, hand_ok=hand_pair_ok, alpha=used_alpha, weights=weights,
-        r_fused=r_fused, rotations=np.stack(rotations), centroid=inputs.centroid, delta=delta,
-        translations=translations, valid=inputs.obj_ok.copy(),
+        r_obj=r_obj,
+        obj_ok=obj_pair_ok,
+        r_hand=r_hand,
+        hand_ok=hand_pair_ok,
+        alpha=used_alpha,
+        weights=weights,
+        r_fused=r_fused,
+        rotations=np.stack(rotations),
+        centroid=inputs.centroid,
+        delta=delta,
+        translations=translations,
+        valid=inputs.obj_ok.copy(),
     )
 
 
 @torch.no_grad()
-def direct_rotations(model: ComPoseNet, inputs: VideoInputs, spans: list[tuple[int, int]], init: np.ndarray,
-                     object_cue: ObjectCueParams = ObjectCueParams(), device: str = "cpu") -> np.ndarray:
+def direct_rotations(
+    model: ComPoseNet,
+    inputs: VideoInputs,
+    spans: list[tuple[int, int]],
+    init: np.ndarray,
+    object_cue: ObjectCueParams = ObjectCueParams(),
+    device: str = "cpu",
+) -> np.ndarray:
     """(S, 3, 3) fused rotations from each span's first frame s to its last frame e, estimated directly
     (not chained): ICP between the two frames started from ``init`` (S, 3, 3), weighted Procrustes between
     their joints, fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists."""

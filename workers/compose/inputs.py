@@ -34,7 +34,9 @@ class VideoInputs:
     spread: np.ndarray  # (T,)
     obj_ok: np.ndarray  # (T,) bool
     points: list[np.ndarray]  # per frame (K, 3) float32
-    object_cloud: np.ndarray  # (T, C, 3) float32 sample of the cloud, centred, in units of the spread; 0 where no object
+    object_cloud: (
+        np.ndarray
+    )  # (T, C, 3) float32 sample of the cloud, centred, in units of the spread; 0 where no object
     intrinsics: Intrinsics
     width: int
     height: int
@@ -43,7 +45,9 @@ class VideoInputs:
         return len(self.frame_index)
 
 
-def crop_box(mask_box: np.ndarray | None, joints_px: np.ndarray | None, width: int, height: int, margin: float) -> tuple[float, float, float]:
+def crop_box(
+    mask_box: np.ndarray | None, joints_px: np.ndarray | None, width: int, height: int, margin: float
+) -> tuple[float, float, float]:
     """(centre x, centre y, side) of the square crop around the mask box and the joints, in pixels."""
     corners = []
     if mask_box is not None:
@@ -66,7 +70,9 @@ def crop_affine(box: tuple[float, float, float], size: int) -> np.ndarray:
     return np.array([[scale, 0.0, size / 2.0 - scale * cx], [0.0, scale, size / 2.0 - scale * cy]])
 
 
-def object_clouds(points: list[np.ndarray], centroid: np.ndarray, spread: np.ndarray, obj_ok: np.ndarray, count: int) -> np.ndarray:
+def object_clouds(
+    points: list[np.ndarray], centroid: np.ndarray, spread: np.ndarray, obj_ok: np.ndarray, count: int
+) -> np.ndarray:
     """(T, count, 3): per frame ``count`` points of the object cloud (a seeded subset, repeated when the
     cloud is smaller), centred on the centroid and divided by the spread; zeros without an object."""
     import zlib
@@ -80,8 +86,16 @@ def object_clouds(points: list[np.ndarray], centroid: np.ndarray, spread: np.nda
     return out
 
 
-def build_inputs(frames: Frames, masks: MaskTrack, points: PointTrack, hands: HandTrack, crop_size: int, margin: float = 1.3,
-                 min_object_points: int = 30, cloud_points: int = 128) -> VideoInputs:
+def build_inputs(
+    frames: Frames,
+    masks: MaskTrack,
+    points: PointTrack,
+    hands: HandTrack,
+    crop_size: int,
+    margin: float = 1.3,
+    min_object_points: int = 30,
+    cloud_points: int = 128,
+) -> VideoInputs:
     """The network's inputs for one video from the perception stages' tracks (one row per decoded frame each)."""
     import cv2
 
@@ -91,18 +105,26 @@ def build_inputs(frames: Frames, masks: MaskTrack, points: PointTrack, hands: Ha
             raise ValueError(f"{name} has {len(track)} rows for {count} decoded frames")
     width, height = frames.width, frames.height
     boxes = masks.boxes()
-    hand_ok = hands.detected & np.isfinite(hands.joints_px).all(axis=(1, 2)) & np.isfinite(hands.joints_cam).all(axis=(1, 2))
+    hand_ok = (
+        hands.detected & np.isfinite(hands.joints_px).all(axis=(1, 2)) & np.isfinite(hands.joints_cam).all(axis=(1, 2))
+    )
 
     crops = np.zeros((count, crop_size, crop_size, 3), np.uint8)
     mask_crops = np.zeros((count, crop_size, crop_size), np.float32)
     joints_uv = np.zeros((count, hands.joints_px.shape[1], 2))
     for i in range(count):
         mask = masks.masks[i]
-        box = crop_box(boxes[i] if mask is not None else None, hands.joints_px[i] if hand_ok[i] else None, width, height, margin)
+        box = crop_box(
+            boxes[i] if mask is not None else None, hands.joints_px[i] if hand_ok[i] else None, width, height, margin
+        )
         affine = crop_affine(box, crop_size)
-        crops[i] = cv2.warpAffine(frames.image(i), affine, (crop_size, crop_size), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_CONSTANT)
+        crops[i] = cv2.warpAffine(
+            frames.image(i), affine, (crop_size, crop_size), flags=cv2.INTER_AREA, borderMode=cv2.BORDER_CONSTANT
+        )
         if mask is not None:
-            mask_crops[i] = cv2.warpAffine(mask.astype(np.float32), affine, (crop_size, crop_size), flags=cv2.INTER_LINEAR)
+            mask_crops[i] = cv2.warpAffine(
+                mask.astype(np.float32), affine, (crop_size, crop_size), flags=cv2.INTER_LINEAR
+            )
         if hand_ok[i]:
             uv = hands.joints_px[i] @ affine[:, :2].T + affine[:, 2]
             joints_uv[i] = uv / (crop_size / 2.0) - 1.0
@@ -111,10 +133,20 @@ def build_inputs(frames: Frames, masks: MaskTrack, points: PointTrack, hands: Ha
     num_points = np.array([len(c) for c in clouds])
     obj_ok = (num_points >= min_object_points) & np.isfinite(points.centroid).all(axis=1) & (points.spread > 0)
     return VideoInputs(
-        frame_index=frames.frame_index, source_frame_index=frames.source_frame_index, timestamp_s=frames.timestamp_s,
-        crops=crops, mask_crops=mask_crops, joints_uv=joints_uv,
-        joints_cam=np.where(hand_ok[:, None, None], np.nan_to_num(hands.joints_cam), 0.0), hand_ok=hand_ok,
-        centroid=points.centroid, spread=points.spread, obj_ok=obj_ok, points=clouds,
+        frame_index=frames.frame_index,
+        source_frame_index=frames.source_frame_index,
+        timestamp_s=frames.timestamp_s,
+        crops=crops,
+        mask_crops=mask_crops,
+        joints_uv=joints_uv,
+        joints_cam=np.where(hand_ok[:, None, None], np.nan_to_num(hands.joints_cam), 0.0),
+        hand_ok=hand_ok,
+        centroid=points.centroid,
+        spread=points.spread,
+        obj_ok=obj_ok,
+        points=clouds,
         object_cloud=object_clouds(clouds, points.centroid, points.spread, obj_ok, cloud_points),
-        intrinsics=frames.intrinsics, width=width, height=height,
+        intrinsics=frames.intrinsics,
+        width=width,
+        height=height,
     )

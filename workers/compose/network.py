@@ -55,7 +55,9 @@ class ComPoseConfig(BaseModel):
 
     preset: Literal["paper", "cpu"] = "cpu"
     backbone: Literal["dinov2", "conv"] = "conv"
-    backbone_id: str | None = Field(None, description="DINOv2 weights: a local directory or a hub id (dinov2 backbone only)")
+    backbone_id: str | None = Field(
+        None, description="DINOv2 weights: a local directory or a hub id (dinov2 backbone only)"
+    )
     crop_size: int = 64
     patch_size: int = 8
     dim: int = 64
@@ -68,9 +70,17 @@ class ComPoseConfig(BaseModel):
     tau: float = 1.0
 
     @classmethod
-    def preset_config(cls, preset: str, **overrides) -> "ComPoseConfig":
+    def preset_config(cls, preset: str, **overrides) -> ComPoseConfig:
         if preset == "paper":
-            base = dict(preset="paper", backbone="dinov2", backbone_id="facebook/dinov2-small", crop_size=224, patch_size=14, dim=384, heads=6)
+            base = dict(
+                preset="paper",
+                backbone="dinov2",
+                backbone_id="facebook/dinov2-small",
+                crop_size=224,
+                patch_size=14,
+                dim=384,
+                heads=6,
+            )
         elif preset == "cpu":
             base = dict(preset="cpu", backbone="conv", crop_size=64, patch_size=8, dim=64, heads=4)
         else:
@@ -89,7 +99,8 @@ class ConvPatchEmbed(nn.Module):
         super().__init__()
         stem = max(16, config.dim // 2)
         self.layers = nn.Sequential(
-            nn.Conv2d(3, stem, kernel_size=3, stride=2, padding=1), nn.GELU(),
+            nn.Conv2d(3, stem, kernel_size=3, stride=2, padding=1),
+            nn.GELU(),
             nn.Conv2d(stem, config.dim, kernel_size=config.patch_size // 2, stride=config.patch_size // 2),
         )
         self.position = nn.Parameter(torch.zeros(1, config.tokens_per_frame, config.dim))
@@ -107,16 +118,22 @@ class Dinov2Features(nn.Module):
         from transformers import Dinov2Model
 
         if not config.backbone_id:
-            raise ValueError("the dinov2 backbone needs backbone_id: a local DINOv2 directory or a hub id such as facebook/dinov2-small")
+            raise ValueError(
+                "the dinov2 backbone needs backbone_id: a local DINOv2 directory "
+                "or a hub id such as facebook/dinov2-small"
+            )
         try:
             self.model = Dinov2Model.from_pretrained(config.backbone_id)
         except OSError as exc:
             raise FileNotFoundError(
                 f"cannot load DINOv2 weights {config.backbone_id!r} ({exc}); set the ComPose backbone_id to a local "
-                "directory saved with save_pretrained, or to a hub id on a machine that can reach the hub") from exc
+                "directory saved with save_pretrained, or to a hub id on a machine that can reach the hub"
+            ) from exc
         if self.model.config.hidden_size != config.dim or self.model.config.patch_size != config.patch_size:
-            raise ValueError(f"DINOv2 {config.backbone_id!r} has width {self.model.config.hidden_size} and patch "
-                             f"{self.model.config.patch_size}; the ComPose config expects {config.dim} and {config.patch_size}")
+            raise ValueError(
+                f"DINOv2 {config.backbone_id!r} has width {self.model.config.hidden_size} and patch "
+                f"{self.model.config.patch_size}; the ComPose config expects {config.dim} and {config.patch_size}"
+            )
         self.model.requires_grad_(False)
         self.model.eval()
 
@@ -172,12 +189,18 @@ class ComPoseNet(nn.Module):
         d = config.dim
         self.backbone = Dinov2Features(config) if config.backbone == "dinov2" else ConvPatchEmbed(config)
         self.mask_fusion = nn.Linear(d + 1, d)
-        self.frame_attention = nn.ModuleList(Block(d, config.heads, config.mlp_ratio) for _ in range(config.attention_pairs))
-        self.global_attention = nn.ModuleList(Block(d, config.heads, config.mlp_ratio) for _ in range(config.attention_pairs))
+        self.frame_attention = nn.ModuleList(
+            Block(d, config.heads, config.mlp_ratio) for _ in range(config.attention_pairs)
+        )
+        self.global_attention = nn.ModuleList(
+            Block(d, config.heads, config.mlp_ratio) for _ in range(config.attention_pairs)
+        )
         self.joint_embedding = nn.Parameter(torch.zeros(1, 1, NUM_JOINTS, d))
         nn.init.trunc_normal_(self.joint_embedding, std=0.02)
         self.joint_input = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
-        self.joint_cross = nn.ModuleList(Block(d, config.heads, config.mlp_ratio, cross=True) for _ in range(config.joint_blocks))
+        self.joint_cross = nn.ModuleList(
+            Block(d, config.heads, config.mlp_ratio, cross=True) for _ in range(config.joint_blocks)
+        )
         self.joint_global = nn.ModuleList(Block(d, config.heads, config.mlp_ratio) for _ in range(config.joint_blocks))
         self.scene_encoder = nn.Sequential(nn.Linear(5, d), nn.GELU(), nn.Linear(d, d))
         self.scene_projection = nn.Linear(d, d)
@@ -185,7 +208,9 @@ class ComPoseNet(nn.Module):
         nn.init.zeros_(self.scene_projection.bias)
         self.weight_head = _mlp(d, d, 1)
         self.alpha_head = _mlp(2 * d, d, 1)
-        self.centroid_encoder = nn.Sequential(nn.Linear(3, config.centroid_dim), nn.GELU(), nn.Linear(config.centroid_dim, config.centroid_dim))
+        self.centroid_encoder = nn.Sequential(
+            nn.Linear(3, config.centroid_dim), nn.GELU(), nn.Linear(config.centroid_dim, config.centroid_dim)
+        )
         self.translation_head = _mlp(d + config.centroid_dim, d, 3)
         self.register_buffer("pixel_mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("pixel_std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
@@ -211,7 +236,9 @@ class ComPoseNet(nn.Module):
         side = c.crop_size // c.patch_size
         pixels = images.reshape(batch * frames, c.crop_size, c.crop_size, 3).permute(0, 3, 1, 2).float() / 255.0
         tokens = self.backbone((pixels - self.pixel_mean) / self.pixel_std)
-        mask_patches = nn.functional.adaptive_avg_pool2d(masks.reshape(batch * frames, 1, c.crop_size, c.crop_size).float(), side)
+        mask_patches = nn.functional.adaptive_avg_pool2d(
+            masks.reshape(batch * frames, 1, c.crop_size, c.crop_size).float(), side
+        )
         tokens = self.mask_fusion(torch.cat([tokens, mask_patches.flatten(2).transpose(1, 2)], dim=-1))
         position = sinusoid(offsets, c.dim)
         tokens = tokens.reshape(batch, frames, -1, c.dim) + position[:, :, None]
@@ -222,11 +249,17 @@ class ComPoseNet(nn.Module):
         pooled = tokens.mean(dim=2) + self.scene_projection(self.scene_encoder(scene.float()).amax(dim=2))
 
         relative = (joints_cam - joints_cam[:, :, :1]) * 10.0
-        joints = self.joint_input(torch.cat([joints_uv.float(), relative.float()], dim=-1)) + self.joint_embedding + position[:, :, None]
+        joints = (
+            self.joint_input(torch.cat([joints_uv.float(), relative.float()], dim=-1))
+            + self.joint_embedding
+            + position[:, :, None]
+        )
         image_context = tokens.reshape(batch * frames, count, c.dim)
         for cross_block, global_block in zip(self.joint_cross, self.joint_global):
             joints = cross_block(joints.reshape(batch * frames, NUM_JOINTS, c.dim), image_context)
-            joints = global_block(joints.reshape(batch, frames * NUM_JOINTS, c.dim)).reshape(batch, frames, NUM_JOINTS, c.dim)
+            joints = global_block(joints.reshape(batch, frames * NUM_JOINTS, c.dim)).reshape(
+                batch, frames, NUM_JOINTS, c.dim
+            )
 
         first = torch.tensor([i for i, _ in pairs], device=images.device)
         second = torch.tensor([j for _, j in pairs], device=images.device)

@@ -13,9 +13,13 @@ from workers.geometry.icp import ICPParams, icp_relative_rotation
 class ObjectCueParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    max_points: int = Field(1500, ge=30, description="points per cloud given to ICP (seeded uniform subset); cost grows with it")
+    max_points: int = Field(
+        1500, ge=30, description="points per cloud given to ICP (seeded uniform subset); cost grows with it"
+    )
     voxel_ratio: float = Field(0.05, ge=0, description="ICP voxel size as a fraction of the cloud's RMS radius")
-    max_correspondence_ratio: float = Field(0.3, gt=0, description="ICP correspondence threshold as a fraction of the RMS radius")
+    max_correspondence_ratio: float = Field(
+        0.3, gt=0, description="ICP correspondence threshold as a fraction of the RMS radius"
+    )
     max_iterations: int = Field(30, ge=1)
     min_points: int = Field(30, ge=3, description="fewer points in either cloud: no object cue for the pair")
 
@@ -27,14 +31,19 @@ def subsample(points: np.ndarray, count: int, frame: int) -> np.ndarray:
     return points[np.sort(rng.choice(len(points), count, replace=False))]
 
 
-def object_rotations(points: list[np.ndarray], pairs: list[tuple[int, int]], params: ObjectCueParams,
-                     init: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def object_rotations(
+    points: list[np.ndarray], pairs: list[tuple[int, int]], params: ObjectCueParams, init: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(P, 3, 3) ICP rotations mapping frame i's cloud onto frame j's (identity where missing) and (P,) ok flags.
 
     ``init`` (P, 3, 3), optional: per-pair starting rotations for ICP to refine.
     """
-    icp = ICPParams(voxel_ratio=params.voxel_ratio, max_correspondence_ratio=params.max_correspondence_ratio,
-                    max_iterations=params.max_iterations, min_points=params.min_points)
+    icp = ICPParams(
+        voxel_ratio=params.voxel_ratio,
+        max_correspondence_ratio=params.max_correspondence_ratio,
+        max_iterations=params.max_iterations,
+        min_points=params.min_points,
+    )
     clouds: dict[int, np.ndarray] = {}
     rotations = np.tile(np.eye(3), (len(pairs), 1, 1))
     ok = np.zeros(len(pairs), bool)

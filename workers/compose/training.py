@@ -23,8 +23,8 @@ import logging
 import math
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import torch
@@ -57,7 +57,9 @@ class DataSection(Strict):
     windows_per_video: int = Field(64, ge=1, description="windows drawn from each training video per epoch")
     val_videos: int = Field(2, ge=0, description="the last N videos (by id) are held out for validation")
     crop_margin: float = Field(1.3, ge=1.0)
-    colour_augment: float = Field(0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)")
+    colour_augment: float = Field(
+        0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)"
+    )
 
 
 class OptimSection(Strict):
@@ -76,7 +78,10 @@ class TrainConfig(Strict):
     data: DataSection = DataSection()
     optim: OptimSection = OptimSection()
     object_cue: ObjectCueParams = ObjectCueParams()
-    select: str = Field("val_loss", description="validation metric (lower is better) whose best epoch becomes model/; 'last' keeps the final epoch")
+    select: str = Field(
+        "val_loss",
+        description="validation metric (lower is better) whose best epoch becomes model/; 'last' keeps the final epoch",
+    )
 
 
 def load_train_config(path: str) -> TrainConfig:
@@ -93,7 +98,7 @@ def load_train_config(path: str) -> TrainConfig:
         details = "; ".join(f"{'.'.join(str(p) for p in e['loc'])}: {e['msg']}" for e in exc.errors())
         raise ConfigError(f"{path}: {details}") from None
     base = os.path.dirname(os.path.abspath(path))
-    resolve = lambda p: p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))  # noqa: E731
+    resolve = lambda p: p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
     return config.model_copy(update={"run": resolve(config.run), "out": resolve(config.out)})
 
 
@@ -107,12 +112,18 @@ class TrainVideo:
     r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
 
 
-def train_video(video_id: str, inputs: VideoInputs, r_gt: np.ndarray, t_gt: np.ndarray, gt_valid: np.ndarray,
-                config: TrainConfig) -> TrainVideo:
+def train_video(
+    video_id: str, inputs: VideoInputs, r_gt: np.ndarray, t_gt: np.ndarray, gt_valid: np.ndarray, config: TrainConfig
+) -> TrainVideo:
     """One training video: its inputs, ground truth, and the ICP cue of every frame pair a window can use."""
     usable = inputs.hand_ok & inputs.obj_ok & gt_valid
     reach = 2 * config.data.max_gap
-    pairs = [(i, j) for i in range(len(inputs)) for j in range(i + 1, min(len(inputs), i + reach + 1)) if usable[i] and usable[j]]
+    pairs = [
+        (i, j)
+        for i in range(len(inputs))
+        for j in range(i + 1, min(len(inputs), i + reach + 1))
+        if usable[i] and usable[j]
+    ]
     rotations, ok = object_rotations(inputs.points, pairs, config.object_cue)
     r_obj = {pair: rotations[k] for k, pair in enumerate(pairs) if ok[k]}
     return TrainVideo(video_id, inputs, r_gt, t_gt, usable, r_obj)
@@ -137,21 +148,29 @@ def recolour(images: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
     A clip's colours identify it, so without this the alpha head learns which training clip it sees
     instead of what makes a cue unreliable (a sphere's shape, a hand moving off the object).
     """
-    pixels = images[..., torch.from_numpy(rng.permutation(3))].float() * torch.from_numpy(rng.uniform(0.6, 1.4, 3)).float()
+    pixels = (
+        images[..., torch.from_numpy(rng.permutation(3))].float() * torch.from_numpy(rng.uniform(0.6, 1.4, 3)).float()
+    )
     if rng.uniform() < 0.2:
         pixels = pixels.mean(dim=-1, keepdim=True).expand_as(pixels)
     return pixels.clamp(0, 255).to(torch.uint8)
 
 
-def batch_tensors(samples: list[tuple[TrainVideo, np.ndarray]], augment: float = 0.0, rng: np.random.Generator | None = None) -> dict[str, torch.Tensor]:
+def batch_tensors(
+    samples: list[tuple[TrainVideo, np.ndarray]], augment: float = 0.0, rng: np.random.Generator | None = None
+) -> dict[str, torch.Tensor]:
     parts = [window_tensors(video.inputs, frames[None]) for video, frames in samples]
     if augment > 0:
         for part in parts:
             if rng.uniform() < augment:
                 part["images"] = recolour(part["images"][0], rng)[None]
     batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
-    batch["r_obj"] = torch.from_numpy(np.stack([[video.r_obj[(int(f[i]), int(f[j]))] for i, j in PAIRS_ABC] for video, f in samples]))
-    batch["r_gt"] = torch.from_numpy(np.stack([[video.r_gt[f[j]] @ video.r_gt[f[i]].T for i, j in PAIRS_ABC] for video, f in samples]))
+    batch["r_obj"] = torch.from_numpy(
+        np.stack([[video.r_obj[(int(f[i]), int(f[j]))] for i, j in PAIRS_ABC] for video, f in samples])
+    )
+    batch["r_gt"] = torch.from_numpy(
+        np.stack([[video.r_gt[f[j]] @ video.r_gt[f[i]].T for i, j in PAIRS_ABC] for video, f in samples])
+    )
     batch["t_gt"] = torch.from_numpy(np.stack([video.t_gt[f] for video, f in samples]))
     batch["spread"] = torch.from_numpy(np.stack([video.inputs.spread[f] for video, f in samples]))
     batch["gaps"] = torch.from_numpy(np.stack([np.diff(video.inputs.frame_index[f]) for video, f in samples]))
@@ -192,11 +211,15 @@ def validate(model: ComPoseNet, samples, batch_size: int) -> dict[str, float]:
         loss, terms, r_fused, r_hand, alpha = forward_batch(model, batch)
         halfway = fuse_rotations(batch["r_obj"], r_hand, torch.full(alpha.shape, 0.5, dtype=torch.float64))
         uniform = hand_rotations(batch["joints_cam"], torch.full((len(chunk), 3, 21), 1.0 / 21), PAIRS_ABC)
-        values = {"loss": loss, **terms, "alpha": alpha.mean(),
-                  "rot_err_fused_deg": torch.rad2deg(geodesic(r_fused, batch["r_gt"])).mean(),
-                  "rot_err_fixed_half_deg": torch.rad2deg(geodesic(halfway, batch["r_gt"])).mean(),
-                  "rot_err_object_deg": torch.rad2deg(geodesic(batch["r_obj"], batch["r_gt"])).mean(),
-                  "rot_err_hand_uniform_deg": torch.rad2deg(geodesic(uniform, batch["r_gt"])).mean()}
+        values = {
+            "loss": loss,
+            **terms,
+            "alpha": alpha.mean(),
+            "rot_err_fused_deg": torch.rad2deg(geodesic(r_fused, batch["r_gt"])).mean(),
+            "rot_err_fixed_half_deg": torch.rad2deg(geodesic(halfway, batch["r_gt"])).mean(),
+            "rot_err_object_deg": torch.rad2deg(geodesic(batch["r_obj"], batch["r_gt"])).mean(),
+            "rot_err_hand_uniform_deg": torch.rad2deg(geodesic(uniform, batch["r_gt"])).mean(),
+        }
         for k, v in values.items():
             sums[k] = sums.get(k, 0.0) + float(v) * len(chunk)
     model.train()
@@ -231,7 +254,9 @@ def _lr_at(step: int, total: int, base: float) -> float:
     return base * 0.5 * (1.0 + math.cos(math.pi * min(step, total) / max(1, total)))
 
 
-def train(config: TrainConfig, prepare: Callable[[ComPoseConfig], list[TrainVideo]], progress: bool | None = None) -> str:
+def train(
+    config: TrainConfig, prepare: Callable[[ComPoseConfig], list[TrainVideo]], progress: bool | None = None
+) -> str:
     """Train (or resume) as configured on the videos ``prepare(model_config)`` returns (called only when
     there is training left to do); returns the finished checkpoint directory."""
     from tqdm import tqdm
@@ -269,20 +294,34 @@ def train(config: TrainConfig, prepare: Callable[[ComPoseConfig], list[TrainVide
     val_windows = [candidate_windows(v, config.data.max_gap) for v in val_videos]
     if not sum(len(w) for w in train_windows):
         raise ValueError("no training window has both cues and ground truth on all three frames")
-    val_samples = sample_epoch(val_videos, val_windows, max(1, config.data.windows_per_video // 2), np.random.default_rng([config.seed, 10**6]))
+    val_samples = sample_epoch(
+        val_videos, val_windows, max(1, config.data.windows_per_video // 2), np.random.default_rng([config.seed, 10**6])
+    )
     steps_per_epoch = math.ceil(len(train_videos) * config.data.windows_per_video / config.optim.batch_size)
     total_steps = steps_per_epoch * config.optim.epochs
-    log.info("%d training videos (%d windows), %d validation videos; %d steps per epoch",
-             len(train_videos), sum(len(w) for w in train_windows), len(val_videos), steps_per_epoch)
+    log.info(
+        "%d training videos (%d windows), %d validation videos; %d steps per epoch",
+        len(train_videos),
+        sum(len(w) for w in train_windows),
+        len(val_videos),
+        steps_per_epoch,
+    )
     metrics_path = os.path.join(config.out, "metrics.csv")
     os.makedirs(config.out, exist_ok=True)
     model.train()
     for epoch in range(start_epoch, config.optim.epochs):
         began = time.monotonic()
-        samples = sample_epoch(train_videos, train_windows, config.data.windows_per_video, np.random.default_rng([config.seed, epoch]))
+        samples = sample_epoch(
+            train_videos, train_windows, config.data.windows_per_video, np.random.default_rng([config.seed, epoch])
+        )
         colour_rng = np.random.default_rng([config.seed, epoch, 1])
         sums: dict[str, float] = {}
-        bar = tqdm(range(steps_per_epoch), desc=f"epoch {epoch + 1}/{config.optim.epochs}", unit="step", disable=None if progress is None else not progress)
+        bar = tqdm(
+            range(steps_per_epoch),
+            desc=f"epoch {epoch + 1}/{config.optim.epochs}",
+            unit="step",
+            disable=None if progress is None else not progress,
+        )
         for k in bar:
             chunk = samples[k * config.optim.batch_size : (k + 1) * config.optim.batch_size]
             if not chunk:
@@ -297,15 +336,22 @@ def train(config: TrainConfig, prepare: Callable[[ComPoseConfig], list[TrainVide
             for name, value in {"loss": loss, **terms}.items():
                 sums[name] = sums.get(name, 0.0) + float(value.detach())
             bar.set_postfix(loss=f"{float(loss.detach()):.4f}")
-        row = {"epoch": epoch + 1, "step": step, "lr": _lr_at(step, total_steps, config.optim.lr),
-               **{f"train_{k}": v / max(1, steps_per_epoch) for k, v in sums.items()},
-               **validate(model, val_samples, config.optim.batch_size), "seconds": time.monotonic() - began}
+        row = {
+            "epoch": epoch + 1,
+            "step": step,
+            "lr": _lr_at(step, total_steps, config.optim.lr),
+            **{f"train_{k}": v / max(1, steps_per_epoch) for k, v in sums.items()},
+            **validate(model, val_samples, config.optim.batch_size),
+            "seconds": time.monotonic() - began,
+        }
         if config.select != "last" and row.get(config.select, math.inf) < best:
             best = row[config.select]
             save_checkpoint(best_dir, model, {"train": config.model_dump(), "epoch": epoch + 1, "metrics": row})
         _save_last(last_dir, model, optimizer, config, epoch + 1, step, row, best)
         _append_csv(metrics_path, row)
-        log.info("epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step")))
+        log.info(
+            "epoch %d: %s", epoch + 1, ", ".join(f"{k} {v:.4g}" for k, v in row.items() if k not in ("epoch", "step"))
+        )
     return _publish_model(config, model, last_dir, best_dir)
 
 
@@ -321,8 +367,17 @@ def _publish_model(config: TrainConfig, model: ComPoseNet, last_dir: str, best_d
     model.load_state_dict(load_file(os.path.join(chosen, WEIGHTS_FILE)), strict=False)
     portable = {**saved["train"], **{k: _relative(saved["train"][k]) for k in ("run", "out")}}
     final = os.path.join(config.out, "model")
-    save_checkpoint(final, model, {"train": portable, "metrics": saved["metrics"], "epoch": saved["epoch"], "epochs": config.optim.epochs})
-    log.info("model/: epoch %d of %d (%s)", saved["epoch"], config.optim.epochs, "last" if chosen == last_dir else f"best {config.select}")
+    save_checkpoint(
+        final,
+        model,
+        {"train": portable, "metrics": saved["metrics"], "epoch": saved["epoch"], "epochs": config.optim.epochs},
+    )
+    log.info(
+        "model/: epoch %d of %d (%s)",
+        saved["epoch"],
+        config.optim.epochs,
+        "last" if chosen == last_dir else f"best {config.select}",
+    )
     return final
 
 
@@ -332,9 +387,21 @@ def _relative(path: str) -> str:
     return path if relative.startswith("..") else relative
 
 
-def _save_last(last_dir: str, model, optimizer, config: TrainConfig, epoch: int, step: int, metrics: dict, best: float) -> None:
-    save_checkpoint(last_dir, model, {"train": config.model_dump(), "epoch": epoch, "step": step, "metrics": metrics, "best": best if math.isfinite(best) else None},
-                    extra_files={OPTIMIZER_FILE: lambda path: _save_optimizer(path, optimizer)})
+def _save_last(
+    last_dir: str, model, optimizer, config: TrainConfig, epoch: int, step: int, metrics: dict, best: float
+) -> None:
+    save_checkpoint(
+        last_dir,
+        model,
+        {
+            "train": config.model_dump(),
+            "epoch": epoch,
+            "step": step,
+            "metrics": metrics,
+            "best": best if math.isfinite(best) else None,
+        },
+        extra_files={OPTIMIZER_FILE: lambda path: _save_optimizer(path, optimizer)},
+    )
 
 
 def _append_csv(path: str, row: dict) -> None:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import glob
 import os
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import yaml
@@ -78,7 +78,9 @@ def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta) -> GTVid
 
     def depth():
         for i in range(num_frames):
-            yield read_image_raw(os.path.join(cam_dir, f"aligned_depth_to_color_{i:06d}.png")).astype(np.float64) / 1000.0
+            yield (
+                read_image_raw(os.path.join(cam_dir, f"aligned_depth_to_color_{i:06d}.png")).astype(np.float64) / 1000.0
+            )
 
     def masks():
         for i in range(num_frames):
@@ -89,9 +91,15 @@ def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta) -> GTVid
     side = (meta.get("mano_sides") or ["right"])[0]
     return GTVideo(
         video_id=safe_id(subject, os.path.basename(sequence_dir), serial),
-        frames=zip(frames(), depth(), masks()), fps=FPS, intrinsics=_intrinsics(root, serial),
+        frames=zip(frames(), depth(), masks()),
+        fps=FPS,
+        intrinsics=_intrinsics(root, serial),
         prompt=object_prompt(YCB_CLASSES.get(ycb_id, f"object_{ycb_id}")),
-        quat_xyzw=np.array(quats), t_xyz_m=np.array(trans), pose_valid=np.array(pose_valid),
-        joints_cam_m=np.array(joints), joints_valid=np.array(joints_valid), handedness=side,
+        quat_xyzw=np.array(quats),
+        t_xyz_m=np.array(trans),
+        pose_valid=np.array(pose_valid),
+        joints_cam_m=np.array(joints),
+        joints_valid=np.array(joints_valid),
+        handedness=side,
         depth_scale_m=1e-3,
     )

@@ -23,8 +23,8 @@ import filecmp
 import json
 import os
 import tempfile
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
-from typing import Iterable, Iterator
 
 import numpy as np
 import pyarrow as pa
@@ -34,8 +34,18 @@ import pyarrow.parquet as pq
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
 from workers.formats import (
-    GT_DEPTH_SCHEMA, GT_HAND_SCHEMA, GT_MASK_SCHEMA, GT_POSE_SCHEMA, JOINTS_2D, JOINTS_3D, QUAT, VEC3, column_array,
-    encode_depth, encode_labels, fixed_list,
+    GT_DEPTH_SCHEMA,
+    GT_HAND_SCHEMA,
+    GT_MASK_SCHEMA,
+    GT_POSE_SCHEMA,
+    JOINTS_2D,
+    JOINTS_3D,
+    QUAT,
+    VEC3,
+    column_array,
+    encode_depth,
+    encode_labels,
+    fixed_list,
 )
 from workers.geometry.camera import project
 from workers.geometry.hand import NUM_JOINTS
@@ -77,8 +87,10 @@ class GTVideo:
 def write_ply(path: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
     """ASCII PLY of a triangle mesh (metres, object frame): readable by open3d, trimesh, MeshLab."""
     with open(path, "w") as f:
-        f.write(f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
-                f"property float z\nelement face {len(triangles)}\nproperty list uchar int vertex_indices\nend_header\n")
+        f.write(
+            f"ply\nformat ascii 1.0\nelement vertex {len(vertices)}\nproperty float x\nproperty float y\n"
+            f"property float z\nelement face {len(triangles)}\nproperty list uchar int vertex_indices\nend_header\n"
+        )
         f.writelines(f"{x:.6f} {y:.6f} {z:.6f}\n" for x, y, z in vertices)
         f.writelines(f"3 {a} {b} {c}\n" for a, b, c in triangles)
 
@@ -148,8 +160,18 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
     if video.mesh is not None:
         write_ply(os.path.join(gt_dir, "object_mesh.ply"), *video.mesh)
     fx, fy, cx, cy = video.intrinsics
-    return {"uri": uri, "video_id": video.video_id, "prompt": video.prompt, "fps": video.fps,
-            "fx": fx, "fy": fy, "cx": cx, "cy": cy, "depth_uri": depth_uri, "gt_uri": f"gt/{video.video_id}"}
+    return {
+        "uri": uri,
+        "video_id": video.video_id,
+        "prompt": video.prompt,
+        "fps": video.fps,
+        "fx": fx,
+        "fy": fy,
+        "cx": cx,
+        "cy": cy,
+        "depth_uri": depth_uri,
+        "gt_uri": f"gt/{video.video_id}",
+    }
 
 
 def write_gt_corpus(corpus_dir: str, videos: Iterator[GTVideo], name: str, source: str) -> str:
@@ -223,12 +245,18 @@ class GroundTruth:
     def of(cls, video: VideoItem, needed_by: str) -> GroundTruth:
         """The video's ground truth, or a ``no_ground_truth`` failure saying what needs it and how to provide it."""
         if video.gt_uri is None:
-            raise StageError("no_ground_truth", f"{needed_by} needs ground truth, but video {video.video_id!r} has none: give the "
-                                                "manifest a 'gt_uri' column (compose synth and compose import write it)")
+            raise StageError(
+                "no_ground_truth",
+                f"{needed_by} needs ground truth, but video {video.video_id!r} has none: give the "
+                "manifest a 'gt_uri' column (compose synth and compose import write it)",
+            )
         truth = cls(video.gt_uri, video.video_id)
         if not truth.has("object_pose.parquet"):
-            raise StageError("no_ground_truth", f"{needed_by} needs ground truth, but {video.gt_uri!r} (the manifest's gt_uri of "
-                                                f"{video.video_id!r}) holds no object_pose.parquet")
+            raise StageError(
+                "no_ground_truth",
+                f"{needed_by} needs ground truth, but {video.gt_uri!r} (the manifest's gt_uri of "
+                f"{video.video_id!r}) holds no object_pose.parquet",
+            )
         return truth
 
     def has(self, name: str) -> bool:
@@ -244,8 +272,12 @@ class GroundTruth:
 
     def poses(self) -> GTPoses:
         table = self.table("object_pose.parquet", ["frame_index", "quat_xyzw", "t_xyz_m", "valid"])
-        return GTPoses(frame_index=table.column("frame_index").to_numpy(), quat_xyzw=column_array(table, "quat_xyzw", (4,)),
-                       t_xyz_m=column_array(table, "t_xyz_m", (3,)), valid=table.column("valid").to_numpy(zero_copy_only=False).astype(bool))
+        return GTPoses(
+            frame_index=table.column("frame_index").to_numpy(),
+            quat_xyzw=column_array(table, "quat_xyzw", (4,)),
+            t_xyz_m=column_array(table, "t_xyz_m", (3,)),
+            valid=table.column("valid").to_numpy(zero_copy_only=False).astype(bool),
+        )
 
     def poses_at(self, source_frames: np.ndarray) -> GTPoses:
         """``T_cam_obj`` at the given source frames (in their order); ValueError names missing ones."""
@@ -264,8 +296,11 @@ class GroundTruth:
     def hands_at(self, source_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
         """(joints (T, 21, 3) camera metres, valid (T,), handedness) at the given frames."""
         table = self._at("hand_joints.parquet", None, source_frames)
-        return (column_array(table, "joints_cam_m", (NUM_JOINTS, 3)), table.column("valid").to_numpy(zero_copy_only=False).astype(bool),
-                str(table.column("handedness")[0].as_py()) if len(table) else "right")
+        return (
+            column_array(table, "joints_cam_m", (NUM_JOINTS, 3)),
+            table.column("valid").to_numpy(zero_copy_only=False).astype(bool),
+            str(table.column("handedness")[0].as_py()) if len(table) else "right",
+        )
 
     def labels_at(self, source_frames: np.ndarray) -> list[bytes]:
         """Per frame the PNG of its labels (0 background, 1 object, 2 hand)."""

@@ -17,14 +17,20 @@ from __future__ import annotations
 
 import glob
 import os
+from collections.abc import Iterator
 from itertools import repeat
-from typing import Iterator
 
 import numpy as np
 
 from workers.datasets.common import (
-    MANO_TO_OPENPOSE, OPENCV_FROM_OPENGL, load_dataset_pickle, object_prompt, pose_to_quat_t, read_image_raw,
-    read_rgb, safe_id,
+    MANO_TO_OPENPOSE,
+    OPENCV_FROM_OPENGL,
+    load_dataset_pickle,
+    object_prompt,
+    pose_to_quat_t,
+    read_image_raw,
+    read_rgb,
+    safe_id,
 )
 from workers.datasets.gt_corpus import GTVideo
 from workers.geometry.rotations import rotvec_to_matrix
@@ -88,14 +94,24 @@ def _video(sequence_dir: str, split: str) -> GTVideo:
 
     def depth():
         for frame_id in ids:
-            yield decode_depth(read_image_raw(os.path.join(sequence_dir, "depth", frame_id + ".png"))) if has_depth else None
+            yield (
+                decode_depth(read_image_raw(os.path.join(sequence_dir, "depth", frame_id + ".png")))
+                if has_depth
+                else None
+            )
 
     sequence = os.path.basename(sequence_dir)
     return GTVideo(
-        video_id=safe_id("ho3d", split, sequence), frames=zip(frames(), depth(), repeat(None)), fps=FPS,
+        video_id=safe_id("ho3d", split, sequence),
+        frames=zip(frames(), depth(), repeat(None)),
+        fps=FPS,
         intrinsics=(cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]),
         prompt=object_prompt(name) if name else None,
-        quat_xyzw=np.array(quats), t_xyz_m=np.array(trans), pose_valid=np.array(pose_valid),
-        joints_cam_m=np.array(joints), joints_valid=np.array(joints_valid), handedness="right",
+        quat_xyzw=np.array(quats),
+        t_xyz_m=np.array(trans),
+        pose_valid=np.array(pose_valid),
+        joints_cam_m=np.array(joints),
+        joints_valid=np.array(joints_valid),
+        handedness="right",
         depth_scale_m=1e-4,
     )

@@ -3,7 +3,8 @@
 Layout read::
 
     <root>/image/anno/seq_all.json          entries [seq_id, hand_index, frame_index, view_index]
-    <root>/image/stream_release_v2/<seq_id>/<view>_color_<frame>.png   views north_east, south_east, north_west, south_west
+    <root>/image/stream_release_v2/<seq_id>/<view>_color_<frame>.png
+                                            views north_east, south_east, north_west, south_west
     <root>/image/anno/{cam_intr,hand_j,obj_transf}/<entry joined by "__", "/" -> "__">.pkl
 
 One video per (sequence, view), frames in OakInk's own order (hand_index * 1000 + frame_index).
@@ -19,7 +20,8 @@ from __future__ import annotations
 import json
 import os
 from collections import defaultdict
-from typing import Iterator, Literal
+from collections.abc import Iterator
+from typing import Literal
 
 import numpy as np
 
@@ -32,8 +34,12 @@ INTENTS = {"0001": "use", "0002": "hold", "0003": "lift up", "0004": "hand over"
 HANDOVER = "0004"
 
 
-def iter_videos(root: str, include_handover: bool = False, joint_order: Literal["openpose", "mano"] = "openpose",
-                limit: int | None = None) -> Iterator[GTVideo]:
+def iter_videos(
+    root: str,
+    include_handover: bool = False,
+    joint_order: Literal["openpose", "mano"] = "openpose",
+    limit: int | None = None,
+) -> Iterator[GTVideo]:
     index_path = os.path.join(root, "image", "anno", "seq_all.json")
     if not os.path.exists(index_path):
         raise FileNotFoundError(f"{index_path!r} does not exist: is {root!r} the OakInk root?")
@@ -69,13 +75,23 @@ def _video(root, seq_id, view, members, intent, joint_order) -> GTVideo:
 
     def frames():
         for entry in members:
-            yield read_rgb(os.path.join(root, "image", "stream_release_v2", seq_id, f"{VIEWS[view]}_{entry[2]}.png")), None, None
+            yield (
+                read_rgb(os.path.join(root, "image", "stream_release_v2", seq_id, f"{VIEWS[view]}_{entry[2]}.png")),
+                None,
+                None,
+            )
 
     count = len(members)
     return GTVideo(
-        video_id=safe_id("oakink", seq_id, VIEWS[view].removesuffix("_color")), frames=frames(), fps=FPS,
+        video_id=safe_id("oakink", seq_id, VIEWS[view].removesuffix("_color")),
+        frames=frames(),
+        fps=FPS,
         intrinsics=(cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]),
         prompt=f"{INTENTS.get(intent, 'use')} the object",
-        quat_xyzw=np.array(quats), t_xyz_m=np.array(trans), pose_valid=np.ones(count, bool),
-        joints_cam_m=np.array(joints), joints_valid=np.ones(count, bool), handedness="right",
+        quat_xyzw=np.array(quats),
+        t_xyz_m=np.array(trans),
+        pose_valid=np.ones(count, bool),
+        joints_cam_m=np.array(joints),
+        joints_valid=np.ones(count, bool),
+        handedness="right",
     )

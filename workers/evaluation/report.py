@@ -35,13 +35,18 @@ class EvalReport:
         lines = []
         for name, variants in self.datasets.items():
             lines.append(f"== {name} ==")
-            lines.append(f"{'variant':<24}" + "".join(f"{COLUMN_TITLES[m]:>9}" for m in METRIC_NAMES) + f"{'videos':>8}")
+            lines.append(
+                f"{'variant':<24}" + "".join(f"{COLUMN_TITLES[m]:>9}" for m in METRIC_NAMES) + f"{'videos':>8}"
+            )
             for variant in VARIANTS:
                 if variant not in variants:
                     continue
                 row = variants[variant]
-                lines.append(f"{VARIANT_LABELS[variant]:<24}" + "".join(f"{row[m]:>9.3f}" for m in METRIC_NAMES)
-                             + f"{int(row['videos']):>8}")
+                lines.append(
+                    f"{VARIANT_LABELS[variant]:<24}"
+                    + "".join(f"{row[m]:>9.3f}" for m in METRIC_NAMES)
+                    + f"{int(row['videos']):>8}"
+                )
             lines.extend(_comparison(variants))
         for item in self.skipped:
             lines.append(f"skipped: {item}")
@@ -51,8 +56,10 @@ class EvalReport:
 def _comparison(variants: dict[str, dict[str, float]]) -> list[str]:
     """The learned fusion against the best fixed-alpha baseline, and the full pipeline against the best other."""
     lines = []
-    for subject, pool, title in (("learned_alpha", BASELINES, "learned alpha vs best fixed"),
-                                 ("full", tuple(v for v in VARIANTS if v != "full"), "full vs best other")):
+    for subject, pool, title in (
+        ("learned_alpha", BASELINES, "learned alpha vs best fixed"),
+        ("full", tuple(v for v in VARIANTS if v != "full"), "full vs best other"),
+    ):
         if subject not in variants:
             continue
         for metric in ("rre_deg", "are_deg"):
@@ -65,8 +72,10 @@ def _comparison(variants: dict[str, dict[str, float]]) -> list[str]:
             tolerance = 1e-9 * max(1.0, abs(other))
             verdict = "better" if change < -tolerance else "worse" if change > tolerance else "equal"
             percent = f", {100.0 * change / other:+.1f}%" if abs(other) > tolerance else ""
-            lines.append(f"  {title} ({VARIANT_LABELS[best]}): {COLUMN_TITLES[metric]} "
-                         f"{value:.3f} vs {other:.3f} ({change:+.3f}{percent}: {verdict})")
+            lines.append(
+                f"  {title} ({VARIANT_LABELS[best]}): {COLUMN_TITLES[metric]} "
+                f"{value:.3f} vs {other:.3f} ({change:+.3f}{percent}: {verdict})"
+            )
     return lines
 
 
@@ -81,15 +90,20 @@ def evaluate(predictions: dict[str, PredictedVideo], truths: dict[str, dict[str,
                 continue
             gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
             for variant, trajectory in build_variants(pred).items():
-                rows = [(k, gt_by_frame[int(f)]) for k, f in enumerate(trajectory.source_frame_index)
-                        if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]]
+                rows = [
+                    (k, gt_by_frame[int(f)])
+                    for k, f in enumerate(trajectory.source_frame_index)
+                    if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
+                ]
                 if len(rows) < 2:
                     report.skipped.append(f"{name}/{video_id}/{variant}: fewer than 2 frames valid in both")
                     continue
                 pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
                 errors = trajectory_errors(
-                    trajectory.rotations[pred_idx], trajectory.translations[pred_idx],
-                    quat_to_matrix(gt.quat_xyzw[gt_idx]), gt.t_xyz_m[gt_idx],
+                    trajectory.rotations[pred_idx],
+                    trajectory.translations[pred_idx],
+                    quat_to_matrix(gt.quat_xyzw[gt_idx]),
+                    gt.t_xyz_m[gt_idx],
                 )
                 record = {"dataset": name, "video_id": video_id, "variant": variant, **errors.as_dict()}
                 report.videos.append(record)

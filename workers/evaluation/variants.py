@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from workers.evaluation.predictions import PredictedVideo
-from workers.geometry.rotations import quat_to_matrix, slerp
 from workers.formats import column_array
+from workers.geometry.rotations import quat_to_matrix, slerp
 
 VARIANTS = ("object_only", "hand_only", "fixed_alpha_0.5", "learned_alpha", "full")
 BASELINES = ("object_only", "hand_only", "fixed_alpha_0.5")

@@ -14,8 +14,13 @@ from workers.geometry.hand import FINGERTIPS
 CLOSED, OPEN = 1.0, -1.0
 
 
-def holding(masks: list[np.ndarray | None], joints_px: np.ndarray, detected: np.ndarray, reach_px: int = 6,
-            min_fingertips: int = 2) -> np.ndarray:
+def holding(
+    masks: list[np.ndarray | None],
+    joints_px: np.ndarray,
+    detected: np.ndarray,
+    reach_px: int = 6,
+    min_fingertips: int = 2,
+) -> np.ndarray:
     import cv2
 
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach_px + 1, 2 * reach_px + 1))

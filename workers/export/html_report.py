@@ -48,8 +48,14 @@ def _e(value) -> str:
     return html.escape(str(value))
 
 
-def write_report(folder: str, config_path: str, store_uri: str, status: StatusReport, summaries: list[dict[str, Any]],
-                 videos: list[VideoSection]) -> str:
+def write_report(
+    folder: str,
+    config_path: str,
+    store_uri: str,
+    status: StatusReport,
+    summaries: list[dict[str, Any]],
+    videos: list[VideoSection],
+) -> str:
     """Write ``index.html`` and the figures into ``folder`` (which exists); returns the page's path."""
     timings = _latest_timings(summaries)
     latest = summaries[-1].get("stages", {}) if summaries else {}
@@ -59,11 +65,16 @@ def write_report(folder: str, config_path: str, store_uri: str, status: StatusRe
         per = f"{t['seconds'] / t['done']:.2f}" if t.get("done") else ""
         fps = f"{t['frames'] / t['seconds']:.1f}" if t.get("seconds") and t.get("frames") else ""
         last = latest.get(name, {})
-        rows.append(f"<tr><td class=l>{_e(name)}</td><td>{counts.done}</td><td>{counts.pending}</td><td>{counts.failed}</td>"
-                    + "".join(f"<td>{last.get(k, '')}</td>" for k in ("done", "cached", "failed", "blocked"))
-                    + f"<td>{per}</td><td>{fps}</td></tr>")
-    failures = "".join(f"<tr><td class=l>{_e(f.stage)}</td><td class=l>{_e(f.video_id or '')}</td><td class=l>{_e(f.code)}</td>"
-                       f"<td class=l>{_e(f.message)}</td></tr>" for f in status.failures)
+        rows.append(
+            f"<tr><td class=l>{_e(name)}</td><td>{counts.done}</td><td>{counts.pending}</td><td>{counts.failed}</td>"
+            + "".join(f"<td>{last.get(k, '')}</td>" for k in ("done", "cached", "failed", "blocked"))
+            + f"<td>{per}</td><td>{fps}</td></tr>"
+        )
+    failures = "".join(
+        f"<tr><td class=l>{_e(f.stage)}</td><td class=l>{_e(f.video_id or '')}</td><td class=l>{_e(f.code)}</td>"
+        f"<td class=l>{_e(f.message)}</td></tr>"
+        for f in status.failures
+    )
     sections = []
     for video in sorted(videos, key=lambda v: v.video_id):
         video_id, info = video.video_id, video.info
@@ -73,13 +84,16 @@ def write_report(folder: str, config_path: str, store_uri: str, status: StatusRe
                 f.write(video.figures[name])
         verdict = "<span class=pass>feasible</span>" if info.passed else "<span class=fail>not feasible</span>"
         reasons = "".join(f"<li>{_e(r)}</li>" for r in info.reasons)
-        errors = ", ".join(f"{k} {v:.3g}" for k, v in (("ARE_deg", info.ARE_deg), ("ATE_m", info.ATE_m)) if v is not None)
+        errors = ", ".join(
+            f"{k} {v:.3g}" for k, v in (("ARE_deg", info.ARE_deg), ("ATE_m", info.ATE_m)) if v is not None
+        )
         sections.append(
             f"<section id='{_e(video_id)}'><h2>{_e(video_id)}</h2><p>{info.frames} frames; robot: {verdict}"
             f"{'; ' + _e(errors) + ' against ground truth' if errors else ''}; mean alpha {info.mean_alpha or 0:.2f}</p>"
             f"{'<ul>' + reasons + '</ul>' if reasons else ''}"
             + "".join(f"<img src='videos/{_e(video_id)}/{n}' alt='{n[:-4]} of {_e(video_id)}'>" for n in FIGURES)
-            + "</section>")
+            + "</section>"
+        )
     page = f"""<!doctype html><html><head><meta charset=utf-8><title>compose report</title><style>{STYLE}</style></head><body>
 <h1>compose run report</h1><p>config {_e(config_path)}; {status.videos} videos; store {_e(store_uri)}</p>
 <h2>Status and timings</h2><p>Now: per stage, videos finished, pending and failed for the config as it is. Latest run
@@ -87,9 +101,9 @@ def write_report(folder: str, config_path: str, store_uri: str, status: StatusRe
 because an upstream stage failed. Timings: the latest run in which the stage computed something.</p>
 <table><tr><th class=l>stage</th><th>done</th><th>pending</th><th>failed</th><th>run: done</th><th>run: cached</th><th>run: failed</th>
 <th>run: blocked</th><th>s / video</th><th>frames / s</th></tr>
-{''.join(rows)}</table>
-{'<h2>Failures</h2><table><tr><th class=l>stage</th><th class=l>video</th><th class=l>code</th><th class=l>message</th></tr>' + failures + '</table>' if failures else ''}
-<h2>Videos</h2>{''.join(sections) or '<p>No video has finished the report stage.</p>'}
+{"".join(rows)}</table>
+{"<h2>Failures</h2><table><tr><th class=l>stage</th><th class=l>video</th><th class=l>code</th><th class=l>message</th></tr>" + failures + "</table>" if failures else ""}
+<h2>Videos</h2>{"".join(sections) or "<p>No video has finished the report stage.</p>"}
 <script type=application/json id=summary>{json.dumps({"videos": sorted(v.video_id for v in videos)})}</script></body></html>"""
     page_path = os.path.join(folder, "index.html")
     with open(page_path, "w") as f:

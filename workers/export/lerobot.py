@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import pyarrow as pa
@@ -57,7 +57,13 @@ class FeatureSpec:
 
 def _stats(values: np.ndarray) -> dict[str, list]:
     v = values.astype(np.float64)
-    out = {"min": v.min(axis=0), "max": v.max(axis=0), "mean": v.mean(axis=0), "std": v.std(axis=0), "count": np.array([len(v)])}
+    out = {
+        "min": v.min(axis=0),
+        "max": v.max(axis=0),
+        "mean": v.mean(axis=0),
+        "std": v.std(axis=0),
+        "count": np.array([len(v)]),
+    }
     for q in QUANTILES:
         out[f"q{int(round(q * 100)):02d}"] = np.quantile(v, q, axis=0)
     return {k: np.asarray(x).tolist() for k, x in out.items()}
@@ -89,8 +95,15 @@ def _merge_stats(per_episode: list[dict]) -> dict:
     return out
 
 
-def write_lerobot(write_bytes: Callable[[str, bytes], None], episodes: list[Episode], features: dict[str, FeatureSpec],
-                  fps: int, camera: str, size: tuple[int, int], robot_type: str = "panda") -> dict:
+def write_lerobot(
+    write_bytes: Callable[[str, bytes], None],
+    episodes: list[Episode],
+    features: dict[str, FeatureSpec],
+    fps: int,
+    camera: str,
+    size: tuple[int, int],
+    robot_type: str = "panda",
+) -> dict:
     """Write the dataset through ``write_bytes(relative_path, data)``; returns info.json's content."""
     from workers.video_io import encode_mp4
 
@@ -110,7 +123,10 @@ def write_lerobot(write_bytes: Callable[[str, bytes], None], episodes: list[Epis
         if data_rows:
             buffer = io.BytesIO()
             pq.write_table(pa.concat_tables(data_rows), buffer, compression="zstd")
-            write_bytes(DATA_PATH.format(chunk_index=data_file // CHUNKS_SIZE, file_index=data_file % CHUNKS_SIZE), buffer.getvalue())
+            write_bytes(
+                DATA_PATH.format(chunk_index=data_file // CHUNKS_SIZE, file_index=data_file % CHUNKS_SIZE),
+                buffer.getvalue(),
+            )
             data_rows, data_bytes = [], 0
             data_file += 1
 
@@ -124,9 +140,13 @@ def write_lerobot(write_bytes: Callable[[str, bytes], None], episodes: list[Epis
             "index": pa.array(np.arange(index, index + length, dtype=np.int64)),
             "task_index": pa.array(np.full(length, task_index[episode.task], np.int64)),
         }
-        stats = {"timestamp": _stats((frame_index / fps)[:, None]), "frame_index": _stats(frame_index[:, None]),
-                 "episode_index": _stats(np.full((length, 1), episode_index)), "index": _stats(np.arange(index, index + length)[:, None]),
-                 "task_index": _stats(np.full((length, 1), task_index[episode.task]))}
+        stats = {
+            "timestamp": _stats((frame_index / fps)[:, None]),
+            "frame_index": _stats(frame_index[:, None]),
+            "episode_index": _stats(np.full((length, 1), episode_index)),
+            "index": _stats(np.arange(index, index + length)[:, None]),
+            "task_index": _stats(np.full((length, 1), task_index[episode.task])),
+        }
         for name, spec in features.items():
             values = np.asarray(episode.vectors[name], dtype=spec.dtype).reshape(length, len(spec.names))
             if len(spec.names) == 1:
@@ -151,15 +171,28 @@ def write_lerobot(write_bytes: Callable[[str, bytes], None], episodes: list[Epis
             path = os.path.join(tmp, "episode.mp4")
             encode_mp4(path, frames, fps)
             with open(path, "rb") as f:
-                write_bytes(VIDEO_PATH.format(video_key=video_key, chunk_index=episode_index // CHUNKS_SIZE,
-                                              file_index=episode_index % CHUNKS_SIZE), f.read())
+                write_bytes(
+                    VIDEO_PATH.format(
+                        video_key=video_key,
+                        chunk_index=episode_index // CHUNKS_SIZE,
+                        file_index=episode_index % CHUNKS_SIZE,
+                    ),
+                    f.read(),
+                )
         row = {
-            "episode_index": episode_index, "tasks": [episode.task], "length": length,
-            "data/chunk_index": data_file // CHUNKS_SIZE, "data/file_index": data_file % CHUNKS_SIZE,
-            "dataset_from_index": index, "dataset_to_index": index + length,
-            f"videos/{video_key}/chunk_index": episode_index // CHUNKS_SIZE, f"videos/{video_key}/file_index": episode_index % CHUNKS_SIZE,
-            f"videos/{video_key}/from_timestamp": 0.0, f"videos/{video_key}/to_timestamp": length / fps,
-            "meta/episodes/chunk_index": 0, "meta/episodes/file_index": 0,
+            "episode_index": episode_index,
+            "tasks": [episode.task],
+            "length": length,
+            "data/chunk_index": data_file // CHUNKS_SIZE,
+            "data/file_index": data_file % CHUNKS_SIZE,
+            "dataset_from_index": index,
+            "dataset_to_index": index + length,
+            f"videos/{video_key}/chunk_index": episode_index // CHUNKS_SIZE,
+            f"videos/{video_key}/file_index": episode_index % CHUNKS_SIZE,
+            f"videos/{video_key}/from_timestamp": 0.0,
+            f"videos/{video_key}/to_timestamp": length / fps,
+            "meta/episodes/chunk_index": 0,
+            "meta/episodes/file_index": 0,
         }
         for feature, values in stats.items():
             for stat, value in values.items():
@@ -180,19 +213,45 @@ def write_lerobot(write_bytes: Callable[[str, bytes], None], episodes: list[Epis
     merged = {name: _merge_stats([s[name] for s in episode_stats]) for name in episode_stats[0]}
     write_bytes("meta/stats.json", json.dumps(merged, indent=2).encode())
 
-    scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}  # noqa: E731
+    scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}
     info = {
-        "codebase_version": CODEBASE_VERSION, "robot_type": robot_type,
-        "total_episodes": len(episodes), "total_frames": index, "total_tasks": len(tasks),
-        "chunks_size": CHUNKS_SIZE, "data_files_size_in_mb": DATA_FILE_SIZE_MB, "video_files_size_in_mb": VIDEO_FILE_SIZE_MB,
-        "fps": int(fps), "splits": {"train": f"0:{len(episodes)}"}, "data_path": DATA_PATH, "video_path": VIDEO_PATH,
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": robot_type,
+        "total_episodes": len(episodes),
+        "total_frames": index,
+        "total_tasks": len(tasks),
+        "chunks_size": CHUNKS_SIZE,
+        "data_files_size_in_mb": DATA_FILE_SIZE_MB,
+        "video_files_size_in_mb": VIDEO_FILE_SIZE_MB,
+        "fps": int(fps),
+        "splits": {"train": f"0:{len(episodes)}"},
+        "data_path": DATA_PATH,
+        "video_path": VIDEO_PATH,
         "features": {
-            video_key: {"dtype": "video", "shape": [height, width, 3], "names": ["height", "width", "channels"],
-                        "info": {"video.height": height, "video.width": width, "video.codec": "h264", "video.pix_fmt": "yuv420p",
-                                 "video.is_depth_map": False, "video.fps": int(fps), "video.channels": 3, "has_audio": False}},
-            **{name: {"dtype": spec.dtype, "shape": [len(spec.names)], "names": spec.names} for name, spec in features.items()},
-            "timestamp": scalar("float32"), "frame_index": scalar("int64"), "episode_index": scalar("int64"),
-            "index": scalar("int64"), "task_index": scalar("int64"),
+            video_key: {
+                "dtype": "video",
+                "shape": [height, width, 3],
+                "names": ["height", "width", "channels"],
+                "info": {
+                    "video.height": height,
+                    "video.width": width,
+                    "video.codec": "h264",
+                    "video.pix_fmt": "yuv420p",
+                    "video.is_depth_map": False,
+                    "video.fps": int(fps),
+                    "video.channels": 3,
+                    "has_audio": False,
+                },
+            },
+            **{
+                name: {"dtype": spec.dtype, "shape": [len(spec.names)], "names": spec.names}
+                for name, spec in features.items()
+            },
+            "timestamp": scalar("float32"),
+            "frame_index": scalar("int64"),
+            "episode_index": scalar("int64"),
+            "index": scalar("int64"),
+            "task_index": scalar("int64"),
         },
     }
     write_bytes("meta/info.json", json.dumps(info, indent=2).encode())
@@ -224,8 +283,12 @@ def validate_lerobot(root: str) -> dict:
     video_keys = [k for k, v in info["features"].items() if v["dtype"] == "video"]
     total = 0
     for _, episode in episodes.iterrows():
-        data_path = info["data_path"].format(chunk_index=int(episode["data/chunk_index"]), file_index=int(episode["data/file_index"]))
-        data = pq.read_table(need(data_path), columns=["index", "episode_index", "frame_index", "task_index"]).to_pandas()
+        data_path = info["data_path"].format(
+            chunk_index=int(episode["data/chunk_index"]), file_index=int(episode["data/file_index"])
+        )
+        data = pq.read_table(
+            need(data_path), columns=["index", "episode_index", "frame_index", "task_index"]
+        ).to_pandas()
         rows = data[data["episode_index"] == episode["episode_index"]]
         expected = np.arange(episode["dataset_from_index"], episode["dataset_to_index"])
         if len(rows) != episode["length"] or not np.array_equal(rows["index"].to_numpy(), expected):
@@ -233,8 +296,11 @@ def validate_lerobot(root: str) -> dict:
         if tasks.index[int(rows["task_index"].iloc[0])] != episode["tasks"][0]:
             raise ValueError(f"{root}: episode {episode['episode_index']} task index does not name its task")
         for key in video_keys:
-            path = info["video_path"].format(video_key=key, chunk_index=int(episode[f"videos/{key}/chunk_index"]),
-                                             file_index=int(episode[f"videos/{key}/file_index"]))
+            path = info["video_path"].format(
+                video_key=key,
+                chunk_index=int(episode[f"videos/{key}/chunk_index"]),
+                file_index=int(episode[f"videos/{key}/file_index"]),
+            )
             with av.open(need(path)) as container:
                 count = sum(1 for _ in container.decode(video=0))
             if count != episode["length"]:

@@ -23,9 +23,13 @@ from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
 
 SKELETON = HAND_BONES + KNUCKLE_LINE
 FUSION_SCHEMA = {
-    "type": "object", "title": "compose.Fusion",
-    "properties": {"frame_index": {"type": "integer"}, "alpha": {"type": "number"},
-                   "joint_weights": {"type": "array", "items": {"type": "number"}}},
+    "type": "object",
+    "title": "compose.Fusion",
+    "properties": {
+        "frame_index": {"type": "integer"},
+        "alpha": {"type": "number"},
+        "joint_weights": {"type": "array", "items": {"type": "number"}},
+    },
 }
 
 
@@ -59,9 +63,13 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
         return m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
     def transform(t: float, parent: str, child: str, quat, trans):
-        return m.FrameTransform(timestamp=stamp(t), parent_frame_id=parent, child_frame_id=child,
-                                translation=m.Vector3(x=float(trans[0]), y=float(trans[1]), z=float(trans[2])),
-                                rotation=m.Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]), w=float(quat[3])))
+        return m.FrameTransform(
+            timestamp=stamp(t),
+            parent_frame_id=parent,
+            child_frame_id=child,
+            translation=m.Vector3(x=float(trans[0]), y=float(trans[1]), z=float(trans[2])),
+            rotation=m.Quaternion(x=float(quat[0]), y=float(quat[1]), z=float(quat[2]), w=float(quat[3])),
+        )
 
     tmp = f"{path}.tmp-{os.getpid()}"
     context = foxglove.Context()
@@ -75,10 +83,15 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
         if retargeted:
             tf_camera = ch.FrameTransformChannel("/tf/camera", context=context)
             tf_eef = ch.FrameTransformChannel("/tf/eef", context=context)
-        fields = [m.PackedElementField(name=n, offset=4 * k, type=m.PackedElementFieldNumericType.Float32) for k, n in enumerate("xyz")]
+        fields = [
+            m.PackedElementField(name=n, offset=4 * k, type=m.PackedElementFieldNumericType.Float32)
+            for k, n in enumerate("xyz")
+        ]
         for k, t in enumerate(s.timestamps_s):
             ns = _ns(t)
-            image.log(m.CompressedImage(timestamp=stamp(t), frame_id="camera", data=s.jpegs[k], format="jpeg"), log_time=ns)
+            image.log(
+                m.CompressedImage(timestamp=stamp(t), frame_id="camera", data=s.jpegs[k], format="jpeg"), log_time=ns
+            )
             tf_object.log(transform(t, "camera", "object", s.object_quat_xyzw[k], s.object_t_m[k]), log_time=ns)
             if retargeted:
                 tf_camera.log(transform(t, "base", "camera", s.base_cam[0], s.base_cam[1]), log_time=ns)
@@ -87,13 +100,38 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
             lines = []
             if np.isfinite(joints).all():
                 points = [m.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in joints]
-                lines.append(m.LinePrimitive(type=m.LinePrimitiveLineType.LineList, thickness=0.004, points=points,
-                                             indices=[i for bone in SKELETON for i in bone], color=m.Color(r=1.0, g=0.6, b=0.1, a=1.0)))
-            skeleton.log(m.SceneUpdate(entities=[m.SceneEntity(timestamp=stamp(t), frame_id="camera", id="hand", lines=lines)]), log_time=ns)
+                lines.append(
+                    m.LinePrimitive(
+                        type=m.LinePrimitiveLineType.LineList,
+                        thickness=0.004,
+                        points=points,
+                        indices=[i for bone in SKELETON for i in bone],
+                        color=m.Color(r=1.0, g=0.6, b=0.1, a=1.0),
+                    )
+                )
+            skeleton.log(
+                m.SceneUpdate(entities=[m.SceneEntity(timestamp=stamp(t), frame_id="camera", id="hand", lines=lines)]),
+                log_time=ns,
+            )
             xyz = np.ascontiguousarray(s.points[k], dtype=np.float32).reshape(-1, 3)
-            cloud.log(m.PointCloud(timestamp=stamp(t), frame_id="camera", pose=m.Pose(position=m.Vector3(), orientation=m.Quaternion(w=1.0)),
-                                   point_stride=12, fields=fields, data=xyz.tobytes()), log_time=ns)
+            cloud.log(
+                m.PointCloud(
+                    timestamp=stamp(t),
+                    frame_id="camera",
+                    pose=m.Pose(position=m.Vector3(), orientation=m.Quaternion(w=1.0)),
+                    point_stride=12,
+                    fields=fields,
+                    data=xyz.tobytes(),
+                ),
+                log_time=ns,
+            )
             if k < len(s.alpha):
-                fusion.log({"frame_index": int(s.frame_index[k]), "alpha": float(s.alpha[k]),
-                            "joint_weights": [float(w) for w in s.joint_weights[k]]}, log_time=ns)
+                fusion.log(
+                    {
+                        "frame_index": int(s.frame_index[k]),
+                        "alpha": float(s.alpha[k]),
+                        "joint_weights": [float(w) for w in s.joint_weights[k]],
+                    },
+                    log_time=ns,
+                )
     os.replace(tmp, path)

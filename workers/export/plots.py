@@ -25,8 +25,13 @@ def _figure(rows: int, cols: int, size: tuple[float, float]):
     return plt.subplots(rows, cols, figsize=size, squeeze=False)
 
 
-def trajectory_png(time_s: np.ndarray, t_xyz: np.ndarray, angles_deg: np.ndarray,
-                   gt_t_xyz: np.ndarray | None = None, gt_angles_deg: np.ndarray | None = None) -> bytes:
+def trajectory_png(
+    time_s: np.ndarray,
+    t_xyz: np.ndarray,
+    angles_deg: np.ndarray,
+    gt_t_xyz: np.ndarray | None = None,
+    gt_angles_deg: np.ndarray | None = None,
+) -> bytes:
     """Translation x / y / z and rotation (roll / pitch / yaw, relative to the first frame) over time."""
     fig, axes = _figure(1, 2, (10, 3.2))
     for k, (axis, label) in enumerate(zip("xyz", ("tab:red", "tab:green", "tab:blue"))):
@@ -36,8 +41,11 @@ def trajectory_png(time_s: np.ndarray, t_xyz: np.ndarray, angles_deg: np.ndarray
             axes[0, 0].plot(time_s, gt_t_xyz[:, k], color=label, linestyle="--", linewidth=1)
         if gt_angles_deg is not None:
             axes[0, 1].plot(time_s, gt_angles_deg[:, k], color=label, linestyle="--", linewidth=1)
-    axes[0, 0].set(title="object translation (camera frame)" + (", dashed: ground truth" if gt_t_xyz is not None else ""),
-                   xlabel="time (s)", ylabel="m")
+    axes[0, 0].set(
+        title="object translation (camera frame)" + (", dashed: ground truth" if gt_t_xyz is not None else ""),
+        xlabel="time (s)",
+        ylabel="m",
+    )
     axes[0, 1].set(title="object rotation from frame 0", xlabel="time (s)", ylabel="degrees")
     for ax in axes[0]:
         ax.legend(fontsize=7, loc="best")
@@ -60,7 +68,12 @@ def alpha_png(time_s: np.ndarray, alpha: np.ndarray, thumbnails: list[tuple[floa
     ax.plot(time_s, alpha, color="tab:purple")
     for t, _ in thumbnails:
         ax.axvline(t, color="grey", linewidth=0.6, linestyle=":")
-    ax.set(ylim=(-0.02, 1.02), xlabel="time (s)", ylabel="alpha", title="alpha: 0 = object cue (ICP), 1 = hand cue (Procrustes)")
+    ax.set(
+        ylim=(-0.02, 1.02),
+        xlabel="time (s)",
+        ylabel="alpha",
+        title="alpha: 0 = object cue (ICP), 1 = hand cue (Procrustes)",
+    )
     ax.grid(alpha=0.3)
     return _png(fig)
 
@@ -69,8 +82,13 @@ def weights_png(time_s: np.ndarray, weights: np.ndarray) -> bytes:
     """Heat map of the 21 joint weights over time."""
     fig, axes = _figure(1, 1, (10, 3.0))
     ax = axes[0, 0]
-    image = ax.imshow(weights.T, aspect="auto", origin="lower", cmap="viridis",
-                      extent=(float(time_s[0]), float(time_s[-1]) if len(time_s) > 1 else 1.0, -0.5, weights.shape[1] - 0.5))
+    image = ax.imshow(
+        weights.T,
+        aspect="auto",
+        origin="lower",
+        cmap="viridis",
+        extent=(float(time_s[0]), float(time_s[-1]) if len(time_s) > 1 else 1.0, -0.5, weights.shape[1] - 0.5),
+    )
     ax.set(xlabel="time (s)", ylabel="joint (0 wrist, 4/8/12/16/20 tips)", title="joint weights of the hand cue")
     fig.colorbar(image, ax=ax, fraction=0.03)
     return _png(fig)

@@ -49,8 +49,9 @@ def _to_cloud(points: np.ndarray):
     return cloud
 
 
-def icp_relative_rotation(source: np.ndarray, target: np.ndarray, params: ICPParams = ICPParams(),
-                          init: np.ndarray | None = None) -> ICPResult:
+def icp_relative_rotation(
+    source: np.ndarray, target: np.ndarray, params: ICPParams = ICPParams(), init: np.ndarray | None = None
+) -> ICPResult:
     """Rotation taking the (N, 3) ``source`` cloud (frame i) onto the (M, 3) ``target`` cloud (frame j).
 
     ``init`` (3, 3) is the starting rotation (default identity): a prior estimate to refine.
@@ -86,7 +87,11 @@ def icp_relative_rotation(source: np.ndarray, target: np.ndarray, params: ICPPar
     if init is not None:
         start[:3, :3] = init
     result = registration.registration_icp(
-        src, tgt, params.max_correspondence_ratio * radius, start, estimator,
+        src,
+        tgt,
+        params.max_correspondence_ratio * radius,
+        start,
+        estimator,
         registration.ICPConvergenceCriteria(max_iteration=params.max_iterations),
     )
     rotation = np.asarray(result.transformation)[:3, :3].copy()

@@ -78,9 +78,15 @@ def torch_quat_to_matrix(q_xyzw):
     q = q_xyzw / q_xyzw.norm(dim=-1, keepdim=True).clamp_min(1e-12)
     x, y, z, w = q.unbind(-1)
     rows = [
-        1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-        2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-        2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
+        1 - 2 * (y * y + z * z),
+        2 * (x * y - z * w),
+        2 * (x * z + y * w),
+        2 * (x * y + z * w),
+        1 - 2 * (x * x + z * z),
+        2 * (y * z - x * w),
+        2 * (x * z - y * w),
+        2 * (y * z + x * w),
+        1 - 2 * (x * x + y * y),
     ]
     return torch.stack(rows, dim=-1).reshape(*q.shape[:-1], 3, 3)
 
@@ -100,14 +106,42 @@ def torch_matrix_to_quat(matrix):
     )
     best = candidates.argmax(dim=-1, keepdim=True)
     r = torch.sqrt(candidates.clamp_min(1e-12))
-    x_from = torch.stack([r[..., 0] / 2, (m[..., 0, 1] + m[..., 1, 0]) / (2 * r[..., 1]),
-                          (m[..., 0, 2] + m[..., 2, 0]) / (2 * r[..., 2]), (m[..., 2, 1] - m[..., 1, 2]) / (2 * r[..., 3])], -1)
-    y_from = torch.stack([(m[..., 0, 1] + m[..., 1, 0]) / (2 * r[..., 0]), r[..., 1] / 2,
-                          (m[..., 1, 2] + m[..., 2, 1]) / (2 * r[..., 2]), (m[..., 0, 2] - m[..., 2, 0]) / (2 * r[..., 3])], -1)
-    z_from = torch.stack([(m[..., 0, 2] + m[..., 2, 0]) / (2 * r[..., 0]), (m[..., 1, 2] + m[..., 2, 1]) / (2 * r[..., 1]),
-                          r[..., 2] / 2, (m[..., 1, 0] - m[..., 0, 1]) / (2 * r[..., 3])], -1)
-    w_from = torch.stack([(m[..., 2, 1] - m[..., 1, 2]) / (2 * r[..., 0]), (m[..., 0, 2] - m[..., 2, 0]) / (2 * r[..., 1]),
-                          (m[..., 1, 0] - m[..., 0, 1]) / (2 * r[..., 2]), r[..., 3] / 2], -1)
+    x_from = torch.stack(
+        [
+            r[..., 0] / 2,
+            (m[..., 0, 1] + m[..., 1, 0]) / (2 * r[..., 1]),
+            (m[..., 0, 2] + m[..., 2, 0]) / (2 * r[..., 2]),
+            (m[..., 2, 1] - m[..., 1, 2]) / (2 * r[..., 3]),
+        ],
+        -1,
+    )
+    y_from = torch.stack(
+        [
+            (m[..., 0, 1] + m[..., 1, 0]) / (2 * r[..., 0]),
+            r[..., 1] / 2,
+            (m[..., 1, 2] + m[..., 2, 1]) / (2 * r[..., 2]),
+            (m[..., 0, 2] - m[..., 2, 0]) / (2 * r[..., 3]),
+        ],
+        -1,
+    )
+    z_from = torch.stack(
+        [
+            (m[..., 0, 2] + m[..., 2, 0]) / (2 * r[..., 0]),
+            (m[..., 1, 2] + m[..., 2, 1]) / (2 * r[..., 1]),
+            r[..., 2] / 2,
+            (m[..., 1, 0] - m[..., 0, 1]) / (2 * r[..., 3]),
+        ],
+        -1,
+    )
+    w_from = torch.stack(
+        [
+            (m[..., 2, 1] - m[..., 1, 2]) / (2 * r[..., 0]),
+            (m[..., 0, 2] - m[..., 2, 0]) / (2 * r[..., 1]),
+            (m[..., 1, 0] - m[..., 0, 1]) / (2 * r[..., 2]),
+            r[..., 3] / 2,
+        ],
+        -1,
+    )
     q = torch.stack([c.gather(-1, best).squeeze(-1) for c in (x_from, y_from, z_from, w_from)], dim=-1)
     q = torch.where(q[..., 3:4] < 0, -q, q)
     return q / q.norm(dim=-1, keepdim=True)
@@ -129,4 +163,3 @@ def torch_slerp(q0, q1, t):
     w1 = torch.where(small, t, torch.sin(t * theta) / safe_sin)
     out = w0 * q0 + w1 * q1
     return out / out.norm(dim=-1, keepdim=True)
-

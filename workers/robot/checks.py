@@ -46,5 +46,8 @@ def limit_reasons(kind: str, unit: str, values: np.ndarray, limits: np.ndarray, 
     for joint in range(values.shape[1]):
         worst = int(np.argmax(ratio[:, joint]))
         if ratio[worst, joint] > 1.0:
-            out.append(f"joint {joint + 1} {kind} {abs(values[worst, joint]):.2f} {unit} > {limits[joint]:.2f} at frame {int(frames[worst])}")
+            out.append(
+                f"joint {joint + 1} {kind} {abs(values[worst, joint]):.2f} {unit} > {limits[joint]:.2f} "
+                f"at frame {int(frames[worst])}"
+            )
     return out

@@ -9,7 +9,17 @@ import numpy as np
 import pyarrow as pa
 from pydantic import BaseModel, ConfigDict, Field
 
-from workers.formats import JOINTS7, QUAT, ROBOT_SCHEMA, VEC3, FeasibilitySummary, FeasibilityVerdict, GraspScore, Pose, fixed_list
+from workers.formats import (
+    JOINTS7,
+    QUAT,
+    ROBOT_SCHEMA,
+    VEC3,
+    FeasibilitySummary,
+    FeasibilityVerdict,
+    GraspScore,
+    Pose,
+    fixed_list,
+)
 
 __all__ = ["FeasibilityParams", "Pose", "assess"]
 
@@ -17,9 +27,13 @@ __all__ = ["FeasibilityParams", "Pose", "assess"]
 class FeasibilityParams(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    start_point_m: tuple[float, float, float] = Field((0.45, 0.0, 0.15), description="where the trajectory starts, robot base frame")
+    start_point_m: tuple[float, float, float] = Field(
+        (0.45, 0.0, 0.15), description="where the trajectory starts, robot base frame"
+    )
     camera_pitch_deg: float = Field(30.0, description="the placed camera looks along base +x, pitched down this much")
-    max_extent_m: float = Field(0.35, gt=0, description="auto scale: positions shrink so the path stays within this distance of its start")
+    max_extent_m: float = Field(
+        0.35, gt=0, description="auto scale: positions shrink so the path stays within this distance of its start"
+    )
     scale: float | None = Field(None, gt=0, description="position scale (None: auto)")
     camera: Pose | None = Field(None, description="manual T_base_cam (overrides the placement; scale still applies)")
     grasp: Pose | None = Field(None, description="manual T_eef_obj (overrides the grasp search)")
@@ -39,11 +53,21 @@ class FeasibilityParams(BaseModel):
 def _pose(rotation: np.ndarray, translation: np.ndarray) -> Pose:
     from workers.geometry.rotations import matrix_to_quat
 
-    return Pose(quat_xyzw=tuple(matrix_to_quat(rotation).round(6).tolist()), t_xyz_m=tuple(np.asarray(translation).round(6).tolist()))
+    return Pose(
+        quat_xyzw=tuple(matrix_to_quat(rotation).round(6).tolist()),
+        t_xyz_m=tuple(np.asarray(translation).round(6).tolist()),
+    )
 
 
-def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: np.ndarray, t_cam_obj: np.ndarray,
-           p: FeasibilityParams) -> tuple[pa.Table, FeasibilityVerdict]:
+def assess(
+    kin,
+    env_for,
+    frames: np.ndarray,
+    timestamps: np.ndarray,
+    r_cam_obj: np.ndarray,
+    t_cam_obj: np.ndarray,
+    p: FeasibilityParams,
+) -> tuple[pa.Table, FeasibilityVerdict]:
     """Retarget and check one trajectory; returns the per-frame table and the verdict."""
     from workers.geometry.rotations import quat_to_matrix
     from workers.robot.checks import describe_runs, joint_rates, limit_reasons
@@ -71,7 +95,9 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
         for candidate in candidates:
             positions, rotations = eef_targets(r_base_obj[sparse], t_base_obj[sparse], candidate, t_eef_obj)
             result = solve_trajectory(kin, positions, rotations, coarse)
-            reachable = (result.position_residual_m <= p.position_tolerance_m) & (np.degrees(result.rotation_residual_rad) <= p.rotation_tolerance_deg)
+            reachable = (result.position_residual_m <= p.position_tolerance_m) & (
+                np.degrees(result.rotation_residual_rad) <= p.rotation_tolerance_deg
+            )
             search.append((float(reachable.mean()), float(result.manipulability.min())))
         best = max(range(len(candidates)), key=lambda k: search[k])
         r_eef_obj = candidates[best]
@@ -103,20 +129,39 @@ def assess(kin, env_for, frames: np.ndarray, timestamps: np.ndarray, r_cam_obj: 
 
     from workers.geometry.rotations import matrix_to_quat
 
-    robot_table = pa.Table.from_arrays([
-        pa.array(frames.astype(np.int32)), pa.array(timestamps.astype(np.float64)),
-        fixed_list(matrix_to_quat(rotations), QUAT), fixed_list(positions, VEC3), fixed_list(ik.q, JOINTS7),
-        fixed_list(velocity, JOINTS7), pa.array(ik.position_residual_m), pa.array(rot_res_deg), pa.array(margin),
-        pa.array(ik.manipulability), pa.array(reachable), pa.array(singular), pa.array(collisions[:, 0]),
-        pa.array(collisions[:, 1]), pa.array(tracking_pos), pa.array(tracking_rot),
-    ], schema=ROBOT_SCHEMA)
+    robot_table = pa.Table.from_arrays(
+        [
+            pa.array(frames.astype(np.int32)),
+            pa.array(timestamps.astype(np.float64)),
+            fixed_list(matrix_to_quat(rotations), QUAT),
+            fixed_list(positions, VEC3),
+            fixed_list(ik.q, JOINTS7),
+            fixed_list(velocity, JOINTS7),
+            pa.array(ik.position_residual_m),
+            pa.array(rot_res_deg),
+            pa.array(margin),
+            pa.array(ik.manipulability),
+            pa.array(reachable),
+            pa.array(singular),
+            pa.array(collisions[:, 0]),
+            pa.array(collisions[:, 1]),
+            pa.array(tracking_pos),
+            pa.array(tracking_rot),
+        ],
+        schema=ROBOT_SCHEMA,
+    )
     verdict = FeasibilityVerdict(
-        passed=not reasons, reasons=reasons, scale=placement.scale,
-        T_base_cam=_pose(placement.rotation, placement.translation), T_eef_obj=_pose(r_eef_obj, t_eef_obj),
+        passed=not reasons,
+        reasons=reasons,
+        scale=placement.scale,
+        T_base_cam=_pose(placement.rotation, placement.translation),
+        T_eef_obj=_pose(r_eef_obj, t_eef_obj),
         grasp_search=[GraspScore(reachable_fraction=a, min_manipulability=b) for a, b in search],
         summary=FeasibilitySummary(
-            max_position_residual_m=float(ik.position_residual_m.max()), max_rotation_residual_deg=float(rot_res_deg.max()),
-            min_manipulability=float(ik.manipulability.min()), min_joint_limit_margin_rad=float(margin.min()),
+            max_position_residual_m=float(ik.position_residual_m.max()),
+            max_rotation_residual_deg=float(rot_res_deg.max()),
+            min_manipulability=float(ik.manipulability.min()),
+            min_joint_limit_margin_rad=float(margin.min()),
             max_velocity_ratio=float((np.abs(velocity) / VELOCITY_LIMITS).max()),
             max_acceleration_ratio=float((np.abs(acceleration) / ACCELERATION_LIMITS).max()),
             max_tracking_position_error_m=float(np.nanmax(tracking_pos)) if p.dynamic else None,

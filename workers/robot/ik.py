@@ -45,7 +45,9 @@ def pose_error(kin: PandaKinematics, position: np.ndarray, rotation: np.ndarray)
     return np.concatenate([position - current_p, rotation_vector(rotation @ current_r.T)])
 
 
-def solve_frame(kin: PandaKinematics, q: np.ndarray, position: np.ndarray, rotation: np.ndarray, iterations: int, p: IKParams) -> np.ndarray:
+def solve_frame(
+    kin: PandaKinematics, q: np.ndarray, position: np.ndarray, rotation: np.ndarray, iterations: int, p: IKParams
+) -> np.ndarray:
     q = q.copy()
     eye = np.eye(6) * p.damping**2
     for _ in range(iterations):
@@ -62,15 +64,27 @@ def solve_frame(kin: PandaKinematics, q: np.ndarray, position: np.ndarray, rotat
     return q
 
 
-def solve_trajectory(kin: PandaKinematics, positions: np.ndarray, rotations: np.ndarray, params: IKParams = IKParams(),
-                     start: np.ndarray | None = None) -> IKResult:
+def solve_trajectory(
+    kin: PandaKinematics,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    params: IKParams = IKParams(),
+    start: np.ndarray | None = None,
+) -> IKResult:
     """IK for (T, 3) positions and (T, 3, 3) rotations of the end effector in the base frame."""
     count = len(positions)
     q = np.zeros((count, 7))
     pos_res, rot_res, manip = np.zeros(count), np.zeros(count), np.zeros(count)
     current = kin.home.copy() if start is None else start
     for t in range(count):
-        current = solve_frame(kin, current, positions[t], rotations[t], params.first_frame_iterations if t == 0 else params.max_iterations, params)
+        current = solve_frame(
+            kin,
+            current,
+            positions[t],
+            rotations[t],
+            params.first_frame_iterations if t == 0 else params.max_iterations,
+            params,
+        )
         kin.set(current)
         error = pose_error(kin, positions[t], rotations[t])
         jac = kin.jacobian_base()

@@ -34,8 +34,17 @@ def make_env(control_freq: float):
     arm = config["body_parts"]["right"]
     arm["input_type"] = "absolute"
     arm["input_ref_frame"] = "base"
-    return suite.make("Lift", robots="Panda", controller_configs=config, has_renderer=False, has_offscreen_renderer=False,
-                      use_camera_obs=False, control_freq=control_freq, ignore_done=True, hard_reset=False)
+    return suite.make(
+        "Lift",
+        robots="Panda",
+        controller_configs=config,
+        has_renderer=False,
+        has_offscreen_renderer=False,
+        use_camera_obs=False,
+        control_freq=control_freq,
+        ignore_done=True,
+        hard_reset=False,
+    )
 
 
 @dataclass
@@ -57,7 +66,7 @@ class PandaKinematics:
     home: np.ndarray
 
     @classmethod
-    def from_env(cls, env) -> "PandaKinematics":
+    def from_env(cls, env) -> PandaKinematics:
         import mujoco
 
         model = env.sim.model._model
@@ -66,14 +75,29 @@ class PandaKinematics:
         mujoco.mj_forward(model, data)
         base = model.body(BASE_BODY).id
         robot_bodies = {b for b in range(model.nbody) if model.body(b).name.startswith(("robot0_", "gripper0_"))}
-        geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] in robot_bodies
-                          and (model.geom_contype[g] or model.geom_conaffinity[g])])
+        geoms = np.array(
+            [
+                g
+                for g in range(model.ngeom)
+                if model.geom_bodyid[g] in robot_bodies and (model.geom_contype[g] or model.geom_conaffinity[g])
+            ]
+        )
         arm = np.array([g for g in geoms if model.body(model.geom_bodyid[g]).name.startswith("robot0_")])
-        return cls(model=model, data=data,
-                   qpos_address=np.array([j.qposadr[0] for j in joints]), dof_address=np.array([j.dofadr[0] for j in joints]),
-                   lower=np.array([j.range[0] for j in joints]), upper=np.array([j.range[1] for j in joints]),
-                   site=model.site(EEF_SITE).id, base_pos=data.xpos[base].copy(), base_rot=data.xmat[base].reshape(3, 3).copy(),
-                   robot_geoms=geoms, arm_geoms=arm, table_geom=model.geom(TABLE_GEOM).id, home=np.array(env.robots[0].init_qpos, dtype=np.float64))
+        return cls(
+            model=model,
+            data=data,
+            qpos_address=np.array([j.qposadr[0] for j in joints]),
+            dof_address=np.array([j.dofadr[0] for j in joints]),
+            lower=np.array([j.range[0] for j in joints]),
+            upper=np.array([j.range[1] for j in joints]),
+            site=model.site(EEF_SITE).id,
+            base_pos=data.xpos[base].copy(),
+            base_rot=data.xmat[base].reshape(3, 3).copy(),
+            robot_geoms=geoms,
+            arm_geoms=arm,
+            table_geom=model.geom(TABLE_GEOM).id,
+            home=np.array(env.robots[0].init_qpos, dtype=np.float64),
+        )
 
     def set(self, q: np.ndarray) -> None:
         import mujoco

@@ -37,8 +37,9 @@ def camera_rotation(pitch_deg: float) -> np.ndarray:
     return np.stack([right, down, forward], axis=1)
 
 
-def place_camera(t_cam_obj: np.ndarray, start_point: np.ndarray, pitch_deg: float, max_extent_m: float,
-                 scale: float | None = None) -> Placement:
+def place_camera(
+    t_cam_obj: np.ndarray, start_point: np.ndarray, pitch_deg: float, max_extent_m: float, scale: float | None = None
+) -> Placement:
     rotation = camera_rotation(pitch_deg)
     if scale is None:
         extent = float(np.linalg.norm(t_cam_obj - t_cam_obj[0], axis=1).max())
@@ -65,6 +66,10 @@ def grasp_candidates(r_base_obj0: np.ndarray, spins: int, tilts_deg: tuple[float
     out = []
     for spin in np.arange(spins) * 2 * np.pi / spins:
         for tilt in tilts_deg:
-            r_base_eef0 = Rotation.from_euler("z", spin).as_matrix() @ Rotation.from_euler("y", np.radians(tilt)).as_matrix() @ TOP_DOWN
+            r_base_eef0 = (
+                Rotation.from_euler("z", spin).as_matrix()
+                @ Rotation.from_euler("y", np.radians(tilt)).as_matrix()
+                @ TOP_DOWN
+            )
             out.append(r_base_eef0.T @ r_base_obj0)
     return out

@@ -19,7 +19,9 @@ class SynthSpec:
     fps: float = 24.0
 
     def clip(self, index: int) -> ClipSpec:
-        return ClipSpec(seed=self.seed, index=index, frames=self.frames, width=self.width, height=self.height, fps=self.fps)
+        return ClipSpec(
+            seed=self.seed, index=index, frames=self.frames, width=self.width, height=self.height, fps=self.fps
+        )
 
 
 def write_corpus(out_dir: str, spec: SynthSpec) -> str:

@@ -58,7 +58,9 @@ def phase_at(fraction: float) -> str:
 def script(rng: np.random.Generator, frames: int, rest_height: float, moving_camera: bool) -> Motion:
     """A random but reproducible motion for a clip of ``frames`` frames."""
     yaw = rng.uniform(-np.pi, np.pi)
-    object_start = transform(Rotation.from_euler("z", yaw).as_matrix(), [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rest_height])
+    object_start = transform(
+        Rotation.from_euler("z", yaw).as_matrix(), [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05), rest_height]
+    )
     approach_dir = rng.uniform(-np.pi, np.pi)
     towards_object = np.array([np.cos(approach_dir), np.sin(approach_dir), 0.0])
     hand_y = np.array([0.0, 0.0, 1.0])
@@ -137,7 +139,9 @@ def script(rng: np.random.Generator, frames: int, rest_height: float, moving_cam
     cams = []
     for t in range(frames):
         a = azimuth + orbit * t / max(1, frames - 1)
-        eye = target + distance * np.array([np.cos(elevation) * np.cos(a), np.cos(elevation) * np.sin(a), np.sin(elevation)])
+        eye = target + distance * np.array(
+            [np.cos(elevation) * np.cos(a), np.cos(elevation) * np.sin(a), np.sin(elevation)]
+        )
         cams.append(look_at(eye, target))
     contact = np.array([p in IN_CONTACT for p in phases])
     return Motion(np.stack(world_hand), np.array(closure), np.stack(world_obj), np.stack(cams), phases, contact)

@@ -34,22 +34,34 @@ SHAPES: dict[str, Shape] = {
     for s in (
         Shape("box", "pick up the box", (Part("box", (0.030, 0.045, 0.065)),)),
         Shape("can", "pick up the can", (Part("cylinder", (0.033, 0.060)),)),
-        Shape("bottle", "pick up the bottle", (
-            Part("cylinder", (0.032, 0.055), (0, 0, -0.025)),
-            Part("cylinder", (0.014, 0.025), (0, 0, 0.055)),
-            Part("cylinder", (0.017, 0.008), (0, 0, 0.085)),
-        )),
-        Shape("mug", "pick up the mug", (
-            Part("cylinder", (0.038, 0.045)),
-            Part("box", (0.007, 0.008, 0.030), (0.058, 0, 0)),
-            Part("box", (0.012, 0.008, 0.006), (0.046, 0, 0.026)),
-            Part("box", (0.012, 0.008, 0.006), (0.046, 0, -0.026)),
-        )),
-        Shape("drill", "pick up the drill", (
-            Part("box", (0.025, 0.070, 0.035), (0, 0.01, 0.035)),
-            Part("cylinder", (0.012, 0.030), (0, -0.085, 0.045), (90, 0, 0)),
-            Part("box", (0.018, 0.022, 0.050), (0, 0.045, -0.045), (15, 0, 0)),
-        )),
+        Shape(
+            "bottle",
+            "pick up the bottle",
+            (
+                Part("cylinder", (0.032, 0.055), (0, 0, -0.025)),
+                Part("cylinder", (0.014, 0.025), (0, 0, 0.055)),
+                Part("cylinder", (0.017, 0.008), (0, 0, 0.085)),
+            ),
+        ),
+        Shape(
+            "mug",
+            "pick up the mug",
+            (
+                Part("cylinder", (0.038, 0.045)),
+                Part("box", (0.007, 0.008, 0.030), (0.058, 0, 0)),
+                Part("box", (0.012, 0.008, 0.006), (0.046, 0, 0.026)),
+                Part("box", (0.012, 0.008, 0.006), (0.046, 0, -0.026)),
+            ),
+        ),
+        Shape(
+            "drill",
+            "pick up the drill",
+            (
+                Part("box", (0.025, 0.070, 0.035), (0, 0.01, 0.035)),
+                Part("cylinder", (0.012, 0.030), (0, -0.085, 0.045), (90, 0, 0)),
+                Part("box", (0.018, 0.022, 0.050), (0, 0.045, -0.045), (15, 0, 0)),
+            ),
+        ),
         Shape("sphere", "pick up the ball", (Part("sphere", (0.040,)),), textured=False),
         Shape("plain_box", "pick up the grey box", (Part("box", (0.035, 0.035, 0.050)),), textured=False),
     )

@@ -10,8 +10,8 @@ world pose (it may orbit slowly), the phase and contact labels, and the object m
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -73,7 +73,9 @@ def render_scene(scene: Scene) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndar
     mujoco = import_mujoco()
 
     spec, motion = scene.spec, scene.motion
-    model = mujoco.MjModel.from_xml_string(build_mjcf(SHAPES[scene.shape_name], scene.look, spec.width, spec.height, scene.fovy_deg))
+    model = mujoco.MjModel.from_xml_string(
+        build_mjcf(SHAPES[scene.shape_name], scene.look, spec.width, spec.height, scene.fovy_deg)
+    )
     data = mujoco.MjData(model)
     object_body, palm_body = model.body("object").mocapid[0], model.body("palm").mocapid[0]
     bone_bodies = [model.body(f"bone{k}").mocapid[0] for k in range(len(BONES))]
@@ -89,7 +91,8 @@ def render_scene(scene: Scene) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndar
             data.mocap_quat[palm_body] = _wxyz(motion.world_hand[t][:3, :3])
             for k, (a, b) in enumerate(BONES):
                 data.mocap_pos[bone_bodies[k]], data.mocap_quat[bone_bodies[k]] = _bone_pose(
-                    scene.joints_world[t][a], scene.joints_world[t][b])
+                    scene.joints_world[t][a], scene.joints_world[t][b]
+                )
             model.cam_pos[0] = motion.world_cam[t][:3, 3]
             model.cam_quat[0] = _wxyz(motion.world_cam[t][:3, :3] @ MJ_FROM_CV)
             mujoco.mj_forward(model, data)
@@ -123,8 +126,12 @@ def render_clip(spec: ClipSpec) -> GTVideo:
     intrinsics = (fy, fy, (spec.width - 1) / 2, (spec.height - 1) / 2)
     cam_from_world = np.linalg.inv(motion.world_cam)
     cam_obj = cam_from_world @ motion.world_obj
-    joints_world = np.stack([(hand[:3, :3] @ joints_in_hand_frame(g).T).T + hand[:3, 3]
-                             for hand, g in zip(motion.world_hand, motion.closure)])
+    joints_world = np.stack(
+        [
+            (hand[:3, :3] @ joints_in_hand_frame(g).T).T + hand[:3, 3]
+            for hand, g in zip(motion.world_hand, motion.closure)
+        ]
+    )
     joints_cam = np.einsum("tij,tkj->tki", cam_from_world[:, :3, :3], joints_world) + cam_from_world[:, None, :3, 3]
     scene = Scene(spec, shape.name, look, fovy, motion, joints_world)
     visible = np.zeros(spec.frames)
@@ -136,14 +143,24 @@ def render_clip(spec: ClipSpec) -> GTVideo:
 
     return GTVideo(
         video_id=f"synth_{spec.seed:03d}_{spec.index:03d}",
-        frames=frames(), fps=spec.fps, intrinsics=intrinsics, prompt=shape.prompt,
-        quat_xyzw=Rotation.from_matrix(cam_obj[:, :3, :3]).as_quat(), t_xyz_m=cam_obj[:, :3, 3],
-        pose_valid=np.ones(spec.frames, bool), joints_cam_m=joints_cam, joints_valid=np.ones(spec.frames, bool),
-        handedness="right", depth_scale_m=1e-4,
+        frames=frames(),
+        fps=spec.fps,
+        intrinsics=intrinsics,
+        prompt=shape.prompt,
+        quat_xyzw=Rotation.from_matrix(cam_obj[:, :3, :3]).as_quat(),
+        t_xyz_m=cam_obj[:, :3, 3],
+        pose_valid=np.ones(spec.frames, bool),
+        joints_cam_m=joints_cam,
+        joints_valid=np.ones(spec.frames, bool),
+        handedness="right",
+        depth_scale_m=1e-4,
         extra_pose_columns={
-            "visible_fraction": visible, "phase": np.array(motion.phase), "contact": motion.contact,
+            "visible_fraction": visible,
+            "phase": np.array(motion.phase),
+            "contact": motion.contact,
             "cam_quat_xyzw": Rotation.from_matrix(motion.world_cam[:, :3, :3]).as_quat(),
-            "cam_t_xyz_m": motion.world_cam[:, :3, 3], "shape": np.array([shape.name] * spec.frames),
+            "cam_t_xyz_m": motion.world_cam[:, :3, 3],
+            "shape": np.array([shape.name] * spec.frames),
         },
         mesh=shape_mesh(shape),
     )

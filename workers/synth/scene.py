@@ -36,7 +36,9 @@ def random_look(rng: np.random.Generator) -> Look:
 
     skin = (float(rng.uniform(0.55, 0.95)), float(rng.uniform(0.40, 0.70)), float(rng.uniform(0.30, 0.55)))
     light = rng.normal(size=3) * [0.4, 0.4, 0.2] + [0, 0, -1]
-    return Look((colour(), colour()), (colour(), colour()), skin, tuple(float(v) for v in light / np.linalg.norm(light)))
+    return Look(
+        (colour(), colour()), (colour(), colour()), skin, tuple(float(v) for v in light / np.linalg.norm(light))
+    )
 
 
 def _fmt(values) -> str:
@@ -50,15 +52,16 @@ def bone_half_lengths() -> list[float]:
 
 
 def build_mjcf(shape: Shape, look: Look, width: int, height: int, fovy_deg: float) -> str:
-    from workers.synth.objects import part_matrix
     from scipy.spatial.transform import Rotation
+
+    from workers.synth.objects import part_matrix
 
     object_material = "object_textured" if shape.textured else "object_flat"
     object_geoms = []
     for part in shape.parts:
         transform = part_matrix(part)
         quat_wxyz = Rotation.from_matrix(transform[:3, :3]).as_quat(scalar_first=True)
-        size = part.size if part.kind != "cylinder" else part.size
+        size = part.size
         object_geoms.append(
             f'<geom type="{part.kind}" size="{_fmt(size)}" pos="{_fmt(transform[:3, 3])}" quat="{_fmt(quat_wxyz)}" '
             f'material="{object_material}" group="{OBJECT_GROUP}" contype="0" conaffinity="0"/>'

@@ -2,9 +2,13 @@
 
 from workers.backends import BackendRegistry
 
-HANDS_BACKENDS = BackendRegistry("hands", default="mediapipe", modules={
-    "mediapipe": "workers.backends.hands.mediapipe",
-    "wilor": "workers.backends.hands.wilor",
-    "provided": "workers.backends.hands.provided",
-    "synthetic": "workers.backends.hands.synthetic",
-})
+HANDS_BACKENDS = BackendRegistry(
+    "hands",
+    default="mediapipe",
+    modules={
+        "mediapipe": "workers.backends.hands.mediapipe",
+        "wilor": "workers.backends.hands.wilor",
+        "provided": "workers.backends.hands.provided",
+        "synthetic": "workers.backends.hands.synthetic",
+    },
+)

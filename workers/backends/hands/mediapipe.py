@@ -32,7 +32,9 @@ class Params(BackendParams):
     min_tracking_confidence: float = Field(0.5, ge=0, le=1)
     max_num_hands: int = Field(2, ge=1)
     select: Literal["most_confident", "left", "right"] = "most_confident"
-    mirrored: bool = Field(False, description="the footage is mirrored (selfie view): keep MediaPipe's handedness labels")
+    mirrored: bool = Field(
+        False, description="the footage is mirrored (selfie view): keep MediaPipe's handedness labels"
+    )
 
     def identity(self) -> dict:
         from importlib.metadata import version
@@ -46,11 +48,21 @@ def camera_joints(world: np.ndarray, pixels: np.ndarray, intrinsics: Intrinsics)
 
     fx, fy, cx, cy = intrinsics
     k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    ok, rvec, tvec = cv2.solvePnP(world.astype(np.float64), pixels.astype(np.float64), k, None, flags=cv2.SOLVEPNP_SQPNP)
+    ok, rvec, tvec = cv2.solvePnP(
+        world.astype(np.float64), pixels.astype(np.float64), k, None, flags=cv2.SOLVEPNP_SQPNP
+    )
     if not ok:
         return None
-    ok, rvec, tvec = cv2.solvePnP(world.astype(np.float64), pixels.astype(np.float64), k, None, rvec, tvec,
-                                  useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)
+    ok, rvec, tvec = cv2.solvePnP(
+        world.astype(np.float64),
+        pixels.astype(np.float64),
+        k,
+        None,
+        rvec,
+        tvec,
+        useExtrinsicGuess=True,
+        flags=cv2.SOLVEPNP_ITERATIVE,
+    )
     rotation, _ = cv2.Rodrigues(rvec)
     joints = world @ rotation.T + tvec.reshape(1, 3)
     return joints if ok and (joints[:, 2] > 0).all() else None
@@ -64,9 +76,13 @@ class Backend:
         import mediapipe as mp
 
         p = self.params
-        return mp.solutions.hands.Hands(static_image_mode=static_images, max_num_hands=p.max_num_hands,
-                                        model_complexity=p.model_complexity, min_detection_confidence=p.min_detection_confidence,
-                                        min_tracking_confidence=p.min_tracking_confidence)
+        return mp.solutions.hands.Hands(
+            static_image_mode=static_images,
+            max_num_hands=p.max_num_hands,
+            model_complexity=p.model_complexity,
+            min_detection_confidence=p.min_detection_confidence,
+            min_tracking_confidence=p.min_tracking_confidence,
+        )
 
     def detect(self, tracker, rgb: np.ndarray, intrinsics: Intrinsics) -> HandDetection | None:
         """The selected hand in one RGB frame (H, W, 3) uint8, or None."""
@@ -75,7 +91,9 @@ class Backend:
             return None
         height, width = rgb.shape[:2]
         candidates = []
-        for image_lm, world_lm, handed in zip(result.multi_hand_landmarks, result.multi_hand_world_landmarks, result.multi_handedness):
+        for image_lm, world_lm, handed in zip(
+            result.multi_hand_landmarks, result.multi_hand_world_landmarks, result.multi_handedness
+        ):
             label = handed.classification[0].label.lower()
             if not self.params.mirrored:
                 label = {"left": "right", "right": "left"}.get(label, label)

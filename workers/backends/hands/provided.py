@@ -25,7 +25,14 @@ class Backend:
         self.params = params
 
     def estimate(self, video: VideoItem, frames: Frames) -> HandTrack:
-        joints, valid, handedness = GroundTruth.of(video, f"hands backend {self.params.name!r}").hands_at(frames.source_frame_index)
+        joints, valid, handedness = GroundTruth.of(video, f"hands backend {self.params.name!r}").hands_at(
+            frames.source_frame_index
+        )
         joints = np.where(valid[:, None, None], joints, np.nan)
-        return HandTrack(detected=valid, joints_px=project(joints, frames.intrinsics), joints_cam=joints,
-                         handedness=[handedness] * len(valid), score=np.where(valid, self.score, 0.0))
+        return HandTrack(
+            detected=valid,
+            joints_px=project(joints, frames.intrinsics),
+            joints_cam=joints,
+            handedness=[handedness] * len(valid),
+            score=np.where(valid, self.score, 0.0),
+        )

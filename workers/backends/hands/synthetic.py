@@ -50,9 +50,16 @@ class Backend(provided.Backend):
         root = rng.normal(scale=p.root_noise_m, size=(count, 1, 3)) * np.array([0.3, 0.3, 1.0])
         noisy = exact.joints_cam + bias + root + rng.normal(scale=p.joint_noise_m, size=exact.joints_cam.shape)
         pixel_scale = max(frames.width, frames.height) / 640.0
-        pixels = project(noisy, frames.intrinsics) + rng.normal(scale=p.pixel_noise * pixel_scale, size=(count, NUM_JOINTS, 2))
+        pixels = project(noisy, frames.intrinsics) + rng.normal(
+            scale=p.pixel_noise * pixel_scale, size=(count, NUM_JOINTS, 2)
+        )
         detected = exact.detected & (rng.uniform(size=count) >= p.drop_probability)
         noisy[~detected] = np.nan
         pixels[~detected] = np.nan
-        return HandTrack(detected=detected, joints_px=pixels, joints_cam=noisy, handedness=exact.handedness,
-                         score=np.where(detected, self.score, 0.0))
+        return HandTrack(
+            detected=detected,
+            joints_px=pixels,
+            joints_cam=noisy,
+            handedness=exact.handedness,
+            score=np.where(detected, self.score, 0.0),
+        )

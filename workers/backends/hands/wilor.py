@@ -67,18 +67,27 @@ class Backend:
         self.params = params
         folder = os.path.join(os.path.expanduser(params.pretrained_dir), "pretrained_models")
         if missing := [f for f in WEIGHT_FILES if not os.path.isfile(os.path.join(folder, f))]:
-            raise StageError("no_checkpoint", f"{WEIGHTS_KEY}: {folder} lacks {', '.join(missing)}; put WiLoR's "
-                                              "wilor_final.ckpt and detector.pt, MANO_RIGHT.pkl (MANO website) and "
-                                              "mano_mean_params.npz there")
+            raise StageError(
+                "no_checkpoint",
+                f"{WEIGHTS_KEY}: {folder} lacks {', '.join(missing)}; put WiLoR's "
+                "wilor_final.ckpt and detector.pt, MANO_RIGHT.pkl (MANO website) and "
+                "mano_mean_params.npz there",
+            )
         try:
             from wilor_mini.pipelines.wilor_hand_pose3d_estimation_pipeline import WiLorHandPose3dEstimationPipeline
         except ImportError as exc:
-            raise StageError("missing_package", f"stages.hands.backend 'wilor' needs WiLoR-mini, which is not installed "
-                                                f"({exc}): {INSTALL_HINT}") from exc
+            raise StageError(
+                "missing_package",
+                f"stages.hands.backend 'wilor' needs WiLoR-mini, which is not installed ({exc}): {INSTALL_HINT}",
+            ) from exc
         import torch
 
-        self.pipe = WiLorHandPose3dEstimationPipeline(device=torch.device(torch_device(params.device)), dtype=torch.float32,
-                                                      wilor_pretrained_dir=os.path.expanduser(params.pretrained_dir), verbose=False)
+        self.pipe = WiLorHandPose3dEstimationPipeline(
+            device=torch.device(torch_device(params.device)),
+            dtype=torch.float32,
+            wilor_pretrained_dir=os.path.expanduser(params.pretrained_dir),
+            verbose=False,
+        )
 
     def detect(self, rgb: np.ndarray, intrinsics: Intrinsics) -> HandDetection | None:
         boxes = self.pipe.hand_detector(rgb, conf=self.params.hand_conf, verbose=False)[0].boxes.data.cpu().numpy()

@@ -2,10 +2,14 @@
 
 from workers.backends import BackendRegistry
 
-MASK_BACKENDS = BackendRegistry("mask", default="classical", modules={
-    "classical": "workers.backends.mask.classical",
-    "sam3": "workers.backends.mask.sam3",
-    "sam2": "workers.backends.mask.sam2",
-    "provided": "workers.backends.mask.provided",
-    "synthetic": "workers.backends.mask.synthetic",
-})
+MASK_BACKENDS = BackendRegistry(
+    "mask",
+    default="classical",
+    modules={
+        "classical": "workers.backends.mask.classical",
+        "sam3": "workers.backends.mask.sam3",
+        "sam2": "workers.backends.mask.sam2",
+        "provided": "workers.backends.mask.provided",
+        "synthetic": "workers.backends.mask.synthetic",
+    },
+)

@@ -34,11 +34,17 @@ SKELETON = HAND_BONES + KNUCKLE_LINE
 class Params(BackendParams):
     name: Literal["classical"] = "classical"
     grabcut_iterations: int = Field(4, ge=1)
-    seed_radius: float = Field(0.6, gt=0, description="seed disc radius as a fraction of the wrist-to-fingertips distance")
-    min_keep: float = Field(0.3, ge=0, le=1, description="a propagated mask smaller than this share of the previous one is re-seeded")
+    seed_radius: float = Field(
+        0.6, gt=0, description="seed disc radius as a fraction of the wrist-to-fingertips distance"
+    )
+    min_keep: float = Field(
+        0.3, ge=0, le=1, description="a propagated mask smaller than this share of the previous one is re-seeded"
+    )
 
 
-def seed_labels(shape: tuple[int, int], joints: np.ndarray, radius_fraction: float) -> tuple[np.ndarray, np.ndarray, tuple]:
+def seed_labels(
+    shape: tuple[int, int], joints: np.ndarray, radius_fraction: float
+) -> tuple[np.ndarray, np.ndarray, tuple]:
     """GrabCut labels from a hand: (labels, seed disc, rect)."""
     import cv2
 
@@ -52,8 +58,13 @@ def seed_labels(shape: tuple[int, int], joints: np.ndarray, radius_fraction: flo
     labels[disc > 0] = cv2.GC_PR_FGD
     skeleton = np.zeros(shape, np.uint8)
     for a, b in SKELETON:
-        cv2.line(skeleton, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])), 1,
-                 max(2, int(scale / 8)))
+        cv2.line(
+            skeleton,
+            tuple(int(v) for v in np.round(joints[a])),
+            tuple(int(v) for v in np.round(joints[b])),
+            1,
+            max(2, int(scale / 8)),
+        )
     labels[skeleton > 0] = cv2.GC_BGD
     points = np.vstack([joints, centre + radius * np.array([[1, 0], [-1, 0], [0, 1], [0, -1]])])
     low = np.clip(points.min(axis=0) - 0.3 * scale, 0, [width - 1, height - 1]).astype(int)
@@ -72,7 +83,15 @@ def grabcut(rgb: np.ndarray, labels: np.ndarray, iterations: int) -> np.ndarray:
     labels = labels.copy()
     background, foreground = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
     try:
-        cv2.grabCut(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), labels, None, background, foreground, iterations, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(
+            cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
+            labels,
+            None,
+            background,
+            foreground,
+            iterations,
+            cv2.GC_INIT_WITH_MASK,
+        )
     except cv2.error:
         return np.zeros(labels.shape, bool)
     return (labels == cv2.GC_FGD) | (labels == cv2.GC_PR_FGD)
@@ -104,8 +123,13 @@ def refit(rgb: np.ndarray, prior: np.ndarray, joints: np.ndarray | None, iterati
     if joints is not None:
         scale = max(4.0, hand_scale(joints))
         for a, b in SKELETON:
-            cv2.line(labels, tuple(int(v) for v in np.round(joints[a])), tuple(int(v) for v in np.round(joints[b])),
-                     int(cv2.GC_BGD), max(2, int(scale / 8)))
+            cv2.line(
+                labels,
+                tuple(int(v) for v in np.round(joints[a])),
+                tuple(int(v) for v in np.round(joints[b])),
+                int(cv2.GC_BGD),
+                max(2, int(scale / 8)),
+            )
     mask = grabcut(rgb, labels, iterations)
     ys, xs = np.nonzero(prior)
     centre = np.array([xs.mean(), ys.mean()]) if len(xs) else None

@@ -1,4 +1,4 @@
-"""mask ``provided``: the object masks a dataset ships (its ground truth ``masks.parquet``, label 1), used as they are."""
+"""mask ``provided``: the object masks a dataset ships (its ground truth's ``masks.parquet``, label 1), as they are."""
 
 from __future__ import annotations
 
@@ -24,6 +24,8 @@ class Backend:
 
     def segment(self, video: VideoItem, frames: Frames, hands: HandTrack) -> MaskTrack:
         truth = GroundTruth.of(video, f"mask backend {self.params.name!r}")
-        masks = [resize_nearest(decode_labels(png), frames.width, frames.height) == GT_OBJECT_LABEL
-                 for png in truth.labels_at(frames.source_frame_index)]
+        masks = [
+            resize_nearest(decode_labels(png), frames.width, frames.height) == GT_OBJECT_LABEL
+            for png in truth.labels_at(frames.source_frame_index)
+        ]
         return MaskTrack(list(masks), np.ones(len(masks)))

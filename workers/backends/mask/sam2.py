@@ -39,24 +39,34 @@ class Backend:
 
         self.params = params
         self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(Sam2VideoModel, Sam2VideoProcessor, params.model, "SAM 2 video model", MODEL_KEY,
-                                                     self.device)
+        self.model, self.processor = load_pretrained(
+            Sam2VideoModel, Sam2VideoProcessor, params.model, "SAM 2 video model", MODEL_KEY, self.device
+        )
 
-    def propagate(self, images: list[np.ndarray], frame: int, points: np.ndarray, labels: list[int]) -> list[tuple[np.ndarray | None, float]]:
+    def propagate(
+        self, images: list[np.ndarray], frame: int, points: np.ndarray, labels: list[int]
+    ) -> list[tuple[np.ndarray | None, float]]:
         """Prompt ``points`` (K, 2) pixels with ``labels`` (1 object, 0 not) on ``frame``, then propagate
         both ways: per frame the mask (None where SAM 2 scores the object absent) and the object score."""
         import torch
 
         height, width = images[0].shape[:2]
         session = self.processor.init_video_session(video=images, inference_device=self.device, dtype=torch.float32)
-        self.processor.add_inputs_to_inference_session(inference_session=session, frame_idx=frame, obj_ids=1,
-                                                       input_points=[[points.tolist()]], input_labels=[[list(labels)]])
+        self.processor.add_inputs_to_inference_session(
+            inference_session=session,
+            frame_idx=frame,
+            obj_ids=1,
+            input_points=[[points.tolist()]],
+            input_labels=[[list(labels)]],
+        )
         results: list[tuple[np.ndarray | None, float]] = [(None, 0.0)] * len(images)
         with torch.inference_mode():
             self.model(inference_session=session, frame_idx=frame)
             for reverse in (False, True):
                 for output in self.model.propagate_in_video_iterator(session, start_frame_idx=frame, reverse=reverse):
-                    mask = self.processor.post_process_masks([output.pred_masks], original_sizes=[[height, width]], binarize=True)[0]
+                    mask = self.processor.post_process_masks(
+                        [output.pred_masks], original_sizes=[[height, width]], binarize=True
+                    )[0]
                     score = float(torch.sigmoid(output.object_score_logits.float()).reshape(-1)[0])
                     results[output.frame_idx] = (mask[0, 0].cpu().numpy() if score >= 0.5 else None, score)
         return results

@@ -36,7 +36,9 @@ ARTICLES = ("the", "a", "an")
 class Params(DeviceParams, BackendParams):
     name: Literal["sam3"] = "sam3"
     model: str = Field("facebook/sam3", description="SAM 3 checkpoint: a local directory or a hub id")
-    text: str | None = Field(None, description="what to segment (a noun phrase); default: the object phrase of the video's prompt")
+    text: str | None = Field(
+        None, description="what to segment (a noun phrase); default: the object phrase of the video's prompt"
+    )
 
     def identity(self) -> dict:
         return {"model": weights_identity(self.model)}
@@ -56,7 +58,9 @@ def mask_centroid(mask: np.ndarray) -> np.ndarray:
     return np.array([xs.mean(), ys.mean()]) if len(xs) else np.full(2, np.nan)
 
 
-def nearest_track(centroids: dict[int, np.ndarray], hand_points: np.ndarray, scores: dict[int, np.ndarray]) -> int | None:
+def nearest_track(
+    centroids: dict[int, np.ndarray], hand_points: np.ndarray, scores: dict[int, np.ndarray]
+) -> int | None:
     """The track whose centroid is nearest the hand: the smallest median distance (pixels) over the
     frames where both are seen. Tracks never seen with the hand rank after those, by mean score.
 
@@ -80,10 +84,13 @@ class Backend:
 
         self.params = params
         self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", MODEL_KEY,
-                                                     self.device)
+        self.model, self.processor = load_pretrained(
+            Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", MODEL_KEY, self.device
+        )
 
-    def tracks(self, images: list[np.ndarray], text: str) -> tuple[dict[int, list], dict[int, np.ndarray], dict[int, np.ndarray]]:
+    def tracks(
+        self, images: list[np.ndarray], text: str
+    ) -> tuple[dict[int, list], dict[int, np.ndarray], dict[int, np.ndarray]]:
         """Every track SAM 3 finds for ``text``: per object id and frame, a bit-packed mask (or None), a
         score and the mask's centroid (NaN where the track is absent)."""
         import torch
@@ -97,7 +104,9 @@ class Backend:
         with torch.inference_mode():
             for output in self.model.propagate_in_video_iterator(inference_session=session):
                 frame = self.processor.postprocess_outputs(session, output)
-                for track, score, mask in zip(frame["object_ids"].tolist(), frame["scores"].tolist(), frame["masks"].cpu().numpy()):
+                for track, score, mask in zip(
+                    frame["object_ids"].tolist(), frame["scores"].tolist(), frame["masks"].cpu().numpy()
+                ):
                     masks.setdefault(track, [None] * count)[output.frame_idx] = np.packbits(mask)
                     scores.setdefault(track, np.full(count, np.nan))[output.frame_idx] = score
                     centroids.setdefault(track, np.full((count, 2), np.nan))[output.frame_idx] = mask_centroid(mask)
@@ -106,14 +115,21 @@ class Backend:
     def segment(self, video: VideoItem, frames: Frames, hands: HandTrack) -> MaskTrack:
         text = self.params.text or object_phrase(video.prompt)
         if not text:
-            raise StageError("no_prompt", f"video {video.video_id!r} has no prompt to name the object; set "
-                                          "stages.mask.backend.text (for example 'mug') or give the video a prompt in the manifest")
+            raise StageError(
+                "no_prompt",
+                f"video {video.video_id!r} has no prompt to name the object; set "
+                "stages.mask.backend.text (for example 'mug') or give the video a prompt in the manifest",
+            )
         images = frames.images
         shape = images[0].shape[:2]
-        hand_points = np.array([grasp_centre(j) if (j := hands.joints_px_at(k)) is not None else [np.nan, np.nan]
-                                for k in range(len(images))])
+        hand_points = np.array(
+            [
+                grasp_centre(j) if (j := hands.joints_px_at(k)) is not None else [np.nan, np.nan]
+                for k in range(len(images))
+            ]
+        )
         packed, scores, centroids = self.tracks(images, text)
-        unpack = lambda bits: np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)  # noqa: E731
+        unpack = lambda bits: np.unpackbits(bits, count=shape[0] * shape[1]).reshape(shape).astype(bool)
         chosen = nearest_track(centroids, hand_points, scores)
         if chosen is None:
             return MaskTrack.empty(len(images))

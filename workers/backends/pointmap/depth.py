@@ -30,10 +30,14 @@ MODEL_KEY = "stages.pointmap.backend.model"
 
 class Params(DeviceParams, BackendParams):
     name: Literal["depth"] = "depth"
-    model: str = Field("depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
-                       description="metric depth checkpoint: a local directory or a hub id")
+    model: str = Field(
+        "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
+        description="metric depth checkpoint: a local directory or a hub id",
+    )
     batch_size: int = Field(4, ge=1)
-    use_predicted_focal: bool = Field(True, description="Depth Pro: use its focal length when the manifest had no intrinsics")
+    use_predicted_focal: bool = Field(
+        True, description="Depth Pro: use its focal length when the manifest had no intrinsics"
+    )
 
     def identity(self) -> dict:
         return {"model": weights_identity(self.model)}
@@ -48,12 +52,16 @@ class Backend:
 
         self.params = params
         self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(AutoModelForDepthEstimation, AutoImageProcessor, params.model, "depth model",
-                                                     MODEL_KEY, self.device)
+        self.model, self.processor = load_pretrained(
+            AutoModelForDepthEstimation, AutoImageProcessor, params.model, "depth model", MODEL_KEY, self.device
+        )
         kind = getattr(self.model.config, "depth_estimation_type", "metric")
         if kind != "metric":
-            raise StageError("not_metric", f"{params.model!r} predicts {kind} depth, not metres; set {MODEL_KEY} to a metric "
-                                           "checkpoint (Depth Anything V2 Metric, Depth Pro)")
+            raise StageError(
+                "not_metric",
+                f"{params.model!r} predicts {kind} depth, not metres; set {MODEL_KEY} to a metric "
+                "checkpoint (Depth Anything V2 Metric, Depth Pro)",
+            )
 
     def predict(self, images: list[np.ndarray]) -> tuple[list[np.ndarray], list[float | None]]:
         """Per image, depth in metres at the image size, and the predicted focal length in pixels (or None)."""

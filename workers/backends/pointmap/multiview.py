@@ -77,19 +77,27 @@ def from_vggt(outputs: dict, image_size: tuple[int, int]) -> ChunkGeometry:
     from vggt.utils.pose_enc import pose_encoding_to_extri_intri
 
     extrinsic, _ = pose_encoding_to_extri_intri(outputs["pose_enc"], image_size)
-    return from_extrinsics(outputs["world_points"][0].detach().float().cpu().numpy(),
-                           outputs["world_points_conf"][0].detach().float().cpu().numpy(), extrinsic[0].detach().cpu().numpy())
+    return from_extrinsics(
+        outputs["world_points"][0].detach().float().cpu().numpy(),
+        outputs["world_points_conf"][0].detach().float().cpu().numpy(),
+        extrinsic[0].detach().cpu().numpy(),
+    )
 
 
 def from_pi3(outputs: dict) -> ChunkGeometry:
     """Pi3 and Flow3R share this output format."""
     conf = outputs["conf"][0].detach().float().cpu().numpy()
     conf = 1.0 / (1.0 + np.exp(-conf[..., 0] if conf.ndim == 4 else -conf))
-    return ChunkGeometry(outputs["points"][0].detach().float().cpu().numpy(), conf,
-                         outputs["camera_poses"][0].detach().float().cpu().numpy().astype(np.float64))
+    return ChunkGeometry(
+        outputs["points"][0].detach().float().cpu().numpy(),
+        conf,
+        outputs["camera_poses"][0].detach().float().cpu().numpy().astype(np.float64),
+    )
 
 
-def transform_geometry(geometry: ChunkGeometry, scale: float, rotation: np.ndarray, translation: np.ndarray) -> ChunkGeometry:
+def transform_geometry(
+    geometry: ChunkGeometry, scale: float, rotation: np.ndarray, translation: np.ndarray
+) -> ChunkGeometry:
     """Apply x -> s R x + t to the points and to the camera positions (orientations rotate by R)."""
     points = scale * geometry.points.astype(np.float64) @ rotation.T + translation
     poses = geometry.cam_to_world.copy()
@@ -98,7 +106,9 @@ def transform_geometry(geometry: ChunkGeometry, scale: float, rotation: np.ndarr
     return ChunkGeometry(points.astype(np.float32), geometry.confidence, poses)
 
 
-def weighted_umeyama(source: np.ndarray, target: np.ndarray, weights: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+def weighted_umeyama(
+    source: np.ndarray, target: np.ndarray, weights: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray]:
     """(s, R, t) minimising sum w |s R source + t - target|^2."""
     w = weights / weights.sum()
     mu_s, mu_t = w @ source, w @ target
@@ -112,7 +122,9 @@ def weighted_umeyama(source: np.ndarray, target: np.ndarray, weights: np.ndarray
     return scale, rotation, mu_t - scale * rotation @ mu_s
 
 
-def join_chunks(ranges: list[tuple[int, int]], chunks: list[ChunkGeometry], keep_fraction: float = 0.5) -> ChunkGeometry:
+def join_chunks(
+    ranges: list[tuple[int, int]], chunks: list[ChunkGeometry], keep_fraction: float = 0.5
+) -> ChunkGeometry:
     """The whole video's geometry in frame 0's camera, from chunks predicted over ``ranges``."""
     first = np.linalg.inv(chunks[0].cam_to_world[0])
     joined = transform_geometry(chunks[0], 1.0, first[:3, :3], first[:3, 3])
@@ -141,7 +153,9 @@ def join_chunks(ranges: list[tuple[int, int]], chunks: list[ChunkGeometry], keep
 
 class Params(DeviceParams, BackendParams):
     name: Literal["vggt", "pi3", "flow3r"]
-    checkpoint: str = Field(description="weights: a local file (.pt / .bin / .safetensors) or, for vggt and pi3, a hub id")
+    checkpoint: str = Field(
+        description="weights: a local file (.pt / .bin / .safetensors) or, for vggt and pi3, a hub id"
+    )
     chunk: int = Field(60, ge=2, description="frames per forward pass")
     overlap: int = Field(10, ge=1, description="frames shared by consecutive chunks (their Sim(3) join)")
     long_side: int = Field(518, ge=14, description="model input long side in pixels (rounded to a multiple of 14)")
@@ -160,10 +174,15 @@ class Backend:
         self.device = torch_device(params.device)
         module = {"vggt": "vggt.models.vggt", "pi3": "pi3.models.pi3", "flow3r": "flow3r.models.flow3r"}[params.name]
         try:
-            cls = getattr(importlib.import_module(module), {"vggt": "VGGT", "pi3": "Pi3", "flow3r": "Flow3r"}[params.name])
+            cls = getattr(
+                importlib.import_module(module), {"vggt": "VGGT", "pi3": "Pi3", "flow3r": "Flow3r"}[params.name]
+            )
         except ImportError as exc:
-            raise StageError("missing_package", f"stages.pointmap.backend {params.name!r} needs its package, which is not "
-                                                f"installed ({exc}): {INSTALL[params.name]}") from exc
+            raise StageError(
+                "missing_package",
+                f"stages.pointmap.backend {params.name!r} needs its package, which is not "
+                f"installed ({exc}): {INSTALL[params.name]}",
+            ) from exc
         self.model = self._load(cls, params.checkpoint).to(self.device).eval()
 
     def _load(self, cls, checkpoint: str):
@@ -185,9 +204,11 @@ class Backend:
         if hasattr(cls, "from_pretrained"):
             try:
                 return cls.from_pretrained(checkpoint)
-            except Exception as exc:  # noqa: BLE001 - any hub failure means the same to the user
+            except Exception as exc:
                 raise StageError("no_checkpoint", f"{key}: cannot load {checkpoint!r} ({exc})") from exc
-        raise StageError("no_checkpoint", f"{key}: {checkpoint!r} is not a file; {self.params.name} loads only local weights")
+        raise StageError(
+            "no_checkpoint", f"{key}: {checkpoint!r} is not a file; {self.params.name} loads only local weights"
+        )
 
     def predict(self, images) -> ChunkGeometry:
         import torch
@@ -207,7 +228,9 @@ class Backend:
         images = frames.images
         scale = p.long_side / max(frames.width, frames.height)
         width, height = (max(14, int(round(v * scale / 14)) * 14) for v in (frames.width, frames.height))
-        batch = torch.from_numpy(np.stack([cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA) for img in images]))
+        batch = torch.from_numpy(
+            np.stack([cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA) for img in images])
+        )
         batch = batch.permute(0, 3, 1, 2).float() / 255.0
         ranges = chunk_ranges(len(images), p.chunk, p.overlap)
         geometry = join_chunks(ranges, [self.predict(batch[a:b]) for a, b in ranges])
@@ -224,5 +247,10 @@ class Backend:
             points.append(world @ cam_from_world[:3, :3].T + cam_from_world[:3, 3])
             confidence.append(float(np.mean(geometry.confidence[k][small])) if small.any() else 0.0)
         cam0_from_cam = world_from_cam0 @ geometry.cam_to_world
-        return PointTrack.from_clouds(points, confidence, matrix_to_quat(cam0_from_cam[:, :3, :3]), cam0_from_cam[:, :3, 3],
-                                      np.ones(len(points), bool))
+        return PointTrack.from_clouds(
+            points,
+            confidence,
+            matrix_to_quat(cam0_from_cam[:, :3, :3]),
+            cam0_from_cam[:, :3, 3],
+            np.ones(len(points), bool),
+        )

@@ -7,7 +7,8 @@ camera motion is estimated (poses marked invalid).
 
 from __future__ import annotations
 
-from typing import Iterable, Literal
+from collections.abc import Iterable
+from typing import Literal
 
 import numpy as np
 
@@ -31,13 +32,19 @@ class Backend:
     def depth_pngs(self, video: VideoItem, frames: Frames) -> tuple[list[bytes], float]:
         """Per decoded frame the depth PNG, and the depth unit in metres."""
         if video.depth_uri is None:
-            raise StageError("no_depth", f"the rgbd backend needs depth for {video.video_id!r}: give the manifest a 'depth_uri' "
-                                         "column pointing to its depth.parquet, or choose another stages.pointmap.backend")
+            raise StageError(
+                "no_depth",
+                f"the rgbd backend needs depth for {video.video_id!r}: give the manifest a 'depth_uri' "
+                "column pointing to its depth.parquet, or choose another stages.pointmap.backend",
+            )
         try:
             return read_depth_table(video.depth_uri, frames.source_frame_index)
         except FileNotFoundError:
-            raise StageError("no_depth", f"the depth file {video.depth_uri!r} of {video.video_id!r} does not exist; fix the "
-                                         "manifest's depth_uri or choose another stages.pointmap.backend") from None
+            raise StageError(
+                "no_depth",
+                f"the depth file {video.depth_uri!r} of {video.video_id!r} does not exist; fix the "
+                "manifest's depth_uri or choose another stages.pointmap.backend",
+            ) from None
 
     def depths(self, video: VideoItem, frames: Frames) -> Iterable[np.ndarray]:
         """Per decoded frame (H, W) depth in metres at the decoded size (0: none)."""

@@ -35,7 +35,9 @@ class Params(BackendParams):
     side_inputs: ClassVar[tuple[str, ...]] = ("gt_uri",)
     seed: int = 0
     depth_noise: float = Field(0.01, ge=0, description="per-pixel multiplicative depth noise (standard deviation)")
-    scale_range: tuple[float, float] = Field((0.7, 1.4), description="per-video unknown scale, log-uniform in this range")
+    scale_range: tuple[float, float] = Field(
+        (0.7, 1.4), description="per-video unknown scale, log-uniform in this range"
+    )
     hole_fraction: float = Field(0.05, ge=0, lt=1, description="fraction of pixels without depth, in blobs")
 
 
@@ -72,4 +74,8 @@ class Backend(rgbd.Backend):
             return np.tile(IDENTITY_XYZW, (count, 1)), np.zeros((count, 3)), np.zeros(count, bool)
         world_cam_r, world_cam_t = Rotation.from_quat(poses[0]), poses[1]
         first_r, first_t = world_cam_r[0], world_cam_t[0]
-        return (first_r.inv() * world_cam_r).as_quat(), first_r.inv().apply(world_cam_t - first_t) * scale, np.ones(count, bool)
+        return (
+            (first_r.inv() * world_cam_r).as_quat(),
+            first_r.inv().apply(world_cam_t - first_t) * scale,
+            np.ones(count, bool),
+        )
