@@ -7,6 +7,8 @@ import os
 from typing import Any
 
 from pipeline.stage import StageError
+from workers.backends import BackendParams
+from workers.devices import DeviceParams, torch_device
 
 
 def weights_identity(name: str) -> Any:
@@ -39,3 +41,22 @@ def load_pretrained(model_cls, processor_cls, name: str, what: str, config_key: 
             "saved with save_pretrained, or to a hub id on a machine that can reach the hub",
         ) from exc
     return model, processor
+
+
+class PretrainedParams(DeviceParams, BackendParams):
+    """Params of a backend that runs a transformers checkpoint named by ``model`` (a local directory or a
+    hub id) on ``device``; the checkpoint's files (sizes and times) go into the cache key."""
+
+    model: str
+
+    def identity(self) -> dict[str, Any]:
+        return {"model": weights_identity(self.model)}
+
+
+def load_backend_model(
+    params: PretrainedParams, model_cls, processor_cls, what: str, config_key: str
+) -> tuple[str, Any, Any]:
+    """(torch device, model, processor) of a ``PretrainedParams`` backend, loaded once per worker."""
+    device = torch_device(params.device)
+    model, processor = load_pretrained(model_cls, processor_cls, params.model, what, config_key, device)
+    return device, model, processor

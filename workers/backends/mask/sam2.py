@@ -15,32 +15,24 @@ import numpy as np
 from pydantic import Field
 
 from pipeline.corpus import VideoItem
-from workers.backends import BackendParams
 from workers.backends.mask.sam3 import MODEL_KEY
-from workers.devices import DeviceParams
 from workers.geometry.hand import grasp_centre
-from workers.pretrained import load_pretrained, weights_identity
+from workers.pretrained import PretrainedParams, load_backend_model
 from workers.tracks import Frames, HandTrack, MaskTrack
 
 
-class Params(DeviceParams, BackendParams):
+class Params(PretrainedParams):
     name: Literal["sam2"] = "sam2"
     model: str = Field("facebook/sam2.1-hiera-tiny", description="SAM 2 checkpoint: a local directory or a hub id")
-
-    def identity(self) -> dict:
-        return {"model": weights_identity(self.model)}
 
 
 class Backend:
     def __init__(self, params: Params):
         from transformers import Sam2VideoModel, Sam2VideoProcessor
 
-        from workers.devices import torch_device
-
         self.params = params
-        self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(
-            Sam2VideoModel, Sam2VideoProcessor, params.model, "SAM 2 video model", MODEL_KEY, self.device
+        self.device, self.model, self.processor = load_backend_model(
+            params, Sam2VideoModel, Sam2VideoProcessor, "SAM 2 video model", MODEL_KEY
         )
 
     def propagate(

@@ -23,25 +23,20 @@ from pydantic import Field
 
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
-from workers.backends import BackendParams
-from workers.devices import DeviceParams
 from workers.geometry.hand import grasp_centre
-from workers.pretrained import load_pretrained, weights_identity
+from workers.pretrained import PretrainedParams, load_backend_model
 from workers.tracks import Frames, HandTrack, MaskTrack
 
 MODEL_KEY = "stages.mask.backend.model"
 ARTICLES = ("the", "a", "an")
 
 
-class Params(DeviceParams, BackendParams):
+class Params(PretrainedParams):
     name: Literal["sam3"] = "sam3"
     model: str = Field("facebook/sam3", description="SAM 3 checkpoint: a local directory or a hub id")
     text: str | None = Field(
         None, description="what to segment (a noun phrase); default: the object phrase of the video's prompt"
     )
-
-    def identity(self) -> dict:
-        return {"model": weights_identity(self.model)}
 
 
 def object_phrase(prompt: str | None) -> str | None:
@@ -80,12 +75,9 @@ class Backend:
     def __init__(self, params: Params):
         from transformers import Sam3VideoModel, Sam3VideoProcessor
 
-        from workers.devices import torch_device
-
         self.params = params
-        self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(
-            Sam3VideoModel, Sam3VideoProcessor, params.model, "SAM 3 video model", MODEL_KEY, self.device
+        self.device, self.model, self.processor = load_backend_model(
+            params, Sam3VideoModel, Sam3VideoProcessor, "SAM 3 video model", MODEL_KEY
         )
 
     def tracks(

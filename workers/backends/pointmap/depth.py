@@ -19,16 +19,14 @@ from pydantic import Field
 
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
-from workers.backends import BackendParams
-from workers.devices import DeviceParams
 from workers.geometry.camera import backproject
-from workers.pretrained import weights_identity
+from workers.pretrained import PretrainedParams, load_backend_model
 from workers.tracks import Frames, MaskTrack, PointTrack
 
 MODEL_KEY = "stages.pointmap.backend.model"
 
 
-class Params(DeviceParams, BackendParams):
+class Params(PretrainedParams):
     name: Literal["depth"] = "depth"
     model: str = Field(
         "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
@@ -39,21 +37,14 @@ class Params(DeviceParams, BackendParams):
         True, description="Depth Pro: use its focal length when the manifest had no intrinsics"
     )
 
-    def identity(self) -> dict:
-        return {"model": weights_identity(self.model)}
-
 
 class Backend:
     def __init__(self, params: Params):
         from transformers import AutoImageProcessor, AutoModelForDepthEstimation
 
-        from workers.devices import torch_device
-        from workers.pretrained import load_pretrained
-
         self.params = params
-        self.device = torch_device(params.device)
-        self.model, self.processor = load_pretrained(
-            AutoModelForDepthEstimation, AutoImageProcessor, params.model, "depth model", MODEL_KEY, self.device
+        self.device, self.model, self.processor = load_backend_model(
+            params, AutoModelForDepthEstimation, AutoImageProcessor, "depth model", MODEL_KEY
         )
         kind = getattr(self.model.config, "depth_estimation_type", "metric")
         if kind != "metric":
