@@ -24,6 +24,7 @@ from pydantic import Field
 
 from pipeline.artifact import Artifact
 from pipeline.stage import CorpusContext, PublishContext, PublishError, Resources, Stage, StageParams
+from pipeline.summary import plural
 from stages.anchor import FINAL
 from stages.decode import FRAMES, VIDEO, read_frames
 from stages.feasibility import ROBOT, VERDICT
@@ -187,4 +188,6 @@ class LeRobot(Stage):
         except ValueError as exc:
             raise PublishError(f"the written dataset failed validation, nothing was published: {exc}") from exc
         lines = [f"skipped {video_id}: {reason}" for video_id, reason in sorted(record.skipped.items())]
-        return lines + [f"{len(record.exported)} episodes, {record.total_frames} frames at {record.fps} fps"]
+        return lines + [
+            f"{plural(len(record.exported), 'episode')}, {plural(record.total_frames, 'frame')} at {record.fps} fps"
+        ]
