@@ -3,7 +3,7 @@ VENV := .venv
 LEROBOT_VENV := .venv-lerobot
 export MUJOCO_GL ?= osmesa
 
-.PHONY: setup demo test test-fast check bench clean
+.PHONY: setup demo test test-fast check bench protocol clean
 
 setup: $(VENV)/.installed
 
@@ -34,6 +34,20 @@ check: setup
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
+
+# The evaluation protocol (docs/method.md): the selection corpus (seed 7) makes every choice; the test
+# seeds are only reported, each with paired bootstrap intervals: runs/protocol/eval_<seed>.json.
+PROTOCOL_TEST_SEEDS := 9 11 13
+protocol: setup
+	$(VENV)/bin/compose synth --out data/protocol/selection --videos 16 --seed 7
+	$(VENV)/bin/compose run configs/protocol/selection.yaml --no-progress
+	for seed in $(PROTOCOL_TEST_SEEDS); do \
+	  $(VENV)/bin/compose synth --out data/protocol/test_$$seed --videos 16 --seed $$seed && \
+	  $(VENV)/bin/compose run configs/protocol/test_$$seed.yaml --no-progress && \
+	  $(VENV)/bin/compose eval --pred configs/protocol/test_$$seed.yaml --gt data/protocol/test_$$seed \
+	    --select-pred configs/protocol/selection.yaml --select-gt data/protocol/selection \
+	    --out runs/protocol/eval_$$seed.json || exit 1; \
+	done
 
 bench: setup
 	$(VENV)/bin/python bench/run.py

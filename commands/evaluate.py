@@ -11,66 +11,78 @@ from pipeline.console import die
 
 if TYPE_CHECKING:
     from workers.evaluation.predictions import PredictedVideo
+    from workers.evaluation.report import TruthSet
 
 
 def predictions_of_run(config_path: str) -> dict[str, PredictedVideo]:
     """A run's trajectories: the final one from the last configured per-video stage that writes a
-    ``trajectory.parquet``, the rotation cues from the last one that writes a ``pairs.parquet`` (with
-    the trajectory written beside them, which seeds the fixed-alpha variants)."""
+    ``trajectory.parquet``, the rotation cues from the last one that writes a ``pairs.parquet`` (with the
+    trajectory and the translations written beside them, which seed the other variants)."""
     from pipeline.config import load_config
     from pipeline.plan import Plan
     from workers.evaluation.predictions import PredictedVideo
 
     plan = Plan(load_config(config_path))
 
-    def last_writing(name: str):
+    def written(name: str, stage: str | None = None):
         for spec in reversed(plan.graph.video_stages):
             for artifact in spec.cls.outputs:
-                if artifact.name == name:
+                if artifact.name == name and stage in (None, spec.name):
                     return artifact
         return None
 
-    final, pairs = last_writing("trajectory.parquet"), last_writing("pairs.parquet")
+    final, pairs = written("trajectory.parquet"), written("pairs.parquet")
     if final is None:
         raise ValueError(f"{config_path}: no configured stage writes trajectory.parquet; nothing to evaluate")
-    beside = (
-        next((a for a in plan.graph.by_name[pairs.stage].cls.outputs if a.name == "trajectory.parquet"), final)
-        if pairs
-        else None
-    )
+    beside = (written("trajectory.parquet", pairs.stage) or final) if pairs else None
+    translation = written("translation.parquet", pairs.stage) if pairs else None
     videos = {}
     for video in plan.videos:
         reader = plan.finished_inputs(video, (final,), "compose eval")
         if reader is None:
             continue
-        cues = (
-            plan.finished_inputs(video, (pairs, beside), "compose eval")
-            if pairs is not None and beside is not None
-            else None
-        )
+        cue_artifacts = tuple(a for a in (pairs, beside, translation) if a is not None)
+        cues = plan.finished_inputs(video, cue_artifacts, "compose eval") if cue_artifacts else None
         videos[video.video_id] = PredictedVideo(
             final=reader.read_table(final),
             pairs=cues.read_table(pairs) if cues and pairs else None,
             pairs_trajectory=cues.read_table(beside) if cues and beside else None,
+            translation=cues.read_table(translation) if cues and translation else None,
         )
     if not videos:
         raise FileNotFoundError(f"{config_path}: no video has a finished {final.stage!r} output; run it first")
     return videos
 
 
-def ground_truth_of(corpus: str) -> dict:
-    """Per video the ground-truth poses of a corpus (its ``manifest.csv`` names each video's ``gt_uri``)."""
+def predictions_of(source: str) -> dict[str, PredictedVideo]:
+    """A run config (.yaml) or a prediction directory."""
+    from workers.evaluation.predictions import load_prediction_dir
+
+    if os.path.isfile(source) and source.endswith((".yaml", ".yml")):
+        return predictions_of_run(source)
+    if os.path.isdir(source):
+        return load_prediction_dir(source)
+    raise FileNotFoundError(f"{source!r} is neither a run config (.yaml) nor a prediction directory")
+
+
+def ground_truth_of(corpus: str) -> TruthSet:
+    """A corpus's ground truth (its ``manifest.csv`` names each video's ``gt_uri``) and each video's object
+    family (the object phrase of its prompt)."""
     from pipeline.corpus import load_corpus
     from workers.datasets.gt_corpus import GroundTruth
+    from workers.evaluation.report import TruthSet
+    from workers.prompts import object_phrase
 
     manifest = os.path.join(corpus, "manifest.csv") if os.path.isdir(corpus) else corpus
     if not os.path.isfile(manifest):
         raise FileNotFoundError(
-            f"--gt {corpus!r} holds no manifest.csv: give a corpus written by compose synth or compose import"
+            f"{corpus!r} holds no manifest.csv: give a corpus written by compose synth or compose import"
         )
-    return {
-        v.video_id: GroundTruth(v.gt_uri, v.video_id).poses() for v in load_corpus(manifest) if v.gt_uri is not None
-    }
+    videos = [v for v in load_corpus(manifest) if v.gt_uri is not None]
+    return TruthSet(
+        poses={v.video_id: GroundTruth(v.gt_uri, v.video_id).poses() for v in videos},
+        families={v.video_id: object_phrase(v.prompt) or "unknown" for v in videos},
+    )
 
 
 def evaluate(
@@ -78,24 +90,35 @@ def evaluate(
     gt: Annotated[
         list[str], typer.Option(help="a ground-truth corpus directory; repeat for one column group per dataset")
     ],
+    select_pred: Annotated[
+        str | None, typer.Option(help="selection corpus run (config or directory): chooses the constant-alpha row")
+    ] = None,
+    select_gt: Annotated[
+        str | None, typer.Option(help="the selection corpus's ground truth (with --select-pred)")
+    ] = None,
     out: Annotated[str | None, typer.Option(help="write the results as JSON here")] = None,
 ) -> None:
-    """Score trajectories against ground truth: RRE, RTE, ARE, ATE, TCC per method variant and dataset."""
+    """Score trajectories against ground truth: RRE, RTE, ARE, ATE, TCC per method variant and dataset,
+    per-clip paired comparisons with bootstrap intervals, and a per-object-family breakdown."""
     import json
 
     from pipeline.corpus import CorpusError
     from workers.datasets.gt_corpus import dataset_name
-    from workers.evaluation.predictions import load_prediction_dir
     from workers.evaluation.report import evaluate as run_evaluation
+    from workers.evaluation.report import select_constant_alpha
 
+    if (select_pred is None) != (select_gt is None):
+        die("--select-pred and --select-gt go together: a selection run and its ground truth")
     try:
-        if os.path.isfile(pred) and pred.endswith((".yaml", ".yml")):
-            predictions = predictions_of_run(pred)
-        elif os.path.isdir(pred):
-            predictions = load_prediction_dir(pred)
-        else:
-            raise FileNotFoundError(f"--pred {pred!r} is neither a run config (.yaml) nor a prediction directory")
-        report = run_evaluation(predictions, {dataset_name(corpus): ground_truth_of(corpus) for corpus in gt})
+        alpha = None
+        if select_pred is not None and select_gt is not None:
+            alpha = select_constant_alpha(predictions_of(select_pred), ground_truth_of(select_gt))
+            typer.echo(
+                f"constant alpha {alpha:.1f}, chosen on {select_gt} (lowest mean ARE over alpha = 0, 0.1, ..., 1)"
+            )
+        report = run_evaluation(
+            predictions_of(pred), {dataset_name(corpus): ground_truth_of(corpus) for corpus in gt}, alpha
+        )
     except (FileNotFoundError, ValueError, CorpusError) as exc:
         die(str(exc))
     typer.echo(report.render())

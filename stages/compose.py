@@ -65,6 +65,11 @@ class ComposeParams(StageParams):
     batch_size: int = Field(32, ge=1, description="windows per network call")
     crop_margin: float = Field(1.3, ge=1.0)
     device: Device = "auto"
+    residual: bool = Field(
+        False,
+        description="add the network's translation residual to the centroid (it made ATE worse than the centroid on "
+        "the selection corpus; translation.parquet keeps it either way)",
+    )
     object_cue: ObjectCueParams = ObjectCueParams()
 
 
@@ -99,7 +104,7 @@ def read_video_inputs(
 
 class Compose(Stage):
     name = "compose"
-    version = "2"
+    version = "3"
     inputs = NETWORK_INPUTS
     outputs = (TRAJECTORY, PAIRS, TRANSLATION, INFO)
     Params = ComposeParams
@@ -143,7 +148,7 @@ class Compose(Stage):
             raise StageError(
                 "no_cues", "no frame has object points or a detected hand: check the mask, pointmap and hands outputs"
             )
-        pred = predict_video(self.model, inputs, p.window, p.batch_size, p.object_cue, self.device)
+        pred = predict_video(self.model, inputs, p.window, p.batch_size, p.object_cue, self.device, p.residual)
         ctx.output.write_table(
             TRAJECTORY,
             trajectory_table(
@@ -166,6 +171,7 @@ class Compose(Stage):
                     pa.array(pred.alpha, pa.float64()),
                     fixed_list(matrix_to_quat(pred.r_fused), QUAT),
                     pa.array(pred.obj_ok),
+                    pa.array(pred.hand_ok),
                     fixed_list(pred.weights, pa.list_(pa.float64(), NUM_JOINTS)),
                 ],
                 schema=PAIRS_SCHEMA,

@@ -84,7 +84,7 @@ def test_shipped_configs_load(tmp_path):
     from pipeline.config import load_config
     from workers.compose.training import load_train_config
 
-    paths = sorted((REPO / "configs").glob("*.yaml"))
+    paths = sorted((REPO / "configs").glob("*.yaml")) + sorted((REPO / "configs" / "protocol").glob("*.yaml"))
     for path in paths:
         if path.name.startswith("train_") and "run" in yaml.safe_load(path.read_text()):
             config = load_train_config(str(path))
@@ -94,7 +94,7 @@ def test_shipped_configs_load(tmp_path):
     assert {p.name for p in paths} >= {
         "local.yaml",
         "cluster.yaml",
-        "heldout.yaml",
+        "selection.yaml",
         "train_cpu.yaml",
         "train_corpus.yaml",
     }

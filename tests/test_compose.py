@@ -113,6 +113,18 @@ def random_rotations(count: int, seed: int, scale: float = 0.3) -> torch.Tensor:
     )
 
 
+def test_the_drift_loss_sees_a_bias_accumulate_where_per_pair_terms_see_it_once():
+    from workers.compose.losses import drift_loss
+
+    steps_gt = torch.from_numpy(
+        Rotation.from_rotvec(np.random.default_rng(3).normal(scale=0.05, size=(10, 3))).as_matrix()
+    )[None]
+    assert float(drift_loss(steps_gt, steps_gt)) < 1e-6
+    bias = torch.from_numpy(Rotation.from_euler("z", 1.0, degrees=True).as_matrix())
+    biased = torch.stack([bias @ steps_gt[0, k] for k in range(10)])[None]
+    assert np.degrees(float(drift_loss(biased, steps_gt))) == pytest.approx(5.5, abs=0.3), "mean of 1..10 degrees"
+
+
 def test_losses_vanish_on_exact_consistent_predictions_and_not_otherwise():
     r_a, r_b, r_c = (random_rotations(4, s) for s in (1, 2, 3))
     rel = lambda x, y: y @ x.transpose(-1, -2)
@@ -162,6 +174,8 @@ def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_mi
         timestamp_s=np.arange(3) / 30.0,
         crops=np.zeros((3, 8, 8, 3), np.uint8),
         mask_crops=np.zeros((3, 8, 8), np.float32),
+        mask_area=np.zeros(3),
+        joints_px=np.zeros((3, 21, 2)),
         joints_uv=np.zeros((3, 21, 2)),
         joints_cam=np.where(hand_ok[:, None, None], joints, 0.0),
         hand_ok=hand_ok,
@@ -262,8 +276,9 @@ def _write_train_config(path, run_config, out, epochs=3):
                 "out": str(out),
                 "seed": 0,
                 "threads": 1,
-                "model": {"preset": "cpu", "overrides": {"attention_pairs": 1, "joint_blocks": 1}},
+                "model": {"preset": "cpu", "evidence": True, "overrides": {"attention_pairs": 1, "joint_blocks": 1}},
                 "data": {"max_gap": 2, "windows_per_video": 16, "val_videos": 1},
+                "drift": {"weight": 1.0, "frames": 5, "segments": 2},
                 "optim": {"epochs": epochs, "batch_size": 4},
             }
         )

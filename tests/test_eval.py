@@ -47,13 +47,17 @@ def write_gt(folder, video_ids):
     write_gt_corpus(str(folder), videos(), "toyset", "test")
 
 
-def write_prediction(folder, video_id, seed):
-    """Object cue exact, hand cue off by a constant 3 degrees a step, full output = object cue."""
+def write_prediction(folder, video_id, seed, hand_missing=()):
+    """Object cue exact, hand cue off by a constant 3 degrees a step, full output = object cue. Pairs in
+    ``hand_missing`` have no hand cue (identity rotation, ``hand_valid`` False, as compose writes them)."""
     r, t = gt_motion(seed)
     relative = r[1:] @ np.swapaxes(r[:-1], -1, -2)
     bias = Rotation.from_euler("z", 3, degrees=True).as_matrix()
     q_obj = matrix_to_quat(relative)
     q_hand = matrix_to_quat(bias @ relative)
+    hand_valid = np.ones(FRAMES - 1, bool)
+    hand_valid[list(hand_missing)] = False
+    q_hand[~hand_valid] = [0.0, 0.0, 0.0, 1.0]
     start = Rotation.from_euler("x", 50, degrees=True).as_matrix() @ r[0]
     chained = [start]
     for step in relative:
@@ -75,6 +79,7 @@ def write_prediction(folder, video_id, seed):
             pa.array(np.full(FRAMES - 1, 0.2)),
             fixed_list(q_obj, QUAT),
             pa.array(np.ones(FRAMES - 1, bool)),
+            pa.array(hand_valid),
             fixed_list(np.full((FRAMES - 1, NUM_JOINTS), 1 / NUM_JOINTS), PAIRS_SCHEMA.field("joint_weights").type),
         ],
         schema=PAIRS_SCHEMA,
@@ -131,3 +136,65 @@ def test_eval_of_a_run_config_reads_the_store(tmp_path):
 def test_eval_errors_are_clear(tmp_path):
     result = run_cli("eval", "--pred", str(tmp_path / "nothing"), "--gt", str(tmp_path))
     assert result.returncode == 2 and "neither a run config" in result.stderr
+
+
+def test_a_missing_hand_cue_leaves_the_object_cue_whole_in_every_baseline(tmp_path):
+    """Where the hand was not seen, fixed alpha = 0.5 uses the object cue alone (it used to halve it)."""
+    write_gt(tmp_path / "gt", ["a"])
+    write_prediction(tmp_path / "pred", "a", 0, hand_missing=range(0, FRAMES - 1, 2))
+    out = tmp_path / "eval.json"
+    run_cli("eval", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--out", str(out), check=True)
+    rows = json.loads(out.read_text())["datasets"]["toyset"]
+    half = rows["fixed_alpha_0.5"]["rre_deg"]
+    assert 0.5 < half < 1.6, "half the pairs carry half the 3-degree hand bias; the others the exact object cue"
+    assert rows["hand_only"]["rre_deg"] > 2.0 * half, "hand only holds the rotation where the hand is missing"
+
+
+def test_the_constant_alpha_is_chosen_on_the_selection_corpus_and_compared_per_clip(tmp_path):
+    write_gt(tmp_path / "select_gt", ["s1", "s2"])
+    write_gt(tmp_path / "gt", ["a", "b", "c"])
+    for seed, video_id in enumerate(["s1", "s2"]):
+        write_prediction(tmp_path / "select", video_id, seed)
+    for seed, video_id in enumerate(["a", "b", "c"]):
+        write_prediction(tmp_path / "pred", video_id, seed)
+    out = tmp_path / "eval.json"
+    result = run_cli(
+        "eval",
+        "--pred",
+        str(tmp_path / "pred"),
+        "--gt",
+        str(tmp_path / "gt"),
+        "--select-pred",
+        str(tmp_path / "select"),
+        "--select-gt",
+        str(tmp_path / "select_gt"),
+        "--out",
+        str(out),
+        check=True,
+    )
+    report = json.loads(out.read_text())
+    assert report["constant_alpha"] == 0.0, "the object cue is exact on the selection corpus"
+    assert "constant alpha 0.0, chosen on" in result.stdout
+    rows = report["datasets"]["toyset"]
+    assert rows["constant_alpha"]["are_deg"] == pytest.approx(rows["object_only"]["are_deg"], abs=1e-9)
+    against_hand = next(
+        c for c in report["comparisons"]["toyset"] if (c["other"], c["metric"]) == ("hand_only", "are_deg")
+    )
+    low, high = against_hand["ci95"]
+    assert against_hand["clips"] == 3 and against_hand["subject_better"] == 3
+    assert low <= against_hand["mean_diff"] <= high < 0, "the learned (exact) cue beats the biased hand on every clip"
+    assert report["families"]["toyset"]["box"]["learned_alpha"]["videos"] == 3, "family: the prompt's object phrase"
+    assert "ARE per object family" in result.stdout and "better on 3 of 3" in result.stdout
+    missing = run_cli(
+        "eval", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--select-pred", str(tmp_path)
+    )
+    assert missing.returncode == 2 and "--select-pred and --select-gt go together" in missing.stderr
+
+
+def test_paired_bootstrap_interval_is_seeded_and_covers_the_mean():
+    from workers.evaluation.report import paired_interval
+
+    diffs = np.random.default_rng(1).normal(-1.0, 0.5, 40)
+    low, high = paired_interval(diffs)
+    assert paired_interval(diffs) == (low, high)
+    assert low < diffs.mean() < high < 0 and high - low < 0.5

@@ -8,8 +8,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from workers.backends.mask.sam3 import nearest_track, object_phrase
+from workers.backends.mask.sam3 import nearest_track
 from workers.formats import MASKS_SCHEMA, decode_mask
+from workers.prompts import object_phrase
 
 from conftest import run_cli, write_config
 

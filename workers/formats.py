@@ -22,7 +22,8 @@ Per video, one row per decoded frame unless said otherwise:
   camera frame), with ``frame_index``, ``source_frame_index``, ``timestamp_s`` and ``valid``;
 - ``PAIRS_SCHEMA`` (compose, per consecutive pair i -> j): the two rotation cues ``q_obj_xyzw`` (ICP)
   and ``q_hand_xyzw`` (weighted Procrustes), ``alpha`` (weight of the hand cue), ``q_fused_xyzw``,
-  ``obj_valid`` (False when ICP had too few points), ``joint_weights`` (21); relative rotations act in
+  ``obj_valid`` (False when ICP had too few points), ``hand_valid`` (False when either frame has no hand),
+  ``joint_weights`` (21); relative rotations act in
   the camera frame, ``R_j = R_ij @ R_i``;
 - ``TRANSLATION_SCHEMA`` (compose): ``centroid_xyz_m``, the learned residual ``delta_xyz_m``, ``observed``;
 - ``ROBOT_SCHEMA`` (feasibility): the retargeted end effector, joints and per-frame checks.
@@ -127,6 +128,7 @@ PAIRS_SCHEMA = pa.schema(
         ("alpha", pa.float64()),
         ("q_fused_xyzw", QUAT),
         ("obj_valid", pa.bool_()),
+        ("hand_valid", pa.bool_()),
         ("joint_weights", pa.list_(pa.float64(), NUM_JOINTS)),
     ]
 )

@@ -26,6 +26,14 @@ def fuse_rotations(r_obj: torch.Tensor, r_hand: torch.Tensor, alpha: torch.Tenso
     return torch_quat_to_matrix(torch_slerp(q_obj, q_hand, alpha))
 
 
+def cue_alpha(alpha, obj_ok, hand_ok):
+    """The weight of the hand cue actually used per pair: ``alpha`` where both cues exist, 1 where only the
+    hand's, 0 where only the object's (and 0 where neither: the caller holds the rotation there)."""
+    import numpy as np
+
+    return np.where(obj_ok & hand_ok, alpha, np.where(hand_ok, 1.0, 0.0))
+
+
 def fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha, fallback):
     """Fused rotations with the rule for missing cues, for (P, 3, 3) numpy rotations.
 
@@ -36,7 +44,7 @@ def fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha, fallback):
     import numpy as np
 
     r_hand = np.where(hand_ok[:, None, None], r_hand, np.eye(3))
-    used = np.where(obj_ok & hand_ok, alpha, np.where(hand_ok, 1.0, 0.0))
+    used = cue_alpha(alpha, obj_ok, hand_ok)
     fused = fuse_rotations(torch.from_numpy(r_obj), torch.from_numpy(r_hand), torch.from_numpy(used)).numpy()
     neither = ~obj_ok & ~hand_ok
     fused[neither] = fallback[neither]

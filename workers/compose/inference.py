@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from workers.compose.evidence import frame_evidence, pair_evidence
 from workers.compose.fusion import fuse_cues, hand_rotations
 from workers.compose.inputs import VideoInputs
 from workers.compose.network import ComPoseNet
@@ -39,15 +40,25 @@ class VideoPrediction:
     valid: np.ndarray  # (T,)
 
 
-def window_tensors(inputs: VideoInputs, frames: np.ndarray, device: str = "cpu") -> dict[str, torch.Tensor]:
-    """Network inputs for windows given as (B, N) frame positions of one video."""
+def window_tensors(
+    inputs: VideoInputs, frames: np.ndarray, device: str = "cpu", pixels: bool = True
+) -> dict[str, torch.Tensor]:
+    """Network inputs for windows given as (B, N) frame positions of one video (without the crops and
+    masks when ``pixels`` is False: the frames are then passed encoded, as ``frame_tokens``)."""
     centroid = np.nan_to_num(inputs.centroid[frames], nan=0.0)
     centroid[..., 2] = np.where(inputs.obj_ok[frames], centroid[..., 2], 1.0)
     offsets = inputs.frame_index[frames] - inputs.frame_index[frames[:, :1]]
+    images = (
+        {
+            "images": torch.from_numpy(inputs.crops[frames]).to(device),
+            "masks": torch.from_numpy(inputs.mask_crops[frames]).to(device),
+        }
+        if pixels
+        else {"images": None, "masks": None}
+    )
     return {
         "scene": torch.from_numpy(scene_points(inputs, frames)).to(device),
-        "images": torch.from_numpy(inputs.crops[frames]).to(device),
-        "masks": torch.from_numpy(inputs.mask_crops[frames]).to(device),
+        **images,
         "offsets": torch.from_numpy(offsets.astype(np.float32)).to(device),
         "joints_uv": torch.from_numpy(inputs.joints_uv[frames].astype(np.float32)).to(device),
         "joints_cam": torch.from_numpy(inputs.joints_cam[frames]).to(device),
@@ -82,6 +93,18 @@ def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(positions, positions[valid], values[valid, k]) for k in range(values.shape[1])], axis=1)
 
 
+def encode_video(model: ComPoseNet, inputs: VideoInputs, batch_size: int = 32, device: str = "cpu") -> torch.Tensor:
+    """(T, tokens, D) every frame's image tokens, each frame encoded once (``ComPoseNet.encode_frames``)."""
+    parts = [
+        model.encode_frames(
+            torch.from_numpy(inputs.crops[k : k + batch_size]).to(device),
+            torch.from_numpy(inputs.mask_crops[k : k + batch_size]).to(device),
+        )
+        for k in range(0, len(inputs), batch_size)
+    ]
+    return torch.cat(parts)
+
+
 @torch.no_grad()
 def predict_video(
     model: ComPoseNet,
@@ -90,13 +113,22 @@ def predict_video(
     batch_size: int = 32,
     object_cue: ObjectCueParams = ObjectCueParams(),
     device: str = "cpu",
+    residual: bool = True,
 ) -> VideoPrediction:
+    """The video's ComPose trajectory; ``residual`` False leaves the translation at the cloud's centroid
+    (the network's residual is still returned, as ``delta``)."""
     count = len(inputs)
     if count < 2:
         raise ValueError(f"ComPose needs at least 2 frames, got {count}")
     size = min(window, count)
     pairs_in_window = [(k, k + 1) for k in range(size - 1)]
     starts = np.arange(count - size + 1)
+    consecutive = [(i, i + 1) for i in range(count - 1)]
+    cues = object_rotations(inputs.points, consecutive, object_cue)
+    evidence = (
+        pair_evidence(inputs, frame_evidence(inputs), consecutive, cues) if model.config.evidence_features else None
+    )
+    tokens = encode_video(model, inputs, batch_size, device)
     alpha_sum = np.zeros(count - 1)
     weight_sum = np.zeros((count - 1, inputs.joints_cam.shape[1]))
     pair_hits = np.zeros(count - 1)
@@ -105,7 +137,13 @@ def predict_video(
     for begin in range(0, len(starts), batch_size):
         chunk = starts[begin : begin + batch_size]
         frames = chunk[:, None] + np.arange(size)[None, :]
-        weights, alpha, delta_unit = model(**window_tensors(inputs, frames, device), pairs=pairs_in_window)
+        window_evidence = None if evidence is None else torch.from_numpy(evidence[frames[:, :-1]]).to(device)
+        weights, alpha, delta_unit = model(
+            **window_tensors(inputs, frames, device, pixels=False),
+            pairs=pairs_in_window,
+            evidence=window_evidence,
+            frame_tokens=tokens[torch.from_numpy(frames)],
+        )
         for row, start in enumerate(chunk):
             alpha_sum[start : start + size - 1] += alpha[row].double().cpu().numpy()
             weight_sum[start : start + size - 1] += weights[row].double().cpu().numpy()
@@ -115,8 +153,7 @@ def predict_video(
     alpha = alpha_sum / pair_hits
     weights = weight_sum / pair_hits[:, None]
 
-    consecutive = [(i, i + 1) for i in range(count - 1)]
-    r_obj, obj_pair_ok = object_rotations(inputs.points, consecutive, object_cue)
+    r_obj, obj_pair_ok = cues.rotations, cues.ok
     joints = torch.from_numpy(inputs.joints_cam)
     r_hand = hand_rotations(joints[None], torch.from_numpy(weights)[None], consecutive)[0].numpy()
     hand_pair_ok = inputs.hand_ok[:-1] & inputs.hand_ok[1:]
@@ -129,7 +166,8 @@ def predict_video(
         rotations.append(step @ rotations[-1])
     spread = np.where(inputs.obj_ok, inputs.spread, 0.0)
     delta = np.where(inputs.obj_ok[:, None], delta_sum / frame_hits[:, None] * spread[:, None], 0.0)
-    translations = _interpolate(np.where(inputs.obj_ok[:, None], inputs.centroid + delta, 0.0), inputs.obj_ok)
+    applied = delta if residual else 0.0
+    translations = _interpolate(np.where(inputs.obj_ok[:, None], inputs.centroid + applied, 0.0), inputs.obj_ok)
     return VideoPrediction(
         r_obj=r_obj,
         obj_ok=obj_pair_ok,
@@ -159,8 +197,14 @@ def direct_rotations(
     (not chained): ICP between the two frames started from ``init`` (S, 3, 3), weighted Procrustes between
     their joints, fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists."""
     frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
-    r_obj, obj_ok = object_rotations(inputs.points, spans, object_cue, init=init)
-    weights, alpha, _ = model(**window_tensors(inputs, frames, device), pairs=[(0, 2)])
+    cues = object_rotations(inputs.points, spans, object_cue, init=init)
+    r_obj, obj_ok = cues.rotations, cues.ok
+    evidence = (
+        torch.from_numpy(pair_evidence(inputs, frame_evidence(inputs), spans, cues)[:, None]).to(device)
+        if model.config.evidence_features
+        else None
+    )
+    weights, alpha, _ = model(**window_tensors(inputs, frames, device), pairs=[(0, 2)], evidence=evidence)
     joints = torch.from_numpy(inputs.joints_cam[frames])
     r_hand = hand_rotations(joints, weights.double().cpu(), [(0, 2)])[:, 0].numpy()
     hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]

@@ -27,6 +27,8 @@ class VideoInputs:
     timestamp_s: np.ndarray  # (T,)
     crops: np.ndarray  # (T, S, S, 3) uint8 RGB
     mask_crops: np.ndarray  # (T, S, S) float32 in {0, 1}
+    mask_area: np.ndarray  # (T,) mask pixels in the frame, 0 where no mask
+    joints_px: np.ndarray  # (T, 21, 2) frame pixels, 0 where no hand
     joints_uv: np.ndarray  # (T, 21, 2) crop-normalised, 0 where no hand
     joints_cam: np.ndarray  # (T, 21, 3) metres, 0 where no hand
     hand_ok: np.ndarray  # (T,) bool
@@ -138,6 +140,8 @@ def build_inputs(
         timestamp_s=frames.timestamp_s,
         crops=crops,
         mask_crops=mask_crops,
+        mask_area=np.array([0 if m is None else int(m.sum()) for m in masks.masks]),
+        joints_px=np.where(hand_ok[:, None, None], np.nan_to_num(hands.joints_px), 0.0),
         joints_uv=joints_uv,
         joints_cam=np.where(hand_ok[:, None, None], np.nan_to_num(hands.joints_cam), 0.0),
         hand_ok=hand_ok,

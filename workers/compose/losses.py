@@ -23,6 +23,8 @@ from dataclasses import dataclass
 import torch
 
 PAIRS_ABC = ((0, 1), (1, 2), (0, 2))
+DRIFT_PAIRS = ((0, 1), (1, 2))
+"""The pairs of each three-frame window of a drift segment: consecutive frames, as at inference."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,25 @@ def geodesic(r_a: torch.Tensor, r_b: torch.Tensor) -> torch.Tensor:
     axis = torch.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], dim=-1)
     sin = torch.sqrt((axis * axis).sum(-1) + 1e-18) / 2.0
     return torch.atan2(sin, cos)
+
+
+def drift_loss(steps: torch.Tensor, steps_gt: torch.Tensor) -> torch.Tensor:
+    """Mean angle (radians) between the chained predicted and true rotations over segments of consecutive
+    frames: the ARE of each segment, aligned at its first frame. ``steps``, ``steps_gt`` (B, L, 3, 3) are the
+    relative rotations of the L consecutive pairs.
+
+    Our addition to the paper's losses: its per-pair terms cannot tell a cue's bias (which accumulates
+    along a trajectory) from its noise (which averages out), and weigh them alike; chained over a segment,
+    bias costs what it costs the trajectory.
+    """
+    chained = torch.eye(3, dtype=steps.dtype).expand(steps.shape[0], 3, 3)
+    chained_gt = torch.eye(3, dtype=steps_gt.dtype).expand(steps.shape[0], 3, 3)
+    errors = []
+    for k in range(steps.shape[1]):
+        chained = steps[:, k] @ chained
+        chained_gt = steps_gt[:, k] @ chained_gt
+        errors.append(geodesic(chained, chained_gt))
+    return torch.stack(errors, dim=1).mean()
 
 
 def projected(t: torch.Tensor) -> torch.Tensor:

@@ -68,6 +68,10 @@ class ComPoseConfig(BaseModel):
     cloud_points: int = 128
     mlp_ratio: float = 4.0
     tau: float = 1.0
+    evidence_features: int = Field(
+        0, ge=0, description="per-pair cue evidence the alpha head also sees (0: none, as in the paper)"
+    )
+    evidence_dim: int = 32
 
     @classmethod
     def preset_config(cls, preset: str, **overrides) -> ComPoseConfig:
@@ -207,7 +211,16 @@ class ComPoseNet(nn.Module):
         nn.init.zeros_(self.scene_projection.weight)
         nn.init.zeros_(self.scene_projection.bias)
         self.weight_head = _mlp(d, d, 1)
-        self.alpha_head = _mlp(2 * d, d, 1)
+        self.evidence_encoder = (
+            nn.Sequential(
+                nn.Linear(config.evidence_features, config.evidence_dim),
+                nn.GELU(),
+                nn.Linear(config.evidence_dim, config.evidence_dim),
+            )
+            if config.evidence_features
+            else None
+        )
+        self.alpha_head = _mlp(2 * d + (config.evidence_dim if config.evidence_features else 0), d, 1)
         self.centroid_encoder = nn.Sequential(
             nn.Linear(3, config.centroid_dim), nn.GELU(), nn.Linear(config.centroid_dim, config.centroid_dim)
         )
@@ -222,24 +235,33 @@ class ComPoseNet(nn.Module):
             state = {k: v for k, v in state.items() if not k.startswith("backbone.")}
         return state
 
-    def forward(self, images, masks, offsets, joints_uv, joints_cam, centroid, scene, pairs):
+    def encode_frames(self, images: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        """(F, tokens, D) image tokens fused with the mask, for F frames' crops (F, S, S, 3) uint8 and masks
+        (F, S, S): the part of the network that depends on one frame alone, so a video's frames can be
+        encoded once and shared by every window that contains them."""
+        c = self.config
+        side = c.crop_size // c.patch_size
+        pixels = images.reshape(-1, c.crop_size, c.crop_size, 3).permute(0, 3, 1, 2).float() / 255.0
+        tokens = self.backbone((pixels - self.pixel_mean) / self.pixel_std)
+        mask_patches = nn.functional.adaptive_avg_pool2d(masks.reshape(-1, 1, c.crop_size, c.crop_size).float(), side)
+        return self.mask_fusion(torch.cat([tokens, mask_patches.flatten(2).transpose(1, 2)], dim=-1))
+
+    def forward(
+        self, images, masks, offsets, joints_uv, joints_cam, centroid, scene, pairs, evidence=None, frame_tokens=None
+    ):
         """Predict pair weights, alpha and per-frame residuals for a batch of windows.
 
         images (B, N, S, S, 3) uint8, masks (B, N, S, S) in [0, 1], offsets (B, N) frame offsets,
         joints_uv (B, N, 21, 2), joints_cam (B, N, 21, 3) metres, centroid (B, N, 3), scene (B, N, C + 21, 5):
         the object-centred cloud and hand joints (``workers.compose.inference.scene_points``), pairs: list of
-        (i, j) slot indices. Returns weights (B, P, 21), alpha (B, P), delta_unit (B, N, 3): the residual in
-        units of each frame's point spread.
+        (i, j) slot indices, evidence (B, P, F): each pair's cue evidence (``workers.compose.evidence``; needed
+        when the config has ``evidence_features``), frame_tokens (B, N, tokens, D): the frames already encoded
+        by ``encode_frames`` (then ``images`` and ``masks`` are not read). Returns weights (B, P, 21),
+        alpha (B, P), delta_unit (B, N, 3): the residual in units of each frame's point spread.
         """
         c = self.config
-        batch, frames = images.shape[:2]
-        side = c.crop_size // c.patch_size
-        pixels = images.reshape(batch * frames, c.crop_size, c.crop_size, 3).permute(0, 3, 1, 2).float() / 255.0
-        tokens = self.backbone((pixels - self.pixel_mean) / self.pixel_std)
-        mask_patches = nn.functional.adaptive_avg_pool2d(
-            masks.reshape(batch * frames, 1, c.crop_size, c.crop_size).float(), side
-        )
-        tokens = self.mask_fusion(torch.cat([tokens, mask_patches.flatten(2).transpose(1, 2)], dim=-1))
+        batch, frames = offsets.shape[:2]
+        tokens = self.encode_frames(images, masks) if frame_tokens is None else frame_tokens
         position = sinusoid(offsets, c.dim)
         tokens = tokens.reshape(batch, frames, -1, c.dim) + position[:, :, None]
         count = tokens.shape[2]
@@ -261,11 +283,16 @@ class ComPoseNet(nn.Module):
                 batch, frames, NUM_JOINTS, c.dim
             )
 
-        first = torch.tensor([i for i, _ in pairs], device=images.device)
-        second = torch.tensor([j for _, j in pairs], device=images.device)
+        first = torch.tensor([i for i, _ in pairs], device=offsets.device)
+        second = torch.tensor([j for _, j in pairs], device=offsets.device)
         pair_joints = (joints[:, first] + joints[:, second]) / 2.0
         weights = torch.softmax(self.weight_head(pair_joints).squeeze(-1) / c.tau, dim=-1)
-        alpha = torch.sigmoid(self.alpha_head(torch.cat([pooled[:, first], pooled[:, second]], dim=-1)).squeeze(-1))
+        alpha_inputs = [pooled[:, first], pooled[:, second]]
+        if self.evidence_encoder is not None:
+            if evidence is None or evidence.shape[-1] != c.evidence_features:
+                raise ValueError(f"this network needs each pair's evidence, (B, P, {c.evidence_features})")
+            alpha_inputs.append(self.evidence_encoder(evidence.float()))
+        alpha = torch.sigmoid(self.alpha_head(torch.cat(alpha_inputs, dim=-1)).squeeze(-1))
         ray = centroid.float() / centroid.float().norm(dim=-1, keepdim=True).clamp_min(1e-9)
         delta_unit = self.translation_head(torch.cat([pooled, self.centroid_encoder(ray)], dim=-1))
         return weights, alpha, delta_unit

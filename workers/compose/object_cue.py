@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import zlib
+from dataclasses import dataclass
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -31,10 +32,20 @@ def subsample(points: np.ndarray, count: int, frame: int) -> np.ndarray:
     return points[np.sort(rng.choice(len(points), count, replace=False))]
 
 
+@dataclass(frozen=True)
+class ObjectCues:
+    """The ICP cue of each frame pair, with how well ICP fitted (the object cue's own evidence)."""
+
+    rotations: np.ndarray  # (P, 3, 3) mapping frame i's cloud onto frame j's; identity where missing
+    ok: np.ndarray  # (P,) bool: both clouds had enough points
+    fitness: np.ndarray  # (P,) share of source points with a correspondence within the threshold (0 where missing)
+    rmse_ratio: np.ndarray  # (P,) inlier RMSE in units of the source cloud's RMS radius (1 where missing)
+
+
 def object_rotations(
     points: list[np.ndarray], pairs: list[tuple[int, int]], params: ObjectCueParams, init: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """(P, 3, 3) ICP rotations mapping frame i's cloud onto frame j's (identity where missing) and (P,) ok flags.
+) -> ObjectCues:
+    """ICP rotations mapping frame i's cloud onto frame j's for every pair, with their fit.
 
     ``init`` (P, 3, 3), optional: per-pair starting rotations for ICP to refine.
     """
@@ -47,6 +58,8 @@ def object_rotations(
     clouds: dict[int, np.ndarray] = {}
     rotations = np.tile(np.eye(3), (len(pairs), 1, 1))
     ok = np.zeros(len(pairs), bool)
+    fitness = np.zeros(len(pairs))
+    rmse = np.ones(len(pairs))
     for k, (i, j) in enumerate(pairs):
         for f in (i, j):
             if f not in clouds:
@@ -54,4 +67,5 @@ def object_rotations(
         result = icp_relative_rotation(clouds[i], clouds[j], icp, None if init is None else init[k])
         if result.rotation is not None:
             rotations[k], ok[k] = result.rotation, True
-    return rotations, ok
+            fitness[k], rmse[k] = result.fitness, result.inlier_rmse / max(result.source_radius, 1e-12)
+    return ObjectCues(rotations, ok, fitness, rmse)

@@ -32,10 +32,12 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from workers.compose.checkpoint import CONFIG_FILE, WEIGHTS_FILE, save_checkpoint
+from workers.compose.evidence import FEATURES as EVIDENCE_FEATURES
+from workers.compose.evidence import frame_evidence, pair_evidence
 from workers.compose.fusion import fuse_rotations, hand_rotations, translations
 from workers.compose.inference import window_tensors
 from workers.compose.inputs import VideoInputs
-from workers.compose.losses import PAIRS_ABC, compose_loss, geodesic
+from workers.compose.losses import DRIFT_PAIRS, PAIRS_ABC, compose_loss, drift_loss, geodesic
 from workers.compose.network import ComPoseConfig, ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
 
@@ -49,7 +51,14 @@ class Strict(BaseModel):
 
 class ModelSection(Strict):
     preset: str = "cpu"
+    evidence: bool = Field(
+        False, description="the alpha head also sees each pair's cue evidence (workers.compose.evidence)"
+    )
     overrides: dict = Field(default_factory=dict, description="ComPoseConfig fields that replace the preset's")
+
+    def network_config(self) -> ComPoseConfig:
+        extra = {"evidence_features": len(EVIDENCE_FEATURES)} if self.evidence else {}
+        return ComPoseConfig.preset_config(self.preset, **{**extra, **self.overrides})
 
 
 class DataSection(Strict):
@@ -60,6 +69,14 @@ class DataSection(Strict):
     colour_augment: float = Field(
         0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)"
     )
+
+
+class DriftSection(Strict):
+    weight: float = Field(
+        0.0, ge=0, description="weight of the drift loss (workers.compose.losses.drift_loss); 0: off, as in the paper"
+    )
+    frames: int = Field(12, ge=3, description="consecutive frames per drift segment")
+    segments: int = Field(4, ge=1, description="drift segments per training step")
 
 
 class OptimSection(Strict):
@@ -76,6 +93,7 @@ class TrainConfig(Strict):
     threads: int = Field(2, ge=1, description="torch CPU threads")
     model: ModelSection = ModelSection()
     data: DataSection = DataSection()
+    drift: DriftSection = DriftSection()
     optim: OptimSection = OptimSection()
     object_cue: ObjectCueParams = ObjectCueParams()
     select: str = Field(
@@ -110,6 +128,7 @@ class TrainVideo:
     t_gt: np.ndarray  # (T, 3)
     usable: np.ndarray  # (T,) hand, object and ground truth all present
     r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
+    evidence: dict[tuple[int, int], np.ndarray]  # and its cue evidence (len(EVIDENCE_FEATURES),)
 
 
 def train_video(
@@ -124,9 +143,12 @@ def train_video(
         for j in range(i + 1, min(len(inputs), i + reach + 1))
         if usable[i] and usable[j]
     ]
-    rotations, ok = object_rotations(inputs.points, pairs, config.object_cue)
-    r_obj = {pair: rotations[k] for k, pair in enumerate(pairs) if ok[k]}
-    return TrainVideo(video_id, inputs, r_gt, t_gt, usable, r_obj)
+    cues = object_rotations(inputs.points, pairs, config.object_cue)
+    evidence = pair_evidence(inputs, frame_evidence(inputs), pairs, cues)
+    r_obj = {pair: cues.rotations[k] for k, pair in enumerate(pairs) if cues.ok[k]}
+    return TrainVideo(
+        video_id, inputs, r_gt, t_gt, usable, r_obj, {pair: evidence[k] for k, pair in enumerate(pairs) if cues.ok[k]}
+    )
 
 
 def candidate_windows(video: TrainVideo, max_gap: int) -> np.ndarray:
@@ -171,6 +193,9 @@ def batch_tensors(
     batch["r_gt"] = torch.from_numpy(
         np.stack([[video.r_gt[f[j]] @ video.r_gt[f[i]].T for i, j in PAIRS_ABC] for video, f in samples])
     )
+    batch["evidence"] = torch.from_numpy(
+        np.stack([[video.evidence[(int(f[i]), int(f[j]))] for i, j in PAIRS_ABC] for video, f in samples])
+    )
     batch["t_gt"] = torch.from_numpy(np.stack([video.t_gt[f] for video, f in samples]))
     batch["spread"] = torch.from_numpy(np.stack([video.inputs.spread[f] for video, f in samples]))
     batch["gaps"] = torch.from_numpy(np.stack([np.diff(video.inputs.frame_index[f]) for video, f in samples]))
@@ -179,12 +204,64 @@ def batch_tensors(
 
 def forward_batch(model: ComPoseNet, batch: dict[str, torch.Tensor]):
     keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid", "scene")
-    weights, alpha, delta_unit = model(**{k: batch[k] for k in keys}, pairs=PAIRS_ABC)
+    evidence = batch["evidence"] if model.config.evidence_features else None
+    weights, alpha, delta_unit = model(**{k: batch[k] for k in keys}, pairs=PAIRS_ABC, evidence=evidence)
     r_hand = hand_rotations(batch["joints_cam"], weights, PAIRS_ABC)
     r_fused = fuse_rotations(batch["r_obj"], r_hand, alpha.double())
     t_pred, delta = translations(batch["centroid"], batch["spread"], delta_unit.double())
     loss, terms = compose_loss(r_fused, batch["r_gt"], t_pred, batch["t_gt"], delta, batch["spread"], batch["gaps"])
     return loss, terms, r_fused, r_hand, alpha
+
+
+def candidate_segments(video: TrainVideo, frames: int) -> np.ndarray:
+    """Every first frame of ``frames`` consecutive frames whose consecutive pairs all have both cues."""
+    ok = np.array([(k, k + 1) in video.r_obj for k in range(len(video.inputs) - 1)], bool)
+    run = np.convolve(ok.astype(int), np.ones(frames - 1, int), mode="valid") == frames - 1
+    return np.flatnonzero(run)
+
+
+def segment_batch(
+    segments: list[tuple[TrainVideo, int]], frames: int, augment: float = 0.0, rng: np.random.Generator | None = None
+) -> dict[str, torch.Tensor]:
+    """Network inputs of the (frames - 2) sliding three-frame windows of each segment, their cues and evidence,
+    and the true relative rotation of each of the segment's consecutive pairs."""
+    parts, r_obj, evidence, steps_gt = [], [], [], []
+    for video, start in segments:
+        windows = np.arange(start, start + frames - 2)[:, None] + np.arange(3)[None, :]
+        part = window_tensors(video.inputs, windows)
+        if augment > 0 and rng is not None and rng.uniform() < augment:
+            recoloured = recolour(part["images"].reshape(-1, *part["images"].shape[2:]), rng)
+            part["images"] = recoloured.reshape(part["images"].shape)
+        parts.append(part)
+        r_obj.append([[video.r_obj[(int(w[i]), int(w[j]))] for i, j in DRIFT_PAIRS] for w in windows])
+        evidence.append([[video.evidence[(int(w[i]), int(w[j]))] for i, j in DRIFT_PAIRS] for w in windows])
+        steps_gt.append([video.r_gt[k + 1] @ video.r_gt[k].T for k in range(start, start + frames - 1)])
+    batch = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+    batch["r_obj"] = torch.from_numpy(np.concatenate(r_obj))
+    batch["evidence"] = torch.from_numpy(np.concatenate(evidence))
+    batch["steps_gt"] = torch.from_numpy(np.stack(steps_gt))
+    return batch
+
+
+def segment_drift(model: ComPoseNet, batch: dict[str, torch.Tensor], segments: int) -> torch.Tensor:
+    """The drift loss of a ``segment_batch``: each consecutive pair fused from the window it opens (the last
+    pair from the last window's second pair), chained along its segment."""
+    keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid", "scene")
+    evidence = batch["evidence"] if model.config.evidence_features else None
+    weights, alpha, _ = model(**{k: batch[k] for k in keys}, pairs=DRIFT_PAIRS, evidence=evidence)
+    r_hand = hand_rotations(batch["joints_cam"], weights, DRIFT_PAIRS)
+    fused = fuse_rotations(batch["r_obj"], r_hand, alpha.double()).reshape(segments, -1, 2, 3, 3)
+    steps = torch.cat([fused[:, :, 0], fused[:, -1:, 1]], dim=1)
+    return drift_loss(steps, batch["steps_gt"])
+
+
+def sample_segments(videos: list[TrainVideo], starts: list[np.ndarray], count: int, rng: np.random.Generator):
+    """``count`` segments drawn uniformly over the videos that have any, then over their starts."""
+    having = [k for k, s in enumerate(starts) if len(s)]
+    if not having:
+        return []
+    picks = rng.choice(having, count)
+    return [(videos[k], int(rng.choice(starts[k]))) for k in picks]
 
 
 def sample_epoch(videos: list[TrainVideo], windows: list[np.ndarray], per_video: int, rng: np.random.Generator):
@@ -198,9 +275,12 @@ def sample_epoch(videos: list[TrainVideo], windows: list[np.ndarray], per_video:
 
 
 @torch.no_grad()
-def validate(model: ComPoseNet, samples, batch_size: int) -> dict[str, float]:
+def validate(
+    model: ComPoseNet, samples, batch_size: int, segments=(), drift: DriftSection | None = None
+) -> dict[str, float]:
     """Mean validation loss terms and pair rotation errors (degrees): fused with the network's alpha, fused
-    halfway (alpha = 0.5, the network's joint weights), the object cue and the uniform-weight hand cue."""
+    halfway (alpha = 0.5, the network's joint weights), the object cue and the uniform-weight hand cue; with
+    drift ``segments``, their drift (degrees), which also enters the loss with its weight, as in training."""
     if not samples:
         return {}
     model.eval()
@@ -222,8 +302,16 @@ def validate(model: ComPoseNet, samples, batch_size: int) -> dict[str, float]:
         }
         for k, v in values.items():
             sums[k] = sums.get(k, 0.0) + float(v) * len(chunk)
+    out = {f"val_{k}": v / len(samples) for k, v in sums.items()}
+    if segments and drift is not None:
+        values = [
+            float(segment_drift(model, segment_batch(chunk, drift.frames), len(chunk)))
+            for chunk in (segments[k : k + drift.segments] for k in range(0, len(segments), drift.segments))
+        ]
+        out["val_drift_deg"] = float(np.degrees(np.mean(values)))
+        out["val_loss"] += drift.weight * float(np.mean(values))
     model.train()
-    return {f"val_{k}": v / len(samples) for k, v in sums.items()}
+    return out
 
 
 def _save_optimizer(path: str, optimizer: torch.optim.Optimizer) -> None:
@@ -263,7 +351,7 @@ def train(
 
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
-    model_config = ComPoseConfig.preset_config(config.model.preset, **config.model.overrides)
+    model_config = config.model.network_config()
     model = ComPoseNet(model_config)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
@@ -292,6 +380,18 @@ def train(
     train_videos, val_videos = videos[: len(videos) - held_out], videos[len(videos) - held_out :]
     train_windows = [candidate_windows(v, config.data.max_gap) for v in train_videos]
     val_windows = [candidate_windows(v, config.data.max_gap) for v in val_videos]
+    drifting = config.drift.weight > 0
+    train_starts = [candidate_segments(v, config.drift.frames) for v in train_videos] if drifting else []
+    val_segments = (
+        sample_segments(
+            val_videos,
+            [candidate_segments(v, config.drift.frames) for v in val_videos],
+            4 * config.drift.segments,
+            np.random.default_rng([config.seed, 10**6, 2]),
+        )
+        if drifting
+        else []
+    )
     if not sum(len(w) for w in train_windows):
         raise ValueError("no training window has both cues and ground truth on all three frames")
     val_samples = sample_epoch(
@@ -315,6 +415,7 @@ def train(
             train_videos, train_windows, config.data.windows_per_video, np.random.default_rng([config.seed, epoch])
         )
         colour_rng = np.random.default_rng([config.seed, epoch, 1])
+        segment_rng = np.random.default_rng([config.seed, epoch, 2])
         sums: dict[str, float] = {}
         bar = tqdm(
             range(steps_per_epoch),
@@ -329,6 +430,16 @@ def train(
             for group in optimizer.param_groups:
                 group["lr"] = _lr_at(step, total_steps, config.optim.lr)
             loss, terms, *_ = forward_batch(model, batch_tensors(chunk, config.data.colour_augment, colour_rng))
+            segments = (
+                sample_segments(train_videos, train_starts, config.drift.segments, segment_rng) if drifting else []
+            )
+            if segments:
+                terms["drift"] = segment_drift(
+                    model,
+                    segment_batch(segments, config.drift.frames, config.data.colour_augment, colour_rng),
+                    len(segments),
+                )
+                loss = loss + config.drift.weight * terms["drift"]
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
@@ -341,7 +452,7 @@ def train(
             "step": step,
             "lr": _lr_at(step, total_steps, config.optim.lr),
             **{f"train_{k}": v / max(1, steps_per_epoch) for k, v in sums.items()},
-            **validate(model, val_samples, config.optim.batch_size),
+            **validate(model, val_samples, config.optim.batch_size, val_segments, config.drift),
             "seconds": time.monotonic() - began,
         }
         if config.select != "last" and row.get(config.select, math.inf) < best:

@@ -1,7 +1,12 @@
-"""``compose eval``: score every method variant on every ground-truth corpus, like the paper's Table 1.
+"""``compose eval``: score every method variant on every ground-truth corpus, like the paper's Table 1,
+with the statistics a small corpus needs before a difference is believed.
 
 Predicted frames are matched to ground truth by source frame index; frames where either side is
-invalid are left out. Per dataset and variant, each metric is the mean over videos.
+invalid are left out. Per dataset and variant, each metric is the mean over videos. Then, per clip,
+the learned fusion is compared with every other variant (and the full pipeline with the learned
+fusion): the mean difference (subject minus other; negative is better for RRE / RTE / ARE / ATE)
+with a paired bootstrap 95 % interval over clips, and on how many clips the subject is better. Per
+object family (the object phrase of each video's prompt) the mean ARE and RRE of every variant.
 """
 
 from __future__ import annotations
@@ -19,46 +24,82 @@ from workers.geometry.rotations import quat_to_matrix
 
 COLUMN_TITLES = {"rre_deg": "RRE", "rte": "RTE", "are_deg": "ARE", "ate": "ATE", "tcc_r": "TCC_R", "tcc_t": "TCC_T"}
 LOWER_IS_BETTER = ("rre_deg", "rte", "are_deg", "ate")
+PAIRED_METRICS = ("are_deg", "rre_deg", "ate")
+BOOTSTRAP_DRAWS = 10_000
+
+
+@dataclass
+class TruthSet:
+    """A corpus's ground truth: the object poses per video, and each video's object family."""
+
+    poses: dict[str, GTPoses]
+    families: dict[str, str] = field(default_factory=dict)
+
+
+def paired_interval(
+    differences: np.ndarray, draws: int = BOOTSTRAP_DRAWS, seed: int = 0, level: float = 0.95
+) -> tuple[float, float]:
+    """Bootstrap interval of the mean of paired per-clip differences (clips resampled with replacement, seeded)."""
+    values = np.asarray(differences, np.float64)
+    if len(values) == 0:
+        return math.nan, math.nan
+    means = values[np.random.default_rng(seed).integers(0, len(values), (draws, len(values)))].mean(axis=1)
+    low, high = np.quantile(means, [(1 - level) / 2, 1 - (1 - level) / 2])
+    return float(low), float(high)
 
 
 @dataclass
 class EvalReport:
     datasets: dict[str, dict[str, dict[str, float]]] = field(default_factory=dict)
     """datasets[name][variant] = {metric: mean, "videos": count}"""
+    comparisons: dict[str, list[dict]] = field(default_factory=dict)
+    """comparisons[name] = [{subject, other, metric, mean_diff, ci95, subject_better, clips}]"""
+    families: dict[str, dict[str, dict[str, dict[str, float]]]] = field(default_factory=dict)
+    """families[name][family][variant] = {"are_deg", "rre_deg", "videos"}"""
     videos: list[dict] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    constant_alpha: float | None = None
 
     def to_json(self) -> dict:
-        return {"datasets": self.datasets, "videos": self.videos, "skipped": self.skipped}
+        return {
+            "datasets": self.datasets,
+            "comparisons": self.comparisons,
+            "families": self.families,
+            "constant_alpha": self.constant_alpha,
+            "videos": self.videos,
+            "skipped": self.skipped,
+        }
 
     def render(self) -> str:
         lines = []
         for name, variants in self.datasets.items():
             lines.append(f"== {name} ==")
             lines.append(
-                f"{'variant':<24}" + "".join(f"{COLUMN_TITLES[m]:>9}" for m in METRIC_NAMES) + f"{'videos':>8}"
+                f"{'variant':<28}" + "".join(f"{COLUMN_TITLES[m]:>9}" for m in METRIC_NAMES) + f"{'videos':>8}"
             )
             for variant in VARIANTS:
                 if variant not in variants:
                     continue
                 row = variants[variant]
+                label = VARIANT_LABELS[variant] + (f" {self.constant_alpha:.1f}" if variant == "constant_alpha" else "")
                 lines.append(
-                    f"{VARIANT_LABELS[variant]:<24}"
-                    + "".join(f"{row[m]:>9.3f}" for m in METRIC_NAMES)
-                    + f"{int(row['videos']):>8}"
+                    f"{label:<28}" + "".join(f"{row[m]:>9.3f}" for m in METRIC_NAMES) + f"{int(row['videos']):>8}"
                 )
-            lines.extend(_comparison(variants))
+            lines.extend(_best_other(variants))
+            lines.extend(_paired_lines(self.comparisons.get(name, [])))
+            lines.extend(_family_lines(self.families.get(name, {})))
         for item in self.skipped:
             lines.append(f"skipped: {item}")
         return "\n".join(lines)
 
 
-def _comparison(variants: dict[str, dict[str, float]]) -> list[str]:
-    """The learned fusion against the best fixed-alpha baseline, and the full pipeline against the best other."""
+def _best_other(variants: dict[str, dict[str, float]]) -> list[str]:
+    """The learned fusion against the best constant-alpha baseline, and the full pipeline against the best other."""
     lines = []
+    rotation_variants = tuple(v for v in VARIANTS if v not in ("full", "centroid_only", "with_residual"))
     for subject, pool, title in (
         ("learned_alpha", BASELINES, "learned alpha vs best fixed"),
-        ("full", tuple(v for v in VARIANTS if v != "full"), "full vs best other"),
+        ("full", rotation_variants, "full vs best other"),
     ):
         if subject not in variants:
             continue
@@ -79,43 +120,173 @@ def _comparison(variants: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
-def evaluate(predictions: dict[str, PredictedVideo], truths: dict[str, dict[str, GTPoses]]) -> EvalReport:
-    """Score every prediction against ``truths[dataset][video_id]``; one column group per dataset."""
-    report = EvalReport()
-    for name, poses_by_video in truths.items():
-        per_variant: dict[str, list[dict]] = {}
+def _paired_lines(comparisons: list[dict]) -> list[str]:
+    if not comparisons:
+        return []
+    lines = ["  paired per clip (subject - other; 95 % bootstrap interval; clips where the subject is better):"]
+    for c in comparisons:
+        low, high = c["ci95"]
+        lines.append(
+            f"    {VARIANT_LABELS[c['subject']]} vs {VARIANT_LABELS[c['other']]}: {COLUMN_TITLES[c['metric']]} "
+            f"{c['mean_diff']:+.3f} [{low:+.3f}, {high:+.3f}], better on {c['subject_better']} of {c['clips']}"
+        )
+    return lines
+
+
+def _family_lines(families: dict[str, dict[str, dict[str, float]]]) -> list[str]:
+    if not families:
+        return []
+    shown = [
+        v for v in VARIANTS if v not in ("centroid_only", "with_residual") and any(v in f for f in families.values())
+    ]
+    lines = [
+        "  ARE per object family (clips):",
+        "    " + f"{'family':<18}" + "".join(f"{VARIANT_LABELS[v][:16]:>18}" for v in shown),
+    ]
+    for family, variants in sorted(families.items()):
+        count = max(int(r["videos"]) for r in variants.values())
+        lines.append(
+            "    "
+            + f"{family[:13] + f' ({count})':<18}"
+            + "".join(f"{variants[v]['are_deg']:>18.2f}" if v in variants else f"{'-':>18}" for v in shown)
+        )
+    return lines
+
+
+def score_video(
+    pred: PredictedVideo, gt: GTPoses, constant_alpha: float | None = None
+) -> dict[str, dict[str, float] | str]:
+    """Per variant the metrics of one video (or, where fewer than 2 frames are valid in both, the reason)."""
+    gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
+    out: dict[str, dict[str, float] | str] = {}
+    for variant, trajectory in build_variants(pred, constant_alpha).items():
+        rows = [
+            (k, gt_by_frame[int(f)])
+            for k, f in enumerate(trajectory.source_frame_index)
+            if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
+        ]
+        if len(rows) < 2:
+            out[variant] = "fewer than 2 frames valid in both"
+            continue
+        pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
+        out[variant] = trajectory_errors(
+            trajectory.rotations[pred_idx],
+            trajectory.translations[pred_idx],
+            quat_to_matrix(gt.quat_xyzw[gt_idx]),
+            gt.t_xyz_m[gt_idx],
+        ).as_dict()
+    return out
+
+
+def evaluate(
+    predictions: dict[str, PredictedVideo], truths: dict[str, TruthSet], constant_alpha: float | None = None
+) -> EvalReport:
+    """Score every prediction against ``truths[dataset]``; one column group per dataset."""
+    report = EvalReport(constant_alpha=constant_alpha)
+    for name, truth in truths.items():
+        records: list[dict] = []
         for video_id, pred in sorted(predictions.items()):
-            gt = poses_by_video.get(video_id)
-            if gt is None:
+            if video_id not in truth.poses:
                 continue
-            gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
-            for variant, trajectory in build_variants(pred).items():
-                rows = [
-                    (k, gt_by_frame[int(f)])
-                    for k, f in enumerate(trajectory.source_frame_index)
-                    if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
-                ]
-                if len(rows) < 2:
-                    report.skipped.append(f"{name}/{video_id}/{variant}: fewer than 2 frames valid in both")
+            for variant, errors in score_video(pred, truth.poses[video_id], constant_alpha).items():
+                if isinstance(errors, str):
+                    report.skipped.append(f"{name}/{video_id}/{variant}: {errors}")
                     continue
-                pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
-                errors = trajectory_errors(
-                    trajectory.rotations[pred_idx],
-                    trajectory.translations[pred_idx],
-                    quat_to_matrix(gt.quat_xyzw[gt_idx]),
-                    gt.t_xyz_m[gt_idx],
+                records.append(
+                    {
+                        "dataset": name,
+                        "video_id": video_id,
+                        "family": truth.families.get(video_id, "unknown"),
+                        "variant": variant,
+                        **errors,
+                    }
                 )
-                record = {"dataset": name, "video_id": video_id, "variant": variant, **errors.as_dict()}
-                report.videos.append(record)
-                per_variant.setdefault(variant, []).append(record)
-        if per_variant:
-            report.datasets[name] = {
-                variant: {**{m: _nanmean([r[m] for r in records]) for m in METRIC_NAMES}, "videos": len(records)}
-                for variant, records in per_variant.items()
-            }
-        else:
+        if not records:
             report.skipped.append(f"{name}: no predicted video has ground truth there")
+            continue
+        report.videos.extend(records)
+        by_variant: dict[str, list[dict]] = {}
+        for record in records:
+            by_variant.setdefault(record["variant"], []).append(record)
+        report.datasets[name] = {
+            variant: {**{m: _nanmean([r[m] for r in rows]) for m in METRIC_NAMES}, "videos": len(rows)}
+            for variant, rows in by_variant.items()
+        }
+        report.comparisons[name] = _comparisons(by_variant)
+        report.families[name] = _families(records)
     return report
+
+
+def _comparisons(by_variant: dict[str, list[dict]]) -> list[dict]:
+    """Per clip, the learned fusion against every constant-alpha baseline (rotation metrics: their translations
+    are the same), the centroid plus the residual against the centroid alone (ATE), and the full pipeline
+    against the learned fusion (all three)."""
+    value = {v: {r["video_id"]: r for r in rows} for v, rows in by_variant.items()}
+    plan = [("learned_alpha", v, ("are_deg", "rre_deg")) for v in BASELINES]
+    plan += [("with_residual", "centroid_only", ("ate",)), ("full", "learned_alpha", PAIRED_METRICS)]
+    out = []
+    for subject, other, metrics in plan:
+        if subject not in value or other not in value:
+            continue
+        clips = sorted(set(value[subject]) & set(value[other]))
+        for metric in metrics:
+            diffs = np.array([value[subject][c][metric] - value[other][c][metric] for c in clips])
+            diffs = diffs[np.isfinite(diffs)]
+            if not len(diffs):
+                continue
+            low, high = paired_interval(diffs)
+            out.append(
+                {
+                    "subject": subject,
+                    "other": other,
+                    "metric": metric,
+                    "mean_diff": float(diffs.mean()),
+                    "ci95": [low, high],
+                    "subject_better": int((diffs < 0).sum()),
+                    "clips": len(diffs),
+                }
+            )
+    return out
+
+
+def _families(records: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
+    grouped: dict[str, dict[str, list[dict]]] = {}
+    for r in records:
+        grouped.setdefault(r["family"], {}).setdefault(r["variant"], []).append(r)
+    return {
+        family: {
+            variant: {
+                "are_deg": _nanmean([r["are_deg"] for r in rows]),
+                "rre_deg": _nanmean([r["rre_deg"] for r in rows]),
+                "videos": len(rows),
+            }
+            for variant, rows in variants.items()
+        }
+        for family, variants in grouped.items()
+    }
+
+
+def select_constant_alpha(
+    predictions: dict[str, PredictedVideo],
+    truth: TruthSet,
+    grid: tuple[float, ...] = tuple(np.round(np.linspace(0, 1, 11), 2)),
+) -> float:
+    """The constant alpha with the lowest mean ARE (ties: the lower RRE) over ``truth``'s videos: chosen on a
+    selection corpus, so that the test corpora never influence it."""
+    scores = {}
+    for alpha in grid:
+        ares, rres = [], []
+        for video_id, pred in predictions.items():
+            if video_id in truth.poses:
+                errors = score_video(pred, truth.poses[video_id], float(alpha)).get("constant_alpha")
+                if isinstance(errors, dict):
+                    ares.append(errors["are_deg"])
+                    rres.append(errors["rre_deg"])
+        if ares:
+            scores[float(alpha)] = (_nanmean(ares), _nanmean(rres))
+    if not scores:
+        raise ValueError("no selection video has both cues and ground truth: cannot choose a constant alpha")
+    return min(scores, key=scores.get)
 
 
 def _nanmean(values: list[float]) -> float:

@@ -1,13 +1,19 @@
 """The method variants of the paper's ablation, rebuilt from one run's per-pair rotation cues.
 
 Every variant chains relative rotations from the run's first-frame rotation, ``R_(k+1) = dR_k R_k``
-(camera-frame relative rotations), and keeps the run's translations (centroid plus residual):
+(camera-frame relative rotations), and keeps the run's translations (centroid plus residual), except
+``centroid_only``. Each cue is used only on the pairs where it exists (``obj_valid``, ``hand_valid``);
+a pair without any cue holds the rotation:
 
-- ``object_only``: alpha = 0, the ICP rotation (identity where ICP had too few points);
-- ``hand_only``: alpha = 1, the weighted-Procrustes rotation;
-- ``fixed_alpha_0.5``: SLERP halfway (the hand rotation where ICP had too few points);
+- ``object_only``: the ICP rotation alone (alpha = 0);
+- ``hand_only``: the weighted-Procrustes rotation alone (alpha = 1);
+- ``fixed_alpha_0.5``: SLERP halfway where both cues exist, the one that exists elsewhere;
+- ``constant_alpha``: the same with a constant alpha chosen on a selection corpus (``compose eval --select-*``);
 - ``learned_alpha``: the fused rotations as written (the network's alpha and joint weights), chained,
-  without re-anchoring or smoothing: the like-for-like comparison with the three above;
+  without re-anchoring or smoothing: the like-for-like comparison with the rows above;
+- ``centroid_only``: the learned rotations with the point cloud's centroid as the translation;
+- ``with_residual``: the learned rotations with the centroid plus the network's residual (what compose's
+  ``residual`` switch adds), so the two translations are compared whatever the run chose;
 - ``full``: the pipeline's final output as written (learned alpha, re-anchoring, smoothing).
 """
 
@@ -17,17 +23,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.compose.fusion import cue_alpha
 from workers.evaluation.predictions import PredictedVideo
 from workers.formats import column_array
 from workers.geometry.rotations import quat_to_matrix, slerp
 
-VARIANTS = ("object_only", "hand_only", "fixed_alpha_0.5", "learned_alpha", "full")
-BASELINES = ("object_only", "hand_only", "fixed_alpha_0.5")
+VARIANTS = (
+    "object_only",
+    "hand_only",
+    "fixed_alpha_0.5",
+    "constant_alpha",
+    "learned_alpha",
+    "centroid_only",
+    "with_residual",
+    "full",
+)
+BASELINES = ("object_only", "hand_only", "fixed_alpha_0.5", "constant_alpha")
+SINGLE_CUES = ("object_only", "hand_only")
 VARIANT_LABELS = {
     "object_only": "object only (alpha=0)",
     "hand_only": "hand only (alpha=1)",
     "fixed_alpha_0.5": "fixed alpha=0.5",
+    "constant_alpha": "constant alpha (selected)",
     "learned_alpha": "learned alpha",
+    "centroid_only": "learned, centroid t",
+    "with_residual": "learned, residual t",
     "full": "full pipeline",
 }
 IDENTITY_XYZW = np.array([0.0, 0.0, 0.0, 1.0])
@@ -57,8 +77,23 @@ def _chain(first: np.ndarray, relative_xyzw: np.ndarray) -> np.ndarray:
     return np.stack(rotations)
 
 
-def build_variants(pred: PredictedVideo) -> dict[str, Trajectory]:
-    """Every variant this prediction supports: all four with pairs, else only ``full``."""
+def fused_steps(q_obj: np.ndarray, obj_ok: np.ndarray, q_hand: np.ndarray, hand_ok: np.ndarray, alpha) -> np.ndarray:
+    """(P, 4) relative rotations fused with ``alpha`` under the missing-cue rule (identity with no cue)."""
+    used = cue_alpha(np.broadcast_to(np.asarray(alpha, np.float64), obj_ok.shape), obj_ok, hand_ok)
+    steps = slerp(q_obj, q_hand, used)
+    return np.where((obj_ok | hand_ok)[:, None], steps, IDENTITY_XYZW)
+
+
+def _interpolated(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    if valid.all() or not valid.any():
+        return values
+    positions = np.arange(len(values))
+    return np.stack([np.interp(positions, positions[valid], values[valid, k]) for k in range(values.shape[1])], axis=1)
+
+
+def build_variants(pred: PredictedVideo, constant_alpha: float | None = None) -> dict[str, Trajectory]:
+    """Every variant this prediction supports: all of them with pairs (``constant_alpha`` only when given),
+    else only ``full``."""
     out = {"full": trajectory_from_table(pred.final)}
     if pred.pairs is None or pred.pairs_trajectory is None:
         return out
@@ -70,13 +105,28 @@ def build_variants(pred: PredictedVideo) -> dict[str, Trajectory]:
         raise ValueError("pairs.parquet must hold one row per consecutive pair of the trajectory's frames")
     q_obj = column_array(pairs, "q_obj_xyzw", (4,))
     q_hand = column_array(pairs, "q_hand_xyzw", (4,))
-    obj_valid = pairs.column("obj_valid").to_numpy(zero_copy_only=False)
+    obj_ok = pairs.column("obj_valid").to_numpy(zero_copy_only=False).astype(bool)
+    hand_ok = (
+        pairs.column("hand_valid").to_numpy(zero_copy_only=False).astype(bool)
+        if "hand_valid" in pairs.column_names
+        else np.ones(len(pairs), bool)
+    )
+    never = np.zeros(len(pairs), bool)
     relative = {
-        "object_only": np.where(obj_valid[:, None], q_obj, IDENTITY_XYZW),
-        "hand_only": q_hand,
-        "fixed_alpha_0.5": np.where(obj_valid[:, None], slerp(q_obj, q_hand, 0.5), q_hand),
+        "object_only": fused_steps(q_obj, obj_ok, q_hand, never, 0.0),
+        "hand_only": fused_steps(q_obj, never, q_hand, hand_ok, 1.0),
+        "fixed_alpha_0.5": fused_steps(q_obj, obj_ok, q_hand, hand_ok, 0.5),
         "learned_alpha": column_array(pairs, "q_fused_xyzw", (4,)),
     }
+    if constant_alpha is not None:
+        relative["constant_alpha"] = fused_steps(q_obj, obj_ok, q_hand, hand_ok, constant_alpha)
     for name, steps in relative.items():
         out[name] = Trajectory(base.source_frame_index, _chain(base.rotations[0], steps), base.translations, base.valid)
+    if pred.translation is not None:
+        observed = pred.translation.column("observed").to_numpy(zero_copy_only=False).astype(bool)
+        centroid = column_array(pred.translation, "centroid_xyz_m", (3,))
+        delta = column_array(pred.translation, "delta_xyz_m", (3,))
+        learned = out["learned_alpha"]
+        for name, t in (("centroid_only", centroid), ("with_residual", centroid + delta)):
+            out[name] = Trajectory(base.source_frame_index, learned.rotations, _interpolated(t, observed), base.valid)
     return out

@@ -27,6 +27,8 @@ class ICPResult:
     inlier_rmse: float
     source_points: int
     target_points: int
+    source_radius: float = float("nan")
+    """RMS radius of the centred source cloud, the unit the thresholds are relative to."""
 
 
 @dataclass(frozen=True)
@@ -97,4 +99,4 @@ def icp_relative_rotation(
     rotation = np.asarray(result.transformation)[:3, :3].copy()
     u, _, vt = np.linalg.svd(rotation)
     rotation = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
-    return ICPResult(rotation, "ok", float(result.fitness), float(result.inlier_rmse), n_src, n_tgt)
+    return ICPResult(rotation, "ok", float(result.fitness), float(result.inlier_rmse), n_src, n_tgt, radius)

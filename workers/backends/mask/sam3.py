@@ -15,7 +15,6 @@ transformers classes also run on the CPU (slowly: use a GPU worker, ``executor.s
 
 from __future__ import annotations
 
-import re
 from typing import Literal
 
 import numpy as np
@@ -25,10 +24,10 @@ from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
 from workers.geometry.hand import grasp_centre
 from workers.pretrained import PretrainedParams, load_backend_model
+from workers.prompts import object_phrase
 from workers.tracks import Frames, HandTrack, MaskTrack
 
 MODEL_KEY = "stages.mask.backend.model"
-ARTICLES = ("the", "a", "an")
 
 
 class Params(PretrainedParams):
@@ -37,15 +36,6 @@ class Params(PretrainedParams):
     text: str | None = Field(
         None, description="what to segment (a noun phrase); default: the object phrase of the video's prompt"
     )
-
-
-def object_phrase(prompt: str | None) -> str | None:
-    """The words after the prompt's last article ("pick up the red mug" -> "red mug"), else the whole prompt."""
-    if not prompt or not prompt.strip():
-        return None
-    words = re.findall(r"[\w'-]+", prompt.lower())
-    cut = max((k for k, w in enumerate(words) if w in ARTICLES), default=-1)
-    return " ".join(words[cut + 1 :]) or " ".join(words)
 
 
 def mask_centroid(mask: np.ndarray) -> np.ndarray:
