@@ -16,6 +16,14 @@ def synth(
     frames: Annotated[int, typer.Option(min=2, help="frames per clip")] = 48,
     size: Annotated[str, typer.Option(help="frame size WxH")] = "320x240",
     fps: Annotated[float, typer.Option(min=1, help="frame rate")] = 24.0,
+    variety: Annotated[
+        str,
+        typer.Option(
+            help="classic (seven objects, a right hand carrying them) or diverse "
+            "(procedural objects; tipping, rolling, pushing, turning in the hand, carrying; "
+            "left and right hands; distractors)"
+        ),
+    ] = "classic",
 ) -> None:
     """Write a small synthetic corpus of videos and its manifest, ready for `compose run`."""
     from workers.synth import SynthSpec, write_corpus

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -225,3 +226,49 @@ def test_rgbd_without_depth_says_what_to_do(corpus, tmp_path):
     bad = write_config(tmp_path / "bad.yaml", manifest, {"decode": {}, "mask": {"backend": {"name": "sam9"}}})
     rejected = run_cli("run", str(bad))
     assert rejected.returncode == 2 and "stages.mask.backend" in rejected.stderr
+
+
+def _turn_deg(a: np.ndarray, b: np.ndarray) -> float:
+    from workers.geometry.rotations import rotation_angle
+
+    return float(np.degrees(rotation_angle(b[:3, :3] @ a[:3, :3].T)))
+
+
+def test_the_diverse_motions_move_the_object_and_the_hand_differently():
+    """Tipping, rolling, pushing and turning in the hand: the object turns far more than the hand does."""
+    from workers.synth.motions import family_motion
+    from workers.synth.objects import bottom_offset, random_shape, shape_mesh
+
+    rng = np.random.default_rng(0)
+    for family in ("tip", "roll", "push", "turn_in_hand"):
+        for _ in range(3):
+            shape = random_shape(rng, ("can",) if family == "roll" else ("box", "mug"))
+            vertices, _ = shape_mesh(shape)
+            motion = family_motion(
+                family, rng, 40, vertices, bottom_offset(shape), float(shape.parts[0].size[0]), True, False
+            )
+            object_turn = _turn_deg(motion.world_obj[0], motion.world_obj[-1])
+            hand_turn = _turn_deg(motion.world_hand[0], motion.world_hand[-1])
+            assert object_turn > 14.0 and hand_turn < 0.55 * object_turn, (family, object_turn, hand_turn)
+            assert motion.contact.any() and not motion.contact.all(), family
+            assert (motion.world_obj[:, 2, 3] > 0.0).all(), f"{family}: the object stays above the table"
+
+
+def test_a_diverse_corpus_mixes_motions_hands_and_objects_and_keeps_classic_seeds(tmp_path):
+    spec = SynthSpec(videos=6, seed=3, frames=10, width=64, height=48, variety="diverse")
+    write_corpus(str(tmp_path / "a"), spec)
+    write_corpus(str(tmp_path / "b"), spec)
+    digests = [
+        {p.relative_to(root): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+        for root in (tmp_path / "a", tmp_path / "b")
+    ]
+    assert digests[0] == digests[1], "the same diverse spec gives the same bytes"
+    motions, hands = set(), set()
+    for video_id in _video_ids(tmp_path / "a"):
+        gt = tmp_path / "a" / "gt" / video_id
+        motions.add(pq.read_table(gt / "object_pose.parquet").column("motion")[0].as_py())
+        hands.add(pq.read_table(gt / "hand_joints.parquet").column("handedness")[0].as_py())
+    assert len(motions) >= 3 and hands == {"left", "right"}, (motions, hands)
+    assert json.loads((tmp_path / "a" / "dataset.json").read_text())["name"] == "synthetic-diverse"
+    columns = pq.read_table(next((tmp_path / "a" / "gt").iterdir()) / "object_pose.parquet").column_names
+    assert "motion" in columns, "diverse clips record their motion family (classic ones do not: their bytes are kept)"

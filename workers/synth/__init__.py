@@ -17,10 +17,18 @@ class SynthSpec:
     width: int = 320
     height: int = 240
     fps: float = 24.0
+    variety: str = "classic"
+    """``classic`` or ``diverse`` (see ``workers.synth.render``)."""
 
     def clip(self, index: int) -> ClipSpec:
         return ClipSpec(
-            seed=self.seed, index=index, frames=self.frames, width=self.width, height=self.height, fps=self.fps
+            seed=self.seed,
+            index=index,
+            frames=self.frames,
+            width=self.width,
+            height=self.height,
+            fps=self.fps,
+            variety=self.variety,
         )
 
 
@@ -28,4 +36,11 @@ def write_corpus(out_dir: str, spec: SynthSpec) -> str:
     """Render ``spec.videos`` clips into ``out_dir``; returns the manifest path. Same spec, same bytes."""
     clips = [spec.clip(index) for index in range(spec.videos)]
     videos = (render_clip(clip) for clip in clips)
-    return write_gt_corpus(out_dir, videos, name="synthetic", source=f"compose synth seed={spec.seed}")
+    if spec.variety == "classic":
+        return write_gt_corpus(out_dir, videos, name="synthetic", source=f"compose synth seed={spec.seed}")
+    return write_gt_corpus(
+        out_dir,
+        videos,
+        name=f"synthetic-{spec.variety}",
+        source=f"compose synth seed={spec.seed} variety={spec.variety}",
+    )

@@ -131,11 +131,17 @@ def script(rng: np.random.Generator, frames: int, rest_height: float, moving_cam
         closure.append(g)
         phases.append(phase)
 
-    target = object_start[:3, 3] + np.array([0, 0, 0.08])
+    cams = camera_path(rng, frames, object_start[:3, 3] + np.array([0, 0, 0.08]), moving_camera)
+    contact = np.array([p in IN_CONTACT for p in phases])
+    return Motion(np.stack(world_hand), np.array(closure), np.stack(world_obj), cams, phases, contact)
+
+
+def camera_path(rng: np.random.Generator, frames: int, target: np.ndarray, moving: bool) -> np.ndarray:
+    """(T, 4, 4) camera poses looking at ``target`` from 0.35-0.6 m, 15-55 degrees up; orbiting when ``moving``."""
     distance = rng.uniform(0.35, 0.6)
     elevation = np.radians(rng.uniform(15.0, 55.0))
     azimuth = rng.uniform(-np.pi, np.pi)
-    orbit = np.radians(rng.uniform(8.0, 20.0)) * rng.choice([-1.0, 1.0]) if moving_camera else 0.0
+    orbit = np.radians(rng.uniform(8.0, 20.0)) * rng.choice([-1.0, 1.0]) if moving else 0.0
     cams = []
     for t in range(frames):
         a = azimuth + orbit * t / max(1, frames - 1)
@@ -143,5 +149,4 @@ def script(rng: np.random.Generator, frames: int, rest_height: float, moving_cam
             [np.cos(elevation) * np.cos(a), np.cos(elevation) * np.sin(a), np.sin(elevation)]
         )
         cams.append(look_at(eye, target))
-    contact = np.array([p in IN_CONTACT for p in phases])
-    return Motion(np.stack(world_hand), np.array(closure), np.stack(world_obj), np.stack(cams), phases, contact)
+    return np.stack(cams)

@@ -100,3 +100,48 @@ def bottom_offset(shape: Shape) -> float:
     """Height of the object's centre above the table when it stands upright."""
     vertices, _ = shape_mesh(shape)
     return float(-vertices[:, 2].min())
+
+
+FAMILIES = ("box", "can", "bottle", "ball", "mug", "block")
+"""The procedural families of ``random_shape`` (the ``diverse`` corpus): each with random proportions."""
+
+
+def random_shape(rng: np.random.Generator, families: tuple[str, ...] = FAMILIES) -> Shape:
+    """A procedurally varied object of one of ``families``: random sizes and aspect ratios, textured or plain."""
+    family = families[int(rng.integers(len(families)))]
+    u = rng.uniform
+    if family == "box":
+        parts = (Part("box", tuple(float(v) for v in u(0.018, 0.07, 3))),)
+    elif family == "can":
+        parts = (Part("cylinder", (float(u(0.022, 0.045)), float(u(0.025, 0.08)))),)
+    elif family == "bottle":
+        radius, half = float(u(0.024, 0.04)), float(u(0.04, 0.07))
+        neck, neck_half = float(u(0.009, 0.018)), float(u(0.012, 0.03))
+        parts = (
+            Part("cylinder", (radius, half), (0, 0, -neck_half)),
+            Part("cylinder", (neck, neck_half), (0, 0, half)),
+            Part("cylinder", (neck * 1.2, 0.008), (0, 0, half + neck_half)),
+        )
+    elif family == "ball":
+        parts = (Part("sphere", (float(u(0.028, 0.05)),)),)
+    elif family == "mug":
+        radius, half = float(u(0.03, 0.045)), float(u(0.032, 0.055))
+        parts = (
+            Part("cylinder", (radius, half)),
+            Part("box", (0.007, 0.008, 0.6 * half), (radius + 0.02, 0, 0)),
+            Part("box", (0.012, 0.008, 0.006), (radius + 0.008, 0, 0.55 * half)),
+            Part("box", (0.012, 0.008, 0.006), (radius + 0.008, 0, -0.55 * half)),
+        )
+    else:
+        parts = tuple(
+            Part(
+                "box",
+                tuple(float(v) for v in u(0.012, 0.04, 3)),
+                tuple(float(v) for v in u(-0.03, 0.03, 3)),
+                tuple(float(v) for v in u(-40, 40, 3)),
+            )
+            for _ in range(int(rng.integers(2, 4)))
+        )
+    textured = bool(u() < 0.7)
+    noun = family if textured else f"plain {family}"
+    return Shape(noun.replace(" ", "_"), f"pick up the {noun}", parts, textured)

@@ -5,6 +5,10 @@ Per frame: RGB, depth (metres along the optical axis), a label image (0 backgrou
 segmentation render). Ground truth: ``T_cam_obj``, the 21 joints in camera metres, the camera's
 world pose (it may orbit slowly), the phase and contact labels, and the object mesh.
 
+Two varieties: ``classic`` (the seven objects of ``objects.SHAPES``, a right hand, the carry script of
+``motion``; a seed's bytes never change) and ``diverse`` (procedural objects, the motion families of
+``motions``: tipping, rolling, pushing, turning in the hand, carrying; left and right hands; a still
+distractor object in half the clips), drawn from their own random stream.
 """
 
 from __future__ import annotations
@@ -18,8 +22,10 @@ from scipy.spatial.transform import Rotation
 
 from workers.datasets.gt_corpus import GTVideo
 from workers.synth.hand import BONES, joints_in_hand_frame
-from workers.synth.motion import Motion, script
-from workers.synth.objects import SHAPES, bottom_offset, shape_mesh
+from workers.synth.motion import Motion, script, transform
+from workers.synth.motions import FAMILIES as MOTION_FAMILIES
+from workers.synth.motions import family_motion
+from workers.synth.objects import SHAPES, Shape, bottom_offset, random_shape, shape_mesh
 from workers.synth.scene import HAND_GROUP, OBJECT_GROUP, Look, build_mjcf, random_look
 
 MJ_FROM_CV = np.diag([1.0, -1.0, -1.0])
@@ -35,12 +41,15 @@ class ClipSpec:
     height: int = 240
     fps: float = 24.0
     moving_camera_probability: float = 0.5
+    variety: str = "classic"
 
     def __post_init__(self):
         if self.width % 2 or self.height % 2 or self.width < 16 or self.height < 16:
             raise ValueError(f"frame size must be even and at least 16x16, got {self.width}x{self.height}")
         if self.frames < 2:
             raise ValueError(f"a clip needs at least 2 frames, got {self.frames}")
+        if self.variety not in VARIETIES:
+            raise ValueError(f"variety must be one of {VARIETIES}, got {self.variety!r}")
 
 
 @dataclass(frozen=True)
@@ -48,11 +57,14 @@ class Scene:
     """Everything needed to render a clip, decided up front from the seed."""
 
     spec: ClipSpec
-    shape_name: str
+    shape: Shape
     look: Look
     fovy_deg: float
     motion: Motion
     joints_world: np.ndarray  # (T, 21, 3)
+    left_hand: bool = False
+    distractor: tuple[Shape, np.ndarray] | None = None
+    motion_family: str = "carry"
 
 
 def _bone_pose(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -74,7 +86,7 @@ def render_scene(scene: Scene) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndar
 
     spec, motion = scene.spec, scene.motion
     model = mujoco.MjModel.from_xml_string(
-        build_mjcf(SHAPES[scene.shape_name], scene.look, spec.width, spec.height, scene.fovy_deg)
+        build_mjcf(scene.shape, scene.look, spec.width, spec.height, scene.fovy_deg, scene.left_hand, scene.distractor)
     )
     data = mujoco.MjData(model)
     object_body, palm_body = model.body("object").mocapid[0], model.body("palm").mocapid[0]
@@ -115,25 +127,68 @@ def render_scene(scene: Scene) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndar
         renderer.close()
 
 
-def render_clip(spec: ClipSpec) -> GTVideo:
-    """The clip ``spec.index`` of the corpus with seed ``spec.seed``; frames render when first read."""
+def classic_scene(spec: ClipSpec) -> tuple[Shape, Look, float, Motion, bool, tuple[Shape, np.ndarray] | None, str]:
     rng = np.random.default_rng([spec.seed, spec.index])
     shape = SHAPES[list(SHAPES)[int(rng.integers(len(SHAPES)))]]
     look = random_look(rng)
     fovy = float(rng.uniform(45.0, 65.0))
     motion = script(rng, spec.frames, bottom_offset(shape), bool(rng.uniform() < spec.moving_camera_probability))
+    return shape, look, fovy, motion, False, None, "carry"
+
+
+def diverse_scene(spec: ClipSpec) -> tuple[Shape, Look, float, Motion, bool, tuple[Shape, np.ndarray] | None, str]:
+    rng = np.random.default_rng([spec.seed, spec.index, 1])
+    family = MOTION_FAMILIES[int(rng.integers(len(MOTION_FAMILIES)))]
+    shape = random_shape(rng, OBJECTS_FOR[family])
+    look = random_look(rng)
+    fovy = float(rng.uniform(45.0, 65.0))
+    left_hand = bool(rng.uniform() < 0.5)
+    moving = bool(rng.uniform() < spec.moving_camera_probability)
+    vertices, _ = shape_mesh(shape)
+    lying = family == "roll" and shape.parts[0].kind == "cylinder"
+    radius = float(shape.parts[0].size[0])
+    motion = family_motion(family, rng, spec.frames, vertices, bottom_offset(shape), radius, lying, moving)
+    distractor = None
+    if rng.uniform() < 0.5:
+        other = random_shape(rng)
+        heading = rng.uniform(-np.pi, np.pi)
+        place = motion.world_obj[0][:3, 3] + rng.uniform(0.12, 0.2) * np.array([np.cos(heading), np.sin(heading), 0.0])
+        place[2] = bottom_offset(other)
+        distractor = (other, transform(Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix(), place))
+    return shape, look, fovy, motion, left_hand, distractor, family
+
+
+VARIETIES = ("classic", "diverse")
+OBJECTS_FOR = {
+    "carry": ("box", "can", "bottle", "ball", "mug", "block"),
+    "tip": ("box", "can", "bottle", "mug", "block"),
+    "roll": ("ball", "can"),
+    "push": ("box", "can", "bottle", "mug", "block"),
+    "turn_in_hand": ("box", "can", "bottle", "ball", "mug", "block"),
+}
+"""The object families each motion suits (a ball rolls rather than tips)."""
+MIRROR = np.diag([1.0, -1.0, 1.0])
+"""A left hand is a right hand mirrored across its xz plane (the thumb on the other side)."""
+
+
+def render_clip(spec: ClipSpec) -> GTVideo:
+    """The clip ``spec.index`` of the corpus with seed ``spec.seed``; frames render when first read."""
+    shape, look, fovy, motion, left_hand, distractor, family = (
+        diverse_scene if spec.variety == "diverse" else classic_scene
+    )(spec)
     fy = (spec.height / 2) / math.tan(math.radians(fovy) / 2)
     intrinsics = (fy, fy, (spec.width - 1) / 2, (spec.height - 1) / 2)
     cam_from_world = np.linalg.inv(motion.world_cam)
     cam_obj = cam_from_world @ motion.world_obj
+    side = MIRROR if left_hand else np.eye(3)
     joints_world = np.stack(
         [
-            (hand[:3, :3] @ joints_in_hand_frame(g).T).T + hand[:3, 3]
+            (hand[:3, :3] @ side @ joints_in_hand_frame(g).T).T + hand[:3, 3]
             for hand, g in zip(motion.world_hand, motion.closure)
         ]
     )
     joints_cam = np.einsum("tij,tkj->tki", cam_from_world[:, :3, :3], joints_world) + cam_from_world[:, None, :3, 3]
-    scene = Scene(spec, shape.name, look, fovy, motion, joints_world)
+    scene = Scene(spec, shape, look, fovy, motion, joints_world, left_hand, distractor, family)
     visible = np.zeros(spec.frames)
 
     def frames() -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -152,7 +207,7 @@ def render_clip(spec: ClipSpec) -> GTVideo:
         pose_valid=np.ones(spec.frames, bool),
         joints_cam_m=joints_cam,
         joints_valid=np.ones(spec.frames, bool),
-        handedness="right",
+        handedness="left" if left_hand else "right",
         depth_scale_m=1e-4,
         extra_pose_columns={
             "visible_fraction": visible,
@@ -161,6 +216,7 @@ def render_clip(spec: ClipSpec) -> GTVideo:
             "cam_quat_xyzw": Rotation.from_matrix(motion.world_cam[:, :3, :3]).as_quat(),
             "cam_t_xyz_m": motion.world_cam[:, :3, 3],
             "shape": np.array([shape.name] * spec.frames),
+            **({"motion": np.array([family] * spec.frames)} if spec.variety == "diverse" else {}),
         },
         mesh=shape_mesh(shape),
     )

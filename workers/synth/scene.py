@@ -51,7 +51,17 @@ def bone_half_lengths() -> list[float]:
     return [float(np.linalg.norm(joints[b] - joints[a]) / 2) for a, b in BONES]
 
 
-def build_mjcf(shape: Shape, look: Look, width: int, height: int, fovy_deg: float) -> str:
+def build_mjcf(
+    shape: Shape,
+    look: Look,
+    width: int,
+    height: int,
+    fovy_deg: float,
+    left_hand: bool = False,
+    distractor: tuple[Shape, np.ndarray] | None = None,
+) -> str:
+    """The scene's MJCF; ``left_hand`` mirrors the palm, ``distractor`` adds a still second object (pose 4 x 4)
+    that belongs to the scene, not to the object."""
     from scipy.spatial.transform import Rotation
 
     from workers.synth.objects import part_matrix
@@ -72,6 +82,20 @@ def build_mjcf(shape: Shape, look: Look, width: int, height: int, fovy_deg: floa
         for k, half in enumerate(bone_half_lengths())
     )
     (t1, t2), (o1, o2) = look.table_rgb, look.object_rgb
+    palm_centre = np.array(PALM_CENTRE_IN_HAND) * ([1.0, -1.0, 1.0] if left_hand else 1.0)
+    still = ""
+    if distractor is not None:
+        other, pose = distractor
+        geoms = "".join(
+            f'<geom type="{part.kind}" size="{_fmt(part.size)}" pos="{_fmt(part_matrix(part)[:3, 3])}" '
+            f'quat="{_fmt(Rotation.from_matrix(part_matrix(part)[:3, :3]).as_quat(scalar_first=True))}" '
+            f'rgba="{_fmt(o2)} 1" group="0" contype="0" conaffinity="0"/>'
+            for part in other.parts
+        )
+        still = (
+            f'<body name="distractor" pos="{_fmt(pose[:3, 3])}" '
+            f'quat="{_fmt(Rotation.from_matrix(pose[:3, :3]).as_quat(scalar_first=True))}">{geoms}</body>'
+        )
     return f"""
 <mujoco model="compose_synth">
   <visual>
@@ -96,9 +120,9 @@ def build_mjcf(shape: Shape, look: Look, width: int, height: int, fovy_deg: floa
       {chr(10).join(object_geoms)}
     </body>
     <body name="palm" mocap="true">
-      <geom type="box" size="{_fmt(PALM_HALF_EXTENTS_M)}" pos="{_fmt(PALM_CENTRE_IN_HAND)}" material="skin" group="{HAND_GROUP}" contype="0" conaffinity="0"/>
+      <geom type="box" size="{_fmt(PALM_HALF_EXTENTS_M)}" pos="{_fmt(palm_centre)}" material="skin" group="{HAND_GROUP}" contype="0" conaffinity="0"/>
     </body>
-    {bones}
+    {bones}{still}
   </worldbody>
 </mujoco>
 """
