@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from typing import TYPE_CHECKING, Annotated
 
 import typer
@@ -17,7 +18,7 @@ log = logging.getLogger("compose.train")
 
 
 def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[TrainVideo]:
-    """Run the input stages of ``config.run`` (cached), then each finished video's network inputs and ground truth."""
+    """Run the input stages of each of ``config.run`` (cached), then every finished video's inputs and ground truth."""
     from tqdm import tqdm
 
     from pipeline.config import load_config
@@ -29,33 +30,37 @@ def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[Tra
     from workers.datasets.gt_corpus import GroundTruth
     from workers.geometry.rotations import quat_to_matrix
 
-    loaded = load_config(config.run)
-    needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
-    if missing := [n for n in needed if n not in {s.name for s in loaded.stages}]:
-        raise ValueError(f"{config.run}: training needs the stages {', '.join(needed)}; missing: {', '.join(missing)}")
-    summary = InProcessExecutor(loaded, only=set(needed)).run()
-    log.info("input stages: %s", summary.render().splitlines()[-1])
-    plan = Plan(loaded)
     videos = []
-    for video in tqdm(plan.videos, desc="preparing windows", unit="video", disable=None):
-        reader = plan.finished_inputs(video, NETWORK_INPUTS, "compose train")
-        if reader is None:
-            log.warning("video %s: input stages did not finish; skipped", video.video_id)
-            continue
-        inputs = read_video_inputs(
-            reader,
-            model_config.crop_size,
-            config.data.crop_margin,
-            config.object_cue.min_points,
-            model_config.cloud_points,
-        )
-        try:
-            gt = GroundTruth.of(video, "compose train").poses_at(inputs.source_frame_index)
-        except StageError as exc:
-            raise ValueError(exc.message) from None
-        videos.append(train_video(video.video_id, inputs, quat_to_matrix(gt.quat_xyzw), gt.t_xyz_m, gt.valid, config))
-    if not videos:
-        raise ValueError(f"{config.run}: no video finished the input stages; see `compose status {config.run}`")
+    for run, path in enumerate(config.run if isinstance(config.run, list) else [config.run]):
+        loaded = load_config(path)
+        needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
+        if missing := [n for n in needed if n not in {s.name for s in loaded.stages}]:
+            raise ValueError(f"{path}: training needs the stages {', '.join(needed)}; missing: {', '.join(missing)}")
+        summary = InProcessExecutor(loaded, only=set(needed)).run()
+        log.info("input stages of %s: %s", path, summary.render().splitlines()[-1])
+        plan = Plan(loaded)
+        found = 0
+        for video in tqdm(plan.videos, desc="preparing windows", unit="video", disable=None):
+            reader = plan.finished_inputs(video, NETWORK_INPUTS, "compose train")
+            if reader is None:
+                log.warning("video %s: input stages did not finish; skipped", video.video_id)
+                continue
+            inputs = read_video_inputs(
+                reader,
+                model_config.crop_size,
+                config.data.crop_margin,
+                config.object_cue.min_points,
+                model_config.cloud_points,
+            )
+            try:
+                gt = GroundTruth.of(video, "compose train").poses_at(inputs.source_frame_index)
+            except StageError as exc:
+                raise ValueError(exc.message) from None
+            prepared = train_video(video.video_id, inputs, quat_to_matrix(gt.quat_xyzw), gt.t_xyz_m, gt.valid, config)
+            videos.append(replace(prepared, run=run))
+            found += 1
+        if not found:
+            raise ValueError(f"{path}: no video finished the input stages; see `compose status {path}`")
     return videos
 
 

@@ -10,12 +10,15 @@ OpenCV, torch, Ray, ...) are imported only inside the commands that need them, s
 from __future__ import annotations
 
 import logging
+import os
 from importlib.metadata import entry_points
 from typing import Annotated
 
 import typer
 
+from pipeline.config import LoadedConfig
 from pipeline.console import ConfigArg, ProgressOption, VerboseOption, die, load, parse_assignments, setup_logging
+from pipeline.store import StoreError
 
 COMMAND_GROUP = "compose.commands"
 app = typer.Typer(
@@ -58,23 +61,35 @@ def run(
         executor = make_executor(loaded, address=address, progress=progress, **selection)
     except (CorpusError, GraphError, ValueError) as exc:
         die(str(exc))
-    summary = executor.run()
+    try:
+        summary = executor.run()
+    except StoreError as exc:
+        die(f"{exc}; work that finished before stays finished", code=1)
     typer.echo(summary.render())
     if summary.failed:
         raise typer.Exit(1)
 
 
-SUBMIT_EXCLUDES = [
-    ".venv",
-    ".git",
-    "data",
-    "runs",
-    "bench/results",
-    "*.egg-info",
-    "__pycache__",
-    ".pytest_cache",
-    ".hypothesis",
-]
+def submission_files(project_root: str, loaded: LoadedConfig) -> list[str]:
+    """What ``compose submit`` uploads, relative to the project root: the packages ``pyproject.toml`` lists (their
+    files, without caches or hidden files), ``pyproject.toml``, the config file and, when it lies in the project,
+    the corpus manifest. Nothing else: no credentials, keys or data that happen to sit in the working tree."""
+    import tomllib
+
+    with open(os.path.join(project_root, "pyproject.toml"), "rb") as f:
+        packages = tomllib.load(f).get("tool", {}).get("setuptools", {}).get("packages", [])
+    files = ["pyproject.toml"]
+    for top in sorted({name.split(".")[0] for name in packages}):
+        for folder, dirs, names in os.walk(os.path.join(project_root, top)):
+            dirs[:] = sorted(d for d in dirs if not d.startswith((".", "__pycache__")))
+            files += [
+                os.path.relpath(os.path.join(folder, n), project_root) for n in sorted(names) if not n.startswith(".")
+            ]
+    for path in (loaded.path, loaded.run.corpus):
+        relative = os.path.relpath(path, project_root)
+        if os.path.isfile(path) and not relative.startswith("..") and relative not in files:
+            files.append(relative)
+    return files
 
 
 @app.command()
@@ -86,11 +101,12 @@ def submit(
 ) -> None:
     """Submit `compose run CONFIG` to a Ray cluster through the Ray Jobs API; prints the job id.
 
-    The project's working tree is uploaded as the job's working directory, so the cluster imports
-    this code; its Python environment must hold the project's dependencies (requirements.lock).
-    Follow progress from here with `compose status CONFIG`.
+    Uploaded as the job's working directory: the project's packages, pyproject.toml, the config and its
+    manifest (listed as they go), so the cluster runs this code; its Python environment must hold the
+    project's dependencies (requirements.lock). Follow progress from here with `compose status CONFIG`.
     """
-    import os
+    import shutil
+    import tempfile
     import time
 
     from ray.job_submission import JobStatus, JobSubmissionClient
@@ -99,12 +115,19 @@ def submit(
     project_root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     relative = os.path.relpath(loaded.path, project_root)
     config_in_job = loaded.path if relative.startswith("..") else relative
-    client = JobSubmissionClient(address)
-    job_id = client.submit_job(
-        entrypoint=f"python -m pipeline.cli run {config_in_job} --address auto --no-progress",
-        runtime_env={"working_dir": project_root, "excludes": SUBMIT_EXCLUDES},
-        metadata={"config": loaded.path},
-    )
+    files = submission_files(project_root, loaded)
+    with tempfile.TemporaryDirectory(prefix="compose-submit-") as upload:
+        for name in files:
+            os.makedirs(os.path.dirname(os.path.join(upload, name)), exist_ok=True)
+            shutil.copy2(os.path.join(project_root, name), os.path.join(upload, name))
+        tops = sorted({name.split(os.sep)[0] for name in files})
+        typer.echo(f"uploading {len(files)} files: {', '.join(tops)}", err=True)
+        client = JobSubmissionClient(address)
+        job_id = client.submit_job(
+            entrypoint=f"python -m pipeline.cli run {config_in_job} --address auto --no-progress",
+            runtime_env={"working_dir": upload},
+            metadata={"config": loaded.path},
+        )
     typer.echo(job_id)
     if not wait:
         return
@@ -130,6 +153,8 @@ def status(config: ConfigArg) -> None:
         report = collect_status(loaded)
     except (CorpusError, GraphError) as exc:
         die(str(exc))
+    except StoreError as exc:
+        die(str(exc), code=1)
     typer.echo(report.render())
 
 

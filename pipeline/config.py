@@ -74,8 +74,12 @@ class LoadedConfig:
     stages: tuple[StageSpec, ...]
 
     def resolved(self) -> dict[str, Any]:
-        """The config as it runs: every stage's parameters with defaults filled in."""
+        """The config as it runs: every stage's parameters with defaults filled in (credentials in the store
+        URI are redacted, since this is what run records keep)."""
+        from pipeline.store import redact_uri
+
         data = self.run.model_dump(mode="json")
+        data["store"] = redact_uri(data["store"])
         data["stages"] = {s.name: s.params.model_dump(mode="json") for s in self.stages}
         return data
 

@@ -105,7 +105,16 @@ def sanitise_id(raw: str) -> str:
     return cleaned
 
 
+MAX_ID_LENGTH = 128
+"""Ids become folder names in the store; file systems refuse names over 255 bytes."""
+
+
 def check_id(video_id: str, where: str) -> None:
+    if len(video_id) > MAX_ID_LENGTH:
+        raise CorpusError(
+            f"{where}: video_id {video_id[:40]!r}... is {len(video_id)} characters long; ids become store "
+            f"paths, so give it one of at most {MAX_ID_LENGTH} in the manifest's video_id column"
+        )
     if not video_id or not _ID_OK.match(video_id) or video_id in (".", ".."):
         raise CorpusError(
             f"{where}: video_id {video_id!r} is not allowed: ids become store paths, so use only "
@@ -158,9 +167,8 @@ def _read_manifest_table(path: str) -> pa.Table:
 
 
 def _clean(value: Any) -> Any:
-    if value is None or (isinstance(value, float) and math.isnan(value)) or value == "":
-        return None
-    return value
+    """An empty cell (null or "") is "not given"; anything else, NaN included, is a value to check."""
+    return None if value is None or value == "" else value
 
 
 def _items_from_manifest(path: str) -> list[VideoItem]:
@@ -204,6 +212,8 @@ def _positive(value: Any, column: str, where: str) -> float | None:
         number = float(value)
     except (TypeError, ValueError):
         raise CorpusError(f"{where}: {column} must be a number, got {value!r}") from None
+    if math.isnan(number):
+        raise CorpusError(f"{where}: {column} is NaN; leave the cell empty when it is unknown (it is then not used)")
     if not number > 0 or not math.isfinite(number):
         raise CorpusError(f"{where}: {column} must be a positive number, got {value!r}")
     return number

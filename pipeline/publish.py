@@ -24,6 +24,7 @@ from typing import Any
 from pipeline import layout
 from pipeline.config import LoadedConfig, with_stage
 from pipeline.stage import PublishContext, PublishError
+from pipeline.store import redact_uri
 from pipeline.summary import RunSummary
 
 log = logging.getLogger("compose")
@@ -130,7 +131,7 @@ def export(
         ctx = PublishContext(
             staging=staging,
             config_path=loaded.path,
-            store_uri=loaded.run.store,
+            store_uri=redact_uri(loaded.run.store),
             videos={} if spec.cls.scope == "corpus" else finished,
             corpus=finished.get(layout.CORPUS_SCOPE_DIR),
             status=collect_status(loaded),

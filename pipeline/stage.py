@@ -18,10 +18,11 @@ which ``compose export`` stages, validates and commits it.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, TypeVar
+from types import UnionType
+from typing import Any, ClassVar, Literal, TypeVar, Union, get_args, get_origin
 
 import pyarrow as pa
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, ValidationInfo, field_validator
 
 from pipeline.artifact import Artifact, ArtifactDir
 from pipeline.corpus import VideoItem
@@ -32,9 +33,28 @@ Model = TypeVar("Model", bound=BaseModel)
 
 
 class StageParams(BaseModel):
-    """Base of every stage's parameter model: frozen, and unknown keys are errors."""
+    """Base of every stage's parameter model: frozen, unknown keys are errors, and a number field takes no
+    boolean (``max_frames: true`` would otherwise become 1)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _numbers_are_not_booleans(cls, value: Any, info: ValidationInfo) -> Any:
+        field = cls.model_fields.get(info.field_name or "")
+        if isinstance(value, bool) and field is not None and _is_number(field.annotation):
+            raise ValueError(f"expected a number, got {value!r}")
+        return value
+
+
+def _is_number(annotation: Any) -> bool:
+    """Whether a field's annotation is int or float (or an optional / union of them)."""
+    if annotation in (int, float):
+        return True
+    if get_origin(annotation) not in (Union, UnionType):
+        return False
+    arguments = [a for a in get_args(annotation) if a is not type(None)]
+    return bool(arguments) and all(a in (int, float) for a in arguments)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,27 @@ def _is_uri(text: str) -> bool:
     return "://" in text
 
 
+SECRET_QUERY_KEYS = ("access_key", "secret_key", "session_token", "password", "token", "key", "secret")
+
+
+def redact_uri(uri: str) -> str:
+    """``uri`` without its credentials (a user:password part, secret query parameters), for records and messages."""
+    import re
+    from urllib.parse import urlsplit, urlunsplit
+
+    if not _is_uri(uri):
+        return uri
+    parts = urlsplit(uri)
+    netloc = ("***@" if "@" in parts.netloc else "") + parts.netloc.rsplit("@", 1)[-1]
+    secrets = "|".join(SECRET_QUERY_KEYS)
+    query = re.sub(rf"(?i)(^|&)({secrets})=[^&]*", r"\1\2=***", parts.query)
+    return urlunsplit((parts.scheme, netloc, parts.path, query, parts.fragment))
+
+
+class StoreError(OSError):
+    """The store cannot be read or written (unreachable, read-only, no permission): not a per-video failure."""
+
+
 class Store:
     """A root directory on a pyarrow filesystem, with the few operations the engine needs."""
 
@@ -29,7 +50,12 @@ class Store:
         if not _is_uri(uri):
             uri = os.path.abspath(uri)
         self.uri = uri
-        self.fs, self.root = pafs.FileSystem.from_uri(uri)
+        try:
+            self.fs, self.root = pafs.FileSystem.from_uri(uri)
+        except (OSError, ValueError) as exc:
+            raise StoreError(
+                f"cannot open the store {redact_uri(uri)} ({exc}); check its URI, credentials and network"
+            ) from exc
         self._local = isinstance(self.fs, pafs.LocalFileSystem)
 
     def __reduce__(self) -> tuple[type[Store], tuple[str]]:
@@ -67,11 +93,18 @@ class Store:
         self.fs.move(tmp, path)
 
     def read_json(self, path: str) -> dict[str, Any] | None:
-        """The JSON object at ``path``, or None when there is none (or it is unreadable)."""
+        """The JSON object at ``path``, or None when there is none (or it is not a JSON object). A store that
+        cannot be read at all raises ``StoreError``: an unreachable store is not a store without records."""
         try:
             value = json.loads(self.read_bytes(path))
-        except (FileNotFoundError, OSError, json.JSONDecodeError):
+        except FileNotFoundError:
             return None
+        except json.JSONDecodeError:
+            return None
+        except OSError as exc:
+            raise StoreError(
+                f"cannot read the store {redact_uri(self.uri)} ({exc}); check its URI, credentials and network"
+            ) from exc
         return value if isinstance(value, dict) else None
 
     def write_json_atomic(self, path: str, obj: Any) -> None:

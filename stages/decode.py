@@ -126,6 +126,25 @@ def _open_source(uri: str) -> Any:
     return path if local else handle
 
 
+def check_intrinsics(video: VideoItem, fx: float, fy: float, cx: float, cy: float, width: int, height: int) -> None:
+    """Refuse manifest intrinsics no camera has: focal lengths outside 0.05-50 image widths (fields of view of
+    about 170 to 1 degrees) or a principal point more than half the image outside it."""
+    problems = []
+    for name, focal in (("fx", fx), ("fy", fy)):
+        if not 0.05 * width <= focal <= 50 * width:
+            problems.append(f"{name} {focal:g} px is not within 0.05-50 times the width ({width} px)")
+    for name, centre, size in (("cx", cx, width), ("cy", cy, height)):
+        if not -0.5 * size <= centre <= 1.5 * size:
+            problems.append(f"{name} {centre:g} px lies far outside the image ({size} px)")
+    if problems:
+        raise StageError(
+            "implausible_intrinsics",
+            f"{video.video_id}: the manifest's intrinsics are implausible for a "
+            f"{width}x{height} video: {'; '.join(problems)}. Give them in pixels of the source video, or leave "
+            "fx, fy, cx, cy empty to use the default field of view",
+        )
+
+
 class Decode(Stage):
     """PyAV decode with uniform subsampling, upright rotation, resize and intrinsics."""
 
@@ -160,7 +179,8 @@ class Decode(Stage):
 
     @staticmethod
     def _count_frames(container: Any, stream: Any, uri: str) -> int:
-        """Frames in the stream, by demuxing packets (exact, and far cheaper than decoding)."""
+        """Frames in the stream, by demuxing packets (exact, and far cheaper than decoding); a file that holds
+        fewer frames than its own index lists was cut short and is refused rather than read as a shorter clip."""
         import av
 
         try:
@@ -169,6 +189,13 @@ class Decode(Stage):
             raise StageError("corrupt", f"video file {uri!r} is damaged: demuxing failed: {exc}") from None
         if count == 0:
             raise StageError("corrupt", f"video file {uri!r} has a video stream with no frames")
+        declared = int(stream.frames or 0)
+        if declared and count < declared - max(1, declared // 100):
+            raise StageError(
+                "truncated",
+                f"video file {uri!r} holds {count} of the {declared} frames its index lists: "
+                "it was cut short (an interrupted download or copy); fetch it again",
+            )
         return count
 
     def _decode(
@@ -259,6 +286,7 @@ class Decode(Stage):
         sx, sy = out_w / src_w, out_h / src_h
         if video.intrinsics is not None:
             fx, fy, cx, cy = video.intrinsics
+            check_intrinsics(video, fx, fy, cx, cy, src_w, src_h)
             return fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5, "manifest"
         f = (out_w / 2.0) / math.tan(math.radians(self.params.default_hfov_deg) / 2.0)
         return f, f, (out_w - 1) / 2.0, (out_h - 1) / 2.0, "default_hfov"

@@ -11,6 +11,7 @@ from helpers.media import write_bad_inputs, write_clip
 
 EXPECTED_MESSAGE = {
     "corrupt": "is damaged",
+    "truncated": "of the 24 frames its index lists: it was cut short",
     "empty": "is empty (0 bytes)",
     "not_video": "is not a video file",
     "unreadable": "is a directory",

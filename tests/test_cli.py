@@ -114,3 +114,34 @@ def test_regenerating_the_same_corpus_keeps_the_run_cached(tmp_path):
     run_cli("run", str(config), "--no-progress", check=True)
     run_cli(*args, check=True)
     assert run_cli("run", str(config), "--no-progress", check=True).stdout.startswith("1 video, all cached")
+
+
+def test_submit_uploads_the_packages_and_the_config_and_no_secret(tmp_path):
+    """An allow-list: a working tree's credentials, keys and data stay home; a package's own data/ folder goes."""
+    from pipeline.cli import submission_files
+
+    project = tmp_path / "project"
+    for name, text in {
+        "pyproject.toml": '[tool.setuptools]\npackages = ["pkg", "pkg.data"]\n',
+        "pkg/__init__.py": "",
+        "pkg/data/table.py": "X = 1\n",
+        "pkg/.env": "TOKEN=secret\n",
+        "configs/run.yaml": "",
+        "data/corpus/manifest.csv": "uri\nv.mp4\n",
+        "data/corpus/v.mp4": "video",
+        ".env": "AWS_SECRET_ACCESS_KEY=x\n",
+        ".aws/credentials": "[default]\n",
+        ".ssh/id_rsa": "key",
+        ".netrc": "machine x",
+    }.items():
+        (project / name).parent.mkdir(parents=True, exist_ok=True)
+        (project / name).write_text(text)
+    config = write_config(
+        project / "configs" / "run.yaml", project / "data" / "corpus" / "manifest.csv", {"decode": {}}
+    )
+    from pipeline.config import load_config
+
+    files = submission_files(str(project), load_config(str(config)))
+    assert sorted(files) == sorted(
+        ["pyproject.toml", "pkg/__init__.py", "pkg/data/table.py", "configs/run.yaml", "data/corpus/manifest.csv"]
+    )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from pipeline.config import ConfigError, load_config
@@ -34,6 +36,10 @@ BASE = "store: store\ncorpus: corpus\n"
             "bad.yaml: stages.decode.max_frames: Input should be greater than or equal to 1",
         ),
         (BASE + "stages: {decode: {default_hfov_deg: 200}}\n", "bad.yaml: stages.decode.default_hfov_deg"),
+        (
+            BASE + "stages: {decode: {max_frames: true}}\n",
+            "bad.yaml: stages.decode.max_frames: Value error, expected a number",
+        ),
         (BASE + "stages: {decod: {}}\n", "bad.yaml: stages.decod: no stage named 'decod'"),
         (BASE + "stages: {}\n", "bad.yaml: stages: list at least one stage"),
         ("corpus: c\nstages: {decode: {}}\n", "bad.yaml: store: Field required"),
@@ -82,3 +88,36 @@ def test_cli_reports_config_error_without_traceback(tmp_path):
     assert result.returncode == 2
     assert "error: " in result.stderr and "stages.decode.max_frame: unknown key" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_an_unreachable_store_is_said_to_be_unreachable_and_its_credentials_are_never_written(tmp_path, small_corpus):
+    """status used to report every video pending (exit 0) on a store it could not read; run records keep no secret."""
+    from pipeline.store import redact_uri
+
+    from conftest import run_cli, write_config
+
+    unreachable = "s3://bucket/runs?endpoint_override=127.0.0.1:9&scheme=http&region=us-east-1"
+    config = write_config(tmp_path / "s3.yaml", small_corpus, {"decode": {}}, store=unreachable)
+    result = run_cli(
+        "status",
+        str(config),
+        env={"AWS_ACCESS_KEY_ID": "k", "AWS_SECRET_ACCESS_KEY": "s", "AWS_EC2_METADATA_DISABLED": "true"},
+    )
+    assert result.returncode == 1 and "cannot read the store s3://bucket/runs" in result.stderr, result.stderr
+    assert (
+        redact_uri("s3://AKIA:SECRET@bucket/x?secret_key=abc&region=eu") == "s3://***@bucket/x?secret_key=***&region=eu"
+    )
+    config = write_config(tmp_path / "local.yaml", small_corpus, {"decode": {}}, store=tmp_path / "store")
+    run_cli("run", str(config), "--no-progress", check=True)
+    saved = next((tmp_path / "store" / "_runs").iterdir()) / "config.json"
+    assert json.loads(saved.read_text())["store"] == str(tmp_path / "store")
+
+
+def test_overlong_video_ids_are_refused_before_they_reach_the_store(tmp_path):
+    from pipeline.corpus import CorpusError, load_corpus
+
+    from conftest import write_manifest
+
+    manifest = write_manifest(tmp_path / "m.csv", [{"uri": "a.mp4", "video_id": "v" * 300}])
+    with pytest.raises(CorpusError, match="is 300 characters long"):
+        load_corpus(str(manifest))

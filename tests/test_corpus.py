@@ -106,3 +106,16 @@ def test_missing_corpus(tmp_path):
 
 def test_sanitise_id():
     assert sanitise_id("  Hello World!.v2 ") == "Hello_World_.v2"
+
+
+def test_nan_intrinsics_in_a_parquet_manifest_are_an_error_not_the_default_camera(tmp_path):
+    """A NaN is not an empty cell: it used to fall back silently to the default field of view."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    nan = float("nan")
+    pq.write_table(
+        pa.table({"uri": ["a.mp4"], "fx": [nan], "fy": [nan], "cx": [nan], "cy": [nan]}), tmp_path / "m.parquet"
+    )
+    with pytest.raises(CorpusError, match="fx is NaN; leave the cell empty when it is unknown"):
+        load_corpus(str(tmp_path / "m.parquet"))

@@ -79,3 +79,43 @@ def test_a_video_that_keeps_killing_the_process_is_quarantined(tmp_path, small_c
     assert "[quarantined]" in again.stdout, "quarantine holds until forced"
     forced = run_cli("run", str(config), "--no-progress", "--stage", "tally", "--force", check=True)
     assert "FAILED" not in forced.stdout
+
+
+def test_interrupting_a_healthy_video_never_quarantines_it(tmp_path, small_corpus, calls_dir):
+    """Three Ctrl-C while a video is being processed: it is retried afterwards as if nothing happened."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import TESTS_DIR
+
+    stages = {"decode": {}, "tally": {}}
+    config = write_config(
+        tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"], executor={"quarantine_after": 2}
+    )
+    compose = os.path.join(os.path.dirname(sys.executable), "compose")
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(TESTS_DIR),
+        "COMPOSE_TEST_CRASH": "hang:clip1",
+        "COMPOSE_TEST_CALLS": str(calls_dir),
+    }
+    for attempt in range(3):
+        child = subprocess.Popen(
+            [compose, "run", str(config), "--no-progress"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        deadline = time.monotonic() + 60
+        while read_calls(calls_dir).count(("tally", "clip1")) <= attempt and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.3)
+        child.send_signal(signal.SIGINT)
+        assert child.wait(timeout=60) != 0
+    [slot_dir] = _tally_dirs(tmp_path / "store", "clip1")
+    assert not os.path.exists(slot_dir + ".attempts.json"), "an interrupt is not an attempt that died"
+    finished = run_cli("run", str(config), "--no-progress", check=True)
+    assert "quarantined" not in finished.stdout
+    assert "tally              3       0        0" in run_cli("status", str(config), check=True).stdout

@@ -212,3 +212,18 @@ def test_an_imported_rgbd_dataset_runs_with_provided_and_rgbd_backends(tmp_path)
     points = pq.read_table(next((tmp_path / "store" / "pointmap").rglob("points.parquet")))
     centroid = column_array(points, "centroid_xyz_m", (3,))
     assert centroid[0, 2] == pytest.approx(0.500, abs=1e-3), "the object pixels' captured depth, in metres"
+
+
+def test_an_annotation_pickle_that_would_run_code_is_refused(tmp_path):
+    """Dataset pickles are read with an unpickler that allows only arrays, numbers and plain containers."""
+    from workers.datasets.common import load_dataset_pickle
+
+    class Payload:
+        def __reduce__(self):
+            return (print, ("this ran",))
+
+    (tmp_path / "evil.pkl").write_bytes(pickle.dumps(Payload()))
+    with pytest.raises(ValueError, match=r"refusing to load builtins\.print"):
+        load_dataset_pickle(str(tmp_path / "evil.pkl"))
+    (tmp_path / "plain.pkl").write_bytes(pickle.dumps({"objRot": np.eye(3), "camMat": [1.0, 2.0]}, protocol=2))
+    assert np.array_equal(load_dataset_pickle(str(tmp_path / "plain.pkl"))["objRot"], np.eye(3))

@@ -75,6 +75,23 @@ def test_long_clip_is_subsampled_uniformly(tmp_path):
     assert brightness == pytest.approx([(i * 7) % 200 + 20 for i in expected], abs=4), "the right frames were kept"
 
 
+def test_implausible_manifest_intrinsics_are_refused(tmp_path):
+    clip = write_clip(tmp_path / "c.mp4", frames=3, width=128, height=96)
+    manifest = write_manifest(
+        tmp_path / "manifest.csv", [{"uri": str(clip), "video_id": "v", "fx": 1e12, "fy": 1e12, "cx": 1e9, "cy": 47.5}]
+    )
+    config = write_config(tmp_path / "run.yaml", manifest, {"decode": {}})
+    summary = InProcessExecutor(load_config(str(config)), progress=False).run()
+    [failure] = summary.failures
+    assert (
+        failure.code == "implausible_intrinsics"
+        and "fx 1e+12 px is not within 0.05-50 times the width" in failure.message
+    )
+    assert (
+        "cx 1e+09 px lies far outside the image" in failure.message and "leave fx, fy, cx, cy empty" in failure.message
+    )
+
+
 def test_resize_scales_manifest_intrinsics(tmp_path):
     clip = write_clip(tmp_path / "c.mp4", frames=3, width=128, height=96)
     _, meta, out = decode_one(tmp_path, clip, {"long_side": 64}, fx=100.0, fy=110.0, cx=63.5, cy=47.5)

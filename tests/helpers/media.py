@@ -17,8 +17,11 @@ def frame_pattern(i: int, width: int, height: int) -> np.ndarray:
     return img
 
 
-def write_clip(path: Path, frames: int = 10, width: int = 64, height: int = 48, fps: float = 25.0) -> Path:
-    with av.open(str(path), mode="w") as container:
+def write_clip(
+    path: Path, frames: int = 10, width: int = 64, height: int = 48, fps: float = 25.0, faststart: bool = False
+) -> Path:
+    """An H.264 MP4 of ``frame_pattern`` frames; ``faststart`` puts its index before the frames, as for streaming."""
+    with av.open(str(path), mode="w", options={"movflags": "faststart"} if faststart else {}) as container:
         stream = container.add_stream(
             "libx264",
             rate=fractions.Fraction(fps).limit_denominator(1001),
@@ -58,6 +61,9 @@ def write_bad_inputs(folder: Path, good: Path) -> dict[str, Path]:
     blob = good.read_bytes()
     truncated = folder / "truncated.mp4"
     truncated.write_bytes(blob[: len(blob) // 3])
+    streamable = write_clip(folder / "streamable.mp4", frames=24, faststart=True).read_bytes()
+    cut = folder / "cut_short.mp4"
+    cut.write_bytes(streamable[: int(len(streamable) * 0.6)])
     empty = folder / "empty.mp4"
     empty.write_bytes(b"")
     text = folder / "notes.mp4"
@@ -66,6 +72,7 @@ def write_bad_inputs(folder: Path, good: Path) -> dict[str, Path]:
     directory.mkdir(exist_ok=True)
     return {
         "corrupt": truncated,
+        "truncated": cut,
         "empty": empty,
         "not_video": text,
         "unreadable": directory,

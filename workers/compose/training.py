@@ -64,7 +64,7 @@ class ModelSection(Strict):
 class DataSection(Strict):
     max_gap: int = Field(4, ge=1, description="largest gap (frames) between consecutive frames of a window")
     windows_per_video: int = Field(64, ge=1, description="windows drawn from each training video per epoch")
-    val_videos: int = Field(2, ge=0, description="the last N videos (by id) are held out for validation")
+    val_videos: int = Field(2, ge=0, description="the last N videos (by id) of each run are held out for validation")
     crop_margin: float = Field(1.3, ge=1.0)
     colour_augment: float = Field(
         0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)"
@@ -87,7 +87,9 @@ class OptimSection(Strict):
 
 
 class TrainConfig(Strict):
-    run: str = Field(description="run config whose decode / mask / pointmap / hands stages give the inputs")
+    run: str | list[str] = Field(
+        description="run config (or several) whose decode / mask / pointmap / hands stages give the inputs"
+    )
     out: str = Field(description="training output folder (last/, model/, metrics.csv)")
     seed: int = 0
     threads: int = Field(2, ge=1, description="torch CPU threads")
@@ -117,7 +119,8 @@ def load_train_config(path: str) -> TrainConfig:
         raise ConfigError(f"{path}: {details}") from None
     base = os.path.dirname(os.path.abspath(path))
     resolve = lambda p: p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
-    return config.model_copy(update={"run": resolve(config.run), "out": resolve(config.out)})
+    run = [resolve(r) for r in config.run] if isinstance(config.run, list) else resolve(config.run)
+    return config.model_copy(update={"run": run, "out": resolve(config.out)})
 
 
 @dataclass
@@ -129,6 +132,7 @@ class TrainVideo:
     usable: np.ndarray  # (T,) hand, object and ground truth all present
     r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
     evidence: dict[tuple[int, int], np.ndarray]  # and its cue evidence (len(EVIDENCE_FEATURES),)
+    run: int = 0  # which of the training config's runs it came from
 
 
 def train_video(
@@ -149,6 +153,17 @@ def train_video(
     return TrainVideo(
         video_id, inputs, r_gt, t_gt, usable, r_obj, {pair: evidence[k] for k, pair in enumerate(pairs) if cues.ok[k]}
     )
+
+
+def split_videos(videos: list[TrainVideo], val_videos: int) -> tuple[list[TrainVideo], list[TrainVideo]]:
+    """(training, validation) videos: of each run's videos sorted by id, the last ``val_videos`` validate."""
+    train, val = [], []
+    for run in sorted({v.run for v in videos}):
+        ordered = sorted((v for v in videos if v.run == run), key=lambda v: v.video_id)
+        held_out = val_videos if len(ordered) > val_videos else 0
+        train += ordered[: len(ordered) - held_out]
+        val += ordered[len(ordered) - held_out :]
+    return train, val
 
 
 def candidate_windows(video: TrainVideo, max_gap: int) -> np.ndarray:
@@ -375,9 +390,7 @@ def train(
         return os.path.join(config.out, "model")
 
     videos = prepare(model_config)
-    videos.sort(key=lambda v: v.video_id)
-    held_out = config.data.val_videos if len(videos) > config.data.val_videos else 0
-    train_videos, val_videos = videos[: len(videos) - held_out], videos[len(videos) - held_out :]
+    train_videos, val_videos = split_videos(videos, config.data.val_videos)
     train_windows = [candidate_windows(v, config.data.max_gap) for v in train_videos]
     val_windows = [candidate_windows(v, config.data.max_gap) for v in val_videos]
     drifting = config.drift.weight > 0
@@ -492,8 +505,11 @@ def _publish_model(config: TrainConfig, model: ComPoseNet, last_dir: str, best_d
     return final
 
 
-def _relative(path: str) -> str:
-    """A path relative to the working directory when it lies below it (so shipped checkpoints name no machine)."""
+def _relative(path: str | list[str]) -> str | list[str]:
+    """A path (or each of several) relative to the working directory when it lies below it, so shipped
+    checkpoints name no machine."""
+    if isinstance(path, list):
+        return [str(_relative(p)) for p in path]
     relative = os.path.relpath(path)
     return path if relative.startswith("..") else relative
 

@@ -69,13 +69,41 @@ def read_image_raw(path: str) -> np.ndarray:
     return image
 
 
-def load_dataset_pickle(path: str):
-    """Read an annotation pickle shipped by a dataset (HO-3D's are Python 2 pickles, hence latin1).
+ALLOWED_PICKLE_GLOBALS = {
+    ("numpy", "ndarray"),
+    ("numpy", "dtype"),
+    ("numpy.core.multiarray", "_reconstruct"),
+    ("numpy._core.multiarray", "_reconstruct"),
+    ("numpy.core.multiarray", "scalar"),
+    ("numpy._core.multiarray", "scalar"),
+    ("builtins", "set"),
+    ("builtins", "frozenset"),
+    ("builtins", "complex"),
+    ("collections", "OrderedDict"),
+    ("_codecs", "encode"),  # numpy's protocol-2 pickles rebuild their byte buffers with it; it runs nothing
+}
+"""What an annotation pickle may name: numpy arrays and scalars and plain containers, nothing that runs code."""
 
-    Pickles can run code: only point the loaders at dataset copies you trust.
-    """
+
+class _AnnotationUnpickler(pickle.Unpickler):
+    def find_class(self, module: str, name: str):
+        if (module, name) not in ALLOWED_PICKLE_GLOBALS:
+            raise pickle.UnpicklingError(
+                f"refusing to load {module}.{name}: annotation files hold only arrays and numbers"
+            )
+        return super().find_class(module, name)
+
+
+def load_dataset_pickle(path: str):
+    """Read an annotation pickle shipped by a dataset (HO-3D's are Python 2 pickles, hence latin1), allowing only
+    numpy arrays, numbers and plain containers: a pickle that names anything else (code) is refused."""
     with open(path, "rb") as f:
-        return pickle.load(f, encoding="latin1")
+        try:
+            return _AnnotationUnpickler(f, encoding="latin1").load()
+        except pickle.UnpicklingError as exc:
+            raise ValueError(
+                f"{path}: not a plain annotation file ({exc}); check that the dataset copy is genuine"
+            ) from None
 
 
 def safe_id(*parts: str) -> str:
