@@ -60,6 +60,11 @@ class RunConfig(BaseModel):
     store: str = Field(description="artifact store root: a directory or a pyarrow.fs URI")
     corpus: str = Field(description="a directory of videos, a glob pattern, or a manifest file")
     seed: int = Field(0, description="seed from which every stage derives its randomness")
+    fingerprint: Literal["auto", "stat", "sample", "full"] = Field(
+        "auto",
+        description="how a source video is recognised as unchanged: stat (size and time), sample (plus a hash "
+        "of its first and last 64 KiB), full (a hash of all of it); auto: sample on object stores, stat on local disks",
+    )
     plugins: tuple[str, ...] = Field((), description="modules to import before building stages")
     executor: ExecutorConfig = ExecutorConfig()
     stages: dict[str, dict[str, Any] | None] = Field(description="stage name -> its parameters, in run order")

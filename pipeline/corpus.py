@@ -60,12 +60,13 @@ class VideoItem:
             return None
         return (self.fx, self.fy, self.cx, self.cy)  # type: ignore[return-value]
 
-    def fingerprint(self) -> dict[str, Any]:
+    def fingerprint(self, mode: str = "auto") -> dict[str, Any]:
         """Everything about the source that can change a root stage's output: the manifest fields
-        plus the size and modification time of the video (and depth) file. Ground truth is not part
-        of it: only the stages that read it have it in their keys (``Stage.side_inputs``)."""
+        plus the video (and depth) file's stamp (``file_stamp``: size and modification time, with a
+        content hash in the ``sample`` and ``full`` modes). Ground truth is not part of it: only the
+        stages that read it have it in their keys (``Stage.side_inputs``)."""
         fields = {k: v for k, v in asdict(self).items() if k != "gt_uri"}
-        return {**fields, "file": file_stamp(self.uri), "depth_file": file_stamp(self.depth_uri)}
+        return {**fields, "file": file_stamp(self.uri, mode), "depth_file": file_stamp(self.depth_uri, mode)}
 
     def side_input(self, column: str) -> dict[str, Any] | None:
         """The fingerprint of the file or folder that manifest column ``column`` names (None when unset)."""
@@ -75,11 +76,20 @@ class VideoItem:
         return None if uri is None else {"uri": uri, "stamp": file_stamp(uri)}
 
 
-def file_stamp(uri: str | None) -> dict[str, Any] | None:
-    """Size and mtime of a file (of every file below a folder), or a marker when it is absent;
-    one metadata request (one listing for a folder) on local disks and object stores."""
+FINGERPRINT_MODES = ("auto", "stat", "sample", "full")
+SAMPLE_BYTES = 1 << 16
+
+
+def file_stamp(uri: str | None, mode: str = "stat") -> dict[str, Any] | None:
+    """Size and mtime of a file (of every file below a folder), or a marker when it is absent: one
+    metadata request (one listing for a folder) on local disks and object stores. ``sample`` adds a
+    hash of the file's first and last 64 KiB (two ranged reads: a file replaced by another of the same
+    size and time is noticed), ``full`` a hash of all of it; ``auto`` is ``sample`` on object stores,
+    where copies do not keep modification times, and ``stat`` on local disks."""
     if uri is None:
         return None
+    if mode == "auto":
+        mode = "sample" if "://" in uri else "stat"
     try:
         fs, path = pafs.FileSystem.from_uri(uri if "://" in uri else os.path.abspath(uri))
         info = fs.get_file_info(path)
@@ -96,7 +106,25 @@ def file_stamp(uri: str | None) -> dict[str, Any] | None:
         return {"error": str(exc)}
     if info.type == pafs.FileType.NotFound:
         return {"missing": True}
-    return {"type": info.type.name, "size": info.size, "mtime_ns": info.mtime_ns}
+    stamp: dict[str, Any] = {"type": info.type.name, "size": info.size, "mtime_ns": info.mtime_ns}
+    if mode in ("sample", "full") and info.type == pafs.FileType.File:
+        stamp["sha256"] = _content_hash(fs, path, info.size, whole=mode == "full")
+    return stamp
+
+
+def _content_hash(fs: pafs.FileSystem, path: str, size: int, whole: bool) -> str:
+    import hashlib
+
+    digest = hashlib.sha256()
+    with fs.open_input_file(path) as f:
+        if whole or size <= 2 * SAMPLE_BYTES:
+            while chunk := f.read(1 << 20):
+                digest.update(chunk)
+        else:
+            digest.update(f.read(SAMPLE_BYTES))
+            f.seek(size - SAMPLE_BYTES)
+            digest.update(f.read(SAMPLE_BYTES))
+    return digest.hexdigest()
 
 
 def sanitise_id(raw: str) -> str:

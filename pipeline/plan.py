@@ -65,7 +65,7 @@ class Plan:
         if upstream:
             inputs: dict[str, Any] = {u: upstream_keys[u] for u in upstream}
         else:
-            inputs = {"source": video.fingerprint()}
+            inputs = {"source": video.fingerprint(self.config.run.fingerprint)}
         for column in self.side_inputs[spec.name]:
             inputs[column] = video.side_input(column)
         return self.slot_at(spec, video.video_id, cache_key(spec, self.identities[spec.name], inputs))

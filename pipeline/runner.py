@@ -51,6 +51,9 @@ class StageRunner:
         self.force = force
         self.quarantine_after = quarantine_after
         self._ready: set[str] = set()
+        self._unusable: dict[str, StageError] = {}
+        """Stages whose setup failed with a StageError (a model that cannot be loaded): their later videos fail
+        with the same error at once, instead of trying (and waiting on a model hub) once per video."""
 
     def run_video(self, video: VideoItem, keys: dict[str, str], stage_names: list[str]) -> list[Outcome]:
         """Run ``stage_names`` (in graph order) for one video; ``keys`` gains each finished stage's key."""
@@ -116,12 +119,19 @@ class StageRunner:
             )
             plan.store.delete_file(attempts_path)
             return self._failed(slot, QUARANTINED, message, None)
+        if name in self._unusable:
+            error = self._unusable[name]
+            return self._failed(slot, error.code, error.message, None)
         plan.store.reset_dir(slot.path)
         plan.store.write_json_atomic(attempts_path, {"died": died + 1})
         started = time.perf_counter()
         try:
             if name not in self._ready:
-                plan.stages[name].setup()
+                try:
+                    plan.stages[name].setup()
+                except StageError as exc:
+                    self._unusable[name] = exc
+                    raise
                 self._ready.add(name)
             ctx = make_context(plan.artifacts(slot))
             stage = plan.stages[name]

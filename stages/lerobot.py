@@ -30,6 +30,7 @@ from stages.decode import FRAMES, VIDEO, read_frames
 from stages.feasibility import ROBOT, VERDICT
 from stages.hands import HANDS, read_hands
 from stages.mask import MASKS, read_masks
+from workers.export.lerobot import Episode
 from workers.formats import EpisodeRecord, ExportRecord, FeasibilityVerdict, column_array
 from workers.geometry.hand import NUM_JOINTS
 from workers.tracks import Frames
@@ -59,9 +60,40 @@ def letterbox(image: np.ndarray, width: int, height: int) -> np.ndarray:
     return out
 
 
-def export_frames(frames: Frames, width: int, height: int) -> Callable[[], list[np.ndarray]]:
-    """A loader of the video's frames letterboxed to the export size (run when the episode is written)."""
-    return lambda: [letterbox(f, width, height) for f in frames.images]
+def export_frames(
+    frames: Frames, width: int, height: int, picks: np.ndarray | None = None
+) -> Callable[[], list[np.ndarray]]:
+    """A loader of the video's frames (``picks`` of them) letterboxed to the export size, run at writing."""
+    return lambda: [
+        letterbox(frames.image(int(k)), width, height) for k in (range(len(frames)) if picks is None else picks)
+    ]
+
+
+def resample_indices(timestamps: np.ndarray, fps: int) -> np.ndarray:
+    """For each tick k / fps from the first frame's time to the last's, the frame nearest it: the identity for a
+    clip at ``fps``; for variable frame rate (or another rate) the frames that put each one at its true time."""
+    times = np.asarray(timestamps, np.float64)
+    ticks = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps + 0.5)) + 1) / fps
+    right = np.clip(np.searchsorted(times, ticks), 1, len(times) - 1)
+    earlier = ticks - times[right - 1] <= times[right] - ticks + 1e-9  # a tie goes to the earlier frame
+    picks: np.ndarray = np.where(earlier, right - 1, right)
+    return picks
+
+
+def at_rate(episode: Episode, fps: int, image_size: tuple[int, int]) -> Episode:
+    """The episode on the dataset's time base (dataset time is frame_index / fps): resampled to ``fps`` when its
+    frame times are not already k / fps, and with ``action[t] = observation.state[t + 1]``."""
+    from dataclasses import replace
+
+    timestamps = episode.source["timestamps"]
+    picks = resample_indices(timestamps, fps) if len(timestamps) > 1 else np.arange(len(timestamps))
+    resampled = len(picks) != len(timestamps) or bool((picks != np.arange(len(timestamps))).any())
+    vectors = {name: values[picks] for name, values in episode.vectors.items()}
+    state = vectors["observation.state"]
+    vectors["action"] = np.vstack([state[1:], state[-1:]])
+    frames = episode.source["frames"]
+    source = {k: v for k, v in episode.source.items() if k not in ("timestamps", "frames")} | {"resampled": resampled}
+    return replace(episode, vectors=vectors, frames=export_frames(frames, *image_size, picks), source=source)
 
 
 class LeRobot(Stage):
@@ -76,7 +108,7 @@ class LeRobot(Stage):
 
     def process_corpus(self, ctx: CorpusContext) -> None:
         from workers.export.gripper import gripper_command, holding
-        from workers.export.lerobot import Episode, FeatureSpec, write_lerobot
+        from workers.export.lerobot import FeatureSpec, write_lerobot
 
         p = self.params
         exported: list[str] = []
@@ -104,7 +136,6 @@ class LeRobot(Stage):
                 state = np.hstack(
                     [column_array(robot, "eef_t_xyz_m", (3,)), column_array(robot, "eef_quat_xyzw", (4,)), gripper]
                 )
-            action = np.vstack([state[1:], state[-1:]])
             object_pose = np.hstack(
                 [column_array(trajectory, "t_xyz_m", (3,)), column_array(trajectory, "quat_xyzw", (4,))]
             )
@@ -118,16 +149,22 @@ class LeRobot(Stage):
                     task=prompt or p.default_task,
                     vectors={
                         "observation.state": state,
-                        "action": action,
                         "observation.object_pose": object_pose,
                         "observation.hand_joints": joints,
                         "observation.hand_detected": hands.detected.astype(np.float32)[:, None],
                     },
-                    frames=export_frames(read_frames(inputs), *p.image_size),
-                    source={"video_id": vid, "passed": verdict.passed},
+                    frames=lambda: [],
+                    source={
+                        "video_id": vid,
+                        "passed": verdict.passed,
+                        "timestamps": timestamps,
+                        "frames": read_frames(inputs),
+                    },
                 )
             )
             exported.append(vid)
+        fps = int(round(float(np.median(rates)))) if rates else 30
+        episodes = [at_rate(e, fps, p.image_size) for e in episodes]
         state_names = (
             [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
         )
@@ -140,7 +177,6 @@ class LeRobot(Stage):
         }
         info = None
         if episodes:
-            fps = int(round(float(np.median(rates)))) if rates else 30
             info = write_lerobot(
                 lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
                 episodes,
@@ -162,6 +198,7 @@ class LeRobot(Stage):
                         episode_index=k,
                         video_id=e.source["video_id"],
                         passed=e.source["passed"],
+                        resampled=e.source["resampled"],
                         task=e.task,
                         length=e.length,
                     )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import yaml
 
 from pipeline.config import load_config
@@ -90,3 +92,31 @@ def test_changed_source_file_reruns_that_video_only(tmp_path, small_corpus, call
     rerun = run(config)
     assert rerun.stages["decode"].done == 1 and rerun.stages["decode"].cached == 2
     assert sorted(read_calls(calls_dir)) == [("tally", "clip1"), ("tally_summary", "_corpus")]
+
+
+def test_a_video_replaced_by_one_of_the_same_size_and_time_is_noticed_with_a_content_fingerprint(tmp_path):
+    from conftest import write_manifest
+    from helpers.media import write_clip
+
+    folder = tmp_path / "corpus"
+    folder.mkdir()
+    clip = write_clip(folder / "a.mp4", frames=6)
+    other = write_clip(tmp_path / "other.mp4", frames=6, width=64, height=48, fps=30.0)
+    manifest = write_manifest(folder / "manifest.csv", [{"uri": "a.mp4"}])
+    runs = {}
+    for mode in ("stat", "sample"):
+        config = write_config(
+            tmp_path / f"{mode}.yaml", manifest, {"decode": {}}, store=tmp_path / mode, fingerprint=mode
+        )
+        InProcessExecutor(load_config(str(config)), progress=False).run()
+        runs[mode] = config
+    stamp = os.stat(clip)
+    data = bytearray(other.read_bytes())
+    data = (data + bytes(max(0, stamp.st_size - len(data))))[: stamp.st_size]
+    clip.write_bytes(bytes(data))
+    os.utime(clip, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
+    assert os.stat(clip).st_size == stamp.st_size and os.stat(clip).st_mtime_ns == stamp.st_mtime_ns
+    stat_rerun = InProcessExecutor(load_config(str(runs["stat"])), progress=False).run()
+    sample_rerun = InProcessExecutor(load_config(str(runs["sample"])), progress=False).run()
+    assert stat_rerun.stages["decode"].cached == 1, "size and time alone cannot see the swap"
+    assert sample_rerun.stages["decode"].cached == 0, "the content sample does"

@@ -119,3 +119,15 @@ def test_interrupting_a_healthy_video_never_quarantines_it(tmp_path, small_corpu
     finished = run_cli("run", str(config), "--no-progress", check=True)
     assert "quarantined" not in finished.stdout
     assert "tally              3       0        0" in run_cli("status", str(config), check=True).stdout
+
+
+def test_a_model_that_cannot_be_loaded_is_tried_once_per_worker_not_once_per_video(tmp_path, small_corpus, calls_dir):
+    config = write_config(
+        tmp_path / "run.yaml", small_corpus, {"decode": {}, "unloadable": {}}, plugins=["helpers.plugin_stages"]
+    )
+    summary = InProcessExecutor(load_config(str(config)), progress=False).run()
+    assert read_calls(calls_dir) == [("unloadable", "setup")]
+    assert [(f.video_id, f.code) for f in summary.failures] == [
+        (v, "no_checkpoint") for v in ("clip0", "clip1", "clip2")
+    ]
+    assert all("stages.unloadable.model" in f.message for f in summary.failures)

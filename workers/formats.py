@@ -259,6 +259,7 @@ class EpisodeRecord(SideFile):
     episode_index: int
     video_id: str
     passed: bool
+    resampled: bool = Field(False, description="its frame times were not k / fps: frames were picked nearest each tick")
     task: str
     length: int
 

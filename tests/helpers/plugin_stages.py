@@ -19,7 +19,7 @@ from pydantic import Field
 
 from pipeline.artifact import Artifact
 from pipeline.registry import register_stage
-from pipeline.stage import CorpusContext, Stage, StageParams, VideoContext
+from pipeline.stage import CorpusContext, Stage, StageError, StageParams, VideoContext
 from stages.decode import FRAMES
 from workers.formats import TRAJECTORY_SCHEMA
 
@@ -129,6 +129,25 @@ class GTReplay(Stage):
             np.ones(len(source), bool),
         )
         ctx.output.write_table(REPLAYED, table)
+
+
+UNLOADABLE = Artifact("unloadable", "out.parquet", TALLY_SCHEMA)
+
+
+@register_stage
+class Unloadable(Stage):
+    """A stage whose model can never be loaded: ``setup`` records a call and fails."""
+
+    name = "unloadable"
+    inputs = (FRAMES,)
+    outputs = (UNLOADABLE,)
+
+    def setup(self) -> None:
+        record_call(self.name, "setup")
+        raise StageError("no_checkpoint", "cannot load the model 'nowhere/model'; set stages.unloadable.model")
+
+    def process(self, ctx: VideoContext) -> None:
+        raise AssertionError("never reached")
 
 
 def crash_requested(video_id: str, spec: str | None = None, calls_dir: str | None = None) -> str | None:
