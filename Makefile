@@ -35,18 +35,22 @@ check: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-# The evaluation protocol (docs/method.md): the selection corpus (seed 7) makes every choice; the test
-# seeds are only reported, each with paired bootstrap intervals: runs/protocol/eval_<seed>.json.
-PROTOCOL_TEST_SEEDS := 9 11 13
+# The evaluation protocol (docs/method.md): the selection corpora (seed 7, classic and diverse) make every
+# choice; the test corpora are only reported, each with paired bootstrap intervals: runs/protocol/eval_<corpus>.json.
+PROTOCOL_TESTS := test_9 test_11 test_13 diverse_9 diverse_11 diverse_13
+SELECT := --select-pred configs/protocol/selection.yaml --select-gt data/protocol/selection \
+	--select-pred configs/protocol/selection_diverse.yaml --select-gt data/protocol/selection_diverse
 protocol: setup
 	$(VENV)/bin/compose synth --out data/protocol/selection --videos 16 --seed 7
+	$(VENV)/bin/compose synth --out data/protocol/selection_diverse --videos 16 --seed 7 --variety diverse
 	$(VENV)/bin/compose run configs/protocol/selection.yaml --no-progress
-	for seed in $(PROTOCOL_TEST_SEEDS); do \
-	  $(VENV)/bin/compose synth --out data/protocol/test_$$seed --videos 16 --seed $$seed && \
-	  $(VENV)/bin/compose run configs/protocol/test_$$seed.yaml --no-progress && \
-	  $(VENV)/bin/compose eval --pred configs/protocol/test_$$seed.yaml --gt data/protocol/test_$$seed \
-	    --select-pred configs/protocol/selection.yaml --select-gt data/protocol/selection \
-	    --out runs/protocol/eval_$$seed.json || exit 1; \
+	$(VENV)/bin/compose run configs/protocol/selection_diverse.yaml --no-progress
+	for corpus in $(PROTOCOL_TESTS); do \
+	  variety=$$(case $$corpus in diverse_*) echo diverse;; *) echo classic;; esac) && \
+	  $(VENV)/bin/compose synth --out data/protocol/$$corpus --videos 16 --seed $${corpus##*_} --variety $$variety && \
+	  $(VENV)/bin/compose run configs/protocol/$$corpus.yaml --no-progress && \
+	  $(VENV)/bin/compose eval --pred configs/protocol/$$corpus.yaml --gt data/protocol/$$corpus $(SELECT) \
+	    --out runs/protocol/eval_$$corpus.json || exit 1; \
 	done
 
 bench: setup

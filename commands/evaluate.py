@@ -91,10 +91,11 @@ def evaluate(
         list[str], typer.Option(help="a ground-truth corpus directory; repeat for one column group per dataset")
     ],
     select_pred: Annotated[
-        str | None, typer.Option(help="selection corpus run (config or directory): chooses the constant-alpha row")
+        list[str] | None,
+        typer.Option(help="selection corpus run (config or directory) that chooses the constant-alpha row; repeatable"),
     ] = None,
     select_gt: Annotated[
-        str | None, typer.Option(help="the selection corpus's ground truth (with --select-pred)")
+        list[str] | None, typer.Option(help="its ground-truth corpus, one per --select-pred, in the same order")
     ] = None,
     out: Annotated[str | None, typer.Option(help="write the results as JSON here")] = None,
 ) -> None:
@@ -107,14 +108,16 @@ def evaluate(
     from workers.evaluation.report import evaluate as run_evaluation
     from workers.evaluation.report import select_constant_alpha
 
-    if (select_pred is None) != (select_gt is None):
-        die("--select-pred and --select-gt go together: a selection run and its ground truth")
+    if len(select_pred or []) != len(select_gt or []):
+        die("--select-pred and --select-gt go together: each selection run with its ground truth")
     try:
         alpha = None
-        if select_pred is not None and select_gt is not None:
-            alpha = select_constant_alpha(predictions_of(select_pred), ground_truth_of(select_gt))
+        if select_pred and select_gt:
+            selection = [(predictions_of(p), ground_truth_of(g)) for p, g in zip(select_pred, select_gt)]
+            alpha = select_constant_alpha(selection)
+            chosen_on = ", ".join(select_gt)
             typer.echo(
-                f"constant alpha {alpha:.1f}, chosen on {select_gt} (lowest mean ARE over alpha = 0, 0.1, ..., 1)"
+                f"constant alpha {alpha:.1f}, chosen on {chosen_on} (lowest mean ARE over alpha = 0, 0.1, ..., 1)"
             )
         report = run_evaluation(
             predictions_of(pred), {dataset_name(corpus): ground_truth_of(corpus) for corpus in gt}, alpha

@@ -191,6 +191,21 @@ def test_the_constant_alpha_is_chosen_on_the_selection_corpus_and_compared_per_c
     assert missing.returncode == 2 and "--select-pred and --select-gt go together" in missing.stderr
 
 
+def test_several_selection_corpora_choose_one_constant_alpha_together(tmp_path):
+    """The classic and the diverse selection corpora decide together; each run goes with its own truth."""
+    for name, ids in (("sel_a", ["s1", "s2"]), ("sel_b", ["s3"]), ("test", ["a", "b"])):
+        write_gt(tmp_path / f"{name}_gt", ids)
+        for seed, video_id in enumerate(ids):
+            write_prediction(tmp_path / name, video_id, seed)
+    selection = ["--select-pred", str(tmp_path / "sel_a"), "--select-gt", str(tmp_path / "sel_a_gt")]
+    selection += ["--select-pred", str(tmp_path / "sel_b"), "--select-gt", str(tmp_path / "sel_b_gt")]
+    base = ["eval", "--pred", str(tmp_path / "test"), "--gt", str(tmp_path / "test_gt")]
+    result = run_cli(*base, *selection, check=True)
+    assert f"constant alpha 0.0, chosen on {tmp_path / 'sel_a_gt'}, {tmp_path / 'sel_b_gt'}" in result.stdout
+    unpaired = run_cli(*base, *selection[:6])
+    assert unpaired.returncode == 2 and "each selection run with its ground truth" in unpaired.stderr
+
+
 def test_paired_bootstrap_interval_is_seeded_and_covers_the_mean():
     from workers.evaluation.report import paired_interval
 

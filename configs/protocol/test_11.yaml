@@ -1,7 +1,7 @@
 # The evaluation protocol (docs/method.md): a test corpus: looked at only to report, never for a choice.
 #   compose synth --out data/protocol/test_11 --videos 16 --seed 11
 #   compose run configs/protocol/test_11.yaml
-# make protocol runs the whole protocol and writes runs/protocol/eval_<seed>.json.
+# make protocol runs the whole protocol and writes runs/protocol/eval_<corpus>.json.
 store: ../../runs/protocol/test_11
 corpus: ../../data/protocol/test_11/manifest.csv
 stages:

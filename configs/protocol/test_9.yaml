@@ -1,7 +1,7 @@
 # The evaluation protocol (docs/method.md): a test corpus: looked at only to report, never for a choice.
 #   compose synth --out data/protocol/test_9 --videos 16 --seed 9
 #   compose run configs/protocol/test_9.yaml
-# make protocol runs the whole protocol and writes runs/protocol/eval_<seed>.json.
+# make protocol runs the whole protocol and writes runs/protocol/eval_<corpus>.json.
 store: ../../runs/protocol/test_9
 corpus: ../../data/protocol/test_9/manifest.csv
 stages:

@@ -71,8 +71,16 @@ class FrameEvidence:
 
 
 def rotation_observability(cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator) -> float:
-    """How well ICP can see the cloud turn about its worst axis, in [0, 1] (about 0.4 for a sphere or a can's
-    spin, near 1 for a box or a mug with its handle in view).
+    """How well ICP can see the cloud turn about its worst axis, in [0, 1] (see ``least_visible_turn``)."""
+    return least_visible_turn(cloud, centroid, spread, rng)[0]
+
+
+def least_visible_turn(
+    cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator
+) -> tuple[float, np.ndarray]:
+    """(observability, axis): how well ICP can see the cloud turn about its least visible axis, in [0, 1]
+    (about 0.4 for a sphere or a can's spin, near 1 for a box or a mug with its handle in view), and that
+    axis (a unit vector in the cloud's frame: the camera's).
 
     The point-to-plane normal equations of the centred cloud (in units of its spread; normals from each
     point's 12 nearest neighbours) over rotation and translation; translation is eliminated (Schur
@@ -90,8 +98,9 @@ def rotation_observability(cloud: np.ndarray, centroid: np.ndarray, spread: floa
     jacobian = np.concatenate([np.cross(points, normals), normals], axis=1)
     h = jacobian.T @ jacobian / len(points)
     rotation = h[:3, :3] - h[:3, 3:] @ np.linalg.pinv(h[3:, 3:], rcond=1e-6) @ h[3:, :3]
-    smallest = float(np.linalg.eigvalsh(rotation)[0])
-    return float(np.clip((np.log10(max(smallest, 1e-6)) + 4.0) / 3.0, 0.0, 1.0))
+    values, axes = np.linalg.eigh(rotation)
+    observability = float(np.clip((np.log10(max(float(values[0]), 1e-6)) + 4.0) / 3.0, 0.0, 1.0))
+    return observability, axes[:, 0]
 
 
 def frame_evidence(inputs: VideoInputs) -> FrameEvidence:

@@ -267,26 +267,26 @@ def _families(records: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
 
 
 def select_constant_alpha(
-    predictions: dict[str, PredictedVideo],
-    truth: TruthSet,
+    selection: list[tuple[dict[str, PredictedVideo], TruthSet]],
     grid: tuple[float, ...] = tuple(np.round(np.linspace(0, 1, 11), 2)),
 ) -> float:
-    """The constant alpha with the lowest mean ARE (ties: the lower RRE) over ``truth``'s videos: chosen on a
-    selection corpus, so that the test corpora never influence it."""
+    """The constant alpha with the lowest mean ARE (ties: the lower RRE) over every video of the selection
+    corpora (predictions with their ground truth): chosen there, so that the test corpora never influence it."""
     scores = {}
     for alpha in grid:
         ares, rres = [], []
-        for video_id, pred in predictions.items():
-            if video_id in truth.poses:
-                errors = score_video(pred, truth.poses[video_id], float(alpha)).get("constant_alpha")
-                if isinstance(errors, dict):
-                    ares.append(errors["are_deg"])
-                    rres.append(errors["rre_deg"])
+        for predictions, truth in selection:
+            for video_id, pred in predictions.items():
+                if video_id in truth.poses:
+                    errors = score_video(pred, truth.poses[video_id], float(alpha)).get("constant_alpha")
+                    if isinstance(errors, dict):
+                        ares.append(errors["are_deg"])
+                        rres.append(errors["rre_deg"])
         if ares:
             scores[float(alpha)] = (_nanmean(ares), _nanmean(rres))
     if not scores:
         raise ValueError("no selection video has both cues and ground truth: cannot choose a constant alpha")
-    return min(scores, key=scores.get)
+    return min(scores, key=lambda a: scores[a])
 
 
 def _nanmean(values: list[float]) -> float:
