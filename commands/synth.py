@@ -27,12 +27,16 @@ def synth(
 ) -> None:
     """Write a small synthetic corpus of videos and its manifest, ready for `compose run`."""
     from workers.synth import SynthSpec, write_corpus
+    from workers.synth.render import VARIETIES
 
+    if variety not in VARIETIES:
+        die(f"--variety must be one of {', '.join(VARIETIES)}, got {variety!r}")
     try:
         width, height = (int(v) for v in size.lower().split("x"))
     except ValueError:
         die(f"--size must look like 320x240, got {size!r}")
     manifest = write_corpus(
-        out, SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps)
+        out,
+        SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps, variety=variety),
     )
     typer.echo(f"wrote {videos} videos and {manifest}")

@@ -272,3 +272,13 @@ def test_a_diverse_corpus_mixes_motions_hands_and_objects_and_keeps_classic_seed
     assert json.loads((tmp_path / "a" / "dataset.json").read_text())["name"] == "synthetic-diverse"
     columns = pq.read_table(next((tmp_path / "a" / "gt").iterdir()) / "object_pose.parquet").column_names
     assert "motion" in columns, "diverse clips record their motion family (classic ones do not: their bytes are kept)"
+
+
+def test_compose_synth_writes_the_variety_it_is_asked_for(tmp_path):
+    """The command line passes --variety through (it once rendered classic clips whatever it was given)."""
+    out = tmp_path / "cli"
+    args = ("--videos", "2", "--seed", "3", "--frames", "4", "--size", "64x48")
+    run_cli("synth", "--out", str(out), *args, "--variety", "diverse", check=True)
+    assert json.loads((out / "dataset.json").read_text())["name"] == "synthetic-diverse"
+    wrong = run_cli("synth", "--out", str(tmp_path / "x"), *args, "--variety", "wild")
+    assert wrong.returncode == 2 and "--variety must be one of classic, diverse" in wrong.stderr
