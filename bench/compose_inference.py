@@ -1,9 +1,10 @@
 """ComPose inference cost per frame on CPU, against its geometric baseline in the same run.
 
-On a synthetic clip run through the perception stages: the full compose stage work per frame
-(network over sliding windows, ICP of consecutive frames, Procrustes, SLERP) against ICP alone
-(the object-only method's cost), and the network's share. Prints a Markdown table and writes
-``bench/results/compose_inference.json``.
+On a synthetic clip run through the perception stages: the whole compose inference per frame (ICP of
+consecutive frames, the evidence features, every frame encoded once, the heads over sliding windows,
+Procrustes, SLERP) against ICP alone (the object-only method's cost), with its parts, and the network
+as it ran before each frame was encoded once (every frame encoded in each window holding it). Prints a
+Markdown table and writes ``bench/results/compose_inference.json``.
 
     .venv/bin/python bench/compose_inference.py [--frames 96] [--threads 2] [--checkpoint DIR]
 """
@@ -35,7 +36,8 @@ def main() -> None:
     from pipeline.plan import Plan
     from stages.compose import NETWORK_INPUTS, read_video_inputs
     from workers.compose.checkpoint import SHIPPED_CPU_CHECKPOINT, load_model
-    from workers.compose.inference import predict_video, window_tensors
+    from workers.compose.evidence import frame_evidence, pair_evidence
+    from workers.compose.inference import encode_video, predict_video, window_tensors
     from workers.compose.object_cue import ObjectCueParams, object_rotations
     from workers.synth import SynthSpec, write_corpus
 
@@ -77,20 +79,54 @@ def main() -> None:
                 times.append(time.perf_counter() - t0)
             return min(times)
 
-        def network():
+        def evidence():
+            return pair_evidence(
+                inputs, frame_evidence(inputs), pairs, object_rotations(inputs.points, pairs, ObjectCueParams())
+            )
+
+        features = evidence() if model.config.evidence_features else None
+
+        def network_per_window():
+            """The network as it ran before encode-once: each frame encoded in each of the 3 windows holding it."""
             with torch.no_grad():
                 for begin in range(0, len(frames), 32):
-                    model(**window_tensors(inputs, frames[begin : begin + 32]), pairs=[(0, 1), (1, 2)])
+                    chunk = frames[begin : begin + 32]
+                    extra = None if features is None else torch.from_numpy(features[chunk[:, :-1]])
+                    model(**window_tensors(inputs, chunk), pairs=[(0, 1), (1, 2)], evidence=extra)
 
-        network_s = best(network)
+        def encode_once():
+            with torch.no_grad():
+                encode_video(model, inputs)
+
+        def network_once():
+            """The network as predict_video runs it: every frame encoded once, the heads per window."""
+            with torch.no_grad():
+                tokens = encode_video(model, inputs)
+                for begin in range(0, len(frames), 32):
+                    chunk = frames[begin : begin + 32]
+                    extra = None if features is None else torch.from_numpy(features[chunk[:, :-1]])
+                    model(
+                        **window_tensors(inputs, chunk, pixels=False),
+                        pairs=[(0, 1), (1, 2)],
+                        evidence=extra,
+                        frame_tokens=tokens[torch.from_numpy(chunk)],
+                    )
+
         icp_s = best(lambda: object_rotations(inputs.points, pairs, ObjectCueParams()))
+        evidence_s = best(evidence) if features is not None else 0.0
+        encode_s = best(encode_once)
+        per_window_s = best(network_per_window)
+        once_s = best(network_once)
         total_s = best(lambda: predict_video(model, inputs))
 
     rows = {
         "input gathering (crops, masks, joints)": gather_s,
-        "network (sliding windows of 3)": network_s,
         "ICP of consecutive frames (object-only baseline)": icp_s,
-        "whole compose inference": total_s,
+        "evidence features (includes its own ICP pass)": evidence_s,
+        "frame encoding, once per frame": encode_s,
+        "network, each frame encoded once (encoding and heads)": once_s,
+        "network with each frame encoded per window (before encode-once)": per_window_s,
+        "whole compose inference (ICP, evidence, encode once, heads, fusion)": total_s,
     }
     print(
         f"ComPose inference on CPU ({args.threads} threads), {count} frames at 320x240, preset {model.config.preset}\n"
@@ -99,7 +135,7 @@ def main() -> None:
     for name, seconds in rows.items():
         print(f"| {name} | {1000 * seconds / count:.2f} |")
     print(
-        f"\nnetwork share of the compose inference: {100 * network_s / total_s:.0f} %; "
+        f"\nencoding once makes the network {per_window_s / once_s:.2f}x faster; "
         f"compose costs {total_s / icp_s:.2f}x the object-only ICP"
     )
     os.makedirs("bench/results", exist_ok=True)

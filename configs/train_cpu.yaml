@@ -6,11 +6,12 @@ run: train_corpus.yaml
 out: ../runs/train/compose-cpu
 seed: 0
 threads: 2
-model: {preset: cpu}
+model: {preset: cpu, evidence: true}  # evidence: the measured cue features of workers/compose/evidence.py
 data:
   max_gap: 3            # gaps between window frames are drawn from 1..max_gap
   windows_per_video: 32 # per epoch
   val_videos: 10        # the last 10 videos by id are held out for validation; model/ is their best epoch
   colour_augment: 0.8   # share of windows recoloured, so the heads cannot tell training clips apart by colour
+drift: {weight: 1.0, frames: 12, segments: 4}  # the drift loss over 12-frame chains (docs/method.md)
 optim: {epochs: 20, batch_size: 32, lr: 1.0e-3, weight_decay: 1.0e-4}  # lr: see the README
 object_cue: {max_points: 1500}
