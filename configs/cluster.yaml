@@ -29,7 +29,7 @@ stages:                    # real footage: the weight-free mask, metric depth on
   # the paper's hand estimator, once WiLoR-mini and its weights are installed on every node:
   # hands: {backend: {name: wilor, pretrained_dir: /opt/wilor, device: cuda}}
   compose: {checkpoint: null, device: auto}
-  anchor: {every: 8}
+  anchor: {every: 6}
   feasibility: {time_scale: 1.0}
   mcap: {}
   report: {}

@@ -27,7 +27,9 @@ stages:
     window: 3            # frames per network window, sliding by one
     object_cue: {max_points: 1500}
   anchor:
-    every: 8             # re-anchor every K frames (0: off, the paper's "w/o anchor")
+    every: 6             # re-anchor every K frames (0: off, the paper's "w/o anchor"); K <= 6 keeps trained gaps
+    gate: {enabled: true}  # apply each correction only as far as its evidence supports it (docs/method.md)
+    confidence: {confident_deg: 6.0}  # predicted rotation error at which a frame's confidence is 0.5
     rotation_window: 5   # centred quaternion averaging
     translation_window: 5
   feasibility:

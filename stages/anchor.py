@@ -1,21 +1,28 @@
-"""anchor: the final object trajectory T_cam_obj(t): periodic re-anchoring, then smoothing.
+"""anchor: the final object trajectory T_cam_obj(t): evidence-gated re-anchoring, a per-frame confidence, smoothing.
 
-Every ``every`` frames (K; 0 turns it off, the paper's "w/o anchor") the rotation from the
-segment's first frame s to its last frame e is estimated directly with a wider window: ICP between
-the two frames' clouds started from the chained estimate, weighted Procrustes between their joints,
-fused by the ComPose network run on the window (s, (s + e) / 2, e). The difference from the chained
-rotation is spread over the segment by SLERP (``workers.geometry.anchoring``). The network is the
-compose stage's own checkpoint (from its ``compose.json``).
+Every ``every`` frames (K; 0 turns it off, the paper's "w/o anchor") the rotation from the segment's first
+frame s to its last frame e is estimated directly: ICP between the two frames' clouds started from the
+chained estimate, weighted Procrustes between their joints, fused by the ComPose network on the window
+(s, (s + e) / 2, e), whose gaps (K / 2) stay within the trained ``max_gap`` for K <= 6. The network is
+compose's own checkpoint (from its ``compose.json``). The gate (``workers.geometry.anchoring.gate``)
+applies each correction only as far as its evidence supports it, weighing the direct estimate's error
+(ICP fitness, the hand's share) against the chained one's (its pairs' evidence,
+``workers.compose.confidence``); it drops the turn ICP cannot see (a symmetric object's spin) and rejects
+a correction its evidence cannot explain. What was kept is spread over the segment by SLERP.
+
+The per-frame confidence accumulates each pair's error variance from its evidence (mask lost, hand absent,
+ICP blind about an axis, cues disagreeing) and what each anchor removed (``workers.compose.confidence``).
 
 Then centred sliding windows without phase lag: quaternion averaging for rotation, moving average
 for translation (``rotation_window`` / ``translation_window`` frames; 1 turns each off).
 
-Outputs (``TRAJECTORY_SCHEMA``): ``trajectory.parquet`` (final), ``anchored.parquet`` (re-anchored,
-not smoothed; compose's own output is the un-anchored one), ``world_trajectory.parquet``:
-``T_world_obj = T_world_cam T_cam_obj`` with the world the first frame's camera, from the pointmap's
-camera poses when it gives them (a camera without poses is taken as static, so this equals the
-camera-frame trajectory); and ``anchor.json``: segments, correction angles, whether camera poses
-were used.
+Outputs: ``trajectory.parquet`` (final; ``ANCHOR_TRAJECTORY_SCHEMA``: with ``rotation_sigma_deg``,
+``confidence`` and ``confidence_cue``), ``anchored.parquet`` (re-anchored, not smoothed; compose's own
+output is the un-anchored one), ``world_trajectory.parquet``: ``T_world_obj = T_world_cam T_cam_obj``
+with the world the first frame's camera, from the pointmap's camera poses when it gives them (a camera
+without poses is taken as static, so this equals the camera-frame trajectory); and ``anchor.json``: each
+anchor's proposed and applied correction, weight and reason, whether camera poses were used, and the
+confidence summarised.
 """
 
 from __future__ import annotations
@@ -27,13 +34,24 @@ from pydantic import Field
 
 from pipeline.artifact import Artifact
 from pipeline.stage import Resources, Stage, StageParams, VideoContext
-from stages.compose import CHECKPOINT_KEY, INFO, NETWORK_INPUTS, TRAJECTORY, read_video_inputs
+from stages.compose import CHECKPOINT_KEY, INFO, NETWORK_INPUTS, PAIRS, TRAJECTORY, read_video_inputs
 from stages.pointmap import POINTS
+from workers.compose.confidence import ConfidenceParams
 from workers.compose.object_cue import ObjectCueParams
 from workers.devices import Device
-from workers.formats import TRAJECTORY_SCHEMA, AnchorInfo, ComposeInfo, column_array, trajectory_table
+from workers.formats import (
+    ANCHOR_TRAJECTORY_SCHEMA,
+    TRAJECTORY_SCHEMA,
+    AnchorInfo,
+    AnchorSegment,
+    ComposeInfo,
+    column_array,
+    trajectory_table,
+    with_confidence,
+)
+from workers.geometry.anchoring import GateParams
 
-FINAL = Artifact("anchor", "trajectory.parquet", TRAJECTORY_SCHEMA)
+FINAL = Artifact("anchor", "trajectory.parquet", ANCHOR_TRAJECTORY_SCHEMA)
 ANCHORED = Artifact("anchor", "anchored.parquet", TRAJECTORY_SCHEMA)
 WORLD = Artifact("anchor", "world_trajectory.parquet", TRAJECTORY_SCHEMA)
 ANCHOR_INFO = Artifact("anchor", "anchor.json", AnchorInfo)
@@ -43,7 +61,9 @@ if TYPE_CHECKING:
 
 
 class AnchorParams(StageParams):
-    every: int = Field(8, ge=0, description="re-anchor every K frames (0: off)")
+    every: int = Field(6, ge=0, description="re-anchor every K frames (0: off); K <= 6 keeps the window's gaps trained")
+    gate: GateParams = GateParams()
+    confidence: ConfidenceParams = ConfidenceParams()
     rotation_window: int = Field(5, ge=1, description="frames in the centred quaternion-averaging window (1: off)")
     translation_window: int = Field(5, ge=1, description="frames in the centred moving-average window (1: off)")
     object_cue: ObjectCueParams = ObjectCueParams()
@@ -52,8 +72,8 @@ class AnchorParams(StageParams):
 
 class Anchor(Stage):
     name = "anchor"
-    version = "1"
-    inputs = (TRAJECTORY, INFO, *NETWORK_INPUTS)
+    version = "2"
+    inputs = (TRAJECTORY, PAIRS, INFO, *NETWORK_INPUTS)
     outputs = (FINAL, ANCHORED, WORLD, ANCHOR_INFO)
     Params = AnchorParams
     resources = Resources(num_cpus=1.0)
@@ -75,10 +95,12 @@ class Anchor(Stage):
         return self.models[key]
 
     def process(self, ctx: VideoContext) -> None:
+        from workers.compose.confidence import frame_confidence, pair_variances, summarise
+        from workers.compose.evidence import frame_evidence
         from workers.compose.inference import direct_rotations
         from workers.devices import torch_device
-        from workers.geometry.anchoring import reanchor, segments
-        from workers.geometry.rotations import matrix_to_quat, quat_to_matrix
+        from workers.geometry.anchoring import apply_corrections, full_correction, gate, segments
+        from workers.geometry.rotations import matrix_to_quat, quat_to_matrix, rotation_angle
         from workers.geometry.smoothing import moving_average, smooth_quaternions
 
         p = self.params
@@ -90,24 +112,63 @@ class Anchor(Stage):
             table.column(n).to_numpy() for n in ("frame_index", "source_frame_index", "timestamp_s")
         )
         valid = table.column("valid").to_numpy(zero_copy_only=False)
+
+        model = self.model_for(info)
+        inputs = read_video_inputs(
+            ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
+        )
+        per_frame = frame_evidence(inputs)
+        pairs = ctx.inputs.read_table(PAIRS)
+        obj_ok = pairs.column("obj_valid").to_numpy(zero_copy_only=False)
+        hand_ok = pairs.column("hand_valid").to_numpy(zero_copy_only=False)
+        r_obj = quat_to_matrix(column_array(pairs, "q_obj_xyzw", (4,)))
+        r_hand = quat_to_matrix(column_array(pairs, "q_hand_xyzw", (4,)))
+        cue_angle = np.where(obj_ok & hand_ok, np.degrees(rotation_angle(r_obj @ np.swapaxes(r_hand, -1, -2))), 0.0)
+        variances = pair_variances(
+            obj_ok,
+            hand_ok,
+            pairs.column("alpha").to_numpy(),
+            cue_angle,
+            np.minimum(per_frame.observability[:-1], per_frame.observability[1:]),
+            p.confidence,
+        )
+
         spans = segments(len(table), p.every)
-        directs: list[np.ndarray] = []
+        decisions: list[AnchorSegment] = []
+        corrections: list[tuple[int, int, np.ndarray]] = []
         if spans:
-            model = self.model_for(info)
-            inputs = read_video_inputs(
-                ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
-            )
             init = np.stack([rotations[e] @ rotations[s].T for s, e in spans])
-            directs = list(direct_rotations(model, inputs, spans, init, p.object_cue, torch_device(p.device)))
-        anchored, corrections = reanchor(rotations, [(s, e, d) for (s, e), d in zip(spans, directs)])
+            direct = direct_rotations(model, inputs, spans, init, p.object_cue, torch_device(p.device), per_frame)
+            for k, (s, e) in enumerate(spans):
+                if p.gate.enabled:
+                    kept, weight, reason = gate(
+                        init[k], direct.rotations[k], float(variances[s:e].sum()), direct.evidence[k], p.gate
+                    )
+                else:
+                    kept, weight, reason = full_correction(init[k], direct.rotations[k]), 1.0, "applied in full"
+                corrections.append((s, e, kept))
+                decisions.append(
+                    AnchorSegment(
+                        start=s,
+                        end=e,
+                        proposed_deg=round(float(np.degrees(rotation_angle(direct.rotations[k] @ init[k].T))), 4),
+                        applied_deg=round(float(np.degrees(np.linalg.norm(kept))), 4),
+                        weight=round(weight, 4),
+                        reason=reason,
+                    )
+                )
+        anchored = apply_corrections(rotations, corrections)
+        confidence = frame_confidence(variances, [(d.start, d.end, d.weight) for d in decisions], p.confidence)
+
         q_anchored = matrix_to_quat(anchored)
         ctx.output.write_table(
             ANCHORED, trajectory_table(frame_index, source_frame_index, timestamp_s, q_anchored, translations, valid)
         )
         q_final = smooth_quaternions(q_anchored, p.rotation_window)
         t_final = moving_average(translations, p.translation_window)
+        final = trajectory_table(frame_index, source_frame_index, timestamp_s, q_final, t_final, valid)
         ctx.output.write_table(
-            FINAL, trajectory_table(frame_index, source_frame_index, timestamp_s, q_final, t_final, valid)
+            FINAL, with_confidence(final, confidence.sigma_deg, confidence.confidence, confidence.cause)
         )
 
         points = ctx.inputs.read_table(POINTS, columns=["cam_quat_xyzw", "cam_t_xyz_m", "cam_pose_valid"])
@@ -126,12 +187,17 @@ class Anchor(Stage):
             WORLD,
             trajectory_table(frame_index, source_frame_index, timestamp_s, matrix_to_quat(world_r), world_t, valid),
         )
+        share, longest = summarise(confidence.confidence)
+        doubtful = [c for c, v in zip(confidence.cause, confidence.confidence) if v < 0.5]
         ctx.output.write_json(
             ANCHOR_INFO,
             AnchorInfo(
-                segments=[(int(s), int(e)) for s, e in spans],
-                correction_deg=np.degrees(corrections).round(4).tolist(),
+                anchors=decisions,
                 camera_poses=moving,
+                confident_deg=p.confidence.confident_deg,
+                confident_share=round(share, 4),
+                longest_confident_frames=longest,
+                cause_frames={cause: doubtful.count(cause) for cause in sorted(set(doubtful))},
             ),
         )
         ctx.frames = len(table)

@@ -6,8 +6,11 @@ the gripper command (1 closed, -1 open) by default, or the 7 joint positions and
 ``state: joints``; ``action[t]`` = ``observation.state[t + 1]`` (the commanded target of the next
 step; the last frame holds); extra features ``observation.object_pose`` (T_cam_obj: position m,
 quaternion xyzw), ``observation.hand_joints`` (21 x 3 camera metres, zeros without a hand) and
-``observation.hand_detected``; the source frames as ``observation.images.<camera>`` (H.264,
-letterboxed to ``image_size``). The task string is the video's prompt.
+``observation.hand_detected`` and ``observation.pose_confidence`` (the anchor's per-frame confidence,
+0..1: how far the object pose can be trusted); the source frames as ``observation.images.<camera>`` (H.264,
+letterboxed to ``image_size``). The task string is the video's prompt. ``min_confident_share`` skips
+videos with too few confident frames (naming what drives their error); ``cut_to_confident`` exports
+each video's longest confident run only.
 
 Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
 (``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
@@ -20,6 +23,7 @@ from collections.abc import Callable
 from typing import Literal
 
 import numpy as np
+import pyarrow as pa
 from pydantic import Field
 
 from pipeline.artifact import Artifact
@@ -46,6 +50,10 @@ class LeRobotParams(StageParams):
     camera: str = Field("front", description="camera name: the video feature is observation.images.<camera>")
     image_size: tuple[int, int] = Field((320, 240), description="exported frame size (width, height), letterboxed")
     default_task: str = Field("manipulate the object", description="task string of videos without a prompt")
+    min_confident_share: float = Field(
+        0.0, ge=0, le=1, description="skip a video with a smaller share of confident frames (anchor confidence >= 0.5)"
+    )
+    cut_to_confident: bool = Field(False, description="export only each video's longest run of confident frames")
     robot_type: str = "panda"
 
 
@@ -92,13 +100,54 @@ def at_rate(episode: Episode, fps: int, image_size: tuple[int, int]) -> Episode:
     state = vectors["observation.state"]
     vectors["action"] = np.vstack([state[1:], state[-1:]])
     frames = episode.source["frames"]
+    first = int(episode.source.get("first_frame", 0))
     source = {k: v for k, v in episode.source.items() if k not in ("timestamps", "frames")} | {"resampled": resampled}
-    return replace(episode, vectors=vectors, frames=export_frames(frames, *image_size, picks), source=source)
+    return replace(episode, vectors=vectors, frames=export_frames(frames, *image_size, picks + first), source=source)
+
+
+def cut(episode: Episode, start: int, stop: int) -> Episode:
+    """The episode's frames [start, stop) only (its source frames are picked from ``start`` on)."""
+    from dataclasses import replace
+
+    vectors = {name: values[start:stop] for name, values in episode.vectors.items()}
+    source = episode.source | {"timestamps": episode.source["timestamps"][start:stop], "first_frame": start}
+    return replace(episode, vectors=vectors, source=source)
+
+
+def confident_run(confidence: np.ndarray, threshold: float = 0.5) -> tuple[int, int]:
+    """[start, stop) of the longest run of frames with confidence >= ``threshold`` (the first one on a tie)."""
+    best, start = (0, 0), None
+    for k, good in enumerate(np.append(confidence >= threshold, False)):
+        if good and start is None:
+            start = k
+        elif not good and start is not None:
+            if k - start > best[1] - best[0]:
+                best = (start, k)
+            start = None
+    return best
+
+
+def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarray, float, str | None]:
+    """(per-frame confidence, share of confident frames, why the video falls short of ``min_share`` or None)."""
+    from collections import Counter
+
+    confidence = trajectory.column("confidence").to_numpy()
+    share = float((confidence >= 0.5).mean()) if len(confidence) else 0.0
+    if share >= min_share:
+        return confidence, share, None
+    cues = trajectory.column("confidence_cue").to_pylist()
+    doubtful = Counter(c for c, v in zip(cues, confidence) if v < 0.5).most_common(1)
+    cause = f" (most doubtful frames: {doubtful[0][0]})" if doubtful else ""
+    return (
+        confidence,
+        share,
+        f"confidence: {share:.0%} of frames confident, below min_confident_share {min_share:.0%}{cause}",
+    )
 
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "2"
+    version = "3"
     scope = "corpus"
     inputs = (FRAMES, VIDEO, MASKS, HANDS, FINAL, ROBOT, VERDICT)
     outputs = (DATASET, EXPORT)
@@ -127,6 +176,14 @@ class LeRobot(Stage):
                 continue
             robot = inputs.read_table(ROBOT)
             trajectory = inputs.read_table(FINAL)
+            confidence, share, short = confidence_verdict(trajectory, p.min_confident_share)
+            if short:
+                skipped[vid] = short
+                continue
+            keep = confident_run(confidence) if p.cut_to_confident else (0, len(trajectory))
+            if keep[1] - keep[0] < 2:
+                skipped[vid] = "confidence: no two consecutive confident frames to cut to"
+                continue
             hands = read_hands(inputs)
             joints_px = np.nan_to_num(hands.joints_px)
             gripper = gripper_command(holding(read_masks(inputs).masks, joints_px, hands.detected))[:, None]
@@ -152,6 +209,7 @@ class LeRobot(Stage):
                         "observation.object_pose": object_pose,
                         "observation.hand_joints": joints,
                         "observation.hand_detected": hands.detected.astype(np.float32)[:, None],
+                        "observation.pose_confidence": confidence.astype(np.float32)[:, None],
                     },
                     frames=lambda: [],
                     source={
@@ -159,9 +217,12 @@ class LeRobot(Stage):
                         "passed": verdict.passed,
                         "timestamps": timestamps,
                         "frames": read_frames(inputs),
+                        "confident_share": share,
                     },
                 )
             )
+            if keep != (0, len(trajectory)):
+                episodes[-1] = cut(episodes[-1], *keep)
             exported.append(vid)
         fps = int(round(float(np.median(rates)))) if rates else 30
         episodes = [at_rate(e, fps, p.image_size) for e in episodes]
@@ -174,6 +235,7 @@ class LeRobot(Stage):
             "observation.object_pose": FeatureSpec(NAMES_POSE),
             "observation.hand_joints": FeatureSpec([f"j{j}_{a}" for j in range(NUM_JOINTS) for a in "xyz"]),
             "observation.hand_detected": FeatureSpec(["detected"]),
+            "observation.pose_confidence": FeatureSpec(["confidence"]),
         }
         info = None
         if episodes:
@@ -199,6 +261,8 @@ class LeRobot(Stage):
                         video_id=e.source["video_id"],
                         passed=e.source["passed"],
                         resampled=e.source["resampled"],
+                        confident_share=round(e.source["confident_share"], 4),
+                        first_frame=int(e.source.get("first_frame", 0)),
                         task=e.task,
                         length=e.length,
                     )

@@ -1,6 +1,6 @@
 """mcap: one MCAP file per video for Foxglove (camera, object pose, hand skeleton, object points,
-alpha and joint weights, and the end effector when retargeted); see ``workers.export.mcap_writer``
-for the topics. ``compose export mcap`` publishes them as ``<video_id>.mcap``."""
+alpha and joint weights, the per-frame confidence, and the end effector when retargeted); see
+``workers.export.mcap_writer`` for the topics. ``compose export mcap`` publishes them as ``<video_id>.mcap``."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ MCAP = Artifact("mcap", "video.mcap")
 
 class Mcap(Stage):
     name = "mcap"
-    version = "1"
+    version = "2"
     inputs = (FRAMES, HANDS, POINTS, PAIRS, FINAL, ROBOT, VERDICT)
     outputs = (MCAP,)
     Params = StageParams
@@ -54,6 +54,9 @@ class Mcap(Stage):
             base_cam=(np.array(camera.quat_xyzw), np.array(camera.t_xyz_m)),
             eef_quat_xyzw=column_array(robot, "eef_quat_xyzw", (4,)),
             eef_t_m=column_array(robot, "eef_t_xyz_m", (3,)),
+            confidence=trajectory.column("confidence").to_numpy(),
+            rotation_sigma_deg=trajectory.column("rotation_sigma_deg").to_numpy(),
+            confidence_cue=trajectory.column("confidence_cue").to_pylist(),
         )
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "video.mcap")

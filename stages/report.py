@@ -3,7 +3,8 @@
 Outputs: ``trajectory.png`` (translation and rotation over time, ground truth dashed when the corpus
 has it, aligned like the metrics: rotations at the first frame, translations by Umeyama with scale),
 ``alpha.png`` (alpha over time under frame thumbnails), ``weights.png`` (the 21 joint weights over
-time) and ``report.json`` (``VideoReport``: the feasibility verdict and the numbers shown). Publishing
+time) and ``report.json`` (``VideoReport``: the feasibility verdict, the pose's confidence and the numbers
+shown). Publishing
 writes ``index.html`` with the run's status and timings above every finished video's section.
 """
 
@@ -48,7 +49,7 @@ def ground_truth_at(video: VideoItem, source_frames: np.ndarray) -> tuple[np.nda
 
 class Report(Stage):
     name = "report"
-    version = "1"
+    version = "2"
     inputs = (FRAMES, VIDEO, PAIRS, FINAL, VERDICT)
     outputs = (TRAJECTORY_PNG, ALPHA_PNG, WEIGHTS_PNG, VIDEO_REPORT)
     Params = ReportParams
@@ -59,8 +60,11 @@ class Report(Stage):
         return ("gt_uri",)
 
     def process(self, ctx: VideoContext) -> None:
+        from collections import Counter
+
         from scipy.spatial.transform import Rotation
 
+        from workers.compose.confidence import summarise
         from workers.evaluation.metrics import align_rotations_first_frame, align_translations, are_deg, ate
         from workers.export.plots import alpha_png, trajectory_png, weights_png
         from workers.geometry.rotations import quat_to_matrix
@@ -102,6 +106,9 @@ class Report(Stage):
         ctx.output.write_bytes(
             WEIGHTS_PNG, weights_png(time_s[:-1], column_array(pairs, "joint_weights", (NUM_JOINTS,)))
         )
+        confidence = trajectory.column("confidence").to_numpy()
+        share, longest = summarise(confidence)
+        doubtful = Counter(c for c, v in zip(trajectory.column("confidence_cue").to_pylist(), confidence) if v < 0.5)
         ctx.output.write_json(
             VIDEO_REPORT,
             VideoReport(
@@ -112,6 +119,9 @@ class Report(Stage):
                 mean_alpha=float(alpha.mean()) if len(alpha) else None,
                 feasibility=verdict.summary,
                 scale=verdict.scale,
+                confident_share=round(share, 4),
+                longest_confident_frames=longest,
+                doubtful_cue=doubtful.most_common(1)[0][0] if doubtful else None,
                 **errors,
             ),
         )

@@ -7,7 +7,14 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from workers.formats import HANDS_SCHEMA, MASKS_SCHEMA, POINTS_SCHEMA, TRAJECTORY_SCHEMA, decode_labels, decode_mask
+from workers.formats import (
+    ANCHOR_TRAJECTORY_SCHEMA,
+    HANDS_SCHEMA,
+    MASKS_SCHEMA,
+    POINTS_SCHEMA,
+    decode_labels,
+    decode_mask,
+)
 
 from conftest import run_cli, write_config
 
@@ -46,7 +53,7 @@ def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip,
     }
     assert tables["masks.parquet"].schema.equals(MASKS_SCHEMA) and tables["points.parquet"].schema.equals(POINTS_SCHEMA)
     assert tables["hands.parquet"].schema.equals(HANDS_SCHEMA) and tables["trajectory.parquet"].schema.equals(
-        TRAJECTORY_SCHEMA
+        ANCHOR_TRAJECTORY_SCHEMA
     )
     assert all(len(t) == 48 for t in tables.values())
     assert tables["hands.parquet"].column("detected").to_numpy(zero_copy_only=False).mean() > 0.4, (

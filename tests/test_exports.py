@@ -14,6 +14,8 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from workers.compose.confidence import CAUSES
+
 from conftest import PERCEPTION_STAGES, run_cli, write_config
 
 pytestmark = [pytest.mark.slow]
@@ -44,6 +46,13 @@ def test_full_run_writes_every_stage_and_a_rerun_is_cached(finished_run):
         assert len(list((store / stage).rglob("_COMPLETE.json"))) == 2, stage
     verdicts = [json.loads(p.read_text()) for p in (store / "feasibility").rglob("feasibility.json")]
     assert all(set(v) >= {"passed", "reasons", "T_base_cam", "T_eef_obj", "scale", "summary"} for v in verdicts)
+    anchor = json.loads(next((store / "anchor").rglob("anchor.json")).read_text())
+    assert anchor["anchors"] and all(a["reason"] and 0.0 <= a["weight"] <= 1.0 for a in anchor["anchors"])
+    assert 0.0 <= anchor["confident_share"] <= 1.0 and anchor["longest_confident_frames"] >= 1
+    trajectory = pq.read_table(next((store / "anchor").rglob("trajectory.parquet")))
+    confidence = trajectory.column("confidence").to_numpy()
+    assert confidence[0] == 1.0 and np.all((confidence > 0) & (confidence <= 1)), "frame 0 is exact (aligned there)"
+    assert set(trajectory.column("confidence_cue").to_pylist()[1:]) <= set(CAUSES)
     again = run_cli("run", str(finished_run), check=True)
     assert "all cached" in again.stdout
 
@@ -57,6 +66,7 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 24
     assert info["features"]["observation.state"]["shape"] == [8]
+    assert info["features"]["observation.pose_confidence"]["shape"] == [1]
     assert info["features"]["observation.images.front"]["dtype"] == "video"
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
     tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
@@ -144,6 +154,7 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
         "/hand/skeleton": "foxglove.SceneUpdate",
         "/object/points": "foxglove.PointCloud",
         "/compose/fusion": "compose.Fusion",
+        "/object/confidence": "compose.Confidence",
     }
     assert counts["/compose/fusion"] == 15 and all(counts[t] == 16 for t in topics if t != "/compose/fusion")
     assert times["/camera/image"] == [int(round(k / 24 * 1e9)) for k in range(16)]

@@ -1,11 +1,13 @@
 """Episodes on the dataset's time base: dataset time is frame_index / fps, so frames whose times are not
-k / fps (variable frame rate, or another rate) are resampled, never silently re-timed."""
+k / fps (variable frame rate, or another rate) are resampled, never silently re-timed. Videos whose pose is not
+confident enough are skipped with the reason, or cut to their longest confident run."""
 
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 
-from stages.lerobot import at_rate, resample_indices
+from stages.lerobot import at_rate, confidence_verdict, confident_run, cut, resample_indices
 from workers.export.lerobot import Episode
 
 
@@ -35,3 +37,32 @@ def test_the_episode_is_resampled_whole_and_its_action_is_the_next_state():
     assert out.source["resampled"] and out.length == 7
     assert out.vectors["observation.state"][:, 0].tolist() == [0, 1, 2, 2, 3, 4, 5]
     assert np.array_equal(out.vectors["action"][:-1], out.vectors["observation.state"][1:])
+
+
+def confidence_table(confidence: list[float], cues: list[str]) -> pa.Table:
+    return pa.table({"confidence": pa.array(confidence, pa.float64()), "confidence_cue": pa.array(cues)})
+
+
+def test_videos_short_of_confident_frames_are_skipped_naming_the_cause_and_cuts_keep_the_longest_run():
+    values = [0.9, 0.8, 0.3, 0.2, 0.7, 0.6, 0.6, 0.1]
+    cues = ["", "drift", "mask lost", "mask lost", "drift", "drift", "drift", "anchor rejected"]
+    _, share, why = confidence_verdict(confidence_table(values, cues), 0.7)
+    assert share == 5 / 8 and why is not None
+    assert why == "confidence: 62% of frames confident, below min_confident_share 70% (most doubtful frames: mask lost)"
+    assert confidence_verdict(confidence_table(values, cues), 0.6)[2] is None
+    assert confident_run(np.array(values)) == (4, 7) and confident_run(np.zeros(3)) == (0, 0)
+
+
+def test_a_cut_episode_starts_its_frames_and_times_at_the_cut():
+    times = np.arange(8) / 24.0
+    frames = type("Frames", (), {"__len__": lambda self: 8, "image": lambda self, k: np.full((4, 4, 3), k, np.uint8)})()
+    episode = Episode(
+        task="t",
+        vectors={"observation.state": np.arange(8, dtype=float)[:, None]},
+        frames=lambda: [],
+        source={"video_id": "v", "passed": True, "timestamps": times, "frames": frames},
+    )
+    out = at_rate(cut(episode, 4, 7), 24, (4, 4))
+    assert out.length == 3 and out.vectors["observation.state"][:, 0].tolist() == [4, 5, 6]
+    assert [int(image[0, 0, 0]) for image in out.frames()] == [4, 5, 6], "the video frames follow the cut"
+    assert out.source["first_frame"] == 4 and not out.source["resampled"]

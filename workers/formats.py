@@ -18,8 +18,11 @@ Per video, one row per decoded frame unless said otherwise:
   (``cam_quat_xyzw``, ``cam_t_xyz_m``) with ``cam_pose_valid``;
 - ``HANDS_SCHEMA`` (hands): ``detected`` (False: joints are NaN), ``joints_px``, ``joints_cam_m`` (21
   joints, MediaPipe / OpenPose order), ``handedness``, ``score``;
-- ``TRAJECTORY_SCHEMA`` (compose, anchor): ``T_cam_obj`` as ``quat_xyzw`` and ``t_xyz_m`` (OpenCV
+- ``TRAJECTORY_SCHEMA`` (compose): ``T_cam_obj`` as ``quat_xyzw`` and ``t_xyz_m`` (OpenCV
   camera frame), with ``frame_index``, ``source_frame_index``, ``timestamp_s`` and ``valid``;
+- ``ANCHOR_TRAJECTORY_SCHEMA`` (anchor): the same, with the per-frame confidence: ``rotation_sigma_deg``
+  (the predicted absolute rotation error), ``confidence`` (0..1) and ``confidence_cue`` (what drives the
+  error: ``workers.compose.confidence.CAUSES``);
 - ``PAIRS_SCHEMA`` (compose, per consecutive pair i -> j): the two rotation cues ``q_obj_xyzw`` (ICP)
   and ``q_hand_xyzw`` (weighted Procrustes), ``alpha`` (weight of the hand cue), ``q_fused_xyzw``,
   ``obj_valid`` (False when ICP had too few points), ``hand_valid`` (False when either frame has no hand),
@@ -119,6 +122,14 @@ TRAJECTORY_SCHEMA = pa.schema(
         ("valid", pa.bool_()),
     ]
 )
+ANCHOR_TRAJECTORY_SCHEMA = pa.schema(
+    [
+        *TRAJECTORY_SCHEMA,
+        ("rotation_sigma_deg", pa.float64()),
+        ("confidence", pa.float64()),
+        ("confidence_cue", pa.string()),
+    ]
+)
 PAIRS_SCHEMA = pa.schema(
     [
         ("frame_index", pa.int32()),
@@ -204,13 +215,29 @@ class ComposeInfo(SideFile):
     crop_margin: float
 
 
-class AnchorInfo(SideFile):
-    """``anchor.json``: the re-anchored segments (first and last frame), each one's correction, and whether
-    camera poses went into the world trajectory."""
+class AnchorSegment(BaseModel):
+    """One anchor: its segment (first and last frame), the correction its direct estimate asked for, the part
+    applied, the weight the gate gave it, and why."""
 
-    segments: list[tuple[int, int]]
-    correction_deg: list[float]
+    start: int
+    end: int
+    proposed_deg: float
+    applied_deg: float
+    weight: float
+    reason: str
+
+
+class AnchorInfo(SideFile):
+    """``anchor.json``: every anchor's decision, whether camera poses went into the world trajectory, and the
+    per-frame confidence summarised (share of confident frames, the longest confident run)."""
+
+    anchors: list[AnchorSegment]
     camera_poses: bool
+    confident_deg: float
+    confident_share: float
+    longest_confident_frames: int
+    cause_frames: dict[str, int]
+    """Frames not confident, by the cause that drives their error."""
 
 
 class GraspScore(SideFile):
@@ -253,6 +280,11 @@ class VideoReport(SideFile):
     scale: float
     ARE_deg: float | None = None
     ATE_m: float | None = None
+    confident_share: float | None = None
+    """Share of frames whose pose is confident (the anchor's confidence >= 0.5)."""
+    longest_confident_frames: int | None = None
+    doubtful_cue: str | None = None
+    """What drives the error of most of the other frames."""
 
 
 class EpisodeRecord(SideFile):
@@ -262,6 +294,8 @@ class EpisodeRecord(SideFile):
     resampled: bool = Field(False, description="its frame times were not k / fps: frames were picked nearest each tick")
     task: str
     length: int
+    confident_share: float | None = Field(None, description="share of the video's frames with confidence >= 0.5")
+    first_frame: int = Field(0, description="the video frame the episode starts at (cut_to_confident)")
 
 
 class ExportRecord(SideFile):
@@ -380,6 +414,17 @@ def fixed_list(values: np.ndarray, type_: pa.DataType) -> pa.Array:
     for size in reversed(sizes):
         array = pa.FixedSizeListArray.from_arrays(array, size)
     return array.cast(type_)
+
+
+def with_confidence(table: pa.Table, sigma_deg: np.ndarray, confidence: np.ndarray, cue: list[str]) -> pa.Table:
+    """A ``TRAJECTORY_SCHEMA`` table with the anchor's per-frame confidence (``ANCHOR_TRAJECTORY_SCHEMA``)."""
+    columns = [
+        *table.columns,
+        pa.array(np.asarray(sigma_deg, dtype=np.float64)),
+        pa.array(np.asarray(confidence, dtype=np.float64)),
+        pa.array(cue, pa.string()),
+    ]
+    return pa.Table.from_arrays(columns, schema=ANCHOR_TRAJECTORY_SCHEMA)
 
 
 def trajectory_table(frame_index, source_frame_index, timestamp_s, quat_xyzw, t_xyz_m, valid) -> pa.Table:

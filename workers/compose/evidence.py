@@ -62,6 +62,7 @@ class FrameEvidence:
     """The per-frame quantities the pair features are made of."""
 
     observability: np.ndarray  # (T,) how well ICP can see the cloud turn about its least visible axis, 0..1
+    blind_axis: np.ndarray  # (T, 3) that axis, a unit vector in the camera frame (zero without object points)
     points: np.ndarray  # (T,) cloud sizes
     area: np.ndarray  # (T,) mask areas in pixels
     contact: np.ndarray  # (T,) share of fingertips on the mask
@@ -107,8 +108,11 @@ def frame_evidence(inputs: VideoInputs) -> FrameEvidence:
     count = len(inputs)
     rng = np.random.default_rng(0)
     observability = np.zeros(count)
+    blind_axis = np.zeros((count, 3))
     for k in np.flatnonzero(inputs.obj_ok):
-        observability[k] = rotation_observability(inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng)
+        observability[k], blind_axis[k] = least_visible_turn(
+            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng
+        )
     size = inputs.mask_crops.shape[-1]
     grown = _grow(inputs.mask_crops > 0.5, CONTACT_GROW)
     tips = np.clip(np.round((inputs.joints_uv[:, list(FINGERTIPS)] + 1.0) * size / 2.0).astype(int), 0, size - 1)
@@ -122,6 +126,7 @@ def frame_evidence(inputs: VideoInputs) -> FrameEvidence:
     hand_px = np.array([hand_scale(hands[k]) if inputs.hand_ok[k] else np.nan for k in range(count)])
     return FrameEvidence(
         observability,
+        blind_axis,
         np.array([len(p) for p in inputs.points], np.float64),
         inputs.mask_area.astype(np.float64),
         contact,

@@ -17,11 +17,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from workers.compose.evidence import frame_evidence, pair_evidence
+from workers.compose.evidence import FEATURES, FrameEvidence, frame_evidence, pair_evidence
 from workers.compose.fusion import fuse_cues, hand_rotations
 from workers.compose.inputs import VideoInputs
 from workers.compose.network import ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
+from workers.geometry.anchoring import DirectEvidence
 
 
 @dataclass
@@ -184,6 +185,14 @@ def predict_video(
     )
 
 
+@dataclass(frozen=True)
+class DirectEstimates:
+    """Each anchor span's directly estimated rotation and what supports it."""
+
+    rotations: np.ndarray  # (S, 3, 3) fused, from the span's first frame to its last
+    evidence: list[DirectEvidence]
+
+
 @torch.no_grad()
 def direct_rotations(
     model: ComPoseNet,
@@ -192,21 +201,38 @@ def direct_rotations(
     init: np.ndarray,
     object_cue: ObjectCueParams = ObjectCueParams(),
     device: str = "cpu",
-) -> np.ndarray:
-    """(S, 3, 3) fused rotations from each span's first frame s to its last frame e, estimated directly
-    (not chained): ICP between the two frames started from ``init`` (S, 3, 3), weighted Procrustes between
-    their joints, fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists."""
+    per_frame: FrameEvidence | None = None,
+) -> DirectEstimates:
+    """Fused rotations from each span's first frame s to its last frame e, estimated directly (not chained):
+    ICP between the two frames started from ``init`` (S, 3, 3), weighted Procrustes between their joints,
+    fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists. With each, its
+    evidence (``workers.compose.evidence``; ``per_frame`` when already computed) for the anchor's gate."""
     frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
     cues = object_rotations(inputs.points, spans, object_cue, init=init)
     r_obj, obj_ok = cues.rotations, cues.ok
-    evidence = (
-        torch.from_numpy(pair_evidence(inputs, frame_evidence(inputs), spans, cues)[:, None]).to(device)
-        if model.config.evidence_features
-        else None
-    )
+    per_frame = per_frame if per_frame is not None else frame_evidence(inputs)
+    features = pair_evidence(inputs, per_frame, spans, cues)
+    evidence = torch.from_numpy(features[:, None]).to(device) if model.config.evidence_features else None
     weights, alpha, _ = model(**window_tensors(inputs, frames, device), pairs=[(0, 2)], evidence=evidence)
     joints = torch.from_numpy(inputs.joints_cam[frames])
     r_hand = hand_rotations(joints, weights.double().cpu(), [(0, 2)])[:, 0].numpy()
     hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]
-    fused, _, _ = fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
-    return fused
+    fused, used, _ = fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
+    column = {name: features[:, k] for k, name in enumerate(FEATURES)}
+    evidence_of = []
+    for k, (s, e) in enumerate(spans):
+        blind = s if per_frame.observability[s] <= per_frame.observability[e] else e
+        evidence_of.append(
+            DirectEvidence(
+                object_ok=bool(obj_ok[k]),
+                hand_ok=bool(hand_ok[k]),
+                icp_fitness=float(column["icp_fitness"][k]),
+                icp_residual=float(column["icp_residual"][k]),
+                alpha=float(used[k]),
+                observability=float(column["observability"][k]),
+                blind_axis=per_frame.blind_axis[blind] if obj_ok[k] else None,
+                cue_angle_deg=float(np.degrees(column["cue_angle"][k])),
+                articulation=float(column["articulation"][k]),
+            )
+        )
+    return DirectEstimates(fused, evidence_of)

@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workers.datasets.gt_corpus import GTPoses
-from workers.evaluation.metrics import METRIC_NAMES, trajectory_errors
+from workers.evaluation.metrics import METRIC_NAMES, align_rotations_first_frame, trajectory_errors
 from workers.evaluation.predictions import PredictedVideo
-from workers.evaluation.variants import BASELINES, VARIANT_LABELS, VARIANTS, build_variants
-from workers.geometry.rotations import quat_to_matrix
+from workers.evaluation.variants import BASELINES, VARIANT_LABELS, VARIANTS, build_variants, trajectory_from_table
+from workers.geometry.rotations import quat_to_matrix, rotation_angle
 
 COLUMN_TITLES = {"rre_deg": "RRE", "rte": "RTE", "are_deg": "ARE", "ate": "ATE", "tcc_r": "TCC_R", "tcc_t": "TCC_T"}
 LOWER_IS_BETTER = ("rre_deg", "rte", "are_deg", "ate")
@@ -59,10 +59,14 @@ class EvalReport:
     videos: list[dict] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
     constant_alpha: float | None = None
+    confidence: dict[str, dict[str, float]] = field(default_factory=dict)
+    """confidence[name]: how the final trajectory's per-frame confidence separates good frames from bad
+    (``confidence_summary``), where the trajectory carries one."""
 
     def to_json(self) -> dict:
         return {
             "datasets": self.datasets,
+            "confidence": self.confidence,
             "comparisons": self.comparisons,
             "families": self.families,
             "constant_alpha": self.constant_alpha,
@@ -88,6 +92,7 @@ class EvalReport:
             lines.extend(_best_other(variants))
             lines.extend(_paired_lines(self.comparisons.get(name, [])))
             lines.extend(_family_lines(self.families.get(name, {})))
+            lines.extend(_confidence_lines(self.confidence.get(name)))
         for item in self.skipped:
             lines.append(f"skipped: {item}")
         return "\n".join(lines)
@@ -128,9 +133,21 @@ def _paired_lines(comparisons: list[dict]) -> list[str]:
         low, high = c["ci95"]
         lines.append(
             f"    {VARIANT_LABELS[c['subject']]} vs {VARIANT_LABELS[c['other']]}: {COLUMN_TITLES[c['metric']]} "
-            f"{c['mean_diff']:+.3f} [{low:+.3f}, {high:+.3f}], better on {c['subject_better']} of {c['clips']}"
+            f"{c['mean_diff']:+.3f} [{low:+.3f}, {high:+.3f}], better on {c['subject_better']} of {c['clips']}, "
+            f"over 10 % worse on {c.get('subject_worse_by_10pct', 0)}"
         )
     return lines
+
+
+def _confidence_lines(summary: dict[str, float] | None) -> list[str]:
+    if not summary:
+        return []
+    return [
+        f"  per-frame confidence (full): {summary['confident_share']:.0%} of {int(summary['frames'])} frames "
+        f"confident; median rotation error {summary['median_error_confident_deg']:.2f} deg there vs "
+        f"{summary['median_error_doubtful_deg']:.2f} elsewhere (ratio {summary['ratio']:.2f}); "
+        f"observed / predicted error, median {summary['observed_over_predicted']:.2f}"
+    ]
 
 
 def _family_lines(families: dict[str, dict[str, dict[str, float]]]) -> list[str]:
@@ -178,6 +195,48 @@ def score_video(
     return out
 
 
+def confidence_frames(pred: PredictedVideo, gt: GTPoses) -> np.ndarray | None:
+    """(F, 3): per matched frame of the final trajectory, its absolute rotation error (deg, aligned at the
+    first frame as ARE is), its confidence and its predicted error; None without a confidence column."""
+    if "confidence" not in pred.final.column_names:
+        return None
+    trajectory = trajectory_from_table(pred.final)
+    gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
+    rows = [
+        (k, gt_by_frame[int(f)])
+        for k, f in enumerate(trajectory.source_frame_index)
+        if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
+    ]
+    if len(rows) < 2:
+        return None
+    pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
+    r_gt = quat_to_matrix(gt.quat_xyzw[gt_idx])
+    r_pred = align_rotations_first_frame(trajectory.rotations[pred_idx], r_gt)
+    errors = np.degrees(rotation_angle(np.swapaxes(r_gt, -1, -2) @ r_pred))
+    confidence = pred.final.column("confidence").to_numpy()[pred_idx]
+    sigma = pred.final.column("rotation_sigma_deg").to_numpy()[pred_idx]
+    return np.stack([errors, confidence, sigma], axis=1)
+
+
+def confidence_summary(frames: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
+    """Whether confidence separates good frames from bad over a corpus: the median error of confident frames
+    (confidence >= ``threshold``) and of the others, their ratio, and the median observed / predicted error
+    (frame 0 left out: aligned, it has no error)."""
+    errors, confidence, sigma = frames[:, 0], frames[:, 1], frames[:, 2]
+    confident = confidence >= threshold
+    good = float(np.median(errors[confident])) if confident.any() else math.nan
+    bad = float(np.median(errors[~confident])) if (~confident).any() else math.nan
+    positive = sigma > 1e-9
+    return {
+        "frames": float(len(errors)),
+        "confident_share": float(confident.mean()),
+        "median_error_confident_deg": good,
+        "median_error_doubtful_deg": bad,
+        "ratio": good / bad if bad and math.isfinite(bad) and bad > 0 else math.nan,
+        "observed_over_predicted": float(np.median(errors[positive] / sigma[positive])) if positive.any() else math.nan,
+    }
+
+
 def evaluate(
     predictions: dict[str, PredictedVideo], truths: dict[str, TruthSet], constant_alpha: float | None = None
 ) -> EvalReport:
@@ -185,9 +244,12 @@ def evaluate(
     report = EvalReport(constant_alpha=constant_alpha)
     for name, truth in truths.items():
         records: list[dict] = []
+        confidence: list[np.ndarray] = []
         for video_id, pred in sorted(predictions.items()):
             if video_id not in truth.poses:
                 continue
+            if (frames := confidence_frames(pred, truth.poses[video_id])) is not None:
+                confidence.append(frames)
             for variant, errors in score_video(pred, truth.poses[video_id], constant_alpha).items():
                 if isinstance(errors, str):
                     report.skipped.append(f"{name}/{video_id}/{variant}: {errors}")
@@ -214,6 +276,8 @@ def evaluate(
         }
         report.comparisons[name] = _comparisons(by_variant)
         report.families[name] = _families(records)
+        if confidence:
+            report.confidence[name] = confidence_summary(np.concatenate(confidence))
     return report
 
 
@@ -230,8 +294,9 @@ def _comparisons(by_variant: dict[str, list[dict]]) -> list[dict]:
             continue
         clips = sorted(set(value[subject]) & set(value[other]))
         for metric in metrics:
-            diffs = np.array([value[subject][c][metric] - value[other][c][metric] for c in clips])
-            diffs = diffs[np.isfinite(diffs)]
+            pairs = np.array([(value[subject][c][metric], value[other][c][metric]) for c in clips]).reshape(-1, 2)
+            pairs = pairs[np.isfinite(pairs).all(axis=1)]
+            diffs = pairs[:, 0] - pairs[:, 1]
             if not len(diffs):
                 continue
             low, high = paired_interval(diffs)
@@ -243,6 +308,7 @@ def _comparisons(by_variant: dict[str, list[dict]]) -> list[dict]:
                     "mean_diff": float(diffs.mean()),
                     "ci95": [low, high],
                     "subject_better": int((diffs < 0).sum()),
+                    "subject_worse_by_10pct": int((pairs[:, 0] > 1.1 * pairs[:, 1]).sum()),
                     "clips": len(diffs),
                 }
             )

@@ -87,9 +87,17 @@ def write_report(
         errors = ", ".join(
             f"{k} {v:.3g}" for k, v in (("ARE_deg", info.ARE_deg), ("ATE_m", info.ATE_m)) if v is not None
         )
+        confidence = (
+            f"; pose confident on {info.confident_share:.0%} of frames (longest run {info.longest_confident_frames}"
+            + (f"; elsewhere mostly {_e(info.doubtful_cue)}" if info.doubtful_cue else "")
+            + ")"
+            if info.confident_share is not None
+            else ""
+        )
         sections.append(
             f"<section id='{_e(video_id)}'><h2>{_e(video_id)}</h2><p>{info.frames} frames; robot: {verdict}"
-            f"{'; ' + _e(errors) + ' against ground truth' if errors else ''}; mean alpha {info.mean_alpha or 0:.2f}</p>"
+            f"{'; ' + _e(errors) + ' against ground truth' if errors else ''}; mean alpha {info.mean_alpha or 0:.2f}"
+            f"{confidence}</p>"
             f"{'<ul>' + reasons + '</ul>' if reasons else ''}"
             + "".join(f"<img src='videos/{_e(video_id)}/{n}' alt='{n[:-4]} of {_e(video_id)}'>" for n in FIGURES)
             + "</section>"

@@ -8,6 +8,8 @@ Topics (log time = the frame's video timestamp):
 - ``/hand/skeleton``  SceneUpdate with the 21-joint skeleton as a line list, frame ``camera``
 - ``/object/points``  PointCloud (float32 x, y, z), frame ``camera``
 - ``/compose/fusion`` JSON ``{alpha, joint_weights[21], frame_index}`` per frame pair, plottable
+- ``/object/confidence`` JSON ``{confidence, rotation_sigma_deg, cue, frame_index}`` per frame, plottable
+  (the anchor's per-frame confidence; ``cue`` names what drives the error), when the trajectory has it
 Each file gets its own foxglove ``Context`` (the default one is process-global) and is written
 under a temporary name, then renamed, so a reader never sees half a file.
 """
@@ -32,6 +34,17 @@ FUSION_SCHEMA = {
     },
 }
 
+CONFIDENCE_SCHEMA = {
+    "type": "object",
+    "title": "compose.Confidence",
+    "properties": {
+        "frame_index": {"type": "integer"},
+        "confidence": {"type": "number"},
+        "rotation_sigma_deg": {"type": "number"},
+        "cue": {"type": "string"},
+    },
+}
+
 
 @dataclass
 class VideoStreams:
@@ -47,6 +60,9 @@ class VideoStreams:
     base_cam: tuple[np.ndarray, np.ndarray] | None = None  # (quat_xyzw, t) T_base_cam
     eef_quat_xyzw: np.ndarray | None = None  # (T, 4) T_base_eef
     eef_t_m: np.ndarray | None = None
+    confidence: np.ndarray | None = None  # (T,) 0..1
+    rotation_sigma_deg: np.ndarray | None = None  # (T,)
+    confidence_cue: list[str] | None = None  # (T,)
 
 
 def _ns(seconds: float) -> int:
@@ -80,6 +96,9 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
         cloud = ch.PointCloudChannel("/object/points", context=context)
         fusion = foxglove.Channel("/compose/fusion", schema=FUSION_SCHEMA, context=context)
         retargeted = s.base_cam is not None and s.eef_t_m is not None
+        rated = s.confidence is not None and s.rotation_sigma_deg is not None and s.confidence_cue is not None
+        if rated:
+            confidence = foxglove.Channel("/object/confidence", schema=CONFIDENCE_SCHEMA, context=context)
         if retargeted:
             tf_camera = ch.FrameTransformChannel("/tf/camera", context=context)
             tf_eef = ch.FrameTransformChannel("/tf/eef", context=context)
@@ -125,6 +144,16 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
                 ),
                 log_time=ns,
             )
+            if rated:
+                confidence.log(
+                    {
+                        "frame_index": int(s.frame_index[k]),
+                        "confidence": float(s.confidence[k]),  # type: ignore[index]
+                        "rotation_sigma_deg": float(s.rotation_sigma_deg[k]),  # type: ignore[index]
+                        "cue": s.confidence_cue[k],  # type: ignore[index]
+                    },
+                    log_time=ns,
+                )
             if k < len(s.alpha):
                 fusion.log(
                     {
