@@ -64,18 +64,6 @@ class GateParams(BaseModel):
     )
 
 
-@dataclass(frozen=True)
-class AnchorDecision:
-    """What the gate made of one anchor: the correction asked for and the part applied, and why."""
-
-    start: int
-    end: int
-    proposed_deg: float
-    applied_deg: float
-    weight: float
-    reason: str
-
-
 def gate(
     chained: np.ndarray,
     direct: np.ndarray,
