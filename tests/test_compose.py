@@ -287,8 +287,9 @@ def _write_train_config(path, run_config, out, epochs=3):
 
 
 def _metric_epochs(out) -> list[str]:
+    """The epochs with a complete row in ``metrics.csv``."""
     with open(out / "metrics.csv") as f:
-        return [row["epoch"] for row in csv.DictReader(f)]
+        return [row["epoch"] for row in csv.DictReader(f) if None not in row.values() and row.get("seconds")]
 
 
 @pytest.mark.slow
@@ -313,8 +314,9 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
         [compose, "train", str(killed), "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     deadline = time.monotonic() + 120
-    while not (tmp_path / "killed" / "metrics.csv").exists() and time.monotonic() < deadline:
-        time.sleep(0.02)
+    metrics = tmp_path / "killed" / "metrics.csv"
+    while time.monotonic() < deadline and not (metrics.exists() and _metric_epochs(tmp_path / "killed")):
+        time.sleep(0.02)  # until the first epoch's row is in (the file exists, empty, while it is written)
     child.send_signal(signal.SIGKILL)
     child.wait()
     done = _metric_epochs(tmp_path / "killed")

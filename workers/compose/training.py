@@ -18,6 +18,7 @@ or without validation videos), a checkpoint the compose stage loads.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import logging
 import math
@@ -538,8 +539,10 @@ def _append_csv(path: str, row: dict) -> None:
             fields = next(csv.reader(f), list(row))
     else:
         fields = list(row)
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=fields, extrasaction="ignore")
+    if not exists:
+        writer.writeheader()
+    writer.writerow(row)
     with open(path, "a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
-        if not exists:
-            writer.writeheader()
-        writer.writerow(row)
+        f.write(text.getvalue())  # one write: a reader never sees a header without its row
