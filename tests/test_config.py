@@ -41,6 +41,18 @@ BASE = "store: store\ncorpus: corpus\n"
             "bad.yaml: stages.decode.max_frames: Value error, expected a number",
         ),
         (BASE + "stages: {decod: {}}\n", "bad.yaml: stages.decod: no stage named 'decod'"),
+        (
+            BASE + "stages: {decode: {}, anchor: {gate: {reject_sigma: 0}}}\n",
+            "bad.yaml: stages.anchor.gate.reject_sigma: Input should be greater than 0",
+        ),
+        (
+            BASE + "stages: {decode: {}, anchor: {confidence: {confident_degs: 6}}}\n",
+            "bad.yaml: stages.anchor.confidence.confident_degs: unknown key",
+        ),
+        (
+            BASE + "stages: {decode: {}, lerobot: {min_confident_share: 1.5}}\n",
+            "bad.yaml: stages.lerobot.min_confident_share: Input should be less than or equal to 1",
+        ),
         (BASE + "stages: {}\n", "bad.yaml: stages: list at least one stage"),
         ("corpus: c\nstages: {decode: {}}\n", "bad.yaml: store: Field required"),
         (BASE + "seed: one\nstages: {decode: {}}\n", "bad.yaml: seed: Input should be a valid integer"),
