@@ -19,6 +19,7 @@ import numpy as np
 
 from pipeline.config import load_config
 from pipeline.plan import Plan
+from stages.anchor import pair_variances_of
 from stages.compose import CHECKPOINT_KEY, INFO, NETWORK_INPUTS, PAIRS, TRAJECTORY, read_video_inputs
 from workers.compose.checkpoint import load_model
 from workers.compose.confidence import ConfidenceParams
@@ -37,7 +38,6 @@ def segment_rows(
     """(segment rows, pair rows): every anchor segment and every consecutive pair of compose's output."""
     from scipy.spatial.transform import Rotation
 
-    from workers.compose.confidence import pair_variances
     from workers.compose.evidence import frame_evidence
 
     plan = Plan(load_config(config_path))
@@ -69,9 +69,7 @@ def segment_rows(
         alpha = pairs.column("alpha").to_numpy()
         observability = frame_evidence(inputs).observability
         cue_angle = np.where(obj_ok & hand_ok, np.degrees(rotation_angle(r_obj @ np.swapaxes(r_hand, -1, -2))), 0.0)
-        chained_variance = pair_variances(
-            obj_ok, hand_ok, alpha, cue_angle, np.minimum(observability[:-1], observability[1:]), confidence
-        ).sum(axis=1)
+        chained_variance = pair_variances_of(pairs, observability, confidence).sum(axis=1)
         for i in range(len(pairs)):
             if truth.valid[i] and truth.valid[i + 1]:
                 true = r_gt[i + 1] @ r_gt[i].T

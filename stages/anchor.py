@@ -30,6 +30,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pyarrow as pa
 from pydantic import Field
 
 from pipeline.artifact import Artifact
@@ -58,6 +59,22 @@ ANCHOR_INFO = Artifact("anchor", "anchor.json", AnchorInfo)
 
 if TYPE_CHECKING:
     from workers.compose.network import ComPoseNet
+
+
+def pair_variances_of(pairs: pa.Table, observability: np.ndarray, params: ConfidenceParams) -> np.ndarray:
+    """Each consecutive pair's error variance by cause (``workers.compose.confidence.pair_variances``) from
+    compose's ``pairs.parquet`` and the per-frame ICP observability."""
+    from workers.compose.confidence import pair_variances
+    from workers.geometry.rotations import quat_to_matrix, rotation_angle
+
+    obj_ok = pairs.column("obj_valid").to_numpy(zero_copy_only=False)
+    hand_ok = pairs.column("hand_valid").to_numpy(zero_copy_only=False)
+    r_obj = quat_to_matrix(column_array(pairs, "q_obj_xyzw", (4,)))
+    r_hand = quat_to_matrix(column_array(pairs, "q_hand_xyzw", (4,)))
+    cue_angle = np.where(obj_ok & hand_ok, np.degrees(rotation_angle(r_obj @ np.swapaxes(r_hand, -1, -2))), 0.0)
+    pair_observability = np.minimum(observability[:-1], observability[1:])
+    alpha = pairs.column("alpha").to_numpy()
+    return pair_variances(obj_ok, hand_ok, alpha, cue_angle, pair_observability, params)
 
 
 class AnchorParams(StageParams):
@@ -95,7 +112,7 @@ class Anchor(Stage):
         return self.models[key]
 
     def process(self, ctx: VideoContext) -> None:
-        from workers.compose.confidence import frame_confidence, pair_variances, summarise
+        from workers.compose.confidence import doubtful_causes, frame_confidence, summarise
         from workers.compose.evidence import frame_evidence
         from workers.compose.inference import direct_rotations
         from workers.devices import torch_device
@@ -118,20 +135,7 @@ class Anchor(Stage):
             ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
         )
         per_frame = frame_evidence(inputs)
-        pairs = ctx.inputs.read_table(PAIRS)
-        obj_ok = pairs.column("obj_valid").to_numpy(zero_copy_only=False)
-        hand_ok = pairs.column("hand_valid").to_numpy(zero_copy_only=False)
-        r_obj = quat_to_matrix(column_array(pairs, "q_obj_xyzw", (4,)))
-        r_hand = quat_to_matrix(column_array(pairs, "q_hand_xyzw", (4,)))
-        cue_angle = np.where(obj_ok & hand_ok, np.degrees(rotation_angle(r_obj @ np.swapaxes(r_hand, -1, -2))), 0.0)
-        variances = pair_variances(
-            obj_ok,
-            hand_ok,
-            pairs.column("alpha").to_numpy(),
-            cue_angle,
-            np.minimum(per_frame.observability[:-1], per_frame.observability[1:]),
-            p.confidence,
-        )
+        variances = pair_variances_of(ctx.inputs.read_table(PAIRS), per_frame.observability, p.confidence)
 
         spans = segments(len(table), p.every)
         decisions: list[AnchorSegment] = []
@@ -188,7 +192,6 @@ class Anchor(Stage):
             trajectory_table(frame_index, source_frame_index, timestamp_s, matrix_to_quat(world_r), world_t, valid),
         )
         share, longest = summarise(confidence.confidence)
-        doubtful = [c for c, v in zip(confidence.cause, confidence.confidence) if v < 0.5]
         ctx.output.write_json(
             ANCHOR_INFO,
             AnchorInfo(
@@ -197,7 +200,7 @@ class Anchor(Stage):
                 confident_deg=p.confidence.confident_deg,
                 confident_share=round(share, 4),
                 longest_confident_frames=longest,
-                cause_frames={cause: doubtful.count(cause) for cause in sorted(set(doubtful))},
+                cause_frames=dict(sorted(doubtful_causes(confidence.confidence, confidence.cause).items())),
             ),
         )
         ctx.frames = len(table)

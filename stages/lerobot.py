@@ -114,35 +114,18 @@ def cut(episode: Episode, start: int, stop: int) -> Episode:
     return replace(episode, vectors=vectors, source=source)
 
 
-def confident_run(confidence: np.ndarray, threshold: float = 0.5) -> tuple[int, int]:
-    """[start, stop) of the longest run of frames with confidence >= ``threshold`` (the first one on a tie)."""
-    best, start = (0, 0), None
-    for k, good in enumerate(np.append(confidence >= threshold, False)):
-        if good and start is None:
-            start = k
-        elif not good and start is not None:
-            if k - start > best[1] - best[0]:
-                best = (start, k)
-            start = None
-    return best
-
-
 def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarray, float, str | None]:
     """(per-frame confidence, share of confident frames, why the video falls short of ``min_share`` or None)."""
-    from collections import Counter
+    from workers.compose.confidence import doubtful_causes, summarise
 
     confidence = trajectory.column("confidence").to_numpy()
-    share = float((confidence >= 0.5).mean()) if len(confidence) else 0.0
+    share, _ = summarise(confidence)
     if share >= min_share:
         return confidence, share, None
-    cues = trajectory.column("confidence_cue").to_pylist()
-    doubtful = Counter(c for c, v in zip(cues, confidence) if v < 0.5).most_common(1)
-    cause = f" (most doubtful frames: {doubtful[0][0]})" if doubtful else ""
-    return (
-        confidence,
-        share,
-        f"confidence: {share:.0%} of frames confident, below min_confident_share {min_share:.0%}{cause}",
-    )
+    causes = doubtful_causes(confidence, trajectory.column("confidence_cue").to_pylist())
+    cause = f" (most doubtful frames: {next(iter(causes))})" if causes else ""
+    why = f"confidence: {share:.0%} of frames confident, below min_confident_share {min_share:.0%}{cause}"
+    return confidence, share, why
 
 
 class LeRobot(Stage):
@@ -156,6 +139,7 @@ class LeRobot(Stage):
     params: LeRobotParams
 
     def process_corpus(self, ctx: CorpusContext) -> None:
+        from workers.compose.confidence import longest_run
         from workers.export.gripper import gripper_command, holding
         from workers.export.lerobot import FeatureSpec, write_lerobot
 
@@ -180,7 +164,7 @@ class LeRobot(Stage):
             if short:
                 skipped[vid] = short
                 continue
-            keep = confident_run(confidence) if p.cut_to_confident else (0, len(trajectory))
+            keep = longest_run(confidence) if p.cut_to_confident else (0, len(trajectory))
             if keep[1] - keep[0] < 2:
                 skipped[vid] = "confidence: no two consecutive confident frames to cut to"
                 continue

@@ -60,11 +60,9 @@ class Report(Stage):
         return ("gt_uri",)
 
     def process(self, ctx: VideoContext) -> None:
-        from collections import Counter
-
         from scipy.spatial.transform import Rotation
 
-        from workers.compose.confidence import summarise
+        from workers.compose.confidence import doubtful_causes, summarise
         from workers.evaluation.metrics import align_rotations_first_frame, align_translations, are_deg, ate
         from workers.export.plots import alpha_png, trajectory_png, weights_png
         from workers.geometry.rotations import quat_to_matrix
@@ -108,7 +106,7 @@ class Report(Stage):
         )
         confidence = trajectory.column("confidence").to_numpy()
         share, longest = summarise(confidence)
-        doubtful = Counter(c for c, v in zip(trajectory.column("confidence_cue").to_pylist(), confidence) if v < 0.5)
+        doubtful = doubtful_causes(confidence, trajectory.column("confidence_cue").to_pylist())
         ctx.output.write_json(
             VIDEO_REPORT,
             VideoReport(
@@ -121,7 +119,7 @@ class Report(Stage):
                 scale=verdict.scale,
                 confident_share=round(share, 4),
                 longest_confident_frames=longest,
-                doubtful_cue=doubtful.most_common(1)[0][0] if doubtful else None,
+                doubtful_cue=next(iter(doubtful), None),
                 **errors,
             ),
         )

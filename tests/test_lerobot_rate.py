@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from stages.lerobot import at_rate, confidence_verdict, confident_run, cut, resample_indices
+from stages.lerobot import at_rate, confidence_verdict, cut, resample_indices
+from workers.compose.confidence import longest_run
 from workers.export.lerobot import Episode
 
 
@@ -50,7 +51,7 @@ def test_videos_short_of_confident_frames_are_skipped_naming_the_cause_and_cuts_
     assert share == 5 / 8 and why is not None
     assert why == "confidence: 62% of frames confident, below min_confident_share 70% (most doubtful frames: mask lost)"
     assert confidence_verdict(confidence_table(values, cues), 0.6)[2] is None
-    assert confident_run(np.array(values)) == (4, 7) and confident_run(np.zeros(3)) == (0, 0)
+    assert longest_run(np.array(values)) == (4, 7) and longest_run(np.zeros(3)) == (0, 0)
 
 
 def test_a_cut_episode_starts_its_frames_and_times_at_the_cut():

@@ -17,6 +17,7 @@ share of its variance (``CAUSES``). The defaults are calibrated on the selection
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,8 @@ CAUSES = ("drift", "mask lost", "hand absent", "ICP degenerate", "cues disagree"
 """Why a frame's error grows: ``drift`` (both cues, agreeing), the object cue missing (``mask lost``), the hand
 cue missing (``hand absent``), ICP unable to see one axis, the two cues disagreeing, an anchor rejected."""
 DRIFT, MASK_LOST, HAND_ABSENT, ICP_DEGENERATE, CUES_DISAGREE, ANCHOR_REJECTED = range(len(CAUSES))
+CONFIDENT = 0.5
+"""A frame is confident when its confidence is at least this (its predicted error at most ``confident_deg``)."""
 
 
 class ConfidenceParams(BaseModel):
@@ -104,11 +107,26 @@ def frame_confidence(
     return FrameConfidence(sigma, confidence, cause)
 
 
-def summarise(confidence: np.ndarray, threshold: float = 0.5) -> tuple[float, int]:
-    """(share of frames at or above ``threshold``, the longest run of such frames)."""
-    good = confidence >= threshold
-    longest = run = 0
-    for flag in good:
-        run = run + 1 if flag else 0
-        longest = max(longest, run)
-    return float(good.mean()) if len(good) else 0.0, longest
+def longest_run(confidence: np.ndarray, threshold: float = CONFIDENT) -> tuple[int, int]:
+    """[start, stop) of the longest run of frames with confidence >= ``threshold`` (the first one on a tie)."""
+    best, start = (0, 0), None
+    for k, good in enumerate(np.append(np.asarray(confidence) >= threshold, False)):
+        if good and start is None:
+            start = k
+        elif not good and start is not None:
+            if k - start > best[1] - best[0]:
+                best = (start, k)
+            start = None
+    return best
+
+
+def summarise(confidence: np.ndarray, threshold: float = CONFIDENT) -> tuple[float, int]:
+    """(share of frames at or above ``threshold``, the length of the longest run of such frames)."""
+    start, stop = longest_run(confidence, threshold)
+    return float((np.asarray(confidence) >= threshold).mean()) if len(confidence) else 0.0, stop - start
+
+
+def doubtful_causes(confidence: np.ndarray, causes: list[str], threshold: float = CONFIDENT) -> dict[str, int]:
+    """Frames below ``threshold`` by the cause that drives their error, the most frequent first."""
+    counts = Counter(c for c, v in zip(causes, confidence) if v < threshold)
+    return dict(counts.most_common())

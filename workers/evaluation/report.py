@@ -16,10 +16,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from workers.compose.confidence import CONFIDENT
 from workers.datasets.gt_corpus import GTPoses
 from workers.evaluation.metrics import METRIC_NAMES, align_rotations_first_frame, trajectory_errors
 from workers.evaluation.predictions import PredictedVideo
-from workers.evaluation.variants import BASELINES, VARIANT_LABELS, VARIANTS, build_variants, trajectory_from_table
+from workers.evaluation.variants import (
+    BASELINES,
+    VARIANT_LABELS,
+    VARIANTS,
+    Trajectory,
+    build_variants,
+    trajectory_from_table,
+)
 from workers.geometry.rotations import quat_to_matrix, rotation_angle
 
 COLUMN_TITLES = {"rre_deg": "RRE", "rte": "RTE", "are_deg": "ARE", "ate": "ATE", "tcc_r": "TCC_R", "tcc_t": "TCC_T"}
@@ -170,22 +178,31 @@ def _family_lines(families: dict[str, dict[str, dict[str, float]]]) -> list[str]
     return lines
 
 
+def matched_frames(trajectory: Trajectory, gt: GTPoses) -> tuple[np.ndarray, np.ndarray] | None:
+    """(prediction rows, ground-truth rows) of the source frames valid in both, or None where fewer than 2 are."""
+    gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
+    rows = [
+        (k, gt_by_frame[int(f)])
+        for k, f in enumerate(trajectory.source_frame_index)
+        if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
+    ]
+    if len(rows) < 2:
+        return None
+    pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
+    return pred_idx, gt_idx
+
+
 def score_video(
     pred: PredictedVideo, gt: GTPoses, constant_alpha: float | None = None
 ) -> dict[str, dict[str, float] | str]:
     """Per variant the metrics of one video (or, where fewer than 2 frames are valid in both, the reason)."""
-    gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
     out: dict[str, dict[str, float] | str] = {}
     for variant, trajectory in build_variants(pred, constant_alpha).items():
-        rows = [
-            (k, gt_by_frame[int(f)])
-            for k, f in enumerate(trajectory.source_frame_index)
-            if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
-        ]
-        if len(rows) < 2:
+        matched = matched_frames(trajectory, gt)
+        if matched is None:
             out[variant] = "fewer than 2 frames valid in both"
             continue
-        pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
+        pred_idx, gt_idx = matched
         out[variant] = trajectory_errors(
             trajectory.rotations[pred_idx],
             trajectory.translations[pred_idx],
@@ -201,15 +218,10 @@ def confidence_frames(pred: PredictedVideo, gt: GTPoses) -> np.ndarray | None:
     if "confidence" not in pred.final.column_names:
         return None
     trajectory = trajectory_from_table(pred.final)
-    gt_by_frame = {int(f): i for i, f in enumerate(gt.frame_index)}
-    rows = [
-        (k, gt_by_frame[int(f)])
-        for k, f in enumerate(trajectory.source_frame_index)
-        if int(f) in gt_by_frame and trajectory.valid[k] and gt.valid[gt_by_frame[int(f)]]
-    ]
-    if len(rows) < 2:
+    matched = matched_frames(trajectory, gt)
+    if matched is None:
         return None
-    pred_idx, gt_idx = (np.array(x) for x in zip(*rows))
+    pred_idx, gt_idx = matched
     r_gt = quat_to_matrix(gt.quat_xyzw[gt_idx])
     r_pred = align_rotations_first_frame(trajectory.rotations[pred_idx], r_gt)
     errors = np.degrees(rotation_angle(np.swapaxes(r_gt, -1, -2) @ r_pred))
@@ -218,7 +230,7 @@ def confidence_frames(pred: PredictedVideo, gt: GTPoses) -> np.ndarray | None:
     return np.stack([errors, confidence, sigma], axis=1)
 
 
-def confidence_summary(frames: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
+def confidence_summary(frames: np.ndarray, threshold: float = CONFIDENT) -> dict[str, float]:
     """Whether confidence separates good frames from bad over a corpus: the median error of confident frames
     (confidence >= ``threshold``) and of the others, their ratio, and the median observed / predicted error
     (frame 0 left out: aligned, it has no error)."""

@@ -97,17 +97,29 @@ def _contact_motion(
     return Motion(np.stack(world_hand), np.array(closure), np.stack(world_obj), cams, labels, contact)
 
 
-def tip(rng, frames, vertices, rest_height, moving_camera) -> Motion:
+def _resting(rng, vertices, rest_height) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A random resting pose on the table and push direction: (push, start pose, the object's vertices in
+    the world, each vertex's distance along the push)."""
     yaw, heading = rng.uniform(-np.pi, np.pi, 2)
     push = np.array([np.cos(heading), np.sin(heading), 0.0])
     start = transform(_rotation(UP, yaw), [rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04), rest_height])
     world = vertices @ start[:3, :3].T + start[:3, 3]
-    along = (world - start[:3, 3]) @ push
+    return push, start, world, (world - start[:3, 3]) @ push
+
+
+def _rear_contact(start, world, along, push, height_share: float) -> np.ndarray:
+    """The point (object frame, homogeneous) on the object's rear face, ``height_share`` of its top's height up."""
+    point = start[:3, 3] + along.min() * push + UP * (height_share * world[:, 2].max())
+    return np.linalg.inv(start) @ np.r_[point, 1.0]
+
+
+def tip(rng, frames, vertices, rest_height, moving_camera) -> Motion:
+    push, start, world, along = _resting(rng, vertices, rest_height)
     pivot = start[:3, 3] + along.max() * push
     pivot[2] = 0.0
     axis = np.cross(UP, push)
     angle = np.radians(rng.uniform(50.0, 90.0))
-    contact_obj = np.linalg.inv(start) @ np.r_[start[:3, 3] + along.min() * push + UP * (0.5 * world[:, 2].max()), 1.0]
+    contact_obj = _rear_contact(start, world, along, push, 0.5)
     follow = rng.uniform(0.0, 0.35)
 
     def object_at(s: float) -> np.ndarray:
@@ -146,12 +158,8 @@ def roll(rng, frames, radius, lying, moving_camera) -> Motion:
 
 
 def push_along(rng, frames, vertices, rest_height, moving_camera) -> Motion:
-    yaw, heading = rng.uniform(-np.pi, np.pi, 2)
-    push = np.array([np.cos(heading), np.sin(heading), 0.0])
-    start = transform(_rotation(UP, yaw), [rng.uniform(-0.04, 0.04), rng.uniform(-0.04, 0.04), rest_height])
-    world = vertices @ start[:3, :3].T + start[:3, 3]
-    along = (world - start[:3, 3]) @ push
-    contact_obj = np.linalg.inv(start) @ np.r_[start[:3, 3] + along.min() * push + UP * (0.1 * world[:, 2].max()), 1.0]
+    push, start, world, along = _resting(rng, vertices, rest_height)
+    contact_obj = _rear_contact(start, world, along, push, 0.1)
     distance = rng.uniform(0.05, 0.12)
     spin = np.radians(rng.uniform(15.0, 60.0)) * rng.choice([-1.0, 1.0])
     follow = rng.uniform(0.0, 0.5)
