@@ -31,7 +31,7 @@ PORT_FLAGS = (
 
 
 def free_ports(count: int) -> list[int]:
-    """``count`` distinct ports free now, plus a range of 20 more for workers (all held until returned together)."""
+    """``count`` distinct ports free now (all held until returned together)."""
     sockets = []
     try:
         for _ in range(count):
@@ -44,13 +44,27 @@ def free_ports(count: int) -> list[int]:
             s.close()
 
 
+WORKER_PORTS = 200
+
+
+def worker_range_start(taken: set[int], seed: int) -> int:
+    """The first port of a 200-port worker range that holds none of ``taken`` (Ray refuses a component port
+    inside the worker range; the components' ports, chosen by the kernel, may fall anywhere). It starts
+    between 20000 and 32000, below Linux's default ephemeral range, varied by ``seed`` so that two test
+    sessions on one machine rarely share it."""
+    low = 20000 + seed % 12000
+    while any(low <= port <= low + WORKER_PORTS for port in taken):
+        low += WORKER_PORTS + 1
+    return low
+
+
 def start_head(env: dict) -> dict[str, int]:
     """``ray start --head`` on loopback with every port chosen here (none left at Ray's defaults, which a
     session's other Ray instance may hold); ports that another process takes in between cause one retry."""
     failure = ""
     for _ in range(2):
         ports = dict(zip(PORT_FLAGS, free_ports(len(PORT_FLAGS))))
-        worker_low = 20000 + (ports["--port"] % 20000)
+        worker_low = worker_range_start(set(ports.values()), ports["--port"])
         args = [
             str(BIN / "ray"),
             "start",
@@ -67,7 +81,7 @@ def start_head(env: dict) -> dict[str, int]:
             "--min-worker-port",
             str(worker_low),
             "--max-worker-port",
-            str(worker_low + 200),
+            str(worker_low + WORKER_PORTS),
         ]
         args += [part for flag, port in ports.items() for part in (flag, str(port))]
         result = subprocess.run(args, env=env, capture_output=True, text=True, timeout=180)
