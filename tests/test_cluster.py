@@ -95,6 +95,9 @@ def start_head(env: dict) -> dict[str, int]:
 @pytest.fixture
 def cluster(tmp_path):
     env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}", "RAY_USAGE_STATS_ENABLED": "0"}
+    # Ray's token authentication is on by default: `ray start` needs the token that a bare ray.init()
+    # would have created (~/.ray/auth_token), so make it first, as a user starting a cluster does.
+    subprocess.run([str(BIN / "ray"), "get-auth-token", "--generate"], env=env, capture_output=True, check=True)
     ports = start_head(env)
     try:
         yield f"http://127.0.0.1:{ports['--dashboard-port']}"

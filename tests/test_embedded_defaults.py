@@ -1,5 +1,6 @@
-"""The embedded defaults, which need no downloaded weights: the classical mask and MediaPipe hands
-(with the capture's depth for the point map) on a synthetic clip, through ComPose and anchoring."""
+"""The embedded defaults, which need no downloaded weights: the classical mask (or, with captured depth,
+the rgbd mask) and MediaPipe hands (with the capture's depth for the point map) on a synthetic clip,
+through ComPose and anchoring."""
 
 from __future__ import annotations
 
@@ -30,10 +31,20 @@ def clip(tmp_path_factory):
     return out
 
 
-def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip, tmp_path):
+def _mean_iou(masks: pq.Table, clip) -> float:
+    truth = pq.read_table(next((clip / "gt").iterdir()) / "masks.parquet").column("mask_png").to_pylist()
+    ious = []
+    for png, gt_png in zip(masks.column("mask_png").to_pylist(), truth):
+        mask, object_pixels = decode_mask(png), decode_labels(gt_png) == 1
+        ious.append(0.0 if mask is None else (mask & object_pixels).sum() / max(1, (mask | object_pixels).sum()))
+    return float(np.mean(ious))
+
+
+@pytest.mark.parametrize("mask_backend, least_iou", [("classical", 0.6), ("rgbd", 0.6)])
+def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip, tmp_path, mask_backend, least_iou):
     stages = {
         "decode": {},
-        "mask": {},
+        "mask": {"backend": {"name": mask_backend}},
         "pointmap": {"backend": {"name": "rgbd"}},
         "hands": {},
         "compose": {},
@@ -60,9 +71,5 @@ def test_embedded_defaults_run_end_to_end_and_the_mask_overlaps_the_object(clip,
         "MediaPipe finds the rendered hand"
     )
 
-    truth = pq.read_table(next((clip / "gt").iterdir()) / "masks.parquet").column("mask_png").to_pylist()
-    ious = []
-    for png, gt_png in zip(tables["masks.parquet"].column("mask_png").to_pylist(), truth):
-        mask, object_pixels = decode_mask(png), decode_labels(gt_png) == 1
-        ious.append(0.0 if mask is None else (mask & object_pixels).sum() / max(1, (mask | object_pixels).sum()))
-    assert np.mean(ious) > 0.6, f"mean IoU {np.mean(ious):.2f} against the visible object"
+    iou = _mean_iou(tables["masks.parquet"], clip)
+    assert iou > least_iou, f"{mask_backend}: mean IoU {iou:.2f} against the visible object"

@@ -353,9 +353,13 @@ def decode_labels(data: bytes) -> np.ndarray:
 
 
 def encode_depth(depth_m: np.ndarray, scale_m: float) -> bytes:
-    """(H, W) depth in metres as a 16-bit PNG of ``scale_m`` units (NaN: 0, no depth)."""
-    depth = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0)
-    return _png(np.clip(np.round(depth / scale_m), 0, 65535).astype(np.uint16))
+    """(H, W) depth in metres as a 16-bit PNG of ``scale_m`` units; 0 means no depth.
+
+    Depth that is not finite, not positive or beyond the largest value the unit can hold (65535 units: a
+    sensor's "no return" marker is often exactly there) is written as 0, never clipped into range."""
+    depth = np.round(np.asarray(depth_m, dtype=np.float64) / scale_m)
+    valid = np.isfinite(depth) & (depth > 0) & (depth < 65535)
+    return _png(np.where(valid, depth, 0).astype(np.uint16))
 
 
 def decode_depth(data: bytes, scale_m: float) -> np.ndarray:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
+from itertools import pairwise
 
 import numpy as np
 
@@ -89,6 +90,22 @@ class HandTrack:
                 pixels[i], joints[i], detected[i] = hand.joints_px, hand.joints_cam, True
                 handedness[i], score[i] = hand.handedness, hand.score
         return cls(detected, pixels, joints, handedness, score)
+
+    def bridged(self, max_gap: int) -> HandTrack:
+        """The track with gaps of at most ``max_gap`` frames between two detections filled by linear
+        interpolation of the joints (marked detected, score 0): a hand is not gone because a detector
+        missed it for a frame. Longer gaps, and frames before the first or after the last detection, stay."""
+        seen = np.flatnonzero(self.detected & np.isfinite(self.joints_px).all(axis=(1, 2)))
+        detected, pixels, joints = self.detected.copy(), self.joints_px.copy(), self.joints_cam.copy()
+        handedness, score = list(self.handedness), self.score.copy()
+        for a, b in pairwise(seen):
+            if 1 < b - a <= max_gap + 1:
+                for k in range(a + 1, b):
+                    w = (k - a) / (b - a)
+                    pixels[k] = (1 - w) * self.joints_px[a] + w * self.joints_px[b]
+                    joints[k] = (1 - w) * self.joints_cam[a] + w * self.joints_cam[b]
+                    detected[k], handedness[k], score[k] = True, self.handedness[a], 0.0
+        return HandTrack(detected, pixels, joints, handedness, score)
 
     def joints_px_at(self, k: int) -> np.ndarray | None:
         """(21, 2) image joints of frame ``k``, or None without a usable hand there."""

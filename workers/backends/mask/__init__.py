@@ -7,6 +7,7 @@ MASK_BACKENDS = BackendRegistry(
     default="classical",
     modules={
         "classical": "workers.backends.mask.classical",
+        "rgbd": "workers.backends.mask.rgbd",
         "sam3": "workers.backends.mask.sam3",
         "sam2": "workers.backends.mask.sam2",
         "provided": "workers.backends.mask.provided",

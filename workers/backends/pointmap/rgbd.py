@@ -1,8 +1,6 @@
-"""pointmap ``rgbd``: the capture's depth (the manifest's ``depth_uri``) back-projected under the mask.
-
-``depth_uri`` names a ``depth.parquet`` of 16-bit PNGs with their metric scale (``GT_DEPTH_SCHEMA``,
-as ``compose import`` writes it), indexed by source frame. Exact and metric where depth exists; no
-camera motion is estimated (poses marked invalid).
+"""pointmap ``rgbd``: the capture's depth (the manifest's ``depth_uri``, ``workers.backends.captured_depth``)
+back-projected under the mask. Exact and metric where depth exists; no camera motion is estimated
+(poses marked invalid).
 """
 
 from __future__ import annotations
@@ -13,10 +11,8 @@ from typing import Literal
 import numpy as np
 
 from pipeline.corpus import VideoItem
-from pipeline.stage import StageError
 from workers.backends import BackendParams
-from workers.datasets.gt_corpus import read_depth_table
-from workers.formats import decode_depth, resize_nearest
+from workers.backends.captured_depth import captured_depths
 from workers.geometry.camera import backproject
 from workers.tracks import Frames, MaskTrack, PointTrack
 
@@ -29,27 +25,9 @@ class Backend:
     def __init__(self, params: BackendParams):
         self.params = params
 
-    def depth_pngs(self, video: VideoItem, frames: Frames) -> tuple[list[bytes], float]:
-        """Per decoded frame the depth PNG, and the depth unit in metres."""
-        if video.depth_uri is None:
-            raise StageError(
-                "no_depth",
-                f"the rgbd backend needs depth for {video.video_id!r}: give the manifest a 'depth_uri' "
-                "column pointing to its depth.parquet, or choose another stages.pointmap.backend",
-            )
-        try:
-            return read_depth_table(video.depth_uri, frames.source_frame_index)
-        except FileNotFoundError:
-            raise StageError(
-                "no_depth",
-                f"the depth file {video.depth_uri!r} of {video.video_id!r} does not exist; fix the "
-                "manifest's depth_uri or choose another stages.pointmap.backend",
-            ) from None
-
     def depths(self, video: VideoItem, frames: Frames) -> Iterable[np.ndarray]:
         """Per decoded frame (H, W) depth in metres at the decoded size (0: none)."""
-        pngs, scale = self.depth_pngs(video, frames)
-        return (resize_nearest(decode_depth(png, scale), frames.width, frames.height) for png in pngs)
+        return captured_depths(video, frames, "stages.pointmap.backend")
 
     def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
         points, confidence = [], []

@@ -14,6 +14,7 @@ first frame, with their translation scaled like the points.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -24,7 +25,7 @@ from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.backends.pointmap import rgbd
 from workers.datasets.gt_corpus import GroundTruth
-from workers.formats import resize_nearest
+from workers.formats import decode_depth, resize_nearest
 from workers.geometry.camera import backproject
 from workers.seeding import video_rng
 from workers.tracks import IDENTITY_XYZW, Frames, MaskTrack, PointTrack
@@ -44,8 +45,9 @@ class Params(BackendParams):
 class Backend(rgbd.Backend):
     params: Params
 
-    def depth_pngs(self, video: VideoItem, frames: Frames) -> tuple[list[bytes], float]:
-        return GroundTruth.of(video, "pointmap backend 'synthetic'").depth_at(frames.source_frame_index)
+    def depths(self, video: VideoItem, frames: Frames) -> Iterable[np.ndarray]:
+        pngs, scale = GroundTruth.of(video, "pointmap backend 'synthetic'").depth_at(frames.source_frame_index)
+        return (resize_nearest(decode_depth(png, scale), frames.width, frames.height) for png in pngs)
 
     def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
         p = self.params

@@ -1,0 +1,136 @@
+"""The ``rgbd`` mask: captured depth and the hand's joints find the held object, with no learned weights."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from workers.backends.mask.rgbd import Backend, HandColours, Params, colour_bins
+from workers.formats import decode_depth, decode_labels, decode_mask, encode_depth
+from workers.geometry.camera import project
+from workers.tracks import HandTrack
+
+from conftest import run_cli, write_config
+
+INTRINSICS = (600.0, 600.0, 159.5, 119.5)
+SHAPE = (240, 320)
+SKIN, OBJECT, TABLE = (200, 150, 120), (40, 60, 200), (90, 160, 90)
+
+
+def _hand(finger_z: float, finger_y: float, tip_x: float) -> tuple[np.ndarray, np.ndarray]:
+    """A flat hand on the right of the scene's object: its five fingers point left (tips at ``tip_x``; the
+    object's right face is at x = 0.025 m), thumb and index at height ``finger_y``, all at depth
+    ``finger_z``; returns (joints_cam (21, 3), joints_px (21, 2))."""
+    joints = np.zeros((21, 3))
+    joints[0] = (tip_x + 0.13, finger_y, finger_z)
+    for finger, base in enumerate((1, 5, 9, 13, 17)):
+        y = finger_y + 0.02 * max(0, finger - 1)
+        for j in range(4):
+            joints[base + j] = (tip_x + 0.025 * (3 - j), y, finger_z)
+    return joints, project(joints, INTRINSICS)
+
+
+def _scene(finger_z: float, tip_x: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Depth, RGB, the object's pixels: a wall at 1 m (the support plane), the object (a 5 cm square face
+    at 0.6 m), a distractor of the same colour at 0.6 m on the left, and the hand at ``finger_z``
+    (painted in front of what it covers when it is nearer than the object)."""
+    depth = np.full(SHAPE, 1.0, np.float32)
+    rgb = np.zeros((*SHAPE, 3), np.uint8)
+    rgb[:] = TABLE
+    ys, xs = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]]
+    x_m, y_m = (xs - INTRINSICS[2]) / INTRINSICS[0], (ys - INTRINSICS[3]) / INTRINSICS[1]
+    obj = (np.abs(x_m * 0.6) < 0.025) & (np.abs(y_m * 0.6) < 0.025)
+    distractor = (np.abs(x_m * 0.6 + 0.1) < 0.015) & (np.abs(y_m * 0.6) < 0.015)
+    for region in (obj, distractor):
+        depth[region], rgb[region] = 0.6, OBJECT
+    joints, pixels = _hand(finger_z, -0.012, tip_x)
+    finger = np.zeros(SHAPE, bool)
+    for base in (1, 5, 9, 13, 17):
+        for a, b in ((base, base + 1), (base + 1, base + 2), (base + 2, base + 3)):
+            t = np.clip(
+                ((np.stack([xs, ys], -1) - pixels[a]) @ (pixels[b] - pixels[a])) / np.sum((pixels[b] - pixels[a]) ** 2),
+                0,
+                1,
+            )
+            gap = np.linalg.norm(np.stack([xs, ys], -1) - (pixels[a] + t[..., None] * (pixels[b] - pixels[a])), axis=-1)
+            finger |= gap < INTRINSICS[0] * 0.008 / finger_z
+    front = finger & (depth > finger_z)
+    depth[front], rgb[front] = finger_z - 0.006, SKIN
+    return depth, rgb, obj & ~front, joints
+
+
+def _held(finger_z: float, tip_x: float = 0.035) -> tuple[np.ndarray | None, np.ndarray]:
+    depth, rgb, visible_object, joints = _scene(finger_z, tip_x)
+    pixels = project(joints, INTRINSICS)
+    skin = np.full(400, colour_bins(np.array([[SKIN]], np.uint8))[0, 0])
+    colours = HandColours.fit_from_bins(skin, np.full(400, colour_bins(np.array([[OBJECT]], np.uint8))[0, 0]))
+    regions = Backend(Params()).regions(depth, rgb, INTRINSICS, (joints, pixels), colours, np.random.default_rng(0))
+    return regions.held_mask(), visible_object
+
+
+def test_the_object_touching_the_fingers_is_held_and_the_distractor_and_the_wall_are_not():
+    held, visible_object = _held(finger_z=0.6)
+    assert held is not None
+    iou = (held & visible_object).sum() / (held | visible_object).sum()
+    assert iou > 0.9, f"IoU {iou:.2f}"
+
+
+def test_fingers_in_front_are_cut_out_and_fingers_behind_remove_nothing():
+    in_front, visible = _held(finger_z=0.58, tip_x=-0.015)
+    assert in_front is not None and not (in_front & ~visible).sum() > 0.05 * visible.sum()
+    assert (in_front & visible).sum() > 0.9 * visible.sum()
+    behind, whole = _held(finger_z=0.62, tip_x=-0.015)
+    assert behind is not None and (behind & whole).sum() > 0.95 * whole.sum(), "a finger behind carved the object"
+
+
+def test_a_short_hand_gap_is_bridged_and_a_long_one_is_not():
+    frames = 8
+    detected = np.array([1, 0, 1, 0, 0, 0, 1, 1], bool)
+    joints = np.where(detected[:, None, None], np.arange(frames, dtype=float)[:, None, None], np.nan) * np.ones(
+        (1, 21, 3)
+    )
+    track = HandTrack(detected, joints[..., :2], joints, ["right"] * frames, detected.astype(float))
+    bridged = track.bridged(max_gap=2)
+    assert bridged.detected.tolist() == [True, True, True, False, False, False, True, True]
+    assert np.allclose(bridged.joints_cam[1], 1.0) and bridged.score[1] == 0.0
+
+
+def test_depth_beyond_the_unit_range_or_not_finite_is_no_depth():
+    depth = np.array([[0.5, 6.5535, 65.535, np.nan, -1.0, np.inf]], np.float32)
+    back = decode_depth(encode_depth(depth, 1e-4), 1e-4)
+    assert back[0, 0] == pytest.approx(0.5, abs=1e-4)
+    assert (back[0, 1:] == 0).all(), back
+
+
+@pytest.mark.slow
+def test_rgbd_mask_follows_the_held_object_of_a_rendered_clip(tmp_path_factory, tmp_path):
+    from workers.synth import SynthSpec, write_corpus
+
+    corpus = tmp_path_factory.mktemp("rgbd_mask_clip")
+    write_corpus(str(corpus), SynthSpec(videos=1, seed=7, frames=24, width=320, height=240))
+    stages = {"decode": {}, "hands": {"backend": {"name": "synthetic"}}, "mask": {"backend": {"name": "rgbd"}}}
+    run_cli("run", str(write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)), check=True)
+    masks = pq.read_table(next((tmp_path / "store" / "mask").rglob("masks.parquet")))
+    truth = pq.read_table(next((corpus / "gt").iterdir()) / "masks.parquet").column("mask_png").to_pylist()
+    ious = []
+    for png, gt_png in zip(masks.column("mask_png").to_pylist(), truth):
+        mask, object_pixels = decode_mask(png), decode_labels(gt_png) == 1
+        ious.append(0.0 if mask is None else (mask & object_pixels).sum() / max(1, (mask | object_pixels).sum()))
+    assert np.mean(ious) > 0.85, f"mean IoU {np.mean(ious):.2f} against the visible object"
+    scores = masks.column("score").to_numpy()
+    assert (scores > 0).all() and scores.max() <= 1.0
+
+
+def test_rgbd_mask_without_depth_says_what_to_do(synth_corpus, tmp_path):
+    from conftest import write_manifest
+
+    video_id = sorted(p.name for p in (synth_corpus / "gt").iterdir())[0]
+    manifest = write_manifest(
+        tmp_path / "no_depth.csv",
+        [{"uri": str(synth_corpus / "videos" / f"{video_id}.mp4"), "gt_uri": str(synth_corpus / "gt" / video_id)}],
+    )
+    stages = {"decode": {}, "hands": {"backend": {"name": "provided"}}, "mask": {"backend": {"name": "rgbd"}}}
+    result = run_cli("run", str(write_config(tmp_path / "run.yaml", manifest, stages)), "--no-progress")
+    assert result.returncode == 1
+    assert f"FAILED mask {video_id} [no_depth]" in result.stdout and "stages.mask.backend" in result.stdout

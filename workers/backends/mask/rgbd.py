@@ -1,0 +1,502 @@
+"""mask ``rgbd``: the held object's mask from captured depth and the hand's joints, with no learned weights.
+
+Per frame, on the capture's depth (the manifest's ``depth_uri``):
+1. the support plane (the table) is found by RANSAC on a sample of the frame's points and removed;
+   one plane per frame, so a moving camera needs nothing else;
+2. the hand is removed in 3D: a pixel is hand where its point lies within ``bone_radius_m`` of one of
+   the hand's bone axes (the hands stage's camera-frame joints, shifted to the depth when they sit
+   off it by more than a few centimetres). A finger *behind* the object removes nothing of it, unlike
+   a 2D drawing of the skeleton;
+3. what is left falls apart at depth discontinuities into 3D-connected regions; the held object is
+   the union of the regions that touch a finger (points within ``contact_m`` of a finger's axis),
+   nearer than ``max_object_m`` to the grasp;
+4. frames where no region touches the hand (before the grasp, after the release, a hand not found)
+   keep the regions that the neighbouring frame's mask covers, carried forwards and backwards from
+   the frames in contact; where nothing is covered the frame has no mask (an object-absent state,
+   not a guess).
+
+The per-frame score is the mask's agreement with its neighbours (the larger IoU with the previous
+or next frame's mask), times 1 in contact with the hand and ``carried_weight`` where it was only
+carried: a frame whose object is hidden or lost scores low instead of being a confident wrong mask.
+
+Needs depth aligned with the RGB frames (registered RGB-D); the ``classical`` backend is the RGB-only
+fallback. Figures: ``bench/mask_quality.py`` (IoU per object family, against the true visible masks
+of synthetic clips) and ``bench/mask_speed.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from pipeline.corpus import VideoItem
+from workers.backends import BackendParams
+from workers.backends.captured_depth import captured_depths
+from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
+from workers.tracks import Frames, HandTrack, MaskTrack
+
+FINGER_RADIUS_M = 0.008
+"""A finger's axis lies about this far behind the skin the depth sensor sees."""
+SNAP_M = 0.03
+"""A joint whose pixel sees a surface this close to it is placed on that surface (``joints_on_depth``)."""
+COLOUR_FRAMES = 6
+"""Frames (spread over the video) that the skin and object colours are learnt from."""
+DISTANCE_STEP_M = 0.001
+"""Distances to the hand's axes are measured on a grid of about this spacing on the hand (every pixel
+of a small hand; every few of a large one) and shared by the pixels of each cell."""
+FINGER_BONES = [bone for bone in HAND_BONES if 0 not in bone]
+"""The phalanges and the thumb: what a held object touches (the wrist end of the palm also meets a forearm)."""
+PALM_BONES = [bone for bone in HAND_BONES if 0 in bone] + KNUCKLE_LINE + [(0, 21), (0, 22), (0, 23)]
+"""The palm's outline, and three segments from the wrist to points between the knuckles (joints 21-23,
+``with_palm_points``) that fill it."""
+
+
+class Params(BackendParams):
+    name: Literal["rgbd"] = "rgbd"
+    seed: int = Field(0, description="the plane fit's random sample")
+    plane_tolerance_m: float = Field(
+        0.006, gt=0, description="points this close to the support plane (plus 1 % of their depth) are the plane"
+    )
+    min_plane_share: float = Field(
+        0.2, ge=0, le=1, description="a plane holding less than this share of the frame's points is not removed"
+    )
+    edge_jump_m: float = Field(
+        0.012, gt=0, description="neighbouring pixels whose depths differ by more (plus 2 % of depth) are not connected"
+    )
+    bone_radius_m: float = Field(0.011, gt=0, description="points within this of a finger bone's axis are hand")
+    palm_radius_m: float = Field(0.018, gt=0, description="points within this of the palm's axes are hand")
+    contact_m: float = Field(0.025, gt=0, description="points within this of a finger's axis touch the hand")
+    min_contact_px: int = Field(8, ge=1, description="a region touches the hand with at least this many pixels")
+    skin_colour: bool = Field(
+        True, description="within shell_m of the hand, tell hand from object by colour (else by geometry alone)"
+    )
+    skin_core_m: float = Field(0.006, gt=0, description="the skin colour is learnt from pixels this close to the axes")
+    shell_m: float = Field(0.03, gt=0, description="how far from the hand's axes a skin-coloured pixel is still hand")
+    carry_px: float = Field(
+        8.0, gt=0, description="image motion allowed between frames for a carried mask (640-px frames)"
+    )
+    max_shell_share: float = Field(
+        0.8,
+        gt=0,
+        le=1,
+        description="a region lying more than this share within shell_m of the hand is a rest of the hand",
+    )
+    max_object_m: float = Field(
+        0.25, gt=0, description="regions whose median point is farther than this from the grasp are not the object"
+    )
+    carry_overlap: float = Field(
+        0.5, gt=0, le=1, description="a region is carried when it and the neighbouring mask share this part of either"
+    )
+    start_window: int = Field(
+        8,
+        ge=1,
+        description="the track starts where the held regions agree most with those of this many frames each way",
+    )
+    hand_gap: int = Field(2, ge=0, description="a hand missing for at most this many frames is interpolated")
+    min_keep: float = Field(0.3, gt=0, le=1, description="a carried mask under this share of the last one is lost")
+    carry_gap: int = Field(3, ge=0, description="frames without a mask over which the last mask is still carried")
+    carried_weight: float = Field(0.7, ge=0, le=1, description="score factor of a mask carried without contact")
+
+
+@dataclass
+class FrameRegions:
+    """One frame's candidate regions: labels (H, W) int32 (0: none) and, per label, what decides."""
+
+    labels: np.ndarray
+    held: np.ndarray  # (L + 1,) bool: touches a finger, lies near the grasp and is not a rest of the hand
+    touching: np.ndarray  # (L + 1,) bool: touches a finger
+    sizes: np.ndarray  # (L + 1,)
+
+    def held_mask(self) -> np.ndarray | None:
+        return self.held[self.labels] if self.held.any() else None
+
+
+def points_of(depth: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
+    """(H, W, 3) camera-frame points of every pixel (depth 0 gives the origin)."""
+    fx, fy, cx, cy = intrinsics
+    height, width = depth.shape
+    xs = (np.arange(width, dtype=np.float32) - np.float32(cx)) / np.float32(fx)
+    ys = (np.arange(height, dtype=np.float32) - np.float32(cy)) / np.float32(fy)
+    return np.stack([xs[None, :] * depth, ys[:, None] * depth, depth], axis=-1)
+
+
+def support_plane(
+    points: np.ndarray, valid: np.ndarray, rng: np.random.Generator, tolerance: float, min_share: float
+) -> np.ndarray:
+    """(H, W) bool: the pixels on the frame's dominant plane (RANSAC on a random sample of up to 3000 pixels
+    with depth, refit on its inliers)."""
+    flat = rng.integers(0, valid.size, size=6000)
+    flat = flat[valid.ravel()[flat]][:3000]
+    if len(flat) < 50:
+        return np.zeros(valid.shape, bool)
+    sample = points.reshape(-1, 3)[flat]
+    best, best_count = None, 0
+    for _ in range(60):
+        a, b, c = sample[rng.integers(0, len(sample), size=3)]
+        normal = np.cross(b - a, c - a)
+        norm = np.linalg.norm(normal)
+        if norm < 1e-9:
+            continue
+        normal /= norm
+        count = int((np.abs((sample - a) @ normal) < tolerance + 0.01 * sample[:, 2]).sum())
+        if count > best_count:
+            best, best_count = (normal, a), count
+    if best is None or best_count < min_share * len(sample):
+        return np.zeros(valid.shape, bool)
+    normal, origin = best
+    inliers = sample[np.abs((sample - origin) @ normal) < tolerance + 0.01 * sample[:, 2]]
+    centre = inliers.mean(axis=0)
+    normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1].astype(np.float32)
+    offset = np.float32(normal @ centre)
+    distance = np.abs(points[..., 0] * normal[0] + points[..., 1] * normal[1] + points[..., 2] * normal[2] - offset)
+    return valid & (distance < tolerance + 0.01 * points[..., 2])
+
+
+def joints_on_depth(joints_cam: np.ndarray, joints_px: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """The hand's camera-frame joints moved along their viewing rays onto the captured depth.
+
+    A monocular hand's distance is uncertain by centimetres and its shape by about one: the whole hand is
+    first shifted by the median gap between the depth seen at its joints and their own depth, then each
+    joint whose pixel sees a surface within ``SNAP_M`` of it is put one finger radius behind that
+    surface. Joints hidden behind the object (the surface seen there is much nearer) keep the shift only."""
+    height, width = depth.shape
+    px = np.clip(np.round(joints_px).astype(int), 0, [width - 1, height - 1])
+    seen = depth[px[:, 1], px[:, 0]].astype(np.float64)
+    usable = seen > 0
+    if usable.sum() < 5:
+        return joints_cam
+    z = joints_cam[:, 2] + float(np.median(seen[usable] + FINGER_RADIUS_M - joints_cam[usable, 2]))
+    snap = usable & (np.abs(seen + FINGER_RADIUS_M - z) < SNAP_M)
+    z = np.where(snap, seen + FINGER_RADIUS_M, z)
+    return joints_cam * (z / joints_cam[:, 2])[:, None]
+
+
+def with_palm_points(joints: np.ndarray) -> np.ndarray:
+    """(24, 3) joints: the 21 and the midpoints between neighbouring knuckles (the ends of ``PALM_BONES``' fill)."""
+    return np.vstack([joints, 0.5 * (joints[[5, 9, 13]] + joints[[9, 13, 17]])])
+
+
+def bone_distances(
+    points: np.ndarray, joints: np.ndarray, joints_px: np.ndarray, bones: list[tuple[int, int]], reach_px: float
+) -> np.ndarray:
+    """(h, w) distance of each point of an (h, w, 3) patch (pixel coordinates relative to the patch) to the
+    nearest of the bones' axes (segments between joints); each bone is measured only within ``reach_px``
+    of its image segment, inf elsewhere."""
+    height, width = points.shape[:2]
+    best = np.full((height, width), np.inf, np.float32)
+    for a, b in bones:
+        low = np.maximum(np.floor(np.minimum(joints_px[a], joints_px[b]) - reach_px), 0).astype(int)
+        high = np.minimum(np.ceil(np.maximum(joints_px[a], joints_px[b]) + reach_px) + 1, [width, height]).astype(int)
+        if (high <= low).any():
+            continue
+        window = (slice(low[1], high[1]), slice(low[0], high[0]))
+        patch = points[window]
+        start, axis = joints[a].astype(np.float32), (joints[b] - joints[a]).astype(np.float32)
+        offset = patch - start
+        t = np.clip((offset @ axis) / max(float(axis @ axis), 1e-12), 0.0, 1.0)
+        gap = offset - t[..., None] * axis
+        np.minimum(best[window], np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)), out=best[window])
+    return best
+
+
+def depth_breaks(depth: np.ndarray, jump: float) -> np.ndarray:
+    """(H, W) bool: pixels on the far side of a depth discontinuity with a 4-neighbour (or without depth)."""
+    breaks = depth <= 0
+    limit = jump + 0.02 * depth
+    right = depth[:, 1:] - depth[:, :-1]
+    far_right = right > limit[:, :-1]
+    far_left = -right > limit[:, 1:]
+    breaks[:, 1:] |= far_right
+    breaks[:, :-1] |= far_left
+    down = depth[1:, :] - depth[:-1, :]
+    breaks[1:, :] |= down > limit[:-1, :]
+    breaks[:-1, :] |= -down > limit[1:, :]
+    return breaks
+
+
+@dataclass
+class HandZone:
+    """The pixels near one frame's hand: a box, which of its pixels have depth, and their distances to the
+    finger and palm axes (metres)."""
+
+    box: tuple[slice, slice]
+    inside: np.ndarray  # (h, w) bool
+    finger: np.ndarray  # (n,) for the inside pixels
+    palm: np.ndarray  # (n,)
+    grasp: np.ndarray  # (3,) camera frame
+
+
+def hand_zone(
+    points: np.ndarray, valid: np.ndarray, joints_cam: np.ndarray, joints_px: np.ndarray, reach_m: float, fx: float
+) -> HandZone:
+    joints = with_palm_points(joints_on_depth(joints_cam, joints_px, points[..., 2]))
+    grasp = 0.5 * (joints[[4, 8, 12, 16, 20]].mean(axis=0) + joints[[5, 9, 13, 17]].mean(axis=0))
+    reach = fx * reach_m / max(float(joints[:, 2].min()), 0.05)
+    height, width = valid.shape
+    low = np.maximum(np.floor(joints_px.min(axis=0) - reach), 0).astype(int)
+    high = np.minimum(np.ceil(joints_px.max(axis=0) + reach), [width - 1, height - 1]).astype(int)
+    box = (slice(low[1], high[1] + 1), slice(low[0], high[0] + 1))
+    inside = valid[box]
+    stride = max(1, int(fx * DISTANCE_STEP_M / max(float(np.median(joints[:, 2])), 0.05)))
+    patch_px = (np.vstack([joints_px, 0.5 * (joints_px[[5, 9, 13]] + joints_px[[9, 13, 17]])]) - low) / stride
+    patch = points[box][::stride, ::stride]
+
+    def full(distances: np.ndarray) -> np.ndarray:
+        grown = np.repeat(np.repeat(distances, stride, axis=0), stride, axis=1)
+        return grown[: inside.shape[0], : inside.shape[1]][inside]
+
+    return HandZone(
+        box,
+        inside,
+        full(bone_distances(patch, joints, patch_px, FINGER_BONES, reach / stride)),
+        full(bone_distances(patch, joints, patch_px, PALM_BONES, reach / stride)),
+        grasp,
+    )
+
+
+def colour_bins(rgb: np.ndarray) -> np.ndarray:
+    """(...,) int: each pixel's bin of a coarse CIELAB histogram (8 lightness x 16 x 16 chroma bins)."""
+    import cv2
+
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB) if rgb.ndim == 3 else rgb
+    return (lab[..., 0] >> 5).astype(np.int32) * 256 + (lab[..., 1] >> 4).astype(np.int32) * 16 + (lab[..., 2] >> 4)
+
+
+@dataclass(frozen=True)
+class ColourHistogram:
+    """A smoothed, normalised colour histogram (``colour_bins``): how likely each colour is under a model."""
+
+    density: np.ndarray  # (2048,)
+
+    @classmethod
+    def fit(cls, bins: np.ndarray, min_samples: int = 50) -> ColourHistogram | None:
+        from scipy.ndimage import gaussian_filter
+
+        if len(bins) < min_samples:
+            return None
+        counts = np.bincount(bins, minlength=2048).astype(np.float64).reshape(8, 16, 16)
+        smooth = gaussian_filter(counts, sigma=(0.7, 1.0, 1.0), mode="nearest") + 1e-3
+        return cls((smooth / smooth.sum()).ravel())
+
+
+@dataclass(frozen=True)
+class HandColours:
+    """The video's skin and object colours: near the hand, a pixel is hand when its colour is likelier
+    under the skin's histogram than under the object's (or, without an object model, common in the skin)."""
+
+    skin: ColourHistogram
+    object: ColourHistogram | None
+
+    @classmethod
+    def fit_from_bins(cls, skin: np.ndarray, held: np.ndarray) -> HandColours | None:
+        """From the ``colour_bins`` of pixels on the hand and of the held object (None without enough skin)."""
+        skin_model = ColourHistogram.fit(skin)
+        return None if skin_model is None else cls(skin_model, ColourHistogram.fit(held))
+
+    def is_skin(self, bins: np.ndarray) -> np.ndarray:
+        skin = self.skin.density[bins]
+        if self.object is None:
+            return skin > 1.0 / 2048
+        return skin > self.object.density[bins]
+
+
+def absorb_breaks(labels: np.ndarray, depth: np.ndarray, on_break: np.ndarray, jump: float) -> None:
+    """Give each pixel on the far side of a break the label of a 4-neighbour at its own depth (in place):
+    the break separates surfaces without eating a pixel ring around every occluder."""
+    height, width = labels.shape
+    limit = jump + 0.02 * depth
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
+        target = (slice(max(0, -dy), height - max(0, dy)), slice(max(0, -dx), width - max(0, dx)))
+        source = (slice(max(0, dy), height - max(0, -dy)), slice(max(0, dx), width - max(0, -dx)))
+        take = (
+            on_break[target]
+            & (labels[target] == 0)
+            & (labels[source] > 0)
+            & (np.abs(depth[source] - depth[target]) <= limit[target])
+        )
+        labels[target][take] = labels[source][take]
+
+
+class Backend:
+    def __init__(self, params: Params):
+        self.params = params
+
+    def colours(self, video: VideoItem, frames: Frames, hands: HandTrack) -> HandColours | None:
+        """The video's skin and object colours, from up to ``COLOUR_FRAMES`` frames with a hand: skin from
+        the pixels within ``skin_core_m`` of its axes, the object from its held regions (found by geometry
+        alone) farther than ``shell_m`` from them."""
+        p = self.params
+        with_hand = [k for k in range(len(frames)) if self.joints(hands, k) is not None]
+        chosen = set(with_hand[:: max(1, len(with_hand) // COLOUR_FRAMES)][:COLOUR_FRAMES])
+        rng = np.random.default_rng(p.seed)
+        skin, held = [], []
+        for k, depth in enumerate(captured_depths(video, frames, "stages.mask.backend")):
+            if k not in chosen:
+                continue
+            joints = self.joints(hands, k)
+            assert joints is not None
+            bins = colour_bins(frames.images[k])
+            points = points_of(depth, frames.intrinsics)
+            zone = hand_zone(points, depth > 0, *joints, p.shell_m, frames.intrinsics[0])
+            nearest = np.minimum(zone.finger, zone.palm)
+            skin.append(bins[zone.box][zone.inside][nearest < p.skin_core_m])
+            object_mask = self.regions(depth, frames.images[k], frames.intrinsics, joints, None, rng).held_mask()
+            if object_mask is not None:
+                near = np.zeros(zone.inside.shape, bool)
+                near[zone.inside] = nearest < p.shell_m
+                object_mask[zone.box] &= ~near
+                held.append(bins[object_mask])
+        empty = np.zeros(0, np.int32)
+        return HandColours.fit_from_bins(
+            np.concatenate(skin) if skin else empty, np.concatenate(held) if held else empty
+        )
+
+    @staticmethod
+    def joints(hands: HandTrack, k: int) -> tuple[np.ndarray, np.ndarray] | None:
+        joints_px = hands.joints_px_at(k)
+        if joints_px is None or not np.isfinite(hands.joints_cam[k]).all():
+            return None
+        return hands.joints_cam[k], joints_px
+
+    def regions(
+        self,
+        depth: np.ndarray,
+        rgb: np.ndarray,
+        intrinsics: tuple,
+        joints: tuple[np.ndarray, np.ndarray] | None,
+        colours: HandColours | None,
+        rng: np.random.Generator,
+    ) -> FrameRegions:
+        import cv2
+
+        p = self.params
+        points = points_of(depth, intrinsics)
+        valid = depth > 0
+        free = valid & ~support_plane(points, valid, rng, p.plane_tolerance_m, p.min_plane_share)
+        near_finger = np.zeros(depth.shape, bool)
+        near_hand = np.zeros(depth.shape, bool)
+        grasp = None
+        if joints is not None:
+            zone = hand_zone(points, free, *joints, max(p.shell_m, p.contact_m), intrinsics[0])
+            grasp = zone.grasp
+            nearest = np.minimum(zone.finger, zone.palm)
+            if colours is None:
+                is_hand = (zone.finger < p.bone_radius_m) | (zone.palm < p.palm_radius_m)
+            else:
+                is_hand = (nearest < p.shell_m) & colours.is_skin(colour_bins(rgb[zone.box])[zone.inside])
+            hand = np.zeros(zone.inside.shape, bool)
+            hand[zone.inside] = is_hand
+            touching = np.zeros(zone.inside.shape, bool)
+            touching[zone.inside] = (zone.finger < p.contact_m) & ~is_hand
+            shell = np.zeros(zone.inside.shape, bool)
+            shell[zone.inside] = (nearest < p.shell_m) & ~is_hand
+            free[zone.box] &= ~hand
+            near_finger[zone.box] = touching
+            near_hand[zone.box] = shell
+        elif colours is not None:  # no hand to measure from: its skin-coloured pixels are not the object
+            free &= ~colours.is_skin(colour_bins(rgb))
+        on_break = free & depth_breaks(depth, p.edge_jump_m)
+        count, labels = cv2.connectedComponents((free & ~on_break).astype(np.uint8), connectivity=4)
+        absorb_breaks(labels, depth, on_break, p.edge_jump_m)
+        sizes = np.bincount(labels.ravel(), minlength=count)
+        held = np.zeros(count, bool)
+        touching = np.zeros(count, bool)
+        if grasp is not None and near_finger.any():
+            contacts = np.bincount(labels[near_finger], minlength=count)
+            in_shell = np.bincount(labels[near_hand], minlength=count)
+            touching = contacts >= p.min_contact_px
+            touching[0] = False
+            not_hand = in_shell <= p.max_shell_share * sizes if colours is None else np.ones(count, bool)
+            for label in np.flatnonzero(touching & not_hand):
+                if np.linalg.norm(np.median(points[labels == label], axis=0) - grasp) <= p.max_object_m:
+                    held[label] = True
+        sizes[0] = 0
+        return FrameRegions(labels.astype(np.int32), held, touching, sizes)
+
+    def carried(self, regions: FrameRegions, previous: np.ndarray) -> np.ndarray | None:
+        """The regions that the neighbouring frame's mask covers (by ``carry_overlap`` of their pixels, or
+        that hold that share of the mask), cut to that mask grown by ``carry_px`` (the image motion allowed
+        between two frames): a region that merged with an undetected hand is not carried whole."""
+        import cv2
+
+        covered = np.bincount(regions.labels[previous], minlength=len(regions.sizes))
+        share = np.maximum(covered / np.maximum(regions.sizes, 1), covered / max(1, int(previous.sum())))
+        keep = share >= self.params.carry_overlap
+        keep[0] = False
+        if not keep.any():
+            return None
+        radius = max(1, int(round(self.params.carry_px * max(previous.shape) / 640)))
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+        mask = keep[regions.labels] & (cv2.dilate(previous.astype(np.uint8), kernel) > 0)
+        return mask if mask.sum() >= self.params.min_keep * previous.sum() else None
+
+    def track(self, per_frame: list[FrameRegions]) -> tuple[list[np.ndarray | None], np.ndarray]:
+        """The object's mask per frame, and whether it touched the hand there.
+
+        Starts at the frame whose held regions agree most with those of the ``start_window`` frames each
+        way (an object the hand only brushes past agrees briefly) and walks both ways: each frame keeps what
+        the previous mask carries (lost when under ``min_keep`` of it), joined with the held regions where
+        they share a region; the hand re-seeds the track only where nothing is carried.
+        A mask lost for longer than ``carry_gap`` frames is not carried over the gap."""
+        p = self.params
+        count = len(per_frame)
+        held = [regions.held_mask() for regions in per_frame]
+        masks: list[np.ndarray | None] = [None] * count
+        in_contact = np.zeros(count, bool)
+        if not any(h is not None for h in held):
+            return masks, in_contact
+
+        def agreement(k: int, j: int) -> float:
+            a, b = held[k], held[j] if 0 <= j < count else None
+            return 0.0 if a is None or b is None else float((a & b).sum() / max(1, (a | b).sum()))
+
+        start = max(
+            (k for k in range(count) if held[k] is not None),
+            key=lambda k: sum(agreement(k, j) for j in range(k - p.start_window, k + p.start_window + 1) if j != k),
+        )
+        masks[start], in_contact[start] = held[start], True
+        for step in (1, -1):
+            last, gap = masks[start], 0
+            for k in range(start + step, count if step == 1 else -1, step):
+                regions, hand = per_frame[k], held[k]
+                carried = self.carried(regions, last) if last is not None and gap <= p.carry_gap else None
+                mask, contact = carried, False
+                if hand is not None:
+                    carried_labels = np.unique(regions.labels[carried]) if carried is not None else np.zeros(0, int)
+                    if carried is None or regions.held[carried_labels].any():
+                        mask, contact = hand if carried is None else hand | carried, True
+                    elif not regions.touching[carried_labels].any() and hand.sum() >= 0.5 * carried.sum():
+                        mask, contact = hand, True
+                masks[k], in_contact[k] = mask, contact
+                last, gap = (mask, 0) if mask is not None else (last, gap + 1)
+        return masks, in_contact
+
+    def segment(self, video: VideoItem, frames: Frames, hands: HandTrack) -> MaskTrack:
+        from workers.seeding import video_rng
+
+        p = self.params
+        rng = video_rng(p.seed, video.video_id, "mask")
+        hands = hands.bridged(p.hand_gap)
+        colours = self.colours(video, frames, hands) if p.skin_colour else None
+        images = frames.images
+        per_frame = [
+            self.regions(depth, images[k], frames.intrinsics, self.joints(hands, k), colours, rng)
+            for k, depth in enumerate(captured_depths(video, frames, "stages.mask.backend"))
+        ]
+        masks, in_contact = self.track(per_frame)
+        count = len(masks)
+        scores = np.zeros(count)
+        for k, mask in enumerate(masks):
+            if mask is None:
+                continue
+            agreement = [
+                (mask & other).sum() / max(1, (mask | other).sum())
+                for other in (masks[k - 1] if k else None, masks[k + 1] if k + 1 < count else None)
+                if other is not None
+            ]
+            weight = 1.0 if in_contact[k] else p.carried_weight
+            scores[k] = weight * (max(agreement) if agreement else 0.5)
+        return MaskTrack(masks, scores)
