@@ -58,6 +58,7 @@ bench: setup
 	$(VENV)/bin/python bench/synth_generation.py
 	$(VENV)/bin/python bench/compose_inference.py
 	$(VENV)/bin/python bench/robot_checks.py
+	$(VENV)/bin/python bench/mask_speed.py
 
 clean:
 	rm -rf runs data/demo
