@@ -38,10 +38,8 @@ from workers.backends.captured_depth import captured_depths
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
 from workers.tracks import Frames, HandTrack, MaskTrack
 
-FINGER_RADIUS_M = 0.008
-"""A finger's axis lies about this far behind the skin the depth sensor sees."""
-SNAP_M = 0.03
-"""A joint whose pixel sees a surface this close to it is placed on that surface (``joints_on_depth``)."""
+SHIFT_M = 0.03
+"""Joints whose median gap to the captured depth is larger than this are moved onto it (``joints_on_depth``)."""
 COLOUR_FRAMES = 6
 """Frames (spread over the video) that the skin and object colours are learnt from."""
 DISTANCE_STEP_M = 0.001
@@ -156,22 +154,19 @@ def support_plane(
 
 
 def joints_on_depth(joints_cam: np.ndarray, joints_px: np.ndarray, depth: np.ndarray) -> np.ndarray:
-    """The hand's camera-frame joints moved along their viewing rays onto the captured depth.
-
-    A monocular hand's distance is uncertain by centimetres and its shape by about one: the whole hand is
-    first shifted by the median gap between the depth seen at its joints and their own depth, then each
-    joint whose pixel sees a surface within ``SNAP_M`` of it is put one finger radius behind that
-    surface. Joints hidden behind the object (the surface seen there is much nearer) keep the shift only."""
+    """The hand's camera-frame joints, shifted along the viewing rays onto the captured depth when the
+    hands stage placed them off it by more than ``SHIFT_M`` (a monocular hand's distance is uncertain by
+    centimetres): by the median gap between the depth seen at the joints' pixels and their own depth."""
     height, width = depth.shape
     px = np.clip(np.round(joints_px).astype(int), 0, [width - 1, height - 1])
-    seen = depth[px[:, 1], px[:, 0]].astype(np.float64)
+    seen = depth[px[:, 1], px[:, 0]]
     usable = seen > 0
     if usable.sum() < 5:
         return joints_cam
-    z = joints_cam[:, 2] + float(np.median(seen[usable] + FINGER_RADIUS_M - joints_cam[usable, 2]))
-    snap = usable & (np.abs(seen + FINGER_RADIUS_M - z) < SNAP_M)
-    z = np.where(snap, seen + FINGER_RADIUS_M, z)
-    return joints_cam * (z / joints_cam[:, 2])[:, None]
+    offset = float(np.median(seen[usable] - joints_cam[usable, 2]))
+    if abs(offset) < SHIFT_M:
+        return joints_cam
+    return joints_cam * ((joints_cam[:, 2] + offset) / joints_cam[:, 2])[:, None]
 
 
 def with_palm_points(joints: np.ndarray) -> np.ndarray:
