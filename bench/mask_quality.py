@@ -49,7 +49,7 @@ def clip_scores(config: Path) -> list[dict]:
     from pipeline.plan import Plan
     from stages.decode import FRAMES, VIDEO, read_frames
     from stages.mask import MASKS, read_masks
-    from workers.datasets.gt_corpus import GroundTruth
+    from workers.datasets.gt_corpus import GroundTruth, read_ply_vertices
     from workers.formats import GT_OBJECT_LABEL, decode_labels, resize_nearest
     from workers.geometry.camera import project
 
@@ -70,7 +70,7 @@ def clip_scores(config: Path) -> list[dict]:
         take = frames.source_frame_index
         joints_cam, joints_ok, _ = truth.hands_at(take)
         joints_px = project(joints_cam, frames.intrinsics)
-        vertices = np.loadtxt(Path(video.gt_uri) / "object_mesh.ply", skiprows=9, max_rows=_vertex_count(video.gt_uri))
+        vertices = read_ply_vertices(str(Path(video.gt_uri) / "object_mesh.ply"))
         radius_m = float(np.linalg.norm(vertices - vertices.mean(axis=0), axis=1).max())
         depth_m = np.array(poses["t_xyz_m"])[take][:, 2]
         radius_px = frames.intrinsics[0] * radius_m / depth_m
@@ -99,14 +99,6 @@ def clip_scores(config: Path) -> list[dict]:
             }
         )
     return rows
-
-
-def _vertex_count(gt_uri: str) -> int:
-    with open(Path(gt_uri) / "object_mesh.ply") as f:
-        for line in f:
-            if line.startswith("element vertex"):
-                return int(line.split()[-1])
-    raise ValueError(f"{gt_uri}/object_mesh.ply has no vertex count")
 
 
 def main() -> None:

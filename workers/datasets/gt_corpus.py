@@ -95,6 +95,15 @@ def write_ply(path: str, vertices: np.ndarray, triangles: np.ndarray) -> None:
         f.writelines(f"3 {a} {b} {c}\n" for a, b, c in triangles)
 
 
+def read_ply_vertices(path: str) -> np.ndarray:
+    """(V, 3) vertices of an ASCII PLY as ``write_ply`` writes it."""
+    with open(path) as f:
+        lines = f.read().splitlines()
+    count = int(next(line for line in lines if line.startswith("element vertex")).split()[-1])
+    start = lines.index("end_header") + 1
+    return np.array([[float(v) for v in line.split()[:3]] for line in lines[start : start + count]])
+
+
 def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
     """Write one video and its ground truth; returns its manifest row (relative URIs)."""
     gt_dir = os.path.join(corpus_dir, "gt", video.video_id)

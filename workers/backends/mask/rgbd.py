@@ -170,7 +170,8 @@ def joints_on_depth(joints_cam: np.ndarray, joints_px: np.ndarray, depth: np.nda
 
 
 def with_palm_points(joints: np.ndarray) -> np.ndarray:
-    """(24, 3) joints: the 21 and the midpoints between neighbouring knuckles (the ends of ``PALM_BONES``' fill)."""
+    """(24, k) joints (camera points or pixels): the 21 and the midpoints between neighbouring knuckles (the
+    ends of ``PALM_BONES``' fill)."""
     return np.vstack([joints, 0.5 * (joints[[5, 9, 13]] + joints[[9, 13, 17]])])
 
 
@@ -236,7 +237,7 @@ def hand_zone(
     box = (slice(low[1], high[1] + 1), slice(low[0], high[0] + 1))
     inside = valid[box]
     stride = max(1, int(fx * DISTANCE_STEP_M / max(float(np.median(joints[:, 2])), 0.05)))
-    patch_px = (np.vstack([joints_px, 0.5 * (joints_px[[5, 9, 13]] + joints_px[[9, 13, 17]])]) - low) / stride
+    patch_px = (with_palm_points(joints_px) - low) / stride
     patch = points[box][::stride, ::stride]
 
     def full(distances: np.ndarray) -> np.ndarray:
