@@ -27,9 +27,10 @@ def main() -> None:
 
     from workers.robot.feasibility import FeasibilityParams, assess
     from workers.robot.ik import solve_trajectory
-    from workers.robot.panda import PandaKinematics, make_env
-    from workers.robot.replay import replay
+    from workers.robot.panda import ACCELERATION_LIMITS, VELOCITY_LIMITS, PandaKinematics, make_env
+    from workers.robot.replay import control_targets, replay
     from workers.robot.retarget import eef_targets, grasp_candidates, object_in_base, place_camera
+    from workers.robot.retiming import retime
 
     s = np.linspace(0.0, 1.0, args.frames)
     t_cam = np.stack([0.2 * np.sin(np.pi * s) * 0.5, -0.05 * s, 0.6 + 0.1 * s], axis=1)
@@ -65,14 +66,19 @@ def main() -> None:
     )
     kinematic_s = time.perf_counter() - started
     started = time.perf_counter()
-    tracked = replay(env, ik.q[0], positions, rotations, 1.0)
+    times = np.arange(args.frames) / args.fps
+    tracked = replay(env, ik.q[0], times, *control_targets(kin, ik.q, times, times, args.fps), 1.0)
     replay_s = time.perf_counter() - started
+    started = time.perf_counter()
+    retime(ik.q, np.arange(args.frames) / args.fps, VELOCITY_LIMITS, ACCELERATION_LIMITS)
+    retime_s = time.perf_counter() - started
 
     rows = {
         "IK only (DLS, warm-started)": ik_s,
         "kinematic check, grasp given (IK, limits, collisions, rates)": fixed_s,
         "kinematic check with grasp search (24 candidates)": kinematic_s,
-        "robosuite OSC_POSE replay": replay_s,
+        "robosuite OSC_POSE replay (control at the video rate)": replay_s,
+        "retiming to the joint limits (toppra)": retime_s,
     }
     print(f"Robot checks, {args.frames} frames at {args.fps:g} fps (one trajectory)\n")
     print("| part | frames / s | ms / frame |\n|---|---:|---:|")

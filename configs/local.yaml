@@ -35,7 +35,8 @@ stages:
   feasibility:
     start_point_m: [0.45, 0.0, 0.15]  # where the trajectory starts, Panda base frame
     max_extent_m: 0.35   # auto scale keeps the path within this distance of its start
-    time_scale: 3.0      # the robot executes the clip at a third of the video speed
+    time_scale: 1.0      # the robot's fastest pace: the video's (retiming slows it where the Panda must)
+    retime: true         # toppra, within the joint velocity / acceleration limits (docs/method.md)
     dynamic: true        # also replay with robosuite's OSC_POSE controller
   mcap: {}
   report: {}

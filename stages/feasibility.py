@@ -8,12 +8,15 @@ own motion is removed).
 Kinematic check (MuJoCo, robosuite's Panda with its gripper and the Lift table): damped least-squares
 IK per frame warm-started from the previous one; per frame the position / orientation residual,
 joint-limit margin, manipulability sqrt(det(J J^T)), self and table collision; joint velocities and
-accelerations at the video's frame times against the Panda's published limits. Dynamic check: the
-targets streamed to robosuite's OSC_POSE controller at the video frame rate, headless; per-frame
-tracking error.
+accelerations at the robot's frame times against the Panda's published limits. Dynamic check: the
+targets streamed to robosuite's OSC_POSE controller at ``control_hz`` along the robot's timing,
+headless; per-frame tracking error.
 
-``time_scale`` > 1 executes the demonstration slower than the video (human motion is often faster
-than the Panda's joint limits allow); ``robot.parquet``'s ``timestamp_s`` is robot time.
+Human motion is often faster than the Panda's joints allow, so the joint path is retimed
+(``workers.robot.retiming``, toppra): the robot keeps the demonstration's pace (slowed by
+``time_scale``) where its limits allow and slows down where they do not; ``robot.parquet``'s
+``timestamp_s`` is robot time from 0, and ``retimed`` in the verdict says the robot had to slow down.
+``retime: false`` keeps the demonstration's timing and fails on the limits it breaks.
 
 Outputs: ``robot.parquet`` (per frame) and ``feasibility.json``: ``passed``, ``reasons`` (e.g.
 "unreachable at frames 120-139", "joint 4 velocity 3.10 rad/s > 2.61 at frame 57"), the chosen
@@ -40,7 +43,7 @@ class FeasibilityStageParams(StageParams, FeasibilityParams):
 
 class Feasibility(Stage):
     name = "feasibility"
-    version = "1"
+    version = "2"
     inputs = (WORLD,)
     outputs = (ROBOT, VERDICT)
     Params = FeasibilityStageParams
@@ -51,13 +54,13 @@ class Feasibility(Stage):
         from workers.robot.panda import PandaKinematics
 
         self.envs: dict[float, Any] = {}
-        self.kinematics = PandaKinematics.from_env(self.env_for(24.0))
+        self.kinematics = PandaKinematics.from_env(self.env_for(self.params.control_hz))
 
-    def env_for(self, fps: float) -> Any:
-        """The robosuite scene whose control rate is ``fps`` (one per distinct video frame rate)."""
+    def env_for(self, control_hz: float) -> Any:
+        """The robosuite scene whose control rate is ``control_hz`` (one per worker, reused across videos)."""
         from workers.robot.panda import make_env
 
-        key = round(float(fps), 3)
+        key = round(float(control_hz), 3)
         if key not in self.envs:
             self.envs[key] = make_env(control_freq=key)
         return self.envs[key]

@@ -73,10 +73,35 @@ def test_leaving_the_workspace_fails_as_unreachable_with_the_frame_range(scene):
     assert f"unreachable at frames {first_bad}-{FRAMES - 1}" in report.reasons
 
 
-def test_a_flip_between_two_frames_fails_on_joint_velocity(scene):
-    rotations, translations = line(0.05)
-    rotations[FRAMES // 2 :] = Rotation.from_euler("z", 180, degrees=True).as_matrix()
-    _, report = run(scene, rotations, translations, dynamic=False)
+def fast_turn(frames: int = FRAMES):
+    """A slow line with a 90-degree turn about the vertical in 4 frames (about 20 rad/s at 24 fps)."""
+    _, translations = line(0.05, frames)
+    angles = np.clip((np.arange(frames) - frames // 2 + 1) / 4, 0.0, 1.0) * 90.0
+    return Rotation.from_euler("z", angles[:, None], degrees=True).as_matrix(), translations
+
+
+def test_a_fast_turn_fails_on_joint_velocity_at_the_video_pace(scene):
+    _, report = run(scene, *fast_turn(), dynamic=False, retime=False)
     assert not report.passed
     velocity = [r for r in report.reasons if " velocity " in r]
     assert velocity and all(r.startswith("joint ") for r in velocity), report.reasons
+
+
+def test_retiming_slows_the_turn_down_to_what_the_robot_can_track_and_keeps_the_pace_elsewhere(scene):
+    table, report = run(scene, *fast_turn())
+    assert report.passed, report.reasons
+    assert report.retimed and report.summary.max_velocity_ratio <= 1.0 and report.summary.max_acceleration_ratio <= 1.0
+    assert report.summary.max_tracking_position_error_m < 0.03
+    times = table.column("timestamp_s").to_numpy()
+    steps = np.diff(times)
+    assert steps[FRAMES // 2 - 1 : FRAMES // 2 + 3].sum() > 1.0  # the quarter turn takes the robot over a second
+    assert np.allclose(steps[3 : FRAMES // 2 - 8], 1 / FPS, rtol=1e-3)  # the slow line before it keeps the pace
+    assert report.summary.duration_s == pytest.approx(times[-1])
+    assert report.summary.demonstration_s == pytest.approx((FRAMES - 1) / FPS)
+
+
+def test_time_scale_is_the_fastest_pace(scene):
+    table, report = run(scene, *line(0.12), time_scale=2.0, dynamic=False)
+    assert report.passed and not report.retimed
+    steps = np.diff(table.column("timestamp_s").to_numpy())
+    assert steps.min() >= 2 / FPS - 1e-9 and np.median(steps) == pytest.approx(2 / FPS)

@@ -252,6 +252,8 @@ class FeasibilitySummary(SideFile):
     min_joint_limit_margin_rad: float
     max_velocity_ratio: float = Field(description="largest |joint velocity| / its limit")
     max_acceleration_ratio: float
+    demonstration_s: float | None = Field(None, description="the video's duration")
+    duration_s: float | None = Field(None, description="the robot's: longer where retiming slowed it down")
     max_tracking_position_error_m: float | None = None
     mean_tracking_position_error_m: float | None = None
 
@@ -261,6 +263,8 @@ class FeasibilityVerdict(SideFile):
 
     passed: bool
     reasons: list[str]
+    retimed: bool = False
+    """The robot had to go slower than ``time_scale`` times the demonstration somewhere (its limits)."""
     scale: float
     T_base_cam: Pose
     T_eef_obj: Pose

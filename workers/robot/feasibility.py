@@ -43,7 +43,19 @@ class FeasibilityParams(BaseModel):
     position_tolerance_m: float = Field(0.01, gt=0, description="IK position residual above this: unreachable")
     rotation_tolerance_deg: float = Field(5.0, gt=0, description="IK rotation residual above this: unreachable")
     min_manipulability: float = Field(0.01, ge=0, description="below this: near-singular")
-    time_scale: float = Field(1.0, gt=0, description="execute the demonstration this many times slower than the video")
+    time_scale: float = Field(
+        1.0, gt=0, description="the robot's fastest pace: the demonstration played this many times slower"
+    )
+    retime: bool = Field(
+        True,
+        description="slow the robot down where the Panda's joint velocity / acceleration limits require (toppra); "
+        "off: the demonstration's own timing (times time_scale), and limits it breaks fail the check",
+    )
+    tracking_retries: int = Field(
+        3, ge=0, description="where the OSC cannot track the retimed path, retime twice as slow there, up to this often"
+    )
+    tracking_slow_frames: int = Field(3, ge=0, description="frames either side of a badly tracked one also slowed")
+    control_hz: float = Field(20.0, gt=0, description="OSC control rate of the dynamic check (robosuite's default)")
     dynamic: bool = Field(True, description="also replay in robosuite with OSC_POSE")
     tracking_position_tolerance_m: float = Field(0.03, gt=0)
     tracking_rotation_tolerance_deg: float = Field(10.0, gt=0)
@@ -57,6 +69,20 @@ def _pose(rotation: np.ndarray, translation: np.ndarray) -> Pose:
         quat_xyzw=tuple(matrix_to_quat(rotation).round(6).tolist()),
         t_xyz_m=tuple(np.asarray(translation).round(6).tolist()),
     )
+
+
+def slow_down_where(
+    off: np.ndarray, q: np.ndarray, demonstration: np.ndarray, times: np.ndarray, margin: int
+) -> np.ndarray:
+    """The frames' robot times retimed with every interval within ``margin`` frames of a flagged frame at
+    least twice as long as now, the others as long as now at least."""
+    from workers.robot.panda import ACCELERATION_LIMITS, VELOCITY_LIMITS
+    from workers.robot.retiming import retime
+
+    steps = np.diff(times)
+    near = np.convolve(off.astype(float), np.ones(2 * margin + 1), mode="same") > 0
+    steps = np.where(near[:-1] | near[1:], 2.0 * steps, steps)
+    return retime(q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, least_steps_s=steps).times_s
 
 
 def assess(
@@ -73,11 +99,12 @@ def assess(
     from workers.robot.checks import describe_runs, joint_rates, limit_reasons
     from workers.robot.ik import IKParams, solve_trajectory
     from workers.robot.panda import ACCELERATION_LIMITS, VELOCITY_LIMITS
-    from workers.robot.replay import replay
+    from workers.robot.replay import control_targets, replay
     from workers.robot.retarget import Placement, eef_targets, grasp_candidates, object_in_base, place_camera
+    from workers.robot.retiming import RetimingError, retime
 
     count = len(frames)
-    timestamps = np.asarray(timestamps, dtype=np.float64) * p.time_scale
+    demonstration = np.asarray(timestamps, dtype=np.float64) - float(timestamps[0])
 
     placement = place_camera(t_cam_obj, np.array(p.start_point_m), p.camera_pitch_deg, p.max_extent_m, p.scale)
     if p.camera is not None:
@@ -109,11 +136,17 @@ def assess(
     singular = ik.manipulability < p.min_manipulability
     margin = np.minimum(ik.q - kin.lower, kin.upper - ik.q).min(axis=1)
     collisions = np.array([kin.collisions(q) for q in ik.q])
-    velocity, acceleration = joint_rates(ik.q, timestamps)
 
-    reasons = describe_runs("unreachable", frames, ~reachable)
-    reasons += limit_reasons("velocity", "rad/s", velocity, VELOCITY_LIMITS, frames)
-    reasons += limit_reasons("acceleration", "rad/s^2", acceleration, ACCELERATION_LIMITS, frames)
+    reasons = []
+    times = demonstration * p.time_scale
+    retries = p.tracking_retries if p.retime else 0
+    if p.retime:
+        try:
+            times = retime(ik.q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, p.time_scale).times_s
+        except RetimingError as error:
+            reasons.append(f"retiming failed: {error}")
+            retries = 0
+    reasons += describe_runs("unreachable", frames, ~reachable)
     reasons += describe_runs("near-singular", frames, singular)
     reasons += describe_runs("self collision", frames, collisions[:, 0])
     reasons += describe_runs("table collision", frames, collisions[:, 1])
@@ -121,18 +154,30 @@ def assess(
     tracking_pos = np.full(count, np.nan)
     tracking_rot = np.full(count, np.nan)
     if p.dynamic:
-        fps = (len(timestamps) - 1) / max(1e-9, timestamps[-1] - timestamps[0])
-        result = replay(env_for(fps), ik.q[0], positions, rotations, p.gripper)
-        tracking_pos, tracking_rot = result.position_error_m, np.degrees(result.rotation_error_rad)
-        off = (tracking_pos > p.tracking_position_tolerance_m) | (tracking_rot > p.tracking_rotation_tolerance_deg)
-        reasons += describe_runs("OSC tracking error over tolerance", frames, off)
+        env = env_for(p.control_hz)
+        for attempt in range(retries + 1):
+            ticks, tick_positions, tick_rotations = control_targets(kin, ik.q, demonstration, times, p.control_hz)
+            result = replay(env, ik.q[0], times, ticks, tick_positions, tick_rotations, p.gripper)
+            tracking_pos, tracking_rot = result.position_error_m, np.degrees(result.rotation_error_rad)
+            off = (tracking_pos > p.tracking_position_tolerance_m) | (tracking_rot > p.tracking_rotation_tolerance_deg)
+            if not off.any() or attempt == retries:
+                break
+            try:
+                times = slow_down_where(off, ik.q, demonstration, times, p.tracking_slow_frames)
+            except RetimingError:
+                break
+        slower = f" (after {attempt} slower retimings there)" if attempt else ""
+        reasons += [r + slower for r in describe_runs("OSC tracking error over tolerance", frames, off)]
+    velocity, acceleration = joint_rates(ik.q, times)
+    reasons += limit_reasons("velocity", "rad/s", velocity, VELOCITY_LIMITS, frames)
+    reasons += limit_reasons("acceleration", "rad/s^2", acceleration, ACCELERATION_LIMITS, frames)
 
     from workers.geometry.rotations import matrix_to_quat
 
     robot_table = pa.Table.from_arrays(
         [
             pa.array(frames.astype(np.int32)),
-            pa.array(timestamps.astype(np.float64)),
+            pa.array(times.astype(np.float64)),
             fixed_list(matrix_to_quat(rotations), QUAT),
             fixed_list(positions, VEC3),
             fixed_list(ik.q, JOINTS7),
@@ -153,6 +198,7 @@ def assess(
     verdict = FeasibilityVerdict(
         passed=not reasons,
         reasons=reasons,
+        retimed=bool(times[-1] > 1.01 * p.time_scale * demonstration[-1]),
         scale=placement.scale,
         T_base_cam=_pose(placement.rotation, placement.translation),
         T_eef_obj=_pose(r_eef_obj, t_eef_obj),
@@ -164,6 +210,8 @@ def assess(
             min_joint_limit_margin_rad=float(margin.min()),
             max_velocity_ratio=float((np.abs(velocity) / VELOCITY_LIMITS).max()),
             max_acceleration_ratio=float((np.abs(acceleration) / ACCELERATION_LIMITS).max()),
+            demonstration_s=float(demonstration[-1]),
+            duration_s=float(times[-1]),
             max_tracking_position_error_m=float(np.nanmax(tracking_pos)) if p.dynamic else None,
             mean_tracking_position_error_m=float(np.nanmean(tracking_pos)) if p.dynamic else None,
         ),

@@ -1,5 +1,6 @@
-"""Dynamic check: stream the end-effector targets to robosuite's OSC_POSE controller (absolute
-targets in the base frame, one per video frame at the video's rate) and record the tracking error."""
+"""Dynamic check: stream end-effector targets to robosuite's OSC_POSE controller (absolute targets in
+the base frame, one per control step along the retimed joint path) and record the tracking error:
+per frame, the largest error of the control steps nearest to it."""
 
 from __future__ import annotations
 
@@ -8,17 +9,47 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from workers.robot.panda import EEF_SITE
+from workers.robot.panda import EEF_SITE, PandaKinematics
 
 
 @dataclass
 class Replay:
-    position_error_m: np.ndarray  # (T,)
+    position_error_m: np.ndarray  # (T,) per frame
     rotation_error_rad: np.ndarray  # (T,)
-    positions: np.ndarray  # (T, 3) reached, base frame
+    positions: np.ndarray  # (T, 3) reached at the control step nearest each frame, base frame
 
 
-def replay(env, q0: np.ndarray, positions: np.ndarray, rotations: np.ndarray, gripper: float) -> Replay:
+def control_targets(
+    kin: PandaKinematics, q: np.ndarray, demonstration_s: np.ndarray, times_s: np.ndarray, control_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Control-step times and end-effector targets (positions, rotation matrices, base frame) along the
+    joint path: the cubic spline through the frames' IK solutions over demonstration time (the path that
+    was retimed), each step's demonstration time interpolated from the frames' robot times. Forward
+    kinematics of the joint path, not interpolation between frame poses, so a fast turn goes the way the
+    joints go."""
+    from scipy.interpolate import CubicSpline
+
+    ticks = np.arange(int(np.floor(times_s[-1] * control_hz + 1e-9)) + 1) / control_hz
+    path = CubicSpline(demonstration_s, q, axis=0)
+    joints = np.clip(path(np.interp(ticks, times_s, demonstration_s)), kin.lower, kin.upper)
+    positions, rotations = np.zeros((len(ticks), 3)), np.zeros((len(ticks), 3, 3))
+    for k, qk in enumerate(joints):
+        kin.set(qk)
+        positions[k], rotations[k] = kin.eef_in_base()
+    return ticks, positions, rotations
+
+
+def replay(
+    env,
+    q0: np.ndarray,
+    times_s: np.ndarray,
+    ticks_s: np.ndarray,
+    positions: np.ndarray,
+    rotations: np.ndarray,
+    gripper: float,
+) -> Replay:
+    """Stream the control steps' targets (at ``ticks_s``, ``env``'s control rate) from rest at joint
+    positions ``q0``; errors per frame of robot time ``times_s``."""
     env.reset()
     env.robots[0].set_robot_joint_positions(q0)
     env.sim.forward()
@@ -26,14 +57,23 @@ def replay(env, q0: np.ndarray, positions: np.ndarray, rotations: np.ndarray, gr
     site = model.site(EEF_SITE).id
     base = model.body("robot0_base").id
     base_pos, base_rot = data.xpos[base].copy(), data.xmat[base].reshape(3, 3).copy()
-    count = len(positions)
+    rotvecs = Rotation.from_matrix(rotations).as_rotvec()
+    count = len(ticks_s)
     pos_err, rot_err, reached = np.zeros(count), np.zeros(count), np.zeros((count, 3))
-    for t in range(count):
-        action = np.concatenate([positions[t], Rotation.from_matrix(rotations[t]).as_rotvec(), [gripper]])
-        env.step(action)
+    for k in range(count):
+        env.step(np.concatenate([positions[k], rotvecs[k], [gripper]]))
         p = base_rot.T @ (data.site_xpos[site] - base_pos)
         r = base_rot.T @ data.site_xmat[site].reshape(3, 3)
-        reached[t] = p
-        pos_err[t] = np.linalg.norm(p - positions[t])
-        rot_err[t] = np.linalg.norm(Rotation.from_matrix(rotations[t] @ r.T).as_rotvec())
-    return Replay(pos_err, rot_err, reached)
+        reached[k] = p
+        pos_err[k] = np.linalg.norm(p - positions[k])
+        rot_err[k] = np.linalg.norm(Rotation.from_matrix(rotations[k] @ r.T).as_rotvec())
+    # Each control step belongs to the frame nearest in time; a frame without one takes its nearest step's.
+    owner = np.searchsorted((times_s[1:] + times_s[:-1]) / 2.0, ticks_s)
+    frame_pos = np.full(len(times_s), -np.inf)
+    frame_rot = np.full(len(times_s), -np.inf)
+    np.maximum.at(frame_pos, owner, pos_err)
+    np.maximum.at(frame_rot, owner, rot_err)
+    nearest = np.clip(np.searchsorted(ticks_s, times_s), 0, count - 1)
+    empty = ~np.isfinite(frame_pos)
+    frame_pos[empty], frame_rot[empty] = pos_err[nearest[empty]], rot_err[nearest[empty]]
+    return Replay(frame_pos, frame_rot, reached[nearest])
