@@ -105,3 +105,12 @@ def test_time_scale_is_the_fastest_pace(scene):
     assert report.passed and not report.retimed
     steps = np.diff(table.column("timestamp_s").to_numpy())
     assert steps.min() >= 2 / FPS - 1e-9 and np.median(steps) == pytest.approx(2 / FPS)
+
+
+def test_robosuite_prints_nothing_to_the_console():
+    import subprocess
+    import sys
+
+    code = "from workers.robot.panda import make_env; make_env(20.0).close()"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    assert "robosuite" not in result.stdout + result.stderr, result.stdout + result.stderr

@@ -9,7 +9,12 @@ Published Franka limits (Franka Emika, "Robot and interface specifications"): jo
 
 from __future__ import annotations
 
+import importlib.util
+import logging
+import sys
+import types
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -21,12 +26,39 @@ BASE_BODY = "robot0_base"
 TABLE_GEOM = "table_collision"
 
 
-def make_env(control_freq: float):
-    """robosuite Lift with a Panda under absolute OSC_POSE control in the base frame, headless."""
+class _ToDebugLog(logging.Filter):
+    """Passes robosuite's records on to this project's log (``compose.robosuite``) at debug level."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        logging.getLogger("compose.robosuite").debug("%s", record.getMessage())
+        return False
+
+
+def import_robosuite():
+    """robosuite, imported quietly. Its import prints notes to the console that are not ours to act on
+    (no private macro file, optional robot models and mink absent) and every scene one more (the
+    controller config loaded): its logger's console handler is turned off the documented way (its
+    ``CONSOLE_LOGGING_LEVEL`` macro, set to None, as a private macro file would; a user's own
+    ``macros_private.py`` wins), and its records reach this project's log at debug level (``-v``)."""
+    if "robosuite" not in sys.modules:
+        spec = importlib.util.find_spec("robosuite")
+        locations = list(spec.submodule_search_locations or []) if spec else []
+        if not any((Path(folder) / "macros_private.py").exists() for folder in locations):
+            private = types.ModuleType("robosuite.macros_private")
+            private.CONSOLE_LOGGING_LEVEL = None  # type: ignore[attr-defined]
+            sys.modules.setdefault("robosuite.macros_private", private)
+        logging.getLogger("robosuite_logs").addFilter(_ToDebugLog())
     from workers.mujoco_gl import import_mujoco
 
     import_mujoco()
-    import robosuite as suite
+    import robosuite
+
+    return robosuite
+
+
+def make_env(control_freq: float):
+    """robosuite Lift with a Panda under absolute OSC_POSE control in the base frame, headless."""
+    suite = import_robosuite()
     from robosuite.controllers import load_composite_controller_config
 
     config = load_composite_controller_config(controller="BASIC", robot="Panda")
