@@ -100,6 +100,10 @@ class InProcessExecutor(Executor):
 
 def record(summary: RunSummary, outcome: Outcome) -> None:
     counters = summary.stages[outcome.stage]
+    if outcome.verdict is not None and outcome.state in ("done", "cached"):
+        summary.verdicts.setdefault(outcome.stage, {}).setdefault(outcome.verdict, []).append(
+            outcome.video_id or "(corpus)"
+        )
     if outcome.state == "done":
         counters.done += 1
         counters.seconds += outcome.seconds

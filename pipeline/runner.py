@@ -41,6 +41,7 @@ class Outcome:
     frames: int = 0
     code: str | None = None
     message: str | None = None
+    verdict: str | None = None
 
 
 class StageRunner:
@@ -105,8 +106,8 @@ class StageRunner:
     ) -> Outcome:
         plan, name = self.plan, slot.spec.name
         forced = name in self.force
-        if not forced and plan.completion(slot) is not None:
-            return Outcome(name, slot.video_id, "cached", key=slot.key)
+        if not forced and (completed := plan.completion(slot)) is not None:
+            return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
         previous = plan.failure(slot) or {}
         if not forced and previous.get("code") == QUARANTINED:
             return self._failed(slot, QUARANTINED, previous.get("message", ""), None, write=False)
@@ -164,10 +165,13 @@ class StageRunner:
                 "inputs": recorded_inputs,
                 "outputs": ctx.output.sizes(),
                 "frames": ctx.frames,
+                "verdict": ctx.verdict,
             },
         )
         plan.store.delete_file(attempts_path)
-        return Outcome(name, slot.video_id, "done", key=slot.key, seconds=seconds, frames=ctx.frames)
+        return Outcome(
+            name, slot.video_id, "done", key=slot.key, seconds=seconds, frames=ctx.frames, verdict=ctx.verdict
+        )
 
     def _failed(self, slot: Slot, code: str, message: str, tb: str | None, write: bool = True) -> Outcome:
         name = slot.spec.name

@@ -119,6 +119,10 @@ class VideoContext:
     output: ArtifactDir
     frames: int = 0
     """Set by the stage to the number of frames it processed (for frames-per-second figures)."""
+    verdict: str | None = None
+    """Set by a stage whose success can still be a "no" (the robot check's ``not feasible``): the run
+    summary counts videos per verdict, cached ones included, and names those of every verdict but the
+    most common."""
 
 
 @dataclass
@@ -131,6 +135,8 @@ class CorpusContext:
     output: ArtifactDir
     declared: tuple[Artifact, ...] = ()
     frames: int = 0
+    verdict: str | None = None
+    """A one-line result for the run summary (e.g. which videos an export holds)."""
 
     def has(self, video_id: str, artifact: Artifact) -> bool:
         """Whether the stage of ``artifact`` (a declared input) finished for ``video_id``."""

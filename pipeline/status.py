@@ -45,6 +45,8 @@ def collect_status(config: LoadedConfig) -> StatusReport:
     for spec, _, slot, state in walk_slots(plan):
         counts = report.stages[spec.name]
         setattr(counts, state, getattr(counts, state) + 1)
+        if state == "done" and slot is not None and (verdict := (plan.completion(slot) or {}).get("verdict")):
+            report.verdicts.setdefault(spec.name, {}).setdefault(verdict, []).append(slot.video_id or "(corpus)")
         if state == "failed" and slot is not None:
             record = plan.failure(slot) or {}
             report.failures.append(

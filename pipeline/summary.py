@@ -10,6 +10,22 @@ def plural(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
+def verdict_lines(verdicts: dict[str, dict[str, list[str]]]) -> list[str]:
+    """One line per stage with verdicts: counts, and the videos of each verdict but the most common."""
+    lines = []
+    for stage, by_verdict in verdicts.items():
+        ranked = sorted(by_verdict.items(), key=lambda item: (-len(item[1]), item[0]))
+        if len(ranked) == 1 and ranked[0][1] == ["(corpus)"]:
+            lines.append(f"{stage}: {ranked[0][0]}")
+            continue
+        parts = [f"{len(ranked[0][1])} {ranked[0][0]}"]
+        for verdict, videos in ranked[1:]:
+            shown = ", ".join(sorted(videos)[:8]) + (f" and {len(videos) - 8} more" if len(videos) > 8 else "")
+            parts.append(f"{len(videos)} {verdict} ({shown})")
+        lines.append(f"{stage}: {'; '.join(parts)}")
+    return lines
+
+
 @dataclass
 class StageCounters:
     done: int = 0
@@ -40,6 +56,8 @@ class RunSummary:
     stages: dict[str, StageCounters]
     failures: list[Failure] = field(default_factory=list)
     seconds: float = 0.0
+    verdicts: dict[str, dict[str, list[str]]] = field(default_factory=dict)
+    """``verdicts[stage][verdict]``: the videos (done or cached) with that verdict (``VideoContext.verdict``)."""
 
     @property
     def all_cached(self) -> bool:
@@ -54,13 +72,16 @@ class RunSummary:
 
     def render(self) -> str:
         if self.all_cached:
-            return f"{plural(self.videos, 'video')}, all cached ({self.seconds:.2f} s)"
+            return "\n".join(
+                [f"{plural(self.videos, 'video')}, all cached ({self.seconds:.2f} s)", *verdict_lines(self.verdicts)]
+            )
         header = f"{'stage':<14}{'done':>6}{'cached':>8}{'failed':>8}{'blocked':>9}{'s/video':>10}{'frames/s':>10}"
         lines = [f"run {self.run_id}: {plural(self.videos, 'video')} in {self.seconds:.1f} s", header]
         for name, c in self.stages.items():
             per_video = f"{c.seconds / c.done:.2f}" if c.done else "-"
             fps = f"{c.frames / c.seconds:.1f}" if c.frames and c.seconds > 0 else "-"
             lines.append(f"{name:<14}{c.done:>6}{c.cached:>8}{c.failed:>8}{c.blocked:>9}{per_video:>10}{fps:>10}")
+        lines += verdict_lines(self.verdicts)
         for f in self.failures:
             lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
         return "\n".join(lines)
@@ -80,11 +101,13 @@ class StatusReport:
     videos: int
     stages: dict[str, StageStatus]
     failures: list[Failure] = field(default_factory=list)
+    verdicts: dict[str, dict[str, list[str]]] = field(default_factory=dict)
 
     def render(self) -> str:
         lines = [plural(self.videos, "video"), f"{'stage':<14}{'done':>6}{'failed':>8}{'pending':>9}"]
         for name, s in self.stages.items():
             lines.append(f"{name:<14}{s.done:>6}{s.failed:>8}{s.pending:>9}")
+        lines += verdict_lines(self.verdicts)
         for f in self.failures:
             lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
         return "\n".join(lines)

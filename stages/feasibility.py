@@ -88,3 +88,4 @@ class Feasibility(Stage):
         ctx.output.write_table(ROBOT, robot)
         ctx.output.write_json(VERDICT, verdict)
         ctx.frames = len(table)
+        ctx.verdict = ("retimed" if verdict.retimed else "passed") if verdict.passed else "not feasible"

@@ -255,6 +255,9 @@ class LeRobot(Stage):
             ),
         )
         ctx.frames = info["total_frames"] if info else 0
+        ctx.verdict = f"{len(exported)} of {plural(len(exported) + len(skipped), 'video')} exported" + (
+            f", skipped {', '.join(sorted(skipped))}" if skipped else ""
+        )
 
     def publish(self, ctx: PublishContext) -> list[str]:
         from workers.export.lerobot import validate_lerobot

@@ -43,6 +43,20 @@ def test_second_run_does_no_stage_work(tmp_path, small_corpus, calls_dir):
     assert second.render().startswith("3 videos, all cached")
 
 
+def test_verdicts_are_counted_for_done_and_cached_videos_and_in_the_status(tmp_path, small_corpus, calls_dir):
+    from pipeline.status import collect_status
+
+    stages = {**STAGES, "tally": {"long_frames": 7}}
+    config = write_config(tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"])
+    first = run(config)
+    assert first.verdicts["tally"] == {"short": ["clip0"], "long": ["clip1", "clip2"]}
+    assert "tally: 2 long; 1 short (clip0)" in first.render().splitlines()
+    second = run(config)
+    assert second.all_cached and second.verdicts == first.verdicts
+    assert second.render().splitlines()[1] == "tally: 2 long; 1 short (clip0)"
+    assert "tally: 2 long; 1 short (clip0)" in collect_status(load_config(str(config))).render().splitlines()
+
+
 def test_force_reruns_stage_and_downstream_only(tmp_path, small_corpus, calls_dir):
     config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
     run(config)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -168,6 +169,7 @@ def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_pa
     run_cli("export", "report", str(finished_run), "--out", str(out), check=True)
     page = (out / "index.html").read_text()
     assert page.count("<img ") == 6 and "Status and timings" in page
+    assert re.search(r"<td class=l>\d (passed|retimed|not feasible)", page)  # the robot verdicts, not "done"
     probe = out / "probe.html"
     probe.write_text(
         page + '<script>window.addEventListener("load", () => document.body.setAttribute("data-images", '

@@ -52,6 +52,7 @@ class TallyParams(StageParams):
         None, description="overrides COMPOSE_TEST_CALLS (Ray workers do not see later env changes)"
     )
     crash: str | None = Field(None, description="overrides COMPOSE_TEST_CRASH")
+    long_frames: int | None = Field(None, description="verdict 'long' above this many frames, else 'short'")
 
 
 @register_stage
@@ -78,6 +79,8 @@ class Tally(Stage):
             raise RuntimeError(f"injected failure for {ctx.video.video_id}")
         ctx.output.write_table(PART2, table)
         ctx.frames = table.num_rows
+        if self.params.long_frames is not None:
+            ctx.verdict = "long" if table.num_rows > self.params.long_frames else "short"
 
 
 @register_stage

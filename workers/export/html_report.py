@@ -14,7 +14,7 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-from pipeline.summary import StatusReport
+from pipeline.summary import StatusReport, verdict_lines
 from workers.formats import VideoReport
 
 FIGURES = ("trajectory.png", "alpha.png", "weights.png")
@@ -65,10 +65,11 @@ def write_report(
         per = f"{t['seconds'] / t['done']:.2f}" if t.get("done") else ""
         fps = f"{t['frames'] / t['seconds']:.1f}" if t.get("seconds") and t.get("frames") else ""
         last = latest.get(name, {})
+        outcome = verdict_lines({name: status.verdicts[name]})[0].split(": ", 1)[1] if name in status.verdicts else ""
         rows.append(
             f"<tr><td class=l>{_e(name)}</td><td>{counts.done}</td><td>{counts.pending}</td><td>{counts.failed}</td>"
             + "".join(f"<td>{last.get(k, '')}</td>" for k in ("done", "cached", "failed", "blocked"))
-            + f"<td>{per}</td><td>{fps}</td></tr>"
+            + f"<td>{per}</td><td>{fps}</td><td class=l>{_e(outcome)}</td></tr>"
         )
     failures = "".join(
         f"<tr><td class=l>{_e(f.stage)}</td><td class=l>{_e(f.video_id or '')}</td><td class=l>{_e(f.code)}</td>"
@@ -108,7 +109,7 @@ def write_report(
 ({_e(summaries[-1].get("run_id", "")) if summaries else "none"}): what it computed, reused from the cache, failed and could not run
 because an upstream stage failed. Timings: the latest run in which the stage computed something.</p>
 <table><tr><th class=l>stage</th><th>done</th><th>pending</th><th>failed</th><th>run: done</th><th>run: cached</th><th>run: failed</th>
-<th>run: blocked</th><th>s / video</th><th>frames / s</th></tr>
+<th>run: blocked</th><th>s / video</th><th>frames / s</th><th class=l>outcome</th></tr>
 {"".join(rows)}</table>
 {"<h2>Failures</h2><table><tr><th class=l>stage</th><th class=l>video</th><th class=l>code</th><th class=l>message</th></tr>" + failures + "</table>" if failures else ""}
 <h2>Videos</h2>{"".join(sections) or "<p>No video has finished the report stage.</p>"}
