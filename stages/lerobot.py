@@ -4,13 +4,16 @@ One episode per video whose feasibility check passed (``include_failed`` adds th
 ``observation.state`` = end-effector pose in the robot base frame (position m, quaternion xyzw) and
 the gripper command (1 closed, -1 open) by default, or the 7 joint positions and the gripper with
 ``state: joints``; ``action[t]`` = ``observation.state[t + 1]`` (the commanded target of the next
-step; the last frame holds); extra features ``observation.object_pose`` (T_cam_obj: position m,
-quaternion xyzw), ``observation.hand_joints`` (21 x 3 camera metres, zeros without a hand) and
-``observation.hand_detected`` and ``observation.pose_confidence`` (the anchor's per-frame confidence,
-0..1: how far the object pose can be trusted); the source frames as ``observation.images.<camera>`` (H.264,
-letterboxed to ``image_size``). The task string is the video's prompt. ``min_confident_share`` skips
-videos with too few confident frames (naming what drives their error); ``cut_to_confident`` exports
-each video's longest confident run only.
+step; the last frame holds). Only the robot's state is an ``observation.*`` vector: lerobot's
+policies take every ``observation.*`` vector as robot state, and a robot cannot supply the human
+video's cues. Those go under ``source.*`` (which policies leave alone): ``source.object_pose``
+(T_cam_obj: position m, quaternion xyzw), ``source.hand_joints`` (21 x 3 camera metres, NaN without a
+hand), ``source.hand_detected`` and ``source.pose_confidence`` (the anchor's per-frame confidence,
+0..1: how far the object pose can be trusted). Quaternions keep one sign along an episode (the sign
+that makes consecutive ones agree), so a smooth turn is a smooth curve. The source frames are
+``observation.images.<camera>`` (H.264, letterboxed to ``image_size``). The task string is the
+video's prompt. ``min_confident_share`` skips videos with too few confident frames (naming what
+drives their error); ``cut_to_confident`` exports each video's longest confident run only.
 
 Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
 (``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
@@ -77,6 +80,16 @@ def export_frames(
     ]
 
 
+def continuous_quaternions(quats: np.ndarray) -> np.ndarray:
+    """(T, 4) quaternions with each one's sign chosen to agree with the one before (q and -q are the same
+    rotation; a per-frame w >= 0 convention makes a smooth turn through 180 degrees jump)."""
+    out = np.array(quats, dtype=np.float64, copy=True)
+    for t in range(1, len(out)):
+        if float(out[t] @ out[t - 1]) < 0.0:
+            out[t] = -out[t]
+    return out
+
+
 def resample_indices(timestamps: np.ndarray, fps: int) -> np.ndarray:
     """For each tick k / fps from the first frame's time to the last's, the frame nearest it: the identity for a
     clip at ``fps``; for variable frame rate (or another rate) the frames that put each one at its true time."""
@@ -130,7 +143,7 @@ def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarr
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "3"
+    version = "4"
     scope = "corpus"
     inputs = (FRAMES, VIDEO, MASKS, HANDS, FINAL, ROBOT, VERDICT)
     outputs = (DATASET, EXPORT)
@@ -174,13 +187,15 @@ class LeRobot(Stage):
             if p.state == "joints":
                 state = np.hstack([column_array(robot, "joint_pos_rad", (7,)), gripper])
             else:
-                state = np.hstack(
-                    [column_array(robot, "eef_t_xyz_m", (3,)), column_array(robot, "eef_quat_xyzw", (4,)), gripper]
-                )
+                eef_quat = continuous_quaternions(column_array(robot, "eef_quat_xyzw", (4,)))
+                state = np.hstack([column_array(robot, "eef_t_xyz_m", (3,)), eef_quat, gripper])
             object_pose = np.hstack(
-                [column_array(trajectory, "t_xyz_m", (3,)), column_array(trajectory, "quat_xyzw", (4,))]
+                [
+                    column_array(trajectory, "t_xyz_m", (3,)),
+                    continuous_quaternions(column_array(trajectory, "quat_xyzw", (4,))),
+                ]
             )
-            joints = np.nan_to_num(hands.joints_cam).reshape(len(hands), -1)
+            joints = np.where(hands.detected[:, None, None], hands.joints_cam, np.nan).reshape(len(hands), -1)
             timestamps = trajectory.column("timestamp_s").to_numpy()
             if len(timestamps) > 1:
                 rates.append(1.0 / float(np.median(np.diff(timestamps))))
@@ -190,10 +205,10 @@ class LeRobot(Stage):
                     task=prompt or p.default_task,
                     vectors={
                         "observation.state": state,
-                        "observation.object_pose": object_pose,
-                        "observation.hand_joints": joints,
-                        "observation.hand_detected": hands.detected.astype(np.float32)[:, None],
-                        "observation.pose_confidence": confidence.astype(np.float32)[:, None],
+                        "source.object_pose": object_pose,
+                        "source.hand_joints": joints,
+                        "source.hand_detected": hands.detected.astype(np.float32)[:, None],
+                        "source.pose_confidence": confidence.astype(np.float32)[:, None],
                     },
                     frames=lambda: [],
                     source={
@@ -216,10 +231,10 @@ class LeRobot(Stage):
         features = {
             "observation.state": FeatureSpec(state_names),
             "action": FeatureSpec(state_names),
-            "observation.object_pose": FeatureSpec(NAMES_POSE),
-            "observation.hand_joints": FeatureSpec([f"j{j}_{a}" for j in range(NUM_JOINTS) for a in "xyz"]),
-            "observation.hand_detected": FeatureSpec(["detected"]),
-            "observation.pose_confidence": FeatureSpec(["confidence"]),
+            "source.object_pose": FeatureSpec(NAMES_POSE),
+            "source.hand_joints": FeatureSpec([f"j{j}_{a}" for j in range(NUM_JOINTS) for a in "xyz"]),
+            "source.hand_detected": FeatureSpec(["detected"]),
+            "source.pose_confidence": FeatureSpec(["confidence"]),
         }
         info = None
         if episodes:

@@ -67,7 +67,12 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     info = json.loads((out / "meta" / "info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 24
     assert info["features"]["observation.state"]["shape"] == [8]
-    assert info["features"]["observation.pose_confidence"]["shape"] == [1]
+    assert info["features"]["source.pose_confidence"]["shape"] == [1]
+    # Only what a robot supplies is an observation (lerobot's policies take every observation.* as robot state).
+    assert {k for k in info["features"] if k.startswith("observation.")} == {
+        "observation.state",
+        "observation.images.front",
+    }
     assert info["features"]["observation.images.front"]["dtype"] == "video"
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
     tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
@@ -83,6 +88,13 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     state = np.stack(data["observation.state"].to_numpy())
     action = np.stack(data["action"].to_numpy())
     assert np.allclose(action[:15], state[1:16]) and np.allclose(np.linalg.norm(state[:, 3:7], axis=1), 1.0, atol=1e-5)
+    for column in ("observation.state", "source.object_pose"):  # one quaternion sign along each episode
+        quats = np.stack(data[column].to_numpy())[:, 3:7]
+        same_episode = data["episode_index"].to_numpy()[1:] == data["episode_index"].to_numpy()[:-1]
+        assert (np.einsum("ij,ij->i", quats[1:], quats[:-1])[same_episode] > 0).all(), column
+    joints = np.stack(data["source.hand_joints"].to_numpy())
+    detected = data["source.hand_detected"].to_numpy() > 0.5
+    assert np.isfinite(joints[detected]).all() and np.isnan(joints[~detected]).all()
     stats = json.loads((out / "meta" / "stats.json").read_text())
     assert stats["observation.state"]["count"] == [32] and len(stats["observation.images.front"]["mean"]) == 3
     assert not list(tmp_path.glob(".dataset.partial-*"))
@@ -221,6 +233,11 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
         seen["second_episode_index"] == 1 and seen["image_shape"] == [3, 240, 320] and 0.05 < seen["image_mean"] < 0.95
     )
     assert seen["state_shape"] == [8]
+    assert seen["policy_features"] == {
+        "observation.state": "STATE",
+        "observation.images.front": "VISUAL",
+        "action": "ACTION",
+    }
 
 
 def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, tmp_path):

@@ -13,6 +13,7 @@ import sys
 os.environ["HF_HUB_OFFLINE"] = "1"
 
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.utils import dataset_to_policy_features
 
 root = sys.argv[1]
 dataset = LeRobotDataset(
@@ -35,6 +36,10 @@ print(
             "image_shape": list(image.shape),
             "image_mean": float(image.float().mean()),
             "state_shape": list(dataset[0]["observation.state"].shape),
+            "policy_features": {
+                k: str(v.type.name) for k, v in dataset_to_policy_features(dataset.meta.features).items()
+            },
+            "hand_joints_finite": bool(dataset[0]["source.hand_joints"].isfinite().all()),
         }
     )
 )

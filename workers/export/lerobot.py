@@ -56,13 +56,21 @@ class FeatureSpec:
 
 
 def _stats(values: np.ndarray) -> dict[str, list]:
+    """Per-dimension stats over the rows without a NaN (a feature's "not seen" frames); count is their number,
+    and a feature never seen in the episode has zeros (and count 0, so merging gives it no weight)."""
     v = values.astype(np.float64)
+    v = v[np.isfinite(v).all(axis=1)]
+    if not len(v):
+        v = np.zeros((1, values.shape[1]))
+        count = 0
+    else:
+        count = len(v)
     out = {
         "min": v.min(axis=0),
         "max": v.max(axis=0),
         "mean": v.mean(axis=0),
         "std": v.std(axis=0),
-        "count": np.array([len(v)]),
+        "count": np.array([count]),
     }
     for q in QUANTILES:
         out[f"q{int(round(q * 100)):02d}"] = np.quantile(v, q, axis=0)
@@ -81,6 +89,10 @@ def _merge_stats(per_episode: list[dict]) -> dict:
     """Dataset stats from episode stats: exact count / min / max / mean / std; quantiles count-weighted."""
     counts = np.array([s["count"][0] for s in per_episode], dtype=np.float64)
     out = {"count": [int(counts.sum())]}
+    if counts.sum() == 0:  # never seen in any episode: the zeros of each
+        return per_episode[0] | out
+    seen = counts > 0
+    per_episode, counts = [s for s, k in zip(per_episode, seen, strict=True) if k], counts[seen]
     means = np.array([s["mean"] for s in per_episode], dtype=np.float64)
     stds = np.array([s["std"] for s in per_episode], dtype=np.float64)
     w = (counts / counts.sum()).reshape(-1, *[1] * (means.ndim - 1))
