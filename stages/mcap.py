@@ -13,7 +13,7 @@ from pipeline.artifact import Artifact
 from pipeline.stage import PublishContext, Resources, Stage, StageParams, VideoContext
 from stages.anchor import FINAL
 from stages.compose import PAIRS
-from stages.decode import FRAMES
+from stages.decode import FRAMES, VIDEO
 from stages.feasibility import ROBOT, VERDICT
 from stages.hands import HANDS
 from stages.pointmap import POINTS
@@ -25,8 +25,8 @@ MCAP = Artifact("mcap", "video.mcap")
 
 class Mcap(Stage):
     name = "mcap"
-    version = "2"
-    inputs = (FRAMES, HANDS, POINTS, PAIRS, FINAL, ROBOT, VERDICT)
+    version = "3"
+    inputs = (FRAMES, VIDEO, HANDS, POINTS, PAIRS, FINAL, ROBOT, VERDICT)
     outputs = (MCAP,)
     Params = StageParams
     resources = Resources(num_cpus=0.5)
@@ -35,6 +35,7 @@ class Mcap(Stage):
         from workers.export.mcap_writer import VideoStreams, write_video_mcap
 
         frames = ctx.inputs.read_table(FRAMES, columns=["frame_index", "timestamp_s", "jpeg"])
+        video = ctx.inputs.read_table(VIDEO, columns=["fx", "fy", "cx", "cy", "width", "height"]).to_pylist()[0]
         trajectory = ctx.inputs.read_table(FINAL)
         hands = ctx.inputs.read_table(HANDS)
         points = ctx.inputs.read_table(POINTS, columns=["points_xyz_m"])
@@ -49,6 +50,8 @@ class Mcap(Stage):
             object_t_m=column_array(trajectory, "t_xyz_m", (3,)),
             joints_cam_m=column_array(hands, "joints_cam_m", (NUM_JOINTS, 3)),
             points=[np.asarray(p, np.float32) for p in points.column("points_xyz_m").to_pylist()],
+            intrinsics=(video["fx"], video["fy"], video["cx"], video["cy"]),
+            image_size=(video["width"], video["height"]),
             alpha=pairs.column("alpha").to_numpy(),
             joint_weights=column_array(pairs, "joint_weights", (NUM_JOINTS,)),
             base_cam=(np.array(camera.quat_xyzw), np.array(camera.t_xyz_m)),

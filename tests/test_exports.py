@@ -161,6 +161,7 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
             times.setdefault(channel.topic, []).append(message.log_time)
     assert topics == {
         "/camera/image": "foxglove.CompressedImage",
+        "/camera/calibration": "foxglove.CameraCalibration",
         "/tf/object": "foxglove.FrameTransform",
         "/tf/camera": "foxglove.FrameTransform",
         "/tf/eef": "foxglove.FrameTransform",
@@ -169,8 +170,21 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
         "/compose/fusion": "compose.Fusion",
         "/object/confidence": "compose.Confidence",
     }
-    assert counts["/compose/fusion"] == 15 and all(counts[t] == 16 for t in topics if t != "/compose/fusion")
+    assert counts["/compose/fusion"] == 15 and counts["/tf/camera"] == 1  # the static transform once
+    assert all(counts[t] == 16 for t in topics if t not in ("/compose/fusion", "/tf/camera"))
     assert times["/camera/image"] == [int(round(k / 24 * 1e9)) for k in range(16)]
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    with open(path, "rb") as f:
+        schema, _, message = next(make_reader(f).iter_messages(topics=["/camera/calibration"]))
+    assert schema.encoding == "protobuf"
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    calibration = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name)).FromString(message.data)
+    video = pd.read_parquet(next((finished_run.parent / "store" / "decode" / path.stem).rglob("video.parquet"))).iloc[0]
+    assert calibration.frame_id == "camera" and (calibration.width, calibration.height) == (video.width, video.height)
+    assert np.allclose(list(calibration.K), [video.fx, 0, video.cx, 0, video.fy, video.cy, 0, 0, 1])
 
 
 def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_path):

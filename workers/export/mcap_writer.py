@@ -2,8 +2,12 @@
 
 Topics (log time = the frame's video timestamp):
 - ``/camera/image``   CompressedImage (JPEG), frame ``camera``
+- ``/camera/calibration`` CameraCalibration (pinhole K and P of the stored frames, no distortion),
+  frame ``camera``, once per frame (Foxglove's image panel pairs it with the image to overlay the
+  3D topics on it)
 - ``/tf/object``      FrameTransform ``camera`` -> ``object`` (T_cam_obj)
-- ``/tf/camera``      FrameTransform ``base`` -> ``camera`` (T_base_cam), when retargeted
+- ``/tf/camera``      FrameTransform ``base`` -> ``camera`` (T_base_cam), when retargeted: static,
+  logged once at the first frame
 - ``/tf/eef``         FrameTransform ``base`` -> ``eef`` (T_base_eef), when retargeted
 - ``/hand/skeleton``  SceneUpdate with the 21-joint skeleton as a line list, frame ``camera``
 - ``/object/points``  PointCloud (float32 x, y, z), frame ``camera``
@@ -55,6 +59,8 @@ class VideoStreams:
     object_t_m: np.ndarray  # (T, 3)
     joints_cam_m: np.ndarray  # (T, 21, 3), NaN without a hand
     points: list[np.ndarray]  # per frame (K, 3) float32
+    intrinsics: tuple[float, float, float, float]  # fx, fy, cx, cy in pixels of the stored frames
+    image_size: tuple[int, int]  # width, height of the stored frames
     alpha: np.ndarray  # (T-1,)
     joint_weights: np.ndarray  # (T-1, 21)
     base_cam: tuple[np.ndarray, np.ndarray] | None = None  # (quat_xyzw, t) T_base_cam
@@ -91,6 +97,9 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
     context = foxglove.Context()
     with foxglove.open_mcap(tmp, allow_overwrite=True, context=context):
         image = ch.CompressedImageChannel("/camera/image", context=context)
+        calibration = ch.CameraCalibrationChannel("/camera/calibration", context=context)
+        fx, fy, cx, cy = (float(v) for v in s.intrinsics)
+        width, height = s.image_size
         tf_object = ch.FrameTransformChannel("/tf/object", context=context)
         skeleton = ch.SceneUpdateChannel("/hand/skeleton", context=context)
         cloud = ch.PointCloudChannel("/object/points", context=context)
@@ -111,9 +120,24 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
             image.log(
                 m.CompressedImage(timestamp=stamp(t), frame_id="camera", data=s.jpegs[k], format="jpeg"), log_time=ns
             )
+            calibration.log(
+                m.CameraCalibration(
+                    timestamp=stamp(t),
+                    frame_id="camera",
+                    width=int(width),
+                    height=int(height),
+                    distortion_model="plumb_bob",
+                    D=[0.0] * 5,
+                    K=[fx, 0.0, cx, 0.0, fy, cy, 0.0, 0.0, 1.0],
+                    R=[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                    P=[fx, 0.0, cx, 0.0, 0.0, fy, cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+                ),
+                log_time=ns,
+            )
             tf_object.log(transform(t, "camera", "object", s.object_quat_xyzw[k], s.object_t_m[k]), log_time=ns)
             if retargeted:
-                tf_camera.log(transform(t, "base", "camera", s.base_cam[0], s.base_cam[1]), log_time=ns)
+                if k == 0:
+                    tf_camera.log(transform(t, "base", "camera", s.base_cam[0], s.base_cam[1]), log_time=ns)
                 tf_eef.log(transform(t, "base", "eef", s.eef_quat_xyzw[k], s.eef_t_m[k]), log_time=ns)
             joints = s.joints_cam_m[k]
             lines = []
