@@ -82,7 +82,7 @@ def slow_down_where(
     steps = np.diff(times)
     near = np.convolve(off.astype(float), np.ones(2 * margin + 1), mode="same") > 0
     steps = np.where(near[:-1] | near[1:], 2.0 * steps, steps)
-    return retime(q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, least_steps_s=steps).times_s
+    return retime(q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, least_steps_s=steps)
 
 
 def assess(
@@ -142,7 +142,7 @@ def assess(
     retries = p.tracking_retries if p.retime else 0
     if p.retime:
         try:
-            times = retime(ik.q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, p.time_scale).times_s
+            times = retime(ik.q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, p.time_scale)
         except RetimingError as error:
             reasons.append(f"retiming failed: {error}")
             retries = 0

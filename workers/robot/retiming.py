@@ -12,8 +12,6 @@ robot starts and ends at rest. The result is the robot time of every frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 SAFETY = 0.95
@@ -30,16 +28,6 @@ class RetimingError(RuntimeError):
     """toppra found no parameterisation (numerically: the path is not differentiable enough)."""
 
 
-@dataclass(frozen=True)
-class Retiming:
-    times_s: np.ndarray  # (T,) robot time of each frame, from 0
-    slowdown: np.ndarray  # (T - 1,) robot time over demonstration time, per frame interval
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.times_s[-1])
-
-
 def retime(
     q: np.ndarray,
     timestamps: np.ndarray,
@@ -47,8 +35,8 @@ def retime(
     acceleration_limits: np.ndarray,
     time_scale: float = 1.0,
     least_steps_s: np.ndarray | None = None,
-) -> Retiming:
-    """Robot times of the frames of joint path ``q`` (T, dof) demonstrated at ``timestamps`` (T,).
+) -> np.ndarray:
+    """Robot times (T,), from 0, of the frames of joint path ``q`` (T, dof) demonstrated at ``timestamps`` (T,).
 
     ``time_scale`` is the least slowdown: 1 keeps the human's pace where the limits allow it.
     ``least_steps_s`` (T - 1,), when given, is the least robot time of each frame interval instead
@@ -84,5 +72,5 @@ def retime(
         raise RetimingError("toppra found no time parameterisation of the joint path within the Panda's limits")
     mean_rate = (path_rate[:-1] + path_rate[1:]) / 2.0
     grid_times = np.r_[0.0, np.cumsum(np.diff(grid) / np.maximum(mean_rate, 1e-12))]  # constant path acceleration
-    times = grid_times[::SUBDIVISIONS]
-    return Retiming(times_s=times, slowdown=np.diff(times) / np.diff(s))
+    times: np.ndarray = grid_times[::SUBDIVISIONS]
+    return times
