@@ -88,7 +88,8 @@ def test_shipped_configs_load(tmp_path):
     for path in paths:
         if path.name.startswith("train_") and "run" in yaml.safe_load(path.read_text()):
             config = load_train_config(str(path))
-            assert load_config(config.run).stages, path
+            for run in [config.run] if isinstance(config.run, str) else config.run:
+                assert load_config(run).stages, path
         else:
             assert load_config(str(path)).stages, path
     assert {p.name for p in paths} >= {
