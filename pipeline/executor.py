@@ -19,7 +19,7 @@ from pipeline import layout
 from pipeline.config import LoadedConfig
 from pipeline.plan import Plan, Slot
 from pipeline.runner import Outcome, StageRunner
-from pipeline.summary import Failure, RunSummary, StageCounters
+from pipeline.summary import Failure, RunSummary, StageCounters, add_verdict
 
 
 class Executor:
@@ -101,9 +101,7 @@ class InProcessExecutor(Executor):
 def record(summary: RunSummary, outcome: Outcome) -> None:
     counters = summary.stages[outcome.stage]
     if outcome.verdict is not None and outcome.state in ("done", "cached"):
-        summary.verdicts.setdefault(outcome.stage, {}).setdefault(outcome.verdict, []).append(
-            outcome.video_id or "(corpus)"
-        )
+        add_verdict(summary.verdicts, outcome.stage, outcome.verdict, outcome.video_id)
     if outcome.state == "done":
         counters.done += 1
         counters.seconds += outcome.seconds

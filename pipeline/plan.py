@@ -121,9 +121,10 @@ class Plan:
     def failure(self, slot: Slot) -> dict[str, Any] | None:
         return self.store.read_json(layout.join(slot.path, layout.FAILED_RECORD))
 
-    def state(self, slot: Slot) -> State:
-        if self.completion(slot) is not None:
-            return "done"
+    def state_and_record(self, slot: Slot) -> tuple[State, dict[str, Any] | None]:
+        """The slot's state and, when done, its completion record (one read of the store for both)."""
+        if (record := self.completion(slot)) is not None:
+            return "done", record
         if self.failure(slot) is not None:
-            return "failed"
-        return "pending"
+            return "failed", None
+        return "pending", None

@@ -7,17 +7,19 @@ now would find this cached", and a video whose source or parameters changed show
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Any
 
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
 from pipeline.config import LoadedConfig
 from pipeline.plan import Plan, Slot
 from pipeline.stage import StageSpec
-from pipeline.summary import Failure, StageStatus, StatusReport
+from pipeline.summary import Failure, StageStatus, StatusReport, add_verdict
 
 
-def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None, str]]:
-    """Every slot of the config as it is now, with its state: (stage, video id, slot, state).
+def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None, str, dict[str, Any] | None]]:
+    """Every slot of the config as it is now, with its state: (stage, video id, slot, state, completion
+    record when done).
 
     Per-video stages come first; a corpus-level stage's slot depends on which videos finished its
     inputs, so it follows them, with video id None, and is None ("pending") while no video has them.
@@ -25,16 +27,16 @@ def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None,
     done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
     for video in plan.videos:
         for name, video_slot in plan.video_slots(video).items():
-            state = plan.state(video_slot)
-            yield video_slot.spec, video.video_id, video_slot, state
+            state, record = plan.state_and_record(video_slot)
+            yield video_slot.spec, video.video_id, video_slot, state, record
             if state == "done":
                 done_keys[name][video.video_id] = video_slot.key
     corpus_keys: dict[str, str] = {}
     for spec in plan.graph.corpus_stages:
         inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
         slot = None if inputs is None else plan.corpus_slot(spec, inputs)
-        state = "pending" if slot is None else plan.state(slot)
-        yield spec, None, slot, state
+        state, record = ("pending", None) if slot is None else plan.state_and_record(slot)
+        yield spec, None, slot, state, record
         if slot is not None and state == "done":
             corpus_keys[spec.name] = slot.key
 
@@ -42,11 +44,11 @@ def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None,
 def collect_status(config: LoadedConfig) -> StatusReport:
     plan = Plan(config)
     report = StatusReport(videos=len(plan.videos), stages={s.name: StageStatus() for s in plan.graph.order})
-    for spec, _, slot, state in walk_slots(plan):
+    for spec, _, slot, state, record in walk_slots(plan):
         counts = report.stages[spec.name]
         setattr(counts, state, getattr(counts, state) + 1)
-        if state == "done" and slot is not None and (verdict := (plan.completion(slot) or {}).get("verdict")):
-            report.verdicts.setdefault(spec.name, {}).setdefault(verdict, []).append(slot.video_id or "(corpus)")
+        if record is not None and (verdict := record.get("verdict")) and slot is not None:
+            add_verdict(report.verdicts, spec.name, verdict, slot.video_id)
         if state == "failed" and slot is not None:
             record = plan.failure(slot) or {}
             report.failures.append(
@@ -61,6 +63,6 @@ def finished_artifacts(config: LoadedConfig, stage: str) -> dict[str, ArtifactDi
     plan = Plan(config)
     return {
         video_id or layout.CORPUS_SCOPE_DIR: plan.artifacts(slot)
-        for spec, video_id, slot, state in walk_slots(plan)
+        for spec, video_id, slot, state, _ in walk_slots(plan)
         if spec.name == stage and state == "done" and slot is not None
     }

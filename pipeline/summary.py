@@ -10,20 +10,29 @@ def plural(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
-def verdict_lines(verdicts: dict[str, dict[str, list[str]]]) -> list[str]:
-    """One line per stage with verdicts: counts, and the videos of each verdict but the most common."""
-    lines = []
-    for stage, by_verdict in verdicts.items():
-        ranked = sorted(by_verdict.items(), key=lambda item: (-len(item[1]), item[0]))
-        if len(ranked) == 1 and ranked[0][1] == ["(corpus)"]:
-            lines.append(f"{stage}: {ranked[0][0]}")
-            continue
-        parts = [f"{len(ranked[0][1])} {ranked[0][0]}"]
-        for verdict, videos in ranked[1:]:
-            shown = ", ".join(sorted(videos)[:8]) + (f" and {len(videos) - 8} more" if len(videos) > 8 else "")
-            parts.append(f"{len(videos)} {verdict} ({shown})")
-        lines.append(f"{stage}: {'; '.join(parts)}")
-    return lines
+Verdicts = dict[str, dict[str, list[str]]]
+"""``verdicts[stage][verdict]``: the videos (done or cached) with that verdict (``VideoContext.verdict``)."""
+CORPUS = "(corpus)"
+
+
+def add_verdict(verdicts: Verdicts, stage: str, verdict: str, video_id: str | None) -> None:
+    verdicts.setdefault(stage, {}).setdefault(verdict, []).append(video_id or CORPUS)
+
+
+def describe_verdicts(by_verdict: dict[str, list[str]]) -> str:
+    """One stage's verdicts in words: counts, and the videos of each verdict but the most common."""
+    ranked = sorted(by_verdict.items(), key=lambda item: (-len(item[1]), item[0]))
+    if len(ranked) == 1 and ranked[0][1] == [CORPUS]:
+        return ranked[0][0]
+    parts = [f"{len(ranked[0][1])} {ranked[0][0]}"]
+    for verdict, videos in ranked[1:]:
+        shown = ", ".join(sorted(videos)[:8]) + (f" and {len(videos) - 8} more" if len(videos) > 8 else "")
+        parts.append(f"{len(videos)} {verdict} ({shown})")
+    return "; ".join(parts)
+
+
+def verdict_lines(verdicts: Verdicts) -> list[str]:
+    return [f"{stage}: {describe_verdicts(by_verdict)}" for stage, by_verdict in verdicts.items()]
 
 
 @dataclass
@@ -56,8 +65,7 @@ class RunSummary:
     stages: dict[str, StageCounters]
     failures: list[Failure] = field(default_factory=list)
     seconds: float = 0.0
-    verdicts: dict[str, dict[str, list[str]]] = field(default_factory=dict)
-    """``verdicts[stage][verdict]``: the videos (done or cached) with that verdict (``VideoContext.verdict``)."""
+    verdicts: Verdicts = field(default_factory=dict)
 
     @property
     def all_cached(self) -> bool:
@@ -101,7 +109,7 @@ class StatusReport:
     videos: int
     stages: dict[str, StageStatus]
     failures: list[Failure] = field(default_factory=list)
-    verdicts: dict[str, dict[str, list[str]]] = field(default_factory=dict)
+    verdicts: Verdicts = field(default_factory=dict)
 
     def render(self) -> str:
         lines = [plural(self.videos, "video"), f"{'stage':<14}{'done':>6}{'failed':>8}{'pending':>9}"]

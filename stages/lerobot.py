@@ -40,6 +40,7 @@ from stages.mask import MASKS, read_masks
 from workers.export.lerobot import Episode
 from workers.formats import EpisodeRecord, ExportRecord, FeasibilityVerdict, column_array
 from workers.geometry.hand import NUM_JOINTS
+from workers.geometry.rotations import continuous_quaternions
 from workers.tracks import Frames
 
 DATASET = Artifact("lerobot", "dataset/")
@@ -78,16 +79,6 @@ def export_frames(
     return lambda: [
         letterbox(frames.image(int(k)), width, height) for k in (range(len(frames)) if picks is None else picks)
     ]
-
-
-def continuous_quaternions(quats: np.ndarray) -> np.ndarray:
-    """(T, 4) quaternions with each one's sign chosen to agree with the one before (q and -q are the same
-    rotation; a per-frame w >= 0 convention makes a smooth turn through 180 degrees jump)."""
-    out = np.array(quats, dtype=np.float64, copy=True)
-    for t in range(1, len(out)):
-        if float(out[t] @ out[t - 1]) < 0.0:
-            out[t] = -out[t]
-    return out
 
 
 def resample_indices(timestamps: np.ndarray, fps: int) -> np.ndarray:

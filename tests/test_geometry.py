@@ -207,3 +207,14 @@ def test_umeyama_recovers_a_similarity(seed, scale):
     assert abs(s - scale) < 1e-8 * scale and np.allclose(r, rotation, atol=1e-8) and np.allclose(t, shift, atol=1e-7)
     s1, _, _ = umeyama(points, points @ rotation.T + shift, with_scale=False)
     assert s1 == 1.0
+
+
+def test_continuous_quaternions_keep_one_sign_through_a_half_turn():
+    from workers.geometry.rotations import continuous_quaternions, matrix_to_quat
+
+    turn = Rotation.from_euler("z", np.linspace(0.0, 340.0, 35)[:, None], degrees=True).as_matrix()
+    canonical = matrix_to_quat(turn)  # w >= 0: jumps where the turn passes 180 degrees
+    assert (np.sum(canonical[1:] * canonical[:-1], axis=1) < 0).any()
+    smooth = continuous_quaternions(canonical)
+    assert (np.sum(smooth[1:] * smooth[:-1], axis=1) > 0).all()
+    assert np.allclose(np.abs(np.sum(smooth * canonical, axis=1)), 1.0) and np.allclose(smooth[0], canonical[0])

@@ -14,7 +14,7 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
-from pipeline.summary import StatusReport, verdict_lines
+from pipeline.summary import StatusReport, describe_verdicts
 from workers.formats import VideoReport
 
 FIGURES = ("trajectory.png", "alpha.png", "weights.png")
@@ -65,7 +65,7 @@ def write_report(
         per = f"{t['seconds'] / t['done']:.2f}" if t.get("done") else ""
         fps = f"{t['frames'] / t['seconds']:.1f}" if t.get("seconds") and t.get("frames") else ""
         last = latest.get(name, {})
-        outcome = verdict_lines({name: status.verdicts[name]})[0].split(": ", 1)[1] if name in status.verdicts else ""
+        outcome = describe_verdicts(status.verdicts[name]) if name in status.verdicts else ""
         rows.append(
             f"<tr><td class=l>{_e(name)}</td><td>{counts.done}</td><td>{counts.pending}</td><td>{counts.failed}</td>"
             + "".join(f"<td>{last.get(k, '')}</td>" for k in ("done", "cached", "failed", "blocked"))

@@ -49,6 +49,16 @@ def rotation_angle(matrix: np.ndarray) -> np.ndarray:
     return np.arctan2(sin, cos)
 
 
+def continuous_quaternions(quats: np.ndarray) -> np.ndarray:
+    """(T, 4) quaternions with each one's sign chosen to agree with the one before (q and -q are the same
+    rotation; a per-frame w >= 0 convention makes a smooth turn through 180 degrees jump)."""
+    quats = np.asarray(quats, dtype=np.float64)
+    flips = np.sum(quats[1:] * quats[:-1], axis=-1) < 0.0
+    signs = np.cumprod(np.r_[1.0, np.where(flips, -1.0, 1.0)])
+    out: np.ndarray = quats * signs[:, None]
+    return out
+
+
 def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """Spherical linear interpolation along the shortest arc, batched over leading axes.
 

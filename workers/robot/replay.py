@@ -16,7 +16,6 @@ from workers.robot.panda import EEF_SITE, PandaKinematics
 class Replay:
     position_error_m: np.ndarray  # (T,) per frame
     rotation_error_rad: np.ndarray  # (T,)
-    positions: np.ndarray  # (T, 3) reached at the control step nearest each frame, base frame
 
 
 def control_targets(
@@ -59,12 +58,11 @@ def replay(
     base_pos, base_rot = data.xpos[base].copy(), data.xmat[base].reshape(3, 3).copy()
     rotvecs = Rotation.from_matrix(rotations).as_rotvec()
     count = len(ticks_s)
-    pos_err, rot_err, reached = np.zeros(count), np.zeros(count), np.zeros((count, 3))
+    pos_err, rot_err = np.zeros(count), np.zeros(count)
     for k in range(count):
         env.step(np.concatenate([positions[k], rotvecs[k], [gripper]]))
         p = base_rot.T @ (data.site_xpos[site] - base_pos)
         r = base_rot.T @ data.site_xmat[site].reshape(3, 3)
-        reached[k] = p
         pos_err[k] = np.linalg.norm(p - positions[k])
         rot_err[k] = np.linalg.norm(Rotation.from_matrix(rotations[k] @ r.T).as_rotvec())
     # Each control step belongs to the frame nearest in time; a frame without one takes its nearest step's.
@@ -76,4 +74,4 @@ def replay(
     nearest = np.clip(np.searchsorted(ticks_s, times_s), 0, count - 1)
     empty = ~np.isfinite(frame_pos)
     frame_pos[empty], frame_rot[empty] = pos_err[nearest[empty]], rot_err[nearest[empty]]
-    return Replay(frame_pos, frame_rot, reached[nearest])
+    return Replay(frame_pos, frame_rot)
