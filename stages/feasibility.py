@@ -27,6 +27,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from pipeline.artifact import Artifact
 from pipeline.stage import Resources, Stage, StageError, StageParams, VideoContext
 from stages.anchor import WORLD
@@ -39,6 +41,19 @@ VERDICT = Artifact("feasibility", "feasibility.json", FeasibilityVerdict)
 
 class FeasibilityStageParams(StageParams, FeasibilityParams):
     """The stage's config section: ``workers.robot.feasibility.FeasibilityParams``."""
+
+
+def check_increasing(video_id: str, frames: np.ndarray, timestamps: np.ndarray) -> None:
+    """Retiming and the joint rates need frame times that increase; say where they do not."""
+    steps = np.diff(np.asarray(timestamps, np.float64))
+    if not (np.isfinite(steps).all() and (steps > 0).all()):
+        row = int(np.flatnonzero(~(steps > 0))[0]) + 1
+        raise StageError(
+            "bad_timestamps",
+            f"{video_id}: the trajectory's timestamp_s does not increase at frame {int(frames[row])} "
+            f"({timestamps[row - 1]!r} then {timestamps[row]!r}); the frame times come from decode "
+            "(the video's presentation times): re-encode the video or fix its timestamps, then rerun",
+        )
 
 
 class Feasibility(Stage):
@@ -76,11 +91,13 @@ class Feasibility(Stage):
         table = ctx.inputs.read_table(WORLD)
         if len(table) < 2:
             raise StageError("too_short", f"the trajectory has {len(table)} frames; feasibility needs at least 2")
+        frames, timestamps = table.column("frame_index").to_numpy(), table.column("timestamp_s").to_numpy()
+        check_increasing(ctx.video.video_id, frames, timestamps)
         robot, verdict = assess(
             self.kinematics,
             self.env_for,
-            table.column("frame_index").to_numpy(),
-            table.column("timestamp_s").to_numpy(),
+            frames,
+            timestamps,
             quat_to_matrix(column_array(table, "quat_xyzw", (4,))),
             column_array(table, "t_xyz_m", (3,)),
             self.params,

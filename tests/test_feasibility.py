@@ -114,3 +114,16 @@ def test_robosuite_prints_nothing_to_the_console():
     code = "from workers.robot.panda import make_env; make_env(20.0).close()"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
     assert "robosuite" not in result.stdout + result.stderr, result.stdout + result.stderr
+
+
+def test_frame_times_that_do_not_increase_fail_the_video_with_where():
+    from pipeline.stage import StageError
+    from stages.feasibility import check_increasing
+
+    check_increasing("clip", np.arange(4), np.arange(4) / FPS)
+    for bad in ([0.0, 0.1, 0.1, 0.2], [0.0, 0.1, float("nan"), 0.3]):
+        with pytest.raises(
+            StageError, match=r"clip: the trajectory's timestamp_s does not increase at frame 2"
+        ) as error:
+            check_increasing("clip", np.arange(4), np.array(bad))
+        assert error.value.code == "bad_timestamps"
