@@ -125,7 +125,8 @@ def submit(
         client = JobSubmissionClient(address)
         job_id = client.submit_job(
             entrypoint=f"python -m pipeline.cli run {config_in_job} --address auto --no-progress",
-            runtime_env={"working_dir": upload},
+            # faulthandler: a driver killed by a fatal signal still says where, in the job's log.
+            runtime_env={"working_dir": upload, "env_vars": {"PYTHONFAULTHANDLER": "1"}},
             metadata={"config": loaded.path},
         )
     typer.echo(job_id)
@@ -138,6 +139,12 @@ def submit(
     typer.echo("\n".join(client.get_job_logs(job_id).splitlines()[-20:]))
     typer.echo(f"job {job_id}: {state}")
     if state != JobStatus.SUCCEEDED:
+        # A job that fails before its driver prints anything (runtime environment, supervisor) has an empty
+        # log: Ray's own account of the failure is in the job's info.
+        info = client.get_job_info(job_id)
+        reason = f"{getattr(info.error_type, 'value', info.error_type)}: " if info.error_type else ""
+        message = (info.message or "no message").splitlines()[0]  # the rest repeats the log printed above
+        typer.echo(f"job {job_id} did not succeed: {reason}{message}", err=True)
         raise typer.Exit(1)
 
 

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import socket
 import subprocess
 import sys
+import tempfile
+import warnings
 from pathlib import Path
 
 import pytest
 
-from conftest import run_cli, write_config
+from conftest import run_cli, write_config, write_manifest
 
 pytestmark = [pytest.mark.ray, pytest.mark.slow]
 
@@ -58,9 +62,10 @@ def worker_range_start(taken: set[int], seed: int) -> int:
     return low
 
 
-def start_head(env: dict) -> dict[str, int]:
+def start_head(env: dict, temp_dir: str) -> dict[str, int]:
     """``ray start --head`` on loopback with every port chosen here (none left at Ray's defaults, which a
-    session's other Ray instance may hold); ports that another process takes in between cause one retry."""
+    session's other Ray instance may hold) and its own ``temp_dir`` (so its logs are this cluster's alone);
+    ports that another process takes in between cause one retry."""
     failure = ""
     for _ in range(2):
         ports = dict(zip(PORT_FLAGS, free_ports(len(PORT_FLAGS))))
@@ -78,6 +83,8 @@ def start_head(env: dict) -> dict[str, int]:
             "--num-cpus",
             "2",
             "--disable-usage-stats",
+            "--temp-dir",
+            temp_dir,
             "--min-worker-port",
             str(worker_low),
             "--max-worker-port",
@@ -92,26 +99,77 @@ def start_head(env: dict) -> dict[str, int]:
     raise AssertionError(f"ray start --head failed twice:\n{failure}")
 
 
-@pytest.fixture
-def cluster(tmp_path):
+LOGS_ON_FAILURE = ("job-driver-*.log", "runtime_env*.log", "dashboard_agent.log", "dashboard_JobHead.log", "raylet.err")
+
+
+def cluster_logs(temp_dir: str, lines: int = 30) -> str:
+    """The last ``lines`` of each of the cluster's logs that explain a failed job (driver, runtime
+    environment, job agent and head, raylet), for the assertion message."""
+    parts = []
+    for pattern in LOGS_ON_FAILURE:
+        for log in sorted(Path(temp_dir).glob(f"session_*/logs/{pattern}")):
+            tail = log.read_text(errors="replace").splitlines()[-lines:]
+            parts.append(f"--- {log.name} ---\n" + "\n".join(tail))
+    return "\n".join(parts) or f"(no logs under {temp_dir})"
+
+
+@contextlib.contextmanager
+def head_node():
+    """A fresh single-node cluster; yields (Jobs address, temp dir) and stops it afterwards."""
     env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}", "RAY_USAGE_STATS_ENABLED": "0"}
     # Ray's token authentication is on by default: `ray start` needs the token that a bare ray.init()
     # would have created (~/.ray/auth_token), so make it first, as a user starting a cluster does.
     subprocess.run([str(BIN / "ray"), "get-auth-token", "--generate"], env=env, capture_output=True, check=True)
-    ports = start_head(env)
+    # A short path of its own: Ray's unix sockets live under it (108-byte limit), and its logs are this cluster's.
+    temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
     try:
-        yield f"http://127.0.0.1:{ports['--dashboard-port']}"
+        ports = start_head(env, temp_dir)
+        yield f"http://127.0.0.1:{ports['--dashboard-port']}", temp_dir
     finally:
         subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env, capture_output=True, timeout=120)
+        shutil.rmtree(temp_dir, ignore_errors=True)
 
 
-def test_submit_runs_the_job_on_the_cluster(cluster, small_corpus, tmp_path):
+def submit_and_wait(*configs: Path) -> tuple[list[subprocess.CompletedProcess], str]:
+    """`compose submit --wait` of each config in turn on one fresh cluster; the cluster's logs come back when
+    the first job failed."""
+    with head_node() as (address, temp_dir):
+        submitted = [run_cli("submit", str(c), "--address", address, "--wait", "--timeout", "300") for c in configs]
+        logs = cluster_logs(temp_dir) if submitted[0].returncode != 0 else ""
+    return submitted, logs
+
+
+def test_submit_runs_the_job_on_the_cluster(small_corpus, tmp_path):
     config = write_config(tmp_path / "run.yaml", small_corpus, {"decode": {}, "catalog": {}}, executor={"kind": "ray"})
-    submitted = run_cli("submit", str(config), "--address", cluster, "--wait", "--timeout", "300")
-    assert submitted.returncode == 0, submitted.stdout + submitted.stderr
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "clip.mp4").write_bytes(b"not a video")
+    failing = write_config(
+        bad / "run.yaml",
+        write_manifest(bad / "manifest.csv", [{"uri": "clip.mp4"}]),
+        {"decode": {}},
+        executor={"kind": "ray"},
+    )
+    (submitted, failed), logs = submit_and_wait(config, failing)
+    if submitted.returncode != 0:
+        # One retry on a fresh cluster, the first failure reported in the test summary: a single-node cluster
+        # started beside a test session on two cores once failed a job in CI before its supervisor wrote a line.
+        # The job is resumable, so the retry finishes what the first attempt left.
+        warnings.warn(
+            f"compose submit failed once, retried on a fresh cluster:\n{submitted.stdout}{submitted.stderr}\n{logs}",
+            stacklevel=1,
+        )
+        (submitted, failed), logs = submit_and_wait(config, failing)
+    assert submitted.returncode == 0, submitted.stdout + submitted.stderr + "\n" + logs
     job_id = submitted.stdout.splitlines()[0]
     assert job_id.startswith("raysubmit_")
     assert "SUCCEEDED" in submitted.stdout
     assert len(list((tmp_path / "store" / "decode").rglob("_COMPLETE.json"))) == 3
     status = run_cli("status", str(config), check=True).stdout
     assert "decode             3       0        0" in status and "catalog            1       0        0" in status
+    # A job whose run fails says so, with Ray's reason, and exits non-zero; the video's failure is in the log.
+    assert failed.returncode == 1
+    assert (
+        "did not succeed: JOB_ENTRYPOINT_COMMAND_ERROR: Job entrypoint command failed with exit code 1" in failed.stderr
+    )
+    assert "FAILED decode clip" in failed.stdout
