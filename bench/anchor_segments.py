@@ -5,8 +5,9 @@ selection corpora only; docs/method.md).
     python bench/anchor_segments.py configs/protocol/selection.yaml \\
         --every 6 --out runs/protocol/anchor_segments_selection.csv
 
-The run must have finished compose (the anchor stage need not have run). Rows: video, family, start, end,
-chained_deg, direct_deg (errors of the segment's rotation), proposed_deg (the correction the direct
+The run must have finished compose (the anchor stage need not have run). Rows: run (the config's name:
+video ids repeat across corpora), video, family, start, end, chained_deg, direct_deg (errors of the
+segment's rotation), direct_icp_deg (the error of ICP's alone), proposed_deg (the correction the direct
 estimate asks for), the part of each error about the blind axis, and the gate's evidence.
 """
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 
 import numpy as np
 
@@ -24,7 +26,7 @@ from stages.compose import CHECKPOINT_KEY, INFO, NETWORK_INPUTS, PAIRS, TRAJECTO
 from workers.compose.checkpoint import load_model
 from workers.compose.confidence import ConfidenceParams
 from workers.compose.inference import direct_rotations
-from workers.compose.object_cue import ObjectCueParams
+from workers.compose.object_cue import ObjectCueParams, object_rotations
 from workers.datasets.gt_corpus import GroundTruth
 from workers.formats import ComposeInfo, column_array
 from workers.geometry.anchoring import segments
@@ -41,6 +43,7 @@ def segment_rows(
     from workers.compose.evidence import frame_evidence
 
     plan = Plan(load_config(config_path))
+    run = os.path.splitext(os.path.basename(config_path))[0]
     rows: list[dict] = []
     pair_rows: list[dict] = []
     models: dict[str, object] = {}
@@ -75,6 +78,7 @@ def segment_rows(
                 true = r_gt[i + 1] @ r_gt[i].T
                 pair_rows.append(
                     {
+                        "run": run,
                         "video": video.video_id,
                         "frame": i,
                         "error_deg": float(np.degrees(rotation_angle(fused[i] @ true.T))),
@@ -92,6 +96,7 @@ def segment_rows(
             continue
         init = np.stack([chained[e] @ chained[s].T for s, e in spans])
         direct = direct_rotations(model, inputs, spans, init)
+        icp_only = object_rotations(inputs.points, spans, ObjectCueParams(), init=init).rotations
         for k, (s, e) in enumerate(spans):
             if not (truth.valid[s] and truth.valid[e]):
                 continue
@@ -102,12 +107,16 @@ def segment_rows(
             axis = ev.blind_axis if ev.blind_axis is not None else np.zeros(3)
             rows.append(
                 {
+                    "run": run,
                     "video": video.video_id,
                     "family": object_phrase(video.prompt) or "unknown",
                     "start": s,
                     "end": e,
                     "chained_deg": float(np.degrees(np.linalg.norm(chained_error))),
                     "direct_deg": float(np.degrees(np.linalg.norm(direct_error))),
+                    "direct_icp_deg": (
+                        float(np.degrees(rotation_angle(icp_only[k] @ true.T))) if ev.object_ok else np.nan
+                    ),
                     "proposed_deg": float(np.degrees(rotation_angle(direct.rotations[k] @ init[k].T))),
                     "chained_blind_deg": float(np.degrees(abs(chained_error @ axis))),
                     "direct_blind_deg": float(np.degrees(abs(direct_error @ axis))),

@@ -19,6 +19,7 @@ executor:
     hands: {concurrency: 8, batch_size: 1}
     compose: {concurrency: 4, num_gpus: 0.5, batch_size: 1}
     feasibility: {concurrency: 8, batch_size: 1}
+    robot_view: {concurrency: 8, batch_size: 1}
 stages:                    # real footage: the weight-free mask, metric depth on GPUs, MediaPipe hands
   decode: {max_frames: 300, long_side: 640}
   mask: {min_area_px: 100, backend: {name: classical}}
@@ -31,6 +32,7 @@ stages:                    # real footage: the weight-free mask, metric depth on
   compose: {checkpoint: null, device: auto}
   anchor: {every: 6}
   feasibility: {time_scale: 1.0}
+  robot_view: {}
   mcap: {}
   report: {}
   catalog: {}

@@ -38,6 +38,10 @@ stages:
     time_scale: 1.0      # the robot's fastest pace: the video's (retiming slows it where the Panda must)
     retime: true         # toppra, within the joint velocity / acceleration limits (docs/method.md)
     dynamic: true        # also replay with robosuite's OSC_POSE controller
+  robot_view:
+    fps: 20              # robot time steps per second: the dataset's frames (20: the OSC control rate)
+    camera: frontview    # a camera of robosuite's Lift scene, or placement (the video's viewpoint)
+    image_size: [320, 240]
   mcap: {}
   report: {}
   lerobot:

@@ -1,19 +1,24 @@
 """lerobot: the corpus as a LeRobot v3.0 dataset (a corpus-level stage; ``compose export lerobot``).
 
-One episode per video whose feasibility check passed (``include_failed`` adds the others). Per frame:
-``observation.state`` = end-effector pose in the robot base frame (position m, quaternion xyzw) and
-the gripper command (1 closed, -1 open) by default, or the 7 joint positions and the gripper with
-``state: joints``; ``action[t]`` = ``observation.state[t + 1]`` (the commanded target of the next
-step; the last frame holds). Only the robot's state is an ``observation.*`` vector: lerobot's
-policies take every ``observation.*`` vector as robot state, and a robot cannot supply the human
-video's cues. Those go under ``source.*`` (which policies leave alone): ``source.object_pose``
+One episode per video whose feasibility check passed (``include_failed`` adds the others), on robot time:
+its frames are ``robot_view``'s steps k / fps along the retimed path, so the episode plays at the pace the
+robot can execute, not the video's. Per frame: ``observation.state`` = end-effector pose in the robot
+base frame (position m, quaternion xyzw) and the gripper command (1 closed, -1 open) by default, or the
+7 joint positions and the gripper with ``state: joints``; ``action[t]`` = ``observation.state[t + 1]``
+(the commanded target of the next step; the last frame holds); ``observation.images.robot`` = the
+rendered robot camera view. Only the robot's own state and camera are ``observation.*`` features:
+lerobot's policies take every ``observation.*`` vector as robot state and every video feature as an
+image input, and a robot supplies neither the human video nor its cues. The cues go under ``source.*``
+(which policies leave alone), from the video frame each step replays: ``source.object_pose``
 (T_cam_obj: position m, quaternion xyzw), ``source.hand_joints`` (21 x 3 camera metres, NaN without a
-hand), ``source.hand_detected`` and ``source.pose_confidence`` (the anchor's per-frame confidence,
-0..1: how far the object pose can be trusted). Quaternions keep one sign along an episode (the sign
-that makes consecutive ones agree), so a smooth turn is a smooth curve. The source frames are
-``observation.images.<camera>`` (H.264, letterboxed to ``image_size``). The task string is the
-video's prompt. ``min_confident_share`` skips videos with too few confident frames (naming what
-drives their error); ``cut_to_confident`` exports each video's longest confident run only.
+hand), ``source.hand_detected`` and ``source.pose_confidence`` (the anchor's per-frame confidence, 0..1:
+how far the object pose can be trusted). The human video itself is written beside the features
+(``source/video/episode_XXXXXX.mp4``, letterboxed to ``image_size``, frame k the video frame step k
+replays; ``source_video: false`` leaves it out). Quaternions keep one sign along an episode (the sign
+that makes consecutive ones agree), so a smooth turn is a smooth curve. The task string is the video's
+prompt. ``min_confident_share`` skips videos with too few confident frames (naming what drives their
+error); ``cut_to_confident`` exports only the steps that replay each video's longest confident run.
+``meta/info.json`` also holds ``cameras``: the robot camera's name and vertical field of view.
 
 Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
 (``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
@@ -34,25 +39,27 @@ from pipeline.stage import CorpusContext, PublishContext, PublishError, Resource
 from pipeline.summary import plural
 from stages.anchor import FINAL
 from stages.decode import FRAMES, VIDEO, read_frames
-from stages.feasibility import ROBOT, VERDICT
+from stages.feasibility import VERDICT
 from stages.hands import HANDS, read_hands
-from stages.mask import MASKS, read_masks
-from workers.export.lerobot import Episode
-from workers.formats import EpisodeRecord, ExportRecord, FeasibilityVerdict, column_array
+from stages.robot_view import ROBOT_VIEW, ROBOT_VIEW_INFO
+from workers.export.lerobot import Episode, Frames
+from workers.formats import EpisodeRecord, ExportRecord, FeasibilityVerdict, RobotViewInfo, column_array
 from workers.geometry.hand import NUM_JOINTS
 from workers.geometry.rotations import continuous_quaternions
-from workers.tracks import Frames
+from workers.tracks import Frames as VideoFrames
 
 DATASET = Artifact("lerobot", "dataset/")
 EXPORT = Artifact("lerobot", "export.json", ExportRecord)
 NAMES_POSE = ["x", "y", "z", "qx", "qy", "qz", "qw"]
+IMAGE_KEY = "observation.images.robot"
+SOURCE_VIDEO = "video"
 
 
 class LeRobotParams(StageParams):
     include_failed: bool = Field(False, description="also export videos whose feasibility check failed")
     state: Literal["eef_pose", "joints"] = Field("eef_pose", description="what observation.state and action hold")
-    camera: str = Field("front", description="camera name: the video feature is observation.images.<camera>")
     image_size: tuple[int, int] = Field((320, 240), description="exported frame size (width, height), letterboxed")
+    source_video: bool = Field(True, description="write the human video beside the features (source/video/)")
     default_task: str = Field("manipulate the object", description="task string of videos without a prompt")
     min_confident_share: float = Field(
         0.0, ge=0, le=1, description="skip a video with a smaller share of confident frames (anchor confidence >= 0.5)"
@@ -72,50 +79,21 @@ def letterbox(image: np.ndarray, width: int, height: int) -> np.ndarray:
     return out
 
 
-def export_frames(
-    frames: Frames, width: int, height: int, picks: np.ndarray | None = None
-) -> Callable[[], list[np.ndarray]]:
-    """A loader of the video's frames (``picks`` of them) letterboxed to the export size, run at writing."""
-    return lambda: [
-        letterbox(frames.image(int(k)), width, height) for k in (range(len(frames)) if picks is None else picks)
-    ]
+def decoded(jpegs: list[bytes]) -> Frames:
+    """A loader of JPEG-encoded images."""
+    from workers.formats import decode_frame
+
+    return lambda: [decode_frame(data) for data in jpegs]
 
 
-def resample_indices(timestamps: np.ndarray, fps: int) -> np.ndarray:
-    """For each tick k / fps from the first frame's time to the last's, the frame nearest it: the identity for a
-    clip at ``fps``; for variable frame rate (or another rate) the frames that put each one at its true time."""
-    times = np.asarray(timestamps, np.float64)
-    ticks = times[0] + np.arange(int(np.floor((times[-1] - times[0]) * fps + 0.5)) + 1) / fps
-    right = np.clip(np.searchsorted(times, ticks), 1, len(times) - 1)
-    earlier = ticks - times[right - 1] <= times[right] - ticks + 1e-9  # a tie goes to the earlier frame
-    picks: np.ndarray = np.where(earlier, right - 1, right)
-    return picks
+def picked(frames: VideoFrames, rows: np.ndarray) -> Frames:
+    """A loader of the video's frames at ``rows``."""
+    return lambda: [frames.image(int(k)) for k in rows]
 
 
-def at_rate(episode: Episode, fps: int, image_size: tuple[int, int]) -> Episode:
-    """The episode on the dataset's time base (dataset time is frame_index / fps): resampled to ``fps`` when its
-    frame times are not already k / fps, and with ``action[t] = observation.state[t + 1]``."""
-    from dataclasses import replace
-
-    timestamps = episode.source["timestamps"]
-    picks = resample_indices(timestamps, fps) if len(timestamps) > 1 else np.arange(len(timestamps))
-    resampled = len(picks) != len(timestamps) or bool((picks != np.arange(len(timestamps))).any())
-    vectors = {name: values[picks] for name, values in episode.vectors.items()}
-    state = vectors["observation.state"]
-    vectors["action"] = np.vstack([state[1:], state[-1:]])
-    frames = episode.source["frames"]
-    first = int(episode.source.get("first_frame", 0))
-    source = {k: v for k, v in episode.source.items() if k not in ("timestamps", "frames")} | {"resampled": resampled}
-    return replace(episode, vectors=vectors, frames=export_frames(frames, *image_size, picks + first), source=source)
-
-
-def cut(episode: Episode, start: int, stop: int) -> Episode:
-    """The episode's frames [start, stop) only (its source frames are picked from ``start`` on)."""
-    from dataclasses import replace
-
-    vectors = {name: values[start:stop] for name, values in episode.vectors.items()}
-    source = episode.source | {"timestamps": episode.source["timestamps"][start:stop], "first_frame": start}
-    return replace(episode, vectors=vectors, source=source)
+def letterboxed(images: Callable[[], list[np.ndarray]], width: int, height: int) -> Frames:
+    """A loader of ``images`` letterboxed to the export size, run when the episode is written."""
+    return lambda: [letterbox(image, width, height) for image in images()]
 
 
 def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarray, float, str | None]:
@@ -136,7 +114,7 @@ class LeRobot(Stage):
     name = "lerobot"
     version = "4"
     scope = "corpus"
-    inputs = (FRAMES, VIDEO, MASKS, HANDS, FINAL, ROBOT, VERDICT)
+    inputs = (FRAMES, VIDEO, HANDS, FINAL, VERDICT, ROBOT_VIEW, ROBOT_VIEW_INFO)
     outputs = (DATASET, EXPORT)
     Params = LeRobotParams
     resources = Resources(num_cpus=1.0)
@@ -144,14 +122,14 @@ class LeRobot(Stage):
 
     def process_corpus(self, ctx: CorpusContext) -> None:
         from workers.compose.confidence import longest_run
-        from workers.export.gripper import gripper_command, holding
         from workers.export.lerobot import FeatureSpec, write_lerobot
 
         p = self.params
+        width, height = p.image_size
         exported: list[str] = []
         skipped: dict[str, str] = {}
         episodes: list[Episode] = []
-        rates = []
+        cameras: set[str] = set()
         for video in sorted(ctx.videos, key=lambda v: v.video_id):
             vid = video.video_id
             if missing := ctx.missing(vid):
@@ -162,60 +140,73 @@ class LeRobot(Stage):
             if not verdict.passed and not p.include_failed:
                 skipped[vid] = "feasibility failed: " + "; ".join(verdict.reasons)
                 continue
-            robot = inputs.read_table(ROBOT)
             trajectory = inputs.read_table(FINAL)
             confidence, share, short = confidence_verdict(trajectory, p.min_confident_share)
             if short:
                 skipped[vid] = short
                 continue
+            view = inputs.read_table(ROBOT_VIEW)
+            times = view.column("timestamp_s").to_numpy()
+            # Each robot step replays one video frame: its row in the per-frame tables.
+            rows = np.searchsorted(trajectory.column("frame_index").to_numpy(), view.column("frame_index").to_numpy())
             keep = longest_run(confidence) if p.cut_to_confident else (0, len(trajectory))
-            if keep[1] - keep[0] < 2:
+            steps = np.flatnonzero((rows >= keep[0]) & (rows < keep[1]))
+            if len(steps) < 2:
                 skipped[vid] = "confidence: no two consecutive confident frames to cut to"
                 continue
-            hands = read_hands(inputs)
-            joints_px = np.nan_to_num(hands.joints_px)
-            gripper = gripper_command(holding(read_masks(inputs).masks, joints_px, hands.detected))[:, None]
+            steps = np.arange(steps[0], steps[-1] + 1)
+            rows = rows[steps]
+            cameras.add(inputs.read_json(ROBOT_VIEW_INFO, RobotViewInfo).model_dump_json())
+            gripper = view.column("gripper").to_numpy()[steps, None].astype(np.float64)
             if p.state == "joints":
-                state = np.hstack([column_array(robot, "joint_pos_rad", (7,)), gripper])
+                state = np.hstack([column_array(view, "joint_pos_rad", (7,))[steps], gripper])
             else:
-                eef_quat = continuous_quaternions(column_array(robot, "eef_quat_xyzw", (4,)))
-                state = np.hstack([column_array(robot, "eef_t_xyz_m", (3,)), eef_quat, gripper])
+                eef_quat = continuous_quaternions(column_array(view, "eef_quat_xyzw", (4,))[steps])
+                state = np.hstack([column_array(view, "eef_t_xyz_m", (3,))[steps], eef_quat, gripper])
             object_pose = np.hstack(
                 [
-                    column_array(trajectory, "t_xyz_m", (3,)),
-                    continuous_quaternions(column_array(trajectory, "quat_xyzw", (4,))),
+                    column_array(trajectory, "t_xyz_m", (3,))[rows],
+                    continuous_quaternions(column_array(trajectory, "quat_xyzw", (4,))[rows]),
                 ]
             )
-            joints = np.where(hands.detected[:, None, None], hands.joints_cam, np.nan).reshape(len(hands), -1)
-            timestamps = trajectory.column("timestamp_s").to_numpy()
-            if len(timestamps) > 1:
-                rates.append(1.0 / float(np.median(np.diff(timestamps))))
+            hands = read_hands(inputs)
+            detected = hands.detected[rows]
+            joints = np.where(detected[:, None, None], hands.joints_cam[rows], np.nan).reshape(len(rows), -1)
+            jpegs = view.column("jpeg").to_pylist()
+            robot_images = [jpegs[k] for k in steps]
+            frames = read_frames(inputs)
+            demonstration = view.column("demonstration_s").to_numpy()[steps]
             prompt = inputs.read_table(VIDEO, columns=["prompt"]).column("prompt")[0].as_py()
             episodes.append(
                 Episode(
                     task=prompt or p.default_task,
                     vectors={
                         "observation.state": state,
+                        "action": np.vstack([state[1:], state[-1:]]),
                         "source.object_pose": object_pose,
                         "source.hand_joints": joints,
-                        "source.hand_detected": hands.detected.astype(np.float32)[:, None],
-                        "source.pose_confidence": confidence.astype(np.float32)[:, None],
+                        "source.hand_detected": detected.astype(np.float32)[:, None],
+                        "source.pose_confidence": confidence[rows].astype(np.float32)[:, None],
                     },
-                    frames=lambda: [],
+                    videos={IMAGE_KEY: letterboxed(decoded(robot_images), width, height)},
+                    beside={SOURCE_VIDEO: letterboxed(picked(frames, rows), width, height)} if p.source_video else {},
                     source={
                         "video_id": vid,
                         "passed": verdict.passed,
-                        "timestamps": timestamps,
-                        "frames": read_frames(inputs),
                         "confident_share": share,
+                        "first_frame": int(rows[0]),
+                        "robot_duration_s": float(times[steps[-1]] - times[steps[0]]),
+                        "video_duration_s": float(demonstration[-1] - demonstration[0]),
                     },
                 )
             )
-            if keep != (0, len(trajectory)):
-                episodes[-1] = cut(episodes[-1], *keep)
             exported.append(vid)
-        fps = int(round(float(np.median(rates)))) if rates else 30
-        episodes = [at_rate(e, fps, p.image_size) for e in episodes]
+        if len(cameras) > 1:
+            raise ValueError(
+                "the robot views differ in camera, size or rate across videos: rerun robot_view with --force"
+            )
+        camera = RobotViewInfo.model_validate_json(cameras.pop()) if cameras else None
+        fps = camera.fps if camera else 20
         state_names = (
             [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
         )
@@ -234,9 +225,9 @@ class LeRobot(Stage):
                 episodes,
                 features,
                 fps,
-                p.camera,
                 p.image_size,
                 p.robot_type,
+                extra_info={"cameras": {IMAGE_KEY: camera.model_dump(mode="json")}} if camera else None,
             )
         ctx.output.write_json(
             EXPORT,
@@ -250,9 +241,10 @@ class LeRobot(Stage):
                         episode_index=k,
                         video_id=e.source["video_id"],
                         passed=e.source["passed"],
-                        resampled=e.source["resampled"],
                         confident_share=round(e.source["confident_share"], 4),
-                        first_frame=int(e.source.get("first_frame", 0)),
+                        first_frame=e.source["first_frame"],
+                        robot_duration_s=round(e.source["robot_duration_s"], 4),
+                        video_duration_s=round(e.source["video_duration_s"], 4),
                         task=e.task,
                         length=e.length,
                     )

@@ -28,6 +28,7 @@ ALL_STAGES = {
     "feasibility": {"time_scale": 4.0, "grasp_spins": 4, "grasp_tilts_deg": [0.0]},
     "mcap": {},
     "report": {"thumbnails": 3},
+    "robot_view": {},
     "lerobot": {},
 }
 
@@ -43,7 +44,7 @@ def finished_run(synth_corpus, tmp_path_factory):
 
 def test_full_run_writes_every_stage_and_a_rerun_is_cached(finished_run):
     store = finished_run.parent / "store"
-    for stage in ("compose", "anchor", "feasibility", "mcap", "report"):
+    for stage in ("compose", "anchor", "feasibility", "robot_view", "mcap", "report"):
         assert len(list((store / stage).rglob("_COMPLETE.json"))) == 2, stage
     verdicts = [json.loads(p.read_text()) for p in (store / "feasibility").rglob("feasibility.json")]
     assert all(set(v) >= {"passed", "reasons", "T_base_cam", "T_eef_obj", "scale", "summary"} for v in verdicts)
@@ -58,36 +59,69 @@ def test_full_run_writes_every_stage_and_a_rerun_is_cached(finished_run):
     assert "all cached" in again.stdout
 
 
+def robot_views(store: Path) -> list[pd.DataFrame]:
+    """Each video's robot_view.parquet, in video id order (the order of the export's episodes)."""
+    paths = sorted((store / "robot_view").rglob("robot_view.parquet"), key=lambda p: p.relative_to(store).parts[1])
+    return [pd.read_parquet(p) for p in paths]
+
+
+def test_the_robot_view_replays_the_retimed_path_on_robot_time(finished_run):
+    from workers.formats import decode_frame
+
+    store = finished_run.parent / "store"
+    verdicts = sorted((store / "feasibility").rglob("feasibility.json"), key=lambda p: p.relative_to(store).parts[1])
+    for view, verdict_path in zip(robot_views(store), verdicts, strict=True):
+        verdict = json.loads(verdict_path.read_text())
+        duration = verdict["summary"]["duration_s"]
+        assert len(view) == int(np.ceil(duration * 20 - 1e-9)) + 1, "one step per 1/20 s until the last frame"
+        assert np.allclose(view["timestamp_s"], np.arange(len(view)) / 20)
+        assert view["demonstration_s"].iloc[-1] == pytest.approx(15 / 24) and view["frame_index"].iloc[-1] == 15
+        assert (np.diff(view["frame_index"]) >= 0).all() and view["frame_index"].iloc[0] == 0
+        images = [decode_frame(view["jpeg"].iloc[k]) for k in (0, len(view) - 1)]
+        assert images[0].shape == (240, 320, 3) and images[0].std() > 10, "a scene, not a blank frame"
+        assert np.abs(images[0].astype(int) - images[1]).mean() > 0.5, "the arm moved between the first and last step"
+    info = json.loads(next((store / "robot_view").rglob("robot_view.json")).read_text())
+    assert info["camera"] == "frontview" and info["fps"] == 20 and len(info["intrinsics"]) == 4
+
+
 def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_corpus, tmp_path):
     out = tmp_path / "dataset"
     result = run_cli(
         "export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True
     )
     assert "2 episodes" in result.stdout
+    lengths = [len(view) for view in robot_views(finished_run.parent / "store")]
+    total = sum(lengths)
     info = json.loads((out / "meta" / "info.json").read_text())
-    assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 24
+    assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 20
     assert info["features"]["observation.state"]["shape"] == [8]
     assert info["features"]["source.pose_confidence"]["shape"] == [1]
     # Only what a robot supplies is an observation (lerobot's policies take every observation.* as robot state).
     assert {k for k in info["features"] if k.startswith("observation.")} == {
         "observation.state",
-        "observation.images.front",
+        "observation.images.robot",
     }
-    assert info["features"]["observation.images.front"]["dtype"] == "video"
+    assert [k for k, v in info["features"].items() if v["dtype"] == "video"] == ["observation.images.robot"]
+    assert info["cameras"]["observation.images.robot"]["camera"] == "frontview"
+    assert info["source_videos"]["names"] == ["video"]
+    assert all((out / "source" / "video" / f"episode_{k:06d}.mp4").is_file() for k in range(2))
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
     tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
     assert list(tasks.columns) == ["task_index"] and set(tasks.index) == set(prompts)
     episodes = pd.read_parquet(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
     assert [list(t) for t in episodes["tasks"]] == [[p] for p in prompts]
-    assert list(episodes["length"]) == [16, 16] and list(episodes["dataset_from_index"]) == [0, 16]
+    assert list(episodes["length"]) == lengths and list(episodes["dataset_from_index"]) == [0, lengths[0]]
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet").to_pandas()
-    assert len(data) == info["total_frames"] == 32
-    assert np.array_equal(data["index"], np.arange(32)) and list(data["frame_index"][:3]) == [0, 1, 2]
-    assert np.allclose(data["timestamp"][:3], [0.0, 1 / 24, 2 / 24], atol=1e-6)
-    assert [tasks.index[k] for k in data["task_index"][[0, 16]]] == prompts
+    assert len(data) == info["total_frames"] == total
+    assert np.array_equal(data["index"], np.arange(total)) and list(data["frame_index"][:3]) == [0, 1, 2]
+    assert np.allclose(data["timestamp"][:3], [0.0, 1 / 20, 2 / 20], atol=1e-6)
+    assert [tasks.index[k] for k in data["task_index"][[0, lengths[0]]]] == prompts
     state = np.stack(data["observation.state"].to_numpy())
     action = np.stack(data["action"].to_numpy())
-    assert np.allclose(action[:15], state[1:16]) and np.allclose(np.linalg.norm(state[:, 3:7], axis=1), 1.0, atol=1e-5)
+    first = slice(0, lengths[0] - 1)
+    assert np.allclose(action[first], state[1 : lengths[0]]) and np.allclose(
+        np.linalg.norm(state[:, 3:7], axis=1), 1.0, atol=1e-5
+    )
     for column in ("observation.state", "source.object_pose"):  # one quaternion sign along each episode
         quats = np.stack(data[column].to_numpy())[:, 3:7]
         same_episode = data["episode_index"].to_numpy()[1:] == data["episode_index"].to_numpy()[:-1]
@@ -96,11 +130,27 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     detected = data["source.hand_detected"].to_numpy() > 0.5
     assert np.isfinite(joints[detected]).all() and np.isnan(joints[~detected]).all()
     stats = json.loads((out / "meta" / "stats.json").read_text())
-    assert stats["observation.state"]["count"] == [32] and len(stats["observation.images.front"]["mean"]) == 3
+    assert stats["observation.state"]["count"] == [total] and len(stats["observation.images.robot"]["mean"]) == 3
     assert not list(tmp_path.glob(".dataset.partial-*"))
 
     again = run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true")
     assert again.returncode == 2 and "--overwrite" in again.stderr
+
+
+def test_a_cut_export_keeps_the_robot_steps_of_the_longest_confident_run(finished_run, tmp_path):
+    out = tmp_path / "dataset"
+    args = ("--set", "include_failed=true", "--set", "cut_to_confident=true")
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), *args, check=True)
+    data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet").to_pandas()
+    assert (data["source.pose_confidence"] >= 0.5).all(), "every kept step replays a confident frame"
+    records = (finished_run.parent / "store" / "lerobot").rglob("export.json")  # the run's, and this export's
+    record = json.loads(max(records, key=lambda path: path.stat().st_mtime).read_text())
+    views = dict(zip(sorted(record["exported"] + list(record["skipped"])), robot_views(finished_run.parent / "store")))
+    assert record["episodes"], record["skipped"]
+    for episode in record["episodes"]:
+        assert episode["length"] < len(views[episode["video_id"]]) or episode["first_frame"] == 0
+        assert episode["robot_duration_s"] == pytest.approx((episode["length"] - 1) / 20, abs=1e-3)
+    assert np.allclose(data["timestamp"][:2], [0.0, 1 / 20]), "a cut episode's time starts at 0"
 
 
 def test_a_dataset_that_fails_validation_is_never_published(finished_run, tmp_path, monkeypatch):
@@ -218,40 +268,84 @@ def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_pa
     assert 'data-images="111111"' in dom
 
 
-@pytest.mark.lerobot
-def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp_path):
-    """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`)."""
+def lerobot_python() -> str:
+    """The lerobot environment's python (LEROBOT_PYTHON, built by `make test`); skips without it, fails in CI."""
     python = os.environ.get("LEROBOT_PYTHON")
     if not python or not os.path.exists(python):
         if os.environ.get("CI"):
             pytest.fail("LEROBOT_PYTHON must name the lerobot environment's python in CI (`make test` builds it)")
         pytest.skip("set LEROBOT_PYTHON to a python with lerobot 0.4.x (`make test` builds .venv-lerobot)")
+    return python
+
+
+def lerobot_env(tmp_path: Path) -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
+    return {**env, "HF_HOME": str(tmp_path / "hf"), "HF_HUB_OFFLINE": "1"}
+
+
+@pytest.mark.lerobot
+def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp_path):
+    """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`)."""
+    python = lerobot_python()
     out = tmp_path / "dataset"
     run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
     helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     result = subprocess.run(
         [python, str(helper), str(out)],
         capture_output=True,
         text=True,
         timeout=600,
         cwd=tmp_path,
-        env={**env, "HF_HOME": str(tmp_path / "hf")},
+        env=lerobot_env(tmp_path),
     )
     assert result.returncode == 0, result.stderr[-3000:]
     seen = json.loads(result.stdout.strip().splitlines()[-1])
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
-    assert seen["length"] == 32 and seen["num_episodes"] == 2 and seen["fps"] == 24
-    assert seen["boundaries"] == [[0, 16], [16, 32]] and seen["tasks"] == prompts and seen["last_task"] == prompts[-1]
+    lengths = [len(view) for view in robot_views(finished_run.parent / "store")]
+    assert seen["length"] == sum(lengths) and seen["num_episodes"] == 2 and seen["fps"] == 20
+    assert seen["boundaries"] == [[0, lengths[0]], [lengths[0], sum(lengths)]]
+    assert seen["tasks"] == prompts and seen["last_task"] == prompts[-1]
     assert (
         seen["second_episode_index"] == 1 and seen["image_shape"] == [3, 240, 320] and 0.05 < seen["image_mean"] < 0.95
     )
     assert seen["state_shape"] == [8]
     assert seen["policy_features"] == {
         "observation.state": "STATE",
-        "observation.images.front": "VISUAL",
+        "observation.images.robot": "VISUAL",
         "action": "ACTION",
     }
+
+
+@pytest.mark.lerobot
+def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
+    """`lerobot-train` (ACT, two steps on the CPU, no pretrained backbone: nothing is downloaded) on the export:
+    its policy's inputs are the robot's state and camera, nothing from the human video."""
+    python = lerobot_python()
+    out = tmp_path / "dataset"
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    train = Path(python).parent / "lerobot-train"
+    args = [
+        "--dataset.repo_id=local/compose-export",
+        f"--dataset.root={out}",
+        "--dataset.video_backend=pyav",
+        "--policy.type=act",
+        "--policy.pretrained_backbone_weights=null",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        "--steps=2",
+        "--log_freq=1",
+        "--batch_size=2",
+        "--num_workers=0",
+        "--save_checkpoint=false",
+        "--wandb.enable=false",
+        f"--output_dir={tmp_path / 'train'}",
+    ]
+    result = subprocess.run(
+        [str(train), *args], capture_output=True, text=True, timeout=900, cwd=tmp_path, env=lerobot_env(tmp_path)
+    )
+    log = result.stdout + result.stderr
+    assert result.returncode == 0 and "End of training" in log, log[-3000:]
+    assert re.search(r"step:2 .*loss:\d", log), "two optimisation steps with a finite loss"
 
 
 def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, tmp_path):

@@ -29,7 +29,10 @@ Per video, one row per decoded frame unless said otherwise:
   ``joint_weights`` (21); relative rotations act in
   the camera frame, ``R_j = R_ij @ R_i``;
 - ``TRANSLATION_SCHEMA`` (compose): ``centroid_xyz_m``, the learned residual ``delta_xyz_m``, ``observed``;
-- ``ROBOT_SCHEMA`` (feasibility): the retargeted end effector, joints and per-frame checks.
+- ``ROBOT_SCHEMA`` (feasibility): the retargeted end effector, joints and per-frame checks;
+- ``ROBOT_VIEW_SCHEMA`` (robot_view, one row per robot time step k / fps, not per frame): ``timestamp_s``
+  (robot time), ``demonstration_s`` (the video time it replays), ``frame_index`` (the video frame nearest
+  that time), the joints, end effector and gripper command there, and ``jpeg`` (the rendered robot view).
 
 Ground-truth tables of a corpus (``gt/<video_id>/``), indexed by ``frame_index`` = source frame
 ordinal: ``GT_POSE_SCHEMA``, ``GT_HAND_SCHEMA``, ``GT_DEPTH_SCHEMA`` (16-bit PNG depth with its
@@ -167,6 +170,19 @@ ROBOT_SCHEMA = pa.schema(
     ]
 )
 
+ROBOT_VIEW_SCHEMA = pa.schema(
+    [
+        ("timestamp_s", pa.float64()),
+        ("demonstration_s", pa.float64()),
+        ("frame_index", pa.int32()),
+        ("joint_pos_rad", JOINTS7),
+        ("eef_quat_xyzw", QUAT),
+        ("eef_t_xyz_m", VEC3),
+        ("gripper", pa.float32()),
+        ("jpeg", pa.binary()),
+    ]
+)
+
 GT_POSE_SCHEMA = pa.schema(
     [
         ("frame_index", pa.int32()),
@@ -291,11 +307,23 @@ class VideoReport(SideFile):
     """What drives the error of most of the other frames."""
 
 
+class RobotViewInfo(SideFile):
+    """``robot_view.json``: the camera the robot view was rendered from (a pinhole with square pixels)."""
+
+    camera: str = Field(description="the robot scene's camera name, or 'placement' (the retargeting's)")
+    width: int
+    height: int
+    fps: int
+    intrinsics: tuple[float, float, float, float] = Field(description="(fx, fy, cx, cy) in pixels")
+    T_base_cam: Pose = Field(description="the camera in the robot base frame, OpenCV axes (x right, y down, z forward)")
+
+
 class EpisodeRecord(SideFile):
     episode_index: int
     video_id: str
     passed: bool
-    resampled: bool = Field(False, description="its frame times were not k / fps: frames were picked nearest each tick")
+    robot_duration_s: float = Field(description="the episode's length in robot time (its frames are k / fps)")
+    video_duration_s: float = Field(description="the stretch of the video it replays")
     task: str
     length: int
     confident_share: float | None = Field(None, description="share of the video's frames with confidence >= 0.5")

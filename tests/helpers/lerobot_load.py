@@ -22,7 +22,7 @@ dataset = LeRobotDataset(
 episodes = dataset.meta.episodes
 last = dataset[len(dataset) - 1]
 first_of_second = dataset[int(episodes[1]["dataset_from_index"])] if dataset.num_episodes > 1 else None
-image = dataset[0]["observation.images.front"]
+image = dataset[0]["observation.images.robot"]
 print(
     json.dumps(
         {

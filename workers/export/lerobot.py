@@ -9,6 +9,8 @@ Layout (paths relative to the dataset root)::
                                          data and video file addresses, video time range, stats
     data/chunk-XXX/file-XXX.parquet      frames of many episodes, up to ``data_files_size_in_mb``
     videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   H.264, one file per episode
+    source/<name>/episode_XXXXXX.mp4     videos that are not features (lerobot's policies take every video
+                                         feature as an input), aligned frame for frame with the episode
 
 Dataset time is ``frame_index / fps`` with ``fps`` the integer nominal rate, as lerobot's
 timestamp checks expect. ``action[t]`` is the commanded target of step t+1 (the last frame holds).
@@ -31,17 +33,25 @@ DATA_FILE_SIZE_MB = 100
 VIDEO_FILE_SIZE_MB = 200
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+SOURCE_VIDEO_PATH = "source/{name}/episode_{episode_index:06d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 
 
+Frames = Callable[[], list[np.ndarray]]
+"""A loader of an episode's images, (H, W, 3) uint8 RGB at the export size, run when the episode is written."""
+
+
 @dataclass
 class Episode:
-    """One exported video: per-frame vectors (T, D) keyed by feature name, its task and its frames."""
+    """One exported video: per-frame vectors (T, D) keyed by feature name, its task, its video features'
+    frames (keyed by feature name, ``observation.images.<camera>``) and videos kept beside the features
+    (keyed by name, written to ``SOURCE_VIDEO_PATH``)."""
 
     task: str
     vectors: dict[str, np.ndarray]
-    frames: Callable[[], list[np.ndarray]]  # (H, W, 3) uint8 RGB at the export size, loaded when written
+    videos: dict[str, Frames]
+    beside: dict[str, Frames] = field(default_factory=dict)
     source: dict = field(default_factory=dict)
 
     @property
@@ -112,16 +122,29 @@ def write_lerobot(
     episodes: list[Episode],
     features: dict[str, FeatureSpec],
     fps: int,
-    camera: str,
     size: tuple[int, int],
     robot_type: str = "panda",
+    extra_info: dict | None = None,
 ) -> dict:
-    """Write the dataset through ``write_bytes(relative_path, data)``; returns info.json's content."""
+    """Write the dataset through ``write_bytes(relative_path, data)``; returns info.json's content (with
+    ``extra_info``'s keys, which lerobot's readers leave alone)."""
+    import os
+    import tempfile
+
     from workers.video_io import encode_mp4
 
     if not episodes:
         raise ValueError("no episode to export")
-    video_key = f"observation.images.{camera}"
+    video_keys = list(episodes[0].videos)
+    beside_names = list(episodes[0].beside)
+
+    def encode(frames: list[np.ndarray]) -> bytes:
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "episode.mp4")
+            encode_mp4(path, frames, fps)
+            with open(path, "rb") as f:
+                return f.read()
+
     tasks = list(dict.fromkeys(e.task for e in episodes))
     task_index = {t: k for k, t in enumerate(tasks)}
     width, height = size
@@ -172,25 +195,20 @@ def write_lerobot(
         data_rows.append(table)
         data_bytes += table.nbytes
 
-        frames = episode.frames()
-        if len(frames) != length:
-            raise ValueError(f"episode {episode_index}: {len(frames)} frames for {length} rows")
-        stats[video_key] = _image_stats(frames)
-        import os
-        import tempfile
-
-        with tempfile.TemporaryDirectory() as tmp:
-            path = os.path.join(tmp, "episode.mp4")
-            encode_mp4(path, frames, fps)
-            with open(path, "rb") as f:
-                write_bytes(
-                    VIDEO_PATH.format(
-                        video_key=video_key,
-                        chunk_index=episode_index // CHUNKS_SIZE,
-                        file_index=episode_index % CHUNKS_SIZE,
-                    ),
-                    f.read(),
-                )
+        if list(episode.videos) != video_keys or list(episode.beside) != beside_names:
+            raise ValueError(f"episode {episode_index}: videos {list(episode.videos)} differ from episode 0's")
+        for key, load in episode.videos.items():
+            frames = load()
+            if len(frames) != length:
+                raise ValueError(f"episode {episode_index}: {len(frames)} {key} frames for {length} rows")
+            stats[key] = _image_stats(frames)
+            address = {"chunk_index": episode_index // CHUNKS_SIZE, "file_index": episode_index % CHUNKS_SIZE}
+            write_bytes(VIDEO_PATH.format(video_key=key, **address), encode(frames))
+        for name, load in episode.beside.items():
+            frames = load()
+            if len(frames) != length:
+                raise ValueError(f"episode {episode_index}: {len(frames)} {name} frames for {length} rows")
+            write_bytes(SOURCE_VIDEO_PATH.format(name=name, episode_index=episode_index), encode(frames))
         row = {
             "episode_index": episode_index,
             "tasks": [episode.task],
@@ -199,13 +217,14 @@ def write_lerobot(
             "data/file_index": data_file % CHUNKS_SIZE,
             "dataset_from_index": index,
             "dataset_to_index": index + length,
-            f"videos/{video_key}/chunk_index": episode_index // CHUNKS_SIZE,
-            f"videos/{video_key}/file_index": episode_index % CHUNKS_SIZE,
-            f"videos/{video_key}/from_timestamp": 0.0,
-            f"videos/{video_key}/to_timestamp": length / fps,
             "meta/episodes/chunk_index": 0,
             "meta/episodes/file_index": 0,
         }
+        for key in video_keys:
+            row[f"videos/{key}/chunk_index"] = episode_index // CHUNKS_SIZE
+            row[f"videos/{key}/file_index"] = episode_index % CHUNKS_SIZE
+            row[f"videos/{key}/from_timestamp"] = 0.0
+            row[f"videos/{key}/to_timestamp"] = length / fps
         for feature, values in stats.items():
             for stat, value in values.items():
                 row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=np.float64).reshape(-1).tolist()
@@ -240,20 +259,23 @@ def write_lerobot(
         "data_path": DATA_PATH,
         "video_path": VIDEO_PATH,
         "features": {
-            video_key: {
-                "dtype": "video",
-                "shape": [height, width, 3],
-                "names": ["height", "width", "channels"],
-                "info": {
-                    "video.height": height,
-                    "video.width": width,
-                    "video.codec": "h264",
-                    "video.pix_fmt": "yuv420p",
-                    "video.is_depth_map": False,
-                    "video.fps": int(fps),
-                    "video.channels": 3,
-                    "has_audio": False,
-                },
+            **{
+                key: {
+                    "dtype": "video",
+                    "shape": [height, width, 3],
+                    "names": ["height", "width", "channels"],
+                    "info": {
+                        "video.height": height,
+                        "video.width": width,
+                        "video.codec": "h264",
+                        "video.pix_fmt": "yuv420p",
+                        "video.is_depth_map": False,
+                        "video.fps": int(fps),
+                        "video.channels": 3,
+                        "has_audio": False,
+                    },
+                }
+                for key in video_keys
             },
             **{
                 name: {"dtype": spec.dtype, "shape": [len(spec.names)], "names": spec.names}
@@ -265,6 +287,8 @@ def write_lerobot(
             "index": scalar("int64"),
             "task_index": scalar("int64"),
         },
+        **({"source_videos": {"path": SOURCE_VIDEO_PATH, "names": beside_names}} if beside_names else {}),
+        **(extra_info or {}),
     }
     write_bytes("meta/info.json", json.dumps(info, indent=2).encode())
     return info
@@ -307,12 +331,20 @@ def validate_lerobot(root: str) -> dict:
             raise ValueError(f"{root}: episode {episode['episode_index']} rows do not match its index range")
         if tasks.index[int(rows["task_index"].iloc[0])] != episode["tasks"][0]:
             raise ValueError(f"{root}: episode {episode['episode_index']} task index does not name its task")
-        for key in video_keys:
-            path = info["video_path"].format(
+        paths = [
+            info["video_path"].format(
                 video_key=key,
                 chunk_index=int(episode[f"videos/{key}/chunk_index"]),
                 file_index=int(episode[f"videos/{key}/file_index"]),
             )
+            for key in video_keys
+        ]
+        beside = info.get("source_videos", {})
+        paths += [
+            beside["path"].format(name=name, episode_index=int(episode["episode_index"]))
+            for name in beside.get("names", [])
+        ]
+        for path in paths:
             with av.open(need(path)) as container:
                 count = sum(1 for _ in container.decode(video=0))
             if count != episode["length"]:

@@ -18,19 +18,31 @@ class Replay:
     rotation_error_rad: np.ndarray  # (T,)
 
 
+def joint_path(
+    kin: PandaKinematics, q: np.ndarray, demonstration_s: np.ndarray, times_s: np.ndarray, ticks_s: np.ndarray
+) -> np.ndarray:
+    """(K, 7) joint positions at robot times ``ticks_s`` along the retimed joint path: the cubic spline through
+    the frames' IK solutions ``q`` over demonstration time, each tick's demonstration time interpolated from
+    the frames' robot times ``times_s``; within the joint limits."""
+    from scipy.interpolate import CubicSpline
+
+    path = CubicSpline(demonstration_s, q, axis=0)
+    return np.clip(path(np.interp(ticks_s, times_s, demonstration_s)), kin.lower, kin.upper)
+
+
+def control_ticks(duration_s: float, rate_hz: float) -> np.ndarray:
+    """Robot times k / rate_hz from 0 to ``duration_s``: the control steps, and the dataset's frames."""
+    return np.arange(int(np.floor(duration_s * rate_hz + 1e-9)) + 1) / rate_hz
+
+
 def control_targets(
     kin: PandaKinematics, q: np.ndarray, demonstration_s: np.ndarray, times_s: np.ndarray, control_hz: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Control-step times and end-effector targets (positions, rotation matrices, base frame) along the
-    joint path: the cubic spline through the frames' IK solutions over demonstration time (the path that
-    was retimed), each step's demonstration time interpolated from the frames' robot times. Forward
-    kinematics of the joint path, not interpolation between frame poses, so a fast turn goes the way the
-    joints go."""
-    from scipy.interpolate import CubicSpline
-
-    ticks = np.arange(int(np.floor(times_s[-1] * control_hz + 1e-9)) + 1) / control_hz
-    path = CubicSpline(demonstration_s, q, axis=0)
-    joints = np.clip(path(np.interp(ticks, times_s, demonstration_s)), kin.lower, kin.upper)
+    joint path (``joint_path``, the path that was retimed). Forward kinematics of the joint path, not
+    interpolation between frame poses, so a fast turn goes the way the joints go."""
+    ticks = control_ticks(float(times_s[-1]), control_hz)
+    joints = joint_path(kin, q, demonstration_s, times_s, ticks)
     positions, rotations = np.zeros((len(ticks), 3)), np.zeros((len(ticks), 3, 3))
     for k, qk in enumerate(joints):
         kin.set(qk)
