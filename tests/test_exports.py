@@ -105,6 +105,12 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     assert info["cameras"]["observation.images.robot"]["camera"] == "frontview"
     assert info["source_videos"]["names"] == ["video"]
     assert all((out / "source" / "video" / f"episode_{k:06d}.mp4").is_file() for k in range(2))
+    import av
+
+    with av.open(str(out / "videos" / "observation.images.robot" / "chunk-000" / "file-000.mp4")) as container:
+        packets = sorted((packet.pts, packet.is_keyframe) for packet in container.demux(video=0) if packet.size)
+    keyframes = [k for k, (_, key) in enumerate(packets) if key]
+    assert np.diff(keyframes).max() <= 2, "a keyframe every 2 frames, as lerobot's writer: fast random access"
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
     tasks = pd.read_parquet(out / "meta" / "tasks.parquet")
     assert list(tasks.columns) == ["task_index"] and set(tasks.index) == set(prompts)

@@ -9,8 +9,10 @@ import numpy as np
 
 
 @contextlib.contextmanager
-def open_mp4_writer(path: str, fps: float):
-    """Yield ``write(frame)`` that appends (H, W, 3) uint8 RGB frames to an H.264 MP4.
+def open_mp4_writer(path: str, fps: float, keyframe_interval: int | None = None):
+    """Yield ``write(frame)`` that appends (H, W, 3) uint8 RGB frames to an H.264 MP4, with a keyframe every
+    ``keyframe_interval`` frames when given (x264's own choice otherwise: few keyframes, small files; a
+    dataset read at random frames wants them close, as lerobot's own writer does with 2).
 
     Deterministic: x264 runs single-threaded and without its assembly kernels (``no-asm``). With
     them, identical frames encoded right after process start-up gave different bytes from run to
@@ -25,6 +27,8 @@ def open_mp4_writer(path: str, fps: float):
     rate = fractions.Fraction(fps).limit_denominator(1001)
     with av.open(path, mode="w") as container:
         options = {"crf": "20", "preset": "veryfast", "threads": "1", "x264opts": "no-asm"}
+        if keyframe_interval is not None:
+            options["g"] = str(keyframe_interval)
         stream = container.add_stream("libx264", rate=rate, options=options)
         stream.pix_fmt = "yuv420p"
         stream.thread_count = 1
@@ -47,10 +51,10 @@ def open_mp4_writer(path: str, fps: float):
             container.mux(packet)
 
 
-def encode_mp4(path: str, frames: Iterable[np.ndarray], fps: float) -> int:
+def encode_mp4(path: str, frames: Iterable[np.ndarray], fps: float, keyframe_interval: int | None = None) -> int:
     """Encode (H, W, 3) uint8 RGB frames as an H.264 MP4; returns the number of frames written."""
     count = 0
-    with open_mp4_writer(path, fps) as write:
+    with open_mp4_writer(path, fps, keyframe_interval) as write:
         for frame in frames:
             write(frame)
             count += 1

@@ -8,7 +8,7 @@ Layout (paths relative to the dataset root)::
     meta/episodes/chunk-000/file-000.parquet   one row per episode: length, global index range,
                                          data and video file addresses, video time range, stats
     data/chunk-XXX/file-XXX.parquet      frames of many episodes, up to ``data_files_size_in_mb``
-    videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   H.264, one file per episode
+    videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   H.264 (a keyframe every 2), one file per episode
     source/<name>/episode_XXXXXX.mp4     videos that are not features (lerobot's policies take every video
                                          feature as an input), aligned frame for frame with the episode
 
@@ -36,6 +36,8 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 SOURCE_VIDEO_PATH = "source/{name}/episode_{episode_index:06d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+KEYFRAME_INTERVAL = 2
+"""A keyframe every 2 frames, as lerobot's own writer encodes: a training loader reads frames at random."""
 
 
 Frames = Callable[[], list[np.ndarray]]
@@ -141,7 +143,7 @@ def write_lerobot(
     def encode(frames: list[np.ndarray]) -> bytes:
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "episode.mp4")
-            encode_mp4(path, frames, fps)
+            encode_mp4(path, frames, fps, keyframe_interval=KEYFRAME_INTERVAL)
             with open(path, "rb") as f:
                 return f.read()
 
