@@ -1,5 +1,6 @@
 """mcap: one MCAP file per video for Foxglove (camera, object pose, hand skeleton, object points,
-alpha and joint weights, the per-frame confidence, and the end effector when retargeted); see
+alpha and joint weights, the per-frame confidence, the end effector when retargeted, and the ground-truth
+object pose when the corpus has one); see
 ``workers.export.mcap_writer`` for the topics. ``compose export mcap`` publishes them as ``<video_id>.mcap``."""
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ import tempfile
 import numpy as np
 
 from pipeline.artifact import Artifact
-from pipeline.stage import PublishContext, Resources, Stage, StageParams, VideoContext
+from pipeline.stage import PublishContext, Resources, Stage, StageError, StageParams, VideoContext
 from stages.anchor import FINAL
 from stages.compose import PAIRS
 from stages.decode import FRAMES, VIDEO
@@ -25,11 +26,14 @@ MCAP = Artifact("mcap", "video.mcap")
 
 class Mcap(Stage):
     name = "mcap"
-    version = "3"
+    version = "4"
     inputs = (FRAMES, VIDEO, HANDS, POINTS, PAIRS, FINAL, ROBOT, VERDICT)
     outputs = (MCAP,)
     Params = StageParams
     resources = Resources(num_cpus=0.5)
+
+    def side_inputs(self) -> tuple[str, ...]:
+        return ("gt_uri",)
 
     def process(self, ctx: VideoContext) -> None:
         from workers.export.mcap_writer import VideoStreams, write_video_mcap
@@ -61,6 +65,19 @@ class Mcap(Stage):
             rotation_sigma_deg=trajectory.column("rotation_sigma_deg").to_numpy(),
             confidence_cue=trajectory.column("confidence_cue").to_pylist(),
         )
+        if ctx.video.gt_uri is not None:
+            from workers.datasets.gt_corpus import GroundTruth
+
+            source_frames = trajectory.column("source_frame_index").to_numpy()
+            try:
+                truth = GroundTruth.of(ctx.video, "the MCAP's ground-truth channel").poses_at(source_frames)
+            except (ValueError, OSError) as exc:
+                raise StageError(
+                    "bad_ground_truth",
+                    f"{ctx.video.video_id}: its gt_uri {ctx.video.gt_uri!r} cannot be read at the video's frames "
+                    f"({exc}); fix the ground truth or drop the manifest's gt_uri",
+                ) from exc
+            streams.gt_quat_xyzw, streams.gt_t_m, streams.gt_valid = truth.quat_xyzw, truth.t_xyz_m, truth.valid
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "video.mcap")
             write_video_mcap(path, streams)

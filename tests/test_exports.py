@@ -225,6 +225,7 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
         "/object/points": "foxglove.PointCloud",
         "/compose/fusion": "compose.Fusion",
         "/object/confidence": "compose.Confidence",
+        "/tf/object_gt": "foxglove.FrameTransform",
     }
     assert counts["/compose/fusion"] == 15 and counts["/tf/camera"] == 1  # the static transform once
     assert all(counts[t] == 16 for t in topics if t not in ("/compose/fusion", "/tf/camera"))

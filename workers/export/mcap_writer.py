@@ -12,6 +12,9 @@ Topics (log time = the frame's video timestamp):
 - ``/hand/skeleton``  SceneUpdate with the 21-joint skeleton as a line list, frame ``camera``
 - ``/object/points``  PointCloud (float32 x, y, z), frame ``camera``
 - ``/compose/fusion`` JSON ``{alpha, joint_weights[21], frame_index}`` per frame pair, plottable
+- ``/tf/object_gt``   FrameTransform ``camera`` -> ``object_gt``: the corpus's ground truth T_cam_obj, when it has
+  one, at the frames where it is valid (metric, in the ground truth's object frame: the estimate's object
+  frame is the first frame's camera-aligned one and its scale the point map's, so compare their motion)
 - ``/object/confidence`` JSON ``{confidence, rotation_sigma_deg, cue, frame_index}`` per frame, plottable
   (the anchor's per-frame confidence; ``cue`` names what drives the error), when the trajectory has it
 Each file gets its own foxglove ``Context`` (the default one is process-global) and is written
@@ -69,6 +72,9 @@ class VideoStreams:
     confidence: np.ndarray | None = None  # (T,) 0..1
     rotation_sigma_deg: np.ndarray | None = None  # (T,)
     confidence_cue: list[str] | None = None  # (T,)
+    gt_quat_xyzw: np.ndarray | None = None  # (T, 4) ground-truth T_cam_obj
+    gt_t_m: np.ndarray | None = None  # (T, 3)
+    gt_valid: np.ndarray | None = None  # (T,) bool
 
 
 def _ns(seconds: float) -> int:
@@ -108,6 +114,9 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
         rated = s.confidence is not None and s.rotation_sigma_deg is not None and s.confidence_cue is not None
         if rated:
             confidence = foxglove.Channel("/object/confidence", schema=CONFIDENCE_SCHEMA, context=context)
+        truth = s.gt_quat_xyzw is not None and s.gt_t_m is not None and s.gt_valid is not None
+        if truth:
+            tf_truth = ch.FrameTransformChannel("/tf/object_gt", context=context)
         if retargeted:
             tf_camera = ch.FrameTransformChannel("/tf/camera", context=context)
             tf_eef = ch.FrameTransformChannel("/tf/eef", context=context)
@@ -135,6 +144,8 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
                 log_time=ns,
             )
             tf_object.log(transform(t, "camera", "object", s.object_quat_xyzw[k], s.object_t_m[k]), log_time=ns)
+            if truth and s.gt_valid[k]:
+                tf_truth.log(transform(t, "camera", "object_gt", s.gt_quat_xyzw[k], s.gt_t_m[k]), log_time=ns)
             if retargeted:
                 if k == 0:
                     tf_camera.log(transform(t, "base", "camera", s.base_cam[0], s.base_cam[1]), log_time=ns)
