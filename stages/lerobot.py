@@ -60,6 +60,9 @@ class LeRobotParams(StageParams):
     state: Literal["eef_pose", "joints"] = Field("eef_pose", description="what observation.state and action hold")
     image_size: tuple[int, int] = Field((320, 240), description="exported frame size (width, height), letterboxed")
     source_video: bool = Field(True, description="write the human video beside the features (source/video/)")
+    video_codec: Literal["av1", "h264"] = Field(
+        "av1", description="the videos' codec: av1 (SVT-AV1, as lerobot's own writer) or h264"
+    )
     default_task: str = Field("manipulate the object", description="task string of videos without a prompt")
     min_confident_share: float = Field(
         0.0, ge=0, le=1, description="skip a video with a smaller share of confident frames (anchor confidence >= 0.5)"
@@ -112,7 +115,7 @@ def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarr
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "4"
+    version = "5"
     scope = "corpus"
     inputs = (FRAMES, VIDEO, HANDS, FINAL, VERDICT, ROBOT_VIEW, ROBOT_VIEW_INFO)
     outputs = (DATASET, EXPORT)
@@ -228,6 +231,7 @@ class LeRobot(Stage):
                 p.image_size,
                 p.robot_type,
                 extra_info={"cameras": {IMAGE_KEY: camera.model_dump(mode="json")}} if camera else None,
+                codec=p.video_codec,
             )
         ctx.output.write_json(
             EXPORT,

@@ -355,6 +355,29 @@ def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
     assert re.search(r"step:2 .*loss:\d", log), "two optimisation steps with a finite loss"
 
 
+@pytest.mark.lerobot
+def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finished_run, tmp_path):
+    """`aggregate_datasets` refuses datasets whose features (video codec and format included), fps or robot type
+    differ: the export aggregates with one that `LeRobotDataset.create` wrote with the same features."""
+    python = lerobot_python()
+    out = tmp_path / "dataset"
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    helper = Path(__file__).parent / "helpers" / "lerobot_aggregate.py"
+    result = subprocess.run(
+        [python, str(helper), str(out), str(tmp_path / "work")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=tmp_path,
+        env=lerobot_env(tmp_path),
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    seen = json.loads(result.stdout.strip().splitlines()[-1])
+    ours = sum(len(view) for view in robot_views(finished_run.parent / "store"))
+    assert seen["num_episodes"] == 3 and seen["length"] == ours + 6 and seen["last_task"] == "written by lerobot"
+    assert seen["codec"] == "av1" and seen["last_image_shape"] == [3, 240, 320]
+
+
 def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, tmp_path):
     strict = yaml.safe_load(finished_run.read_text())
     strict["stages"]["feasibility"] = {**strict["stages"]["feasibility"], "tracking_position_tolerance_m": 1e-6}

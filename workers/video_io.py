@@ -1,18 +1,33 @@
-"""Writing RGB frames to H.264 MP4 files with PyAV, deterministically."""
+"""Writing RGB frames to H.264 or AV1 MP4 files with PyAV, deterministically."""
 
 from __future__ import annotations
 
 import contextlib
+import os
 from collections.abc import Iterable
+from typing import Literal
 
 import numpy as np
 
+Codec = Literal["h264", "av1"]
+
+
+def codec_options(codec: Codec) -> tuple[str, dict[str, str]]:
+    """(PyAV encoder, its options). H.264: x264 at CRF 20. AV1: SVT-AV1 as lerobot's own writer sets it
+    (CRF 30, preset 12), on one thread (``lp=1``: the same bytes in every process, checked), its console
+    banner off (``SVT_LOG=1``: errors only) unless the caller set ``SVT_LOG``."""
+    if codec == "av1":
+        os.environ.setdefault("SVT_LOG", "1")
+        return "libsvtav1", {"crf": "30", "preset": "12", "svtav1-params": "lp=1"}
+    return "libx264", {"crf": "20", "preset": "veryfast", "threads": "1", "x264opts": "no-asm"}
+
 
 @contextlib.contextmanager
-def open_mp4_writer(path: str, fps: float, keyframe_interval: int | None = None):
-    """Yield ``write(frame)`` that appends (H, W, 3) uint8 RGB frames to an H.264 MP4, with a keyframe every
-    ``keyframe_interval`` frames when given (x264's own choice otherwise: few keyframes, small files; a
-    dataset read at random frames wants them close, as lerobot's own writer does with 2).
+def open_mp4_writer(path: str, fps: float, keyframe_interval: int | None = None, codec: Codec = "h264"):
+    """Yield ``write(frame)`` that appends (H, W, 3) uint8 RGB frames to an MP4 (H.264 or AV1, yuv420p),
+    with a keyframe every ``keyframe_interval`` frames when given (the encoder's own choice otherwise:
+    few keyframes, small files; a dataset read at random frames wants them close, as lerobot's own
+    writer does with 2).
 
     Deterministic: x264 runs single-threaded and without its assembly kernels (``no-asm``). With
     them, identical frames encoded right after process start-up gave different bytes from run to
@@ -26,10 +41,10 @@ def open_mp4_writer(path: str, fps: float, keyframe_interval: int | None = None)
 
     rate = fractions.Fraction(fps).limit_denominator(1001)
     with av.open(path, mode="w") as container:
-        options = {"crf": "20", "preset": "veryfast", "threads": "1", "x264opts": "no-asm"}
+        encoder, options = codec_options(codec)
         if keyframe_interval is not None:
             options["g"] = str(keyframe_interval)
-        stream = container.add_stream("libx264", rate=rate, options=options)
+        stream = container.add_stream(encoder, rate=rate, options=options)
         stream.pix_fmt = "yuv420p"
         stream.thread_count = 1
         size: list[int] = []
@@ -51,10 +66,12 @@ def open_mp4_writer(path: str, fps: float, keyframe_interval: int | None = None)
             container.mux(packet)
 
 
-def encode_mp4(path: str, frames: Iterable[np.ndarray], fps: float, keyframe_interval: int | None = None) -> int:
-    """Encode (H, W, 3) uint8 RGB frames as an H.264 MP4; returns the number of frames written."""
+def encode_mp4(
+    path: str, frames: Iterable[np.ndarray], fps: float, keyframe_interval: int | None = None, codec: Codec = "h264"
+) -> int:
+    """Encode (H, W, 3) uint8 RGB frames as an MP4; returns the number of frames written."""
     count = 0
-    with open_mp4_writer(path, fps, keyframe_interval) as write:
+    with open_mp4_writer(path, fps, keyframe_interval, codec) as write:
         for frame in frames:
             write(frame)
             count += 1

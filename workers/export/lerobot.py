@@ -8,7 +8,7 @@ Layout (paths relative to the dataset root)::
     meta/episodes/chunk-000/file-000.parquet   one row per episode: length, global index range,
                                          data and video file addresses, video time range, stats
     data/chunk-XXX/file-XXX.parquet      frames of many episodes, up to ``data_files_size_in_mb``
-    videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   H.264 (a keyframe every 2), one file per episode
+    videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   AV1 (or H.264), a keyframe every 2, one per episode
     source/<name>/episode_XXXXXX.mp4     videos that are not features (lerobot's policies take every video
                                          feature as an input), aligned frame for frame with the episode
 
@@ -27,6 +27,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from workers.video_io import Codec
+
 CODEBASE_VERSION = "v3.0"
 CHUNKS_SIZE = 1000
 DATA_FILE_SIZE_MB = 100
@@ -36,6 +38,7 @@ VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.m
 SOURCE_VIDEO_PATH = "source/{name}/episode_{episode_index:06d}.mp4"
 EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+INDEX_COLUMNS = ("frame_index", "episode_index", "index", "task_index")
 KEYFRAME_INTERVAL = 2
 """A keyframe every 2 frames, as lerobot's own writer encodes: a training loader reads frames at random."""
 
@@ -127,6 +130,7 @@ def write_lerobot(
     size: tuple[int, int],
     robot_type: str = "panda",
     extra_info: dict | None = None,
+    codec: Codec = "av1",
 ) -> dict:
     """Write the dataset through ``write_bytes(relative_path, data)``; returns info.json's content (with
     ``extra_info``'s keys, which lerobot's readers leave alone)."""
@@ -143,7 +147,7 @@ def write_lerobot(
     def encode(frames: list[np.ndarray]) -> bytes:
         with tempfile.TemporaryDirectory() as tmp:
             path = os.path.join(tmp, "episode.mp4")
-            encode_mp4(path, frames, fps, keyframe_interval=KEYFRAME_INTERVAL)
+            encode_mp4(path, frames, fps, keyframe_interval=KEYFRAME_INTERVAL, codec=codec)
             with open(path, "rb") as f:
                 return f.read()
 
@@ -229,7 +233,11 @@ def write_lerobot(
             row[f"videos/{key}/to_timestamp"] = length / fps
         for feature, values in stats.items():
             for stat, value in values.items():
-                row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=np.float64).reshape(-1).tolist()
+                # As lerobot's writer stores them: image stats keep their (3, 1, 1) nesting, counts are integers,
+                # and so are the extremes of the integer columns.
+                integer = stat == "count" or (stat in ("min", "max") and feature in INDEX_COLUMNS)
+                dtype = np.int64 if integer else np.float64
+                row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=dtype).tolist()
         episode_rows.append(row)
         episode_stats.append(stats)
         index += length
@@ -269,7 +277,7 @@ def write_lerobot(
                     "info": {
                         "video.height": height,
                         "video.width": width,
-                        "video.codec": "h264",
+                        "video.codec": codec,
                         "video.pix_fmt": "yuv420p",
                         "video.is_depth_map": False,
                         "video.fps": int(fps),
