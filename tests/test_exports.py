@@ -378,6 +378,24 @@ def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finish
     assert seen["codec"] == "av1" and seen["last_image_shape"] == [3, 240, 320]
 
 
+@pytest.mark.lerobot
+def test_lerobot_dataset_viz_renders_an_episode_of_the_export(finished_run, tmp_path):
+    """`lerobot-dataset-viz` (torchcodec on the system's FFmpeg, which scripts/setup_lerobot.sh installs) saves
+    an episode as a Rerun recording."""
+    python = lerobot_python()
+    out = tmp_path / "dataset"
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    args = ["--repo-id", "local/compose-export", "--root", str(out), "--episode-index", "1", "--save", "1"]
+    args += ["--output-dir", str(tmp_path / "viz"), "--num-workers", "0"]
+    viz = Path(python).parent / "lerobot-dataset-viz"
+    result = subprocess.run(
+        [str(viz), *args], capture_output=True, text=True, timeout=600, cwd=tmp_path, env=lerobot_env(tmp_path)
+    )
+    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
+    recording = tmp_path / "viz" / "local_compose-export_episode_1.rrd"
+    assert recording.is_file() and recording.stat().st_size > 10_000
+
+
 def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, tmp_path):
     strict = yaml.safe_load(finished_run.read_text())
     strict["stages"]["feasibility"] = {**strict["stages"]["feasibility"], "tracking_position_tolerance_m": 1e-6}

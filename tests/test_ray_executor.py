@@ -151,4 +151,6 @@ def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_
     (calls_dir / "calls.log").unlink()
     resumed = run_cli("run", str(config), "--no-progress", check=True)
     assert "FAILED" not in resumed.stdout
-    assert [v for s, v in read_calls(calls_dir) if s == "tally"] == ["clip2"], "finished videos are not recomputed"
+    # Only the unfinished video runs again. Ray may run it twice: a worker of the new instance died once in CI
+    # ("connection error", while the killed instance was still being torn down) and Ray retried the task.
+    assert {v for s, v in read_calls(calls_dir) if s == "tally"} == {"clip2"}, "finished videos are not recomputed"
