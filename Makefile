@@ -7,12 +7,12 @@ export MUJOCO_GL ?= osmesa
 
 setup: $(VENV)/.installed
 
-$(VENV)/.installed: requirements.lock requirements-bootstrap.lock pyproject.toml scripts/setup.sh
+$(VENV)/.installed: requirements.lock requirements-bootstrap.lock pyproject.toml scripts/setup.sh scripts/debian.sh
 	bash scripts/setup.sh
 
 # lerobot's own reader checks our LeRobot exports; it lives in its own environment (its pins
 # conflict with the main one) and only the tests use it.
-$(LEROBOT_VENV)/.installed: requirements-lerobot.lock $(VENV)/.installed
+$(LEROBOT_VENV)/.installed: requirements-lerobot.lock scripts/setup_lerobot.sh $(VENV)/.installed
 	bash scripts/setup_lerobot.sh
 
 demo: setup

@@ -7,25 +7,11 @@ cd "$(dirname "$0")/.."
 DEBIAN_PACKAGES=(libosmesa6 libusb-1.0-0 chromium)  # MuJoCo offscreen on CPU, open3d, the report test
 PYTHON=${PYTHON:-python3}
 
-missing=()
-for pkg in "${DEBIAN_PACKAGES[@]}"; do
-  dpkg-query -W -f='${Status}' "$pkg" 2>/dev/null | grep -q "install ok installed" || missing+=("$pkg")
-done
+source scripts/debian.sh
 if ! "$PYTHON" -c "import ensurepip, venv" >/dev/null 2>&1; then
-  missing+=("python3-venv")
+  DEBIAN_PACKAGES+=(python3-venv)
 fi
-if [ ${#missing[@]} -gt 0 ]; then
-  if [ "$(id -u)" -eq 0 ]; then
-    echo "setup: installing Debian packages: ${missing[*]}"
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}"
-  else
-    echo "setup: these Debian packages are missing: ${missing[*]}" >&2
-    echo "setup: run this, then run the same make command again:" >&2
-    echo "  sudo apt-get install -y ${missing[*]}" >&2
-    exit 1
-  fi
-fi
+ensure_debian_packages "${DEBIAN_PACKAGES[@]}"
 
 if ! "$PYTHON" -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
   echo "setup: $PYTHON is $("$PYTHON" --version 2>&1); compose-pipeline needs Python >= 3.11 (set PYTHON=...)" >&2

@@ -285,26 +285,29 @@ def lerobot_python() -> str:
     return python
 
 
-def lerobot_env(tmp_path: Path) -> dict:
+def exported_for_lerobot(finished_run: Path, tmp_path: Path) -> tuple[Path, Path]:
+    """(the lerobot environment's python, the finished run exported to ``tmp_path / "dataset"``)."""
+    python = Path(lerobot_python())
+    out = tmp_path / "dataset"
+    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    return python, out
+
+
+def in_lerobot_env(args: list, tmp_path: Path, timeout: int = 600) -> subprocess.CompletedProcess:
+    """``args`` run in the lerobot environment, offline, with a private Hugging Face home."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    return {**env, "HF_HOME": str(tmp_path / "hf"), "HF_HUB_OFFLINE": "1"}
+    env |= {"HF_HOME": str(tmp_path / "hf"), "HF_HUB_OFFLINE": "1"}
+    return subprocess.run(
+        [str(a) for a in args], capture_output=True, text=True, timeout=timeout, cwd=tmp_path, env=env
+    )
 
 
 @pytest.mark.lerobot
 def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp_path):
     """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`)."""
-    python = lerobot_python()
-    out = tmp_path / "dataset"
-    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    python, out = exported_for_lerobot(finished_run, tmp_path)
     helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
-    result = subprocess.run(
-        [python, str(helper), str(out)],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=tmp_path,
-        env=lerobot_env(tmp_path),
-    )
+    result = in_lerobot_env([python, helper, out], tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     seen = json.loads(result.stdout.strip().splitlines()[-1])
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
@@ -327,10 +330,8 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
 def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
     """`lerobot-train` (ACT, two steps on the CPU, no pretrained backbone: nothing is downloaded) on the export:
     its policy's inputs are the robot's state and camera, nothing from the human video."""
-    python = lerobot_python()
-    out = tmp_path / "dataset"
-    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
-    train = Path(python).parent / "lerobot-train"
+    python, out = exported_for_lerobot(finished_run, tmp_path)
+    train = python.parent / "lerobot-train"
     args = [
         "--dataset.repo_id=local/compose-export",
         f"--dataset.root={out}",
@@ -347,9 +348,7 @@ def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
         "--wandb.enable=false",
         f"--output_dir={tmp_path / 'train'}",
     ]
-    result = subprocess.run(
-        [str(train), *args], capture_output=True, text=True, timeout=900, cwd=tmp_path, env=lerobot_env(tmp_path)
-    )
+    result = in_lerobot_env([train, *args], tmp_path, timeout=900)
     log = result.stdout + result.stderr
     assert result.returncode == 0 and "End of training" in log, log[-3000:]
     assert re.search(r"step:2 .*loss:\d", log), "two optimisation steps with a finite loss"
@@ -359,18 +358,9 @@ def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
 def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finished_run, tmp_path):
     """`aggregate_datasets` refuses datasets whose features (video codec and format included), fps or robot type
     differ: the export aggregates with one that `LeRobotDataset.create` wrote with the same features."""
-    python = lerobot_python()
-    out = tmp_path / "dataset"
-    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    python, out = exported_for_lerobot(finished_run, tmp_path)
     helper = Path(__file__).parent / "helpers" / "lerobot_aggregate.py"
-    result = subprocess.run(
-        [python, str(helper), str(out), str(tmp_path / "work")],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        cwd=tmp_path,
-        env=lerobot_env(tmp_path),
-    )
+    result = in_lerobot_env([python, helper, out, tmp_path / "work"], tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     seen = json.loads(result.stdout.strip().splitlines()[-1])
     ours = sum(len(view) for view in robot_views(finished_run.parent / "store"))
@@ -382,15 +372,10 @@ def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finish
 def test_lerobot_dataset_viz_renders_an_episode_of_the_export(finished_run, tmp_path):
     """`lerobot-dataset-viz` (torchcodec on the system's FFmpeg, which scripts/setup_lerobot.sh installs) saves
     an episode as a Rerun recording."""
-    python = lerobot_python()
-    out = tmp_path / "dataset"
-    run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
+    python, out = exported_for_lerobot(finished_run, tmp_path)
     args = ["--repo-id", "local/compose-export", "--root", str(out), "--episode-index", "1", "--save", "1"]
     args += ["--output-dir", str(tmp_path / "viz"), "--num-workers", "0"]
-    viz = Path(python).parent / "lerobot-dataset-viz"
-    result = subprocess.run(
-        [str(viz), *args], capture_output=True, text=True, timeout=600, cwd=tmp_path, env=lerobot_env(tmp_path)
-    )
+    result = in_lerobot_env([python.parent / "lerobot-dataset-viz", *args], tmp_path)
     assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
     recording = tmp_path / "viz" / "local_compose-export_episode_1.rrd"
     assert recording.is_file() and recording.stat().st_size > 10_000
