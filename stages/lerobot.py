@@ -35,7 +35,16 @@ import pyarrow as pa
 from pydantic import Field
 
 from pipeline.artifact import Artifact
-from pipeline.stage import CorpusContext, PublishContext, PublishError, Resources, Stage, StageParams
+from pipeline.stage import (
+    CorpusContext,
+    Inputs,
+    PublishContext,
+    PublishError,
+    Resources,
+    Stage,
+    StageError,
+    StageParams,
+)
 from pipeline.summary import plural
 from stages.anchor import FINAL
 from stages.decode import FRAMES, VIDEO, read_frames
@@ -43,7 +52,14 @@ from stages.feasibility import VERDICT
 from stages.hands import HANDS, read_hands
 from stages.robot_view import ROBOT_VIEW, ROBOT_VIEW_INFO
 from workers.export.lerobot import Episode, Frames
-from workers.formats import EpisodeRecord, ExportRecord, FeasibilityVerdict, RobotViewInfo, column_array
+from workers.formats import (
+    ROBOT_VIEW_SCHEMA,
+    EpisodeRecord,
+    ExportRecord,
+    FeasibilityVerdict,
+    RobotViewInfo,
+    column_array,
+)
 from workers.geometry.hand import NUM_JOINTS
 from workers.geometry.rotations import continuous_quaternions
 from workers.tracks import Frames as VideoFrames
@@ -82,11 +98,16 @@ def letterbox(image: np.ndarray, width: int, height: int) -> np.ndarray:
     return out
 
 
-def decoded(jpegs: list[bytes]) -> Frames:
-    """A loader of JPEG-encoded images."""
+def rendered(inputs: Inputs, steps: np.ndarray) -> Frames:
+    """A loader of the robot view's images at ``steps``, read from the store when the episode is written (so
+    the export holds one episode's images at a time)."""
     from workers.formats import decode_frame
 
-    return lambda: [decode_frame(data) for data in jpegs]
+    def load() -> list[np.ndarray]:
+        jpegs = inputs.read_table(ROBOT_VIEW, columns=["jpeg"]).column("jpeg")
+        return [decode_frame(jpegs[int(k)].as_py()) for k in steps]
+
+    return load
 
 
 def picked(frames: VideoFrames, rows: np.ndarray) -> Frames:
@@ -148,7 +169,7 @@ class LeRobot(Stage):
             if short:
                 skipped[vid] = short
                 continue
-            view = inputs.read_table(ROBOT_VIEW)
+            view = inputs.read_table(ROBOT_VIEW, columns=[c for c in ROBOT_VIEW_SCHEMA.names if c != "jpeg"])
             times = view.column("timestamp_s").to_numpy()
             # Each robot step replays one video frame: its row in the per-frame tables.
             rows = np.searchsorted(trajectory.column("frame_index").to_numpy(), view.column("frame_index").to_numpy())
@@ -175,8 +196,6 @@ class LeRobot(Stage):
             hands = read_hands(inputs)
             detected = hands.detected[rows]
             joints = np.where(detected[:, None, None], hands.joints_cam[rows], np.nan).reshape(len(rows), -1)
-            jpegs = view.column("jpeg").to_pylist()
-            robot_images = [jpegs[k] for k in steps]
             frames = read_frames(inputs)
             demonstration = view.column("demonstration_s").to_numpy()[steps]
             prompt = inputs.read_table(VIDEO, columns=["prompt"]).column("prompt")[0].as_py()
@@ -191,7 +210,7 @@ class LeRobot(Stage):
                         "source.hand_detected": detected.astype(np.float32)[:, None],
                         "source.pose_confidence": confidence[rows].astype(np.float32)[:, None],
                     },
-                    videos={IMAGE_KEY: letterboxed(decoded(robot_images), width, height)},
+                    videos={IMAGE_KEY: letterboxed(rendered(inputs, steps), width, height)},
                     beside={SOURCE_VIDEO: letterboxed(picked(frames, rows), width, height)} if p.source_video else {},
                     source={
                         "video_id": vid,
@@ -205,8 +224,10 @@ class LeRobot(Stage):
             )
             exported.append(vid)
         if len(cameras) > 1:
-            raise ValueError(
-                "the robot views differ in camera, size or rate across videos: rerun robot_view with --force"
+            raise StageError(
+                "mixed_robot_views",
+                "the videos' robot views differ in camera, size or rate (the config changed between their runs): "
+                "rerun with --stage robot_view --force",
             )
         camera = RobotViewInfo.model_validate_json(cameras.pop()) if cameras else None
         fps = camera.fps if camera else 20
