@@ -1,14 +1,17 @@
 """report: the per-video figures of the HTML report, and the page itself (``compose export report``).
 
 Outputs: ``trajectory.png`` (translation and rotation over time, ground truth dashed when the corpus
-has it, aligned like the metrics: rotations at the first frame, translations by Umeyama with scale),
+has it, over the frames valid in both and aligned like the metrics: rotations at the first frame,
+translations by Umeyama with scale),
 ``alpha.png`` (alpha over time under frame thumbnails), ``weights.png`` (the 21 joint weights over
 time) and ``report.json`` (``VideoReport``: the feasibility verdict, the pose's confidence and the numbers
-shown). Publishing
+shown; ARE and ATE over the frames valid in both, as ``compose eval`` scores the full pipeline). Publishing
 writes ``index.html`` with the run's status and timings above every finished video's section.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydantic import Field
@@ -23,6 +26,9 @@ from stages.feasibility import VERDICT
 from workers.formats import FeasibilityVerdict, VideoReport, column_array
 from workers.geometry.hand import NUM_JOINTS
 
+if TYPE_CHECKING:
+    from workers.datasets.gt_corpus import GTPoses
+
 TRAJECTORY_PNG = Artifact("report", "trajectory.png")
 ALPHA_PNG = Artifact("report", "alpha.png")
 WEIGHTS_PNG = Artifact("report", "weights.png")
@@ -33,23 +39,22 @@ class ReportParams(StageParams):
     thumbnails: int = Field(6, ge=0, le=12, description="frame thumbnails above the alpha plot")
 
 
-def ground_truth_at(video: VideoItem, source_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-    """(rotations, translations) of the ground truth at the given source frames, or None without any."""
+def ground_truth_of(video: VideoItem) -> GTPoses | None:
+    """The video's ground-truth poses (all its frames), or None when the manifest gives none or it cannot be
+    read (the report then shows the estimate alone)."""
     from workers.datasets.gt_corpus import GroundTruth
-    from workers.geometry.rotations import quat_to_matrix
 
     if video.gt_uri is None:
         return None
     try:
-        poses = GroundTruth.of(video, "report").poses_at(source_frames)
+        return GroundTruth.of(video, "report").poses()
     except (ValueError, OSError):
         return None
-    return quat_to_matrix(poses.quat_xyzw), poses.t_xyz_m
 
 
 class Report(Stage):
     name = "report"
-    version = "2"
+    version = "3"
     inputs = (FRAMES, VIDEO, PAIRS, FINAL, VERDICT)
     outputs = (TRAJECTORY_PNG, ALPHA_PNG, WEIGHTS_PNG, VIDEO_REPORT)
     Params = ReportParams
@@ -63,7 +68,9 @@ class Report(Stage):
         from scipy.spatial.transform import Rotation
 
         from workers.compose.confidence import doubtful_causes, summarise
-        from workers.evaluation.metrics import align_rotations_first_frame, align_translations, are_deg, ate
+        from workers.evaluation.metrics import align_rotations_first_frame, align_translations, trajectory_errors
+        from workers.evaluation.report import matched_frames
+        from workers.evaluation.variants import trajectory_from_table
         from workers.export.plots import alpha_png, trajectory_png, weights_png
         from workers.geometry.rotations import quat_to_matrix
 
@@ -79,15 +86,19 @@ class Report(Stage):
             angles: np.ndarray = Rotation.from_matrix(np.swapaxes(r[:1], -1, -2) @ r).as_euler("xyz", degrees=True)
             return angles
 
-        gt = ground_truth_at(ctx.video, trajectory.column("source_frame_index").to_numpy())
+        truth = ground_truth_of(ctx.video)
+        matched = None if truth is None else matched_frames(trajectory_from_table(trajectory), truth)
         errors: dict[str, float] = {}
-        if gt is not None:
-            gt_r, gt_t = gt
-            aligned_r = align_rotations_first_frame(rotations, gt_r)
-            aligned_t = align_translations(translations, gt_t)
-            errors = {"ARE_deg": are_deg(gt_r, aligned_r), "ATE_m": ate(gt_t, aligned_t)}
+        if truth is not None and matched is not None:
+            # The frames valid in both, as `compose eval` scores them: the same ARE and ATE as its full pipeline.
+            rows, gt_rows = matched
+            gt_r, gt_t = quat_to_matrix(truth.quat_xyzw[gt_rows]), truth.t_xyz_m[gt_rows]
+            scored = trajectory_errors(rotations[rows], translations[rows], gt_r, gt_t)
+            errors = {"ARE_deg": scored.are_deg, "ATE_m": scored.ate}
+            aligned_r = align_rotations_first_frame(rotations[rows], gt_r)
+            aligned_t = align_translations(translations[rows], gt_t)
             ctx.output.write_bytes(
-                TRAJECTORY_PNG, trajectory_png(time_s, aligned_t, relative(aligned_r), gt_t, relative(gt_r))
+                TRAJECTORY_PNG, trajectory_png(time_s[rows], aligned_t, relative(aligned_r), gt_t, relative(gt_r))
             )
         else:
             ctx.output.write_bytes(TRAJECTORY_PNG, trajectory_png(time_s, translations, relative(rotations)))

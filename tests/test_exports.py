@@ -244,6 +244,17 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
     assert np.allclose(list(calibration.K), [video.fx, 0, video.cx, 0, video.fy, video.cy, 0, 0, 1])
 
 
+def test_the_report_scores_a_video_as_compose_eval_scores_the_full_pipeline(finished_run, synth_corpus, tmp_path):
+    scores = tmp_path / "eval.json"
+    run_cli("eval", "--pred", str(finished_run), "--gt", str(synth_corpus), "--out", str(scores), check=True)
+    full = {r["video_id"]: r for r in json.loads(scores.read_text())["videos"] if r["variant"] == "full"}
+    reports = [json.loads(p.read_text()) for p in (finished_run.parent / "store" / "report").rglob("report.json")]
+    assert sorted(r["video_id"] for r in reports) == sorted(full)
+    for report in reports:
+        assert report["ARE_deg"] == pytest.approx(full[report["video_id"]]["are_deg"], abs=1e-9)
+        assert report["ATE_m"] == pytest.approx(full[report["video_id"]]["ate"], abs=1e-12)
+
+
 def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_path):
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if chromium is None:
