@@ -124,7 +124,7 @@ class RobotView(Stage):
         )
         grasp = verdict.T_eef_obj
         images = self.renderer.render(
-            joints, gripper, quat_to_matrix(np.array(grasp.quat_xyzw)), np.array(grasp.t_xyz_m)
+            joints, positions, rotations, gripper, quat_to_matrix(np.array(grasp.quat_xyzw)), np.array(grasp.t_xyz_m)
         )
         frame_index = world.column("frame_index").to_numpy()[rows]
         ctx.output.write_table(

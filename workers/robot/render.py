@@ -94,15 +94,20 @@ class RobotRenderer:
         )
 
     def render(
-        self, joints: np.ndarray, gripper: np.ndarray, r_eef_obj: np.ndarray, t_eef_obj: np.ndarray
+        self,
+        joints: np.ndarray,
+        eef_positions: np.ndarray,
+        eef_rotations: np.ndarray,
+        gripper: np.ndarray,
+        r_eef_obj: np.ndarray,
+        t_eef_obj: np.ndarray,
     ) -> list[np.ndarray]:
-        """(H, W, 3) uint8 RGB images, one per row of ``joints`` (K, 7) with ``gripper`` (K,) in [-1, 1]
-        (1 closed); the stand-in object held at ``T_eef_obj``."""
+        """(H, W, 3) uint8 RGB images, one per row of ``joints`` (K, 7), whose end-effector poses (base frame, the
+        caller's forward kinematics) are ``eef_positions`` (K, 3) and ``eef_rotations`` (K, 3, 3), with ``gripper``
+        (K,) in [-1, 1] (1 closed); the stand-in object held at ``T_eef_obj``."""
         mujoco, model, data = self.mujoco, self.model, self.data
         images = []
-        for q, command in zip(joints, gripper, strict=True):
-            self.kin.set(q)
-            p_eef, r_eef = self.kin.eef_in_base()
+        for q, p_eef, r_eef, command in zip(joints, eef_positions, eef_rotations, gripper, strict=True):
             r_obj = self.kin.base_rot @ r_eef @ r_eef_obj
             t_obj = self.kin.base_rot @ (r_eef @ t_eef_obj + p_eef) + self.kin.base_pos
             x, y, z, w = Rotation.from_matrix(r_obj).as_quat()
