@@ -16,7 +16,7 @@ $(LEROBOT_VENV)/.installed: requirements-lerobot.lock scripts/setup_lerobot.sh $
 	bash scripts/setup_lerobot.sh
 
 demo: setup
-	$(VENV)/bin/compose synth --out data/demo --videos 3 --seed 0
+	$(VENV)/bin/compose synth --out data/demo --videos 3 --seed 0 --overwrite
 	$(VENV)/bin/compose run configs/local.yaml
 	$(VENV)/bin/compose export lerobot configs/local.yaml --out runs/lerobot --overwrite
 	$(VENV)/bin/compose export mcap configs/local.yaml --out runs/mcap --overwrite
@@ -41,16 +41,16 @@ PROTOCOL_TESTS := test_9 test_11 test_13 diverse_9 diverse_11 diverse_13
 SELECT := --select-pred configs/protocol/selection.yaml --select-gt data/protocol/selection \
 	--select-pred configs/protocol/selection_diverse.yaml --select-gt data/protocol/selection_diverse
 protocol: setup
-	$(VENV)/bin/compose synth --out data/protocol/selection --videos 16 --seed 7
-	$(VENV)/bin/compose synth --out data/protocol/selection_diverse --videos 16 --seed 7 --variety diverse
+	$(VENV)/bin/compose synth --out data/protocol/selection --videos 16 --seed 7 --overwrite
+	$(VENV)/bin/compose synth --out data/protocol/selection_diverse --videos 16 --seed 7 --variety diverse --overwrite
 	$(VENV)/bin/compose run configs/protocol/selection.yaml --no-progress
 	$(VENV)/bin/compose run configs/protocol/selection_diverse.yaml --no-progress
 	for corpus in $(PROTOCOL_TESTS); do \
 	  variety=$$(case $$corpus in diverse_*) echo diverse;; *) echo classic;; esac) && \
-	  $(VENV)/bin/compose synth --out data/protocol/$$corpus --videos 16 --seed $${corpus##*_} --variety $$variety && \
+	  $(VENV)/bin/compose synth --out data/protocol/$$corpus --videos 16 --seed $${corpus##*_} --variety $$variety --overwrite && \
 	  $(VENV)/bin/compose run configs/protocol/$$corpus.yaml --no-progress && \
 	  $(VENV)/bin/compose eval --pred configs/protocol/$$corpus.yaml --gt data/protocol/$$corpus $(SELECT) \
-	    --out runs/protocol/eval_$$corpus.json || exit 1; \
+	    --out runs/protocol/eval_$$corpus.json --overwrite || exit 1; \
 	done
 
 bench: setup

@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.console import die
+from pipeline.console import OverwriteOption, die, refuse_existing
 
 DATASET_FORMATS = ("dexycb", "ho3d", "oakink")
 
@@ -17,6 +17,7 @@ def import_dataset(
     out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
     limit: Annotated[int | None, typer.Option(min=1, help="convert at most this many videos")] = None,
     split: Annotated[str, typer.Option(help="HO-3D split: train or evaluation")] = "train",
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
     import importlib
@@ -25,6 +26,7 @@ def import_dataset(
 
     if dataset not in DATASET_FORMATS:
         die(f"unknown dataset {dataset!r}; choose one of {', '.join(DATASET_FORMATS)}")
+    refuse_existing(out, overwrite)
     loader = importlib.import_module(f"workers.datasets.{dataset}")
     options = {"limit": limit, **({"split": split} if dataset == "ho3d" else {})}
     try:

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from pipeline.console import die
+from pipeline.console import OverwriteOption, die, refuse_existing
 
 if TYPE_CHECKING:
     from workers.evaluation.predictions import PredictedVideo
@@ -98,6 +98,7 @@ def evaluate(
         list[str] | None, typer.Option(help="its ground-truth corpus, one per --select-pred, in the same order")
     ] = None,
     out: Annotated[str | None, typer.Option(help="write the results as JSON here")] = None,
+    overwrite: OverwriteOption = False,
 ) -> None:
     """Score trajectories against ground truth: RRE, RTE, ARE, ATE, TCC per method variant and dataset,
     per-clip paired comparisons with bootstrap intervals, and a per-object-family breakdown."""
@@ -108,6 +109,8 @@ def evaluate(
     from workers.evaluation.report import evaluate as run_evaluation
     from workers.evaluation.report import select_constant_alpha
 
+    if out:
+        refuse_existing(out, overwrite)
     if len(select_pred or []) != len(select_gt or []):
         die("--select-pred and --select-gt go together: each selection run with its ground truth")
     try:

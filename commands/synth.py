@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.console import die
+from pipeline.console import OverwriteOption, die, refuse_existing
 
 
 def synth(
@@ -24,11 +24,16 @@ def synth(
             "left and right hands; distractors)"
         ),
     ] = "classic",
+    overwrite: OverwriteOption = False,
 ) -> None:
-    """Write a small synthetic corpus of videos and its manifest, ready for `compose run`."""
+    """Write a small synthetic corpus of videos and its manifest, ready for `compose run`.
+
+    With --overwrite into an existing corpus, files whose bytes are unchanged are left as they are, so
+    regenerating the same corpus keeps a run over it cached."""
     from workers.synth import SynthSpec, write_corpus
     from workers.synth.render import VARIETIES
 
+    refuse_existing(out, overwrite)
     if variety not in VARIETIES:
         die(f"--variety must be one of {', '.join(VARIETIES)}, got {variety!r}")
     try:

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from pipeline.console import ProgressOption, VerboseOption, die, setup_logging
+from pipeline.console import LogFileOption, ProgressOption, VerboseOption, die, setup_logging
 
 if TYPE_CHECKING:
     from workers.compose.network import ComPoseConfig
@@ -68,13 +68,14 @@ def train(
     config: Annotated[str, typer.Argument(help="training config YAML, e.g. configs/train_cpu.yaml")],
     progress: ProgressOption = None,
     verbose: VerboseOption = False,
+    log_file: LogFileOption = None,
 ) -> None:
     """Train the ComPose network on a corpus with ground truth; rerun the same command to resume."""
     from pipeline.config import ConfigError
     from workers.compose.training import load_train_config
     from workers.compose.training import train as run_training
 
-    setup_logging(verbose)
+    setup_logging(verbose, log_file)
     try:
         loaded = load_train_config(config)
         final = run_training(loaded, lambda model_config: prepare_videos(loaded, model_config), progress=progress)

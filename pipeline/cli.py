@@ -1,6 +1,6 @@
 """The ``compose`` command line: the engine's verbs, plus the commands installed packages register.
 
-Engine verbs: ``run``, ``status``, ``submit``, ``stages`` and ``export STAGE``. Other commands come
+Engine verbs: ``run``, ``status``, ``submit``, ``stages``, ``export STAGE`` and ``config explain``. Other commands come
 from the ``compose.commands`` entry-point group (this project's own ``synth``, ``import``, ``eval``
 and ``train`` among them), each a function typer turns into a command. Heavy libraries (PyAV,
 OpenCV, torch, Ray, ...) are imported only inside the commands that need them, so ``compose
@@ -17,7 +17,16 @@ from typing import Annotated
 import typer
 
 from pipeline.config import LoadedConfig
-from pipeline.console import ConfigArg, ProgressOption, VerboseOption, die, load, parse_assignments, setup_logging
+from pipeline.console import (
+    ConfigArg,
+    LogFileOption,
+    ProgressOption,
+    VerboseOption,
+    die,
+    load,
+    parse_assignments,
+    setup_logging,
+)
 from pipeline.store import StoreError
 
 COMMAND_GROUP = "compose.commands"
@@ -47,13 +56,14 @@ def run(
         str | None, typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")
     ] = None,
     verbose: VerboseOption = False,
+    log_file: LogFileOption = None,
 ) -> None:
     """Run the configured stages over the corpus; cached results are reused."""
     from pipeline.corpus import CorpusError
     from pipeline.graph import GraphError
     from pipeline.launch import make_executor
 
-    setup_logging(verbose)
+    setup_logging(verbose, log_file)
     loaded = load(config)
     selected = set(stage or [])
     selection = {"force": selected or {s.name for s in loaded.stages}} if force else {"only": selected or None}
@@ -179,6 +189,7 @@ def export(
     ] = None,
     progress: ProgressOption = None,
     verbose: VerboseOption = False,
+    log_file: LogFileOption = None,
 ) -> None:
     """Run STAGE (added with defaults when the config lacks it; cached) and publish its result at --out.
 
@@ -192,7 +203,7 @@ def export(
     from pipeline.registry import get
     from pipeline.stage import PublishError
 
-    setup_logging(verbose)
+    setup_logging(verbose, log_file)
     loaded = load(config)
     try:
         get(stage)
@@ -220,6 +231,28 @@ def stages() -> None:
         typer.echo(f"{name:<14}{cls.scope:<8}v{cls.version:<4}{'export' if can_publish(cls) else '':<8}reads: {reads}")
 
 
+config_app = typer.Typer(no_args_is_help=True, help="Inspect run configs.")
+app.add_typer(config_app, name="config")
+
+
+@config_app.command("explain")
+def config_explain(
+    name: Annotated[
+        str | None, typer.Argument(help="a stage, or 'run' for the top-level keys; all of them when left out")
+    ] = None,
+) -> None:
+    """Print every config key with its type, default and description (from the parameter models)."""
+    from pipeline import registry
+    from pipeline.explain import RUN, explain, render
+
+    if name not in (None, RUN):
+        try:
+            registry.get(str(name))
+        except KeyError as exc:
+            die(str(exc.args[0]))
+    typer.echo(render(explain(name)), nl=False)
+
+
 def register_commands(target: typer.Typer) -> None:
     """Add every command of the ``compose.commands`` entry-point group; one that fails to load is skipped."""
     taken = {c.name or getattr(c.callback, "__name__", "") for c in target.registered_commands}
@@ -234,6 +267,7 @@ def register_commands(target: typer.Typer) -> None:
 
 
 def main() -> None:
+    setup_logging(verbose=False)  # commands with -v / --log-file set it up again with theirs
     register_commands(app)
     app()
 

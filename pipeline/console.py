@@ -14,16 +14,51 @@ ConfigArg = Annotated[str, typer.Argument(help="run config YAML, e.g. configs/lo
 ProgressOption = Annotated[
     bool | None, typer.Option("--progress/--no-progress", help="progress bars (default: when stderr is a terminal)")
 ]
-VerboseOption = Annotated[bool, typer.Option("--verbose", "-v", help="log debug messages")]
+VerboseOption = Annotated[
+    bool, typer.Option("--verbose", "-v", help="show debug messages, third-party warnings among them")
+]
+LogFileOption = Annotated[
+    str | None, typer.Option("--log-file", help="also write every message, debug level included, to this file")
+]
 
 
-def setup_logging(verbose: bool) -> None:
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+def setup_logging(verbose: bool, log_file: str | None = None) -> None:
+    """This project's messages on stderr (info, or debug with ``verbose``) and, with ``log_file``, all of them
+    in that file. Third-party warnings (Python's ``warnings``) go to the debug level: shown only with
+    ``verbose`` and in the log file, so a normal run prints only what this project has to say."""
+    console = logging.StreamHandler(sys.stderr)
+    console.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+    console.setLevel(logging.DEBUG if verbose else logging.INFO)
+    handlers: list[logging.Handler] = [console]
+    if log_file:
+        to_file = logging.FileHandler(log_file)
+        to_file.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+        to_file.setLevel(logging.DEBUG)
+        handlers.append(to_file)
     logger = logging.getLogger("compose")
-    logger.handlers[:] = [handler]
-    logger.setLevel(logging.DEBUG if verbose else logging.INFO)
+    for previous in logger.handlers:
+        previous.close()
+    logger.handlers[:] = handlers
+    logger.setLevel(logging.DEBUG)
     logger.propagate = False
+    logging.captureWarnings(True)
+    third_party = logging.getLogger("py.warnings")
+    third_party.handlers[:] = [h for h in handlers if h is not console or verbose]
+    third_party.setLevel(logging.DEBUG)
+    third_party.propagate = False
+
+
+OverwriteOption = Annotated[bool, typer.Option(help="write over an existing --out (refused without it)")]
+
+
+def refuse_existing(out: str, overwrite: bool) -> None:
+    """Exit 2 when ``out`` is a file or a folder holding anything and ``overwrite`` is not given: every
+    command that writes ``--out`` treats an existing one the same way (``compose export`` included)."""
+    import os
+
+    taken = os.path.isfile(out) or (os.path.isdir(out) and any(os.scandir(out)))
+    if taken and not overwrite:
+        die(f"{out} exists; pass --overwrite to replace it")
 
 
 def die(message: str, code: int = 2) -> NoReturn:

@@ -13,11 +13,11 @@ import uuid
 from collections.abc import Iterable
 from datetime import UTC, datetime
 
-from tqdm import tqdm
-
 from pipeline import layout
 from pipeline.config import LoadedConfig
+from pipeline.display import RunDisplay
 from pipeline.plan import Plan, Slot
+from pipeline.progress import ProgressSink
 from pipeline.runner import Outcome, StageRunner
 from pipeline.summary import Failure, RunSummary, StageCounters, add_verdict
 
@@ -31,12 +31,16 @@ class Executor:
         force: set[str] | None = None,
         only: set[str] | None = None,
         progress: bool | None = None,
+        on_progress: ProgressSink | None = None,
     ):
         self.plan = Plan(config)
         graph = self.plan.graph
         self.force = graph.downstream(force) if force else set()
         self.selected = graph.upstream(only) if only else {s.name for s in graph.order}
         self.progress = progress
+        self.on_progress = on_progress
+        """Called with every progress event from inside a slot (besides the display): for tools and tests."""
+        self.progress_interval_s = config.run.executor.progress_interval_s
         self.video_stages = [s.name for s in graph.video_stages if s.name in self.selected]
         self.corpus_stages = [s.name for s in graph.corpus_stages if s.name in self.selected]
         self.quarantine_after = config.run.executor.quarantine_after
@@ -51,23 +55,16 @@ class Executor:
         plan.store.ensure_dir(run_path)
         plan.store.write_json_atomic(layout.join(run_path, "config.json"), plan.config.resolved())
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
-        runner = StageRunner(plan, self.force, self.quarantine_after)
+        display = RunDisplay(len(plan.videos), self.progress, self.on_progress)
+        runner = StageRunner(plan, self.force, self.quarantine_after, display.progress, self.progress_interval_s)
         try:
-            bar = tqdm(
-                total=len(plan.videos),
-                unit="video",
-                desc="videos",
-                leave=False,
-                disable=None if self.progress is None else not self.progress,
-            )
             for outcomes in self.video_outcomes(runner):
                 for outcome in outcomes:
                     record(summary, outcome)
                     if outcome.state in ("done", "cached") and outcome.video_id is not None and outcome.key is not None:
                         done_keys[outcome.stage][outcome.video_id] = outcome.key
-                bar.update(1)
-                bar.set_postfix_str(progress_line(summary, self.video_stages))
-            bar.close()
+                if outcomes and outcomes[0].video_id is not None:
+                    display.video_finished(outcomes[0].video_id, outcomes, progress_line(summary, self.video_stages))
             corpus_slots: dict[str, Slot] = {}
             for name in self.corpus_stages:
                 corpus_keys = {n: slot.key for n, slot in corpus_slots.items()}
@@ -80,6 +77,7 @@ class Executor:
                 if outcome.state in ("done", "cached"):
                     corpus_slots[name] = slot
         finally:
+            display.close()
             runner.teardown()
             summary.seconds = time.perf_counter() - started
             plan.store.write_json_atomic(layout.join(run_path, "summary.json"), summary.to_json())

@@ -14,7 +14,9 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Iterable
+import threading
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -22,6 +24,7 @@ from pipeline.config import LoadedConfig, StageOptions
 from pipeline.corpus import VideoItem
 from pipeline.executor import Executor
 from pipeline.plan import Plan
+from pipeline.progress import ProgressEvent, ProgressSink
 from pipeline.runner import Outcome, StageRunner
 from pipeline.stage import Stage, StageSpec
 
@@ -44,18 +47,54 @@ class Operator:
     options: StageOptions
 
 
-class _Worker:
-    """Stages inside a Ray worker: their own plan and runner, built once per process or actor."""
+class ProgressActor:
+    """Collects the workers' progress events for the driver, which drains them (a Ray actor)."""
 
-    def __init__(self, config: LoadedConfig, stages: tuple[str, ...], force: set[str], quarantine_after: int):
+    def __init__(self) -> None:
+        self.events: list[dict[str, Any]] = []
+
+    def record(self, event: dict[str, Any]) -> None:
+        self.events.append(event)
+
+    def drain(self) -> list[dict[str, Any]]:
+        events, self.events = self.events, []
+        return events
+
+
+class _Worker:
+    """Stages inside a Ray worker: their own plan and runner, built once per process or actor; progress
+    events go to the driver's ``ProgressActor`` when there is one."""
+
+    def __init__(
+        self,
+        config: LoadedConfig,
+        stages: tuple[str, ...],
+        force: set[str],
+        quarantine_after: int,
+        progress: Any = None,
+    ):
         self.stages = list(stages)
-        self.runner = StageRunner(Plan(config, videos=[]), force, quarantine_after)
+        self.progress_actor = progress
+        self.last_report: Any = None
+        sink = self._report if progress is not None else None
+        self.runner = StageRunner(
+            Plan(config, videos=[]), force, quarantine_after, sink, config.run.executor.progress_interval_s
+        )
+
+    def _report(self, event: ProgressEvent) -> None:
+        self.last_report = self.progress_actor.record.remote(asdict(event))
 
     def process_row(self, row: dict[str, Any]) -> dict[str, Any]:
+        import ray
+
         video = VideoItem(**json.loads(row["video"]))
         keys = json.loads(row["keys"])
         outcomes = json.loads(row["outcomes"])
         outcomes.extend(asdict(o) for o in self.runner.run_video(video, keys, self.stages))
+        if self.last_report is not None:
+            # One caller's calls run in order: once the last has run, the driver can drain all of this video's.
+            ray.get(self.last_report)
+            self.last_report = None
         return {
             "video_id": row["video_id"],
             "video": row["video"],
@@ -72,16 +111,21 @@ class StageActor(_Worker):
         return {k: [r[k] for r in rows] for k in ("video_id", "video", "keys", "outcomes")}
 
 
-_task_workers: dict[tuple[str, tuple[str, ...], tuple[str, ...]], _Worker] = {}
+_task_workers: dict[tuple[str, tuple[str, ...], tuple[str, ...], str], _Worker] = {}
 
 
 def _run_task(
-    row: dict[str, Any], config: LoadedConfig, stages: tuple[str, ...], force: set[str], quarantine_after: int
+    row: dict[str, Any],
+    config: LoadedConfig,
+    stages: tuple[str, ...],
+    force: set[str],
+    quarantine_after: int,
+    progress: Any = None,
 ) -> dict[str, Any]:
     """``map`` function for stages without a model: a worker per process, reused across rows."""
-    token = (json.dumps(config.resolved(), sort_keys=True), stages, tuple(sorted(force)))
+    token = (json.dumps(config.resolved(), sort_keys=True), stages, tuple(sorted(force)), str(progress))
     if token not in _task_workers:
-        _task_workers[token] = _Worker(config, stages, force, quarantine_after)
+        _task_workers[token] = _Worker(config, stages, force, quarantine_after, progress)
     return _task_workers[token].process_row(row)
 
 
@@ -157,6 +201,8 @@ class RayExecutor(Executor):
         context.enable_progress_bars = False
         context.print_on_execution_start = False
         logging.getLogger("ray.data").setLevel(logging.WARNING)
+        # Its "progress bars disabled" notice: this executor shows its own progress.
+        logging.getLogger("ray.data._internal.progress").setLevel(logging.ERROR)
         if not self.plan.videos:
             return
         rows = [
@@ -164,8 +210,9 @@ class RayExecutor(Executor):
             for v in self.plan.videos
         ]
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
+        actor = ray.remote(num_cpus=0)(ProgressActor).remote() if runner.progress is not None else None
         for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0))):
-            args = (self.plan.config, op.stages, self.force, self.quarantine_after)
+            args = (self.plan.config, op.stages, self.force, self.quarantine_after, actor)
             if op.actor:
                 dataset = dataset.map_batches(
                     StageActor,
@@ -179,5 +226,41 @@ class RayExecutor(Executor):
             else:
                 compute = ray.data.TaskPoolStrategy(size=op.options.concurrency) if op.options.concurrency else None
                 dataset = dataset.map(_run_task, fn_args=args, num_cpus=op.num_cpus, compute=compute)  # type: ignore[arg-type]  # Ray's stub omits fn_args
-        for row in dataset.iter_rows():
-            yield [Outcome(**o) for o in json.loads(row["outcomes"])]
+        with _forwarding(actor, runner.progress):
+            for row in dataset.iter_rows():
+                yield [Outcome(**o) for o in json.loads(row["outcomes"])]
+
+
+@contextmanager
+def _forwarding(actor: Any, sink: ProgressSink | None, period_s: float = 0.25) -> Iterator[None]:
+    """While the pipeline streams, hand the workers' progress events to ``sink`` every ``period_s``
+    (from a thread: the driver is blocked on the rows), and the last ones when it ends."""
+    import ray
+
+    if actor is None or sink is None:
+        yield
+        return
+    stop = threading.Event()
+
+    def forward() -> None:
+        try:
+            events = ray.get(actor.drain.remote())
+        except Exception as exc:  # noqa: BLE001  (progress must never fail a run; the rows say how it went)
+            log.debug("progress events could not be read: %s", exc)
+            return
+        for event in events:
+            sink(ProgressEvent(**event))
+
+    def loop() -> None:
+        while not stop.wait(period_s):
+            forward()
+
+    thread = threading.Thread(target=loop, name="compose-progress", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+        forward()
+        ray.kill(actor)

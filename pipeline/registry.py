@@ -42,7 +42,15 @@ def get(name: str) -> type[Stage]:
     if found is not None:
         _registered[name] = found
         return found
-    raise KeyError(f"no stage named {name!r}; available: {available()}")
+    raise KeyError(f"no stage named {name!r}{did_you_mean(name, available())} (available: {', '.join(available())})")
+
+
+def did_you_mean(name: str, choices: list[str]) -> str:
+    """``"; did you mean 'x'?"`` for the choice closest to a misspelt ``name``, or ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(name, choices, n=1, cutoff=0.6)
+    return f"; did you mean {close[0]!r}?" if close else ""
 
 
 def _from_working_tree(name: str) -> type[Stage] | None:

@@ -23,6 +23,7 @@ from pipeline import layout
 from pipeline.artifact import ArtifactDir
 from pipeline.corpus import VideoItem
 from pipeline.plan import Plan, Slot
+from pipeline.progress import ProgressSink, reporting
 from pipeline.stage import CorpusContext, Inputs, StageError, VideoContext
 
 log = logging.getLogger("compose")
@@ -47,10 +48,19 @@ class Outcome:
 class StageRunner:
     """Executes slots of a plan; stages are set up lazily, once, on their first real work."""
 
-    def __init__(self, plan: Plan, force: set[str], quarantine_after: int):
+    def __init__(
+        self,
+        plan: Plan,
+        force: set[str],
+        quarantine_after: int,
+        progress: ProgressSink | None = None,
+        progress_interval_s: float = 0.5,
+    ):
         self.plan = plan
         self.force = force
         self.quarantine_after = quarantine_after
+        self.progress = progress
+        self.progress_interval_s = progress_interval_s
         self._ready: set[str] = set()
         self._unusable: dict[str, StageError] = {}
         """Stages whose setup failed with a StageError (a model that cannot be loaded): their later videos fail
@@ -136,10 +146,11 @@ class StageRunner:
                 self._ready.add(name)
             ctx = make_context(plan.artifacts(slot))
             stage = plan.stages[name]
-            if isinstance(ctx, VideoContext):
-                stage.process(ctx)
-            else:
-                stage.process_corpus(ctx)
+            with reporting(name, slot.video_id, self.progress, self.progress_interval_s):
+                if isinstance(ctx, VideoContext):
+                    stage.process(ctx)
+                else:
+                    stage.process_corpus(ctx)
             written = ctx.output.sizes()
             missing = sorted(a.name for a in slot.spec.cls.outputs if a.name not in written and not a.is_folder)
             if missing:
@@ -175,7 +186,8 @@ class StageRunner:
 
     def _failed(self, slot: Slot, code: str, message: str, tb: str | None, write: bool = True) -> Outcome:
         name = slot.spec.name
-        log.warning("%s failed for %s [%s]: %s", name, slot.video_id or "the corpus", code, message)
+        # Debug only: the run's summary says each failure once, with its code and what to do.
+        log.debug("%s failed for %s [%s]: %s", name, slot.video_id or "the corpus", code, message)
         if write:
             plan = self.plan
             previous = plan.failure(slot) or {}

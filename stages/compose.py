@@ -63,8 +63,10 @@ class ComposeParams(StageParams):
     )
     window: int = Field(3, ge=2, description="frames per network window; windows slide by one frame")
     batch_size: int = Field(32, ge=1, description="windows per network call")
-    crop_margin: float = Field(1.3, ge=1.0)
-    device: Device = "auto"
+    crop_margin: float = Field(
+        1.3, ge=1.0, description="image crops span the mask and hand box times this factor (context around them)"
+    )
+    device: Device = Field("auto", description="torch device of the network: auto (CUDA when present), cpu or cuda")
     residual: bool = Field(
         False,
         description="add the network's translation residual to the centroid (it made ATE worse than the centroid on "

@@ -33,6 +33,7 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 from pydantic import Field
 
+from pipeline import progress
 from pipeline.artifact import Artifact
 from pipeline.corpus import VideoItem
 from pipeline.stage import Inputs, Resources, Stage, StageError, StageParams, VideoContext
@@ -233,6 +234,7 @@ class Decode(Stage):
                     rgb = cv2.resize(rgb, (out_w, out_h), interpolation=cv2.INTER_AREA)
                 frame_idx.append(len(frame_idx))
                 source_idx.append(ordinal)
+                progress.advance(len(frame_idx), len(keep))
                 times.append((frame.time - first_time) if frame.time is not None else math.nan)
                 jpegs.append(encode_frame(rgb, self.params.jpeg_quality))
                 if ordinal >= last_wanted:

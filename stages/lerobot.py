@@ -34,6 +34,7 @@ import numpy as np
 import pyarrow as pa
 from pydantic import Field
 
+from pipeline import progress
 from pipeline.artifact import Artifact
 from pipeline.stage import (
     CorpusContext,
@@ -84,7 +85,7 @@ class LeRobotParams(StageParams):
         0.0, ge=0, le=1, description="skip a video with a smaller share of confident frames (anchor confidence >= 0.5)"
     )
     cut_to_confident: bool = Field(False, description="export only each video's longest run of confident frames")
-    robot_type: str = "panda"
+    robot_type: str = Field("panda", description="info.json's robot_type")
 
 
 def letterbox(image: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -154,7 +155,7 @@ class LeRobot(Stage):
         skipped: dict[str, str] = {}
         episodes: list[Episode] = []
         cameras: set[str] = set()
-        for video in sorted(ctx.videos, key=lambda v: v.video_id):
+        for video in progress.track(sorted(ctx.videos, key=lambda v: v.video_id), unit="videos"):
             vid = video.video_id
             if missing := ctx.missing(vid):
                 skipped[vid] = f"no finished {', '.join(missing)} output"

@@ -50,7 +50,7 @@ class RobotViewParams(StageParams):
     camera: str = Field(
         "frontview", description="a camera of the robot scene, or 'placement' (the retargeting's, the video's view)"
     )
-    jpeg_quality: int = Field(90, ge=1, le=100)
+    jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality of the stored images")
 
 
 def nearest_frames(frame_times_s: np.ndarray, times_s: np.ndarray) -> np.ndarray:

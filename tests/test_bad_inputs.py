@@ -63,3 +63,7 @@ def test_cli_run_exits_nonzero_and_lists_failures(tmp_path):
     result = run_cli("run", str(config), "--no-progress")
     assert result.returncode == 1
     assert "FAILED decode broken [empty]" in result.stdout
+    assert (result.stdout + result.stderr).count("is empty (0 bytes)") == 1, "each error is said once"
+    per_video = [line for line in result.stderr.splitlines() if line.startswith("[")]
+    assert per_video == ["[1/2] broken: decode failed [empty]", per_video[1]]
+    assert per_video[1].startswith("[2/2] good: 1 done (")

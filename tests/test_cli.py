@@ -113,7 +113,9 @@ def test_regenerating_the_same_corpus_keeps_the_run_cached(tmp_path):
     run_cli(*args, check=True)
     config = write_config(tmp_path / "run.yaml", out / "manifest.csv", {"decode": {}})
     run_cli("run", str(config), "--no-progress", check=True)
-    run_cli(*args, check=True)
+    refused = run_cli(*args)
+    assert refused.returncode == 2 and f"{out} exists; pass --overwrite to replace it" in refused.stderr
+    run_cli(*args, "--overwrite", check=True)
     assert run_cli("run", str(config), "--no-progress", check=True).stdout.startswith("1 video, all cached")
 
 
@@ -146,3 +148,49 @@ def test_submit_uploads_the_packages_and_the_config_and_no_secret(tmp_path):
     assert sorted(files) == sorted(
         ["pyproject.toml", "pkg/__init__.py", "pkg/data/table.py", "configs/run.yaml", "data/corpus/manifest.csv"]
     )
+
+
+def test_config_explain_lists_every_parameter_of_every_stage_with_its_description():
+    from importlib.metadata import entry_points
+
+    from pipeline import registry
+    from pipeline.explain import explain
+
+    out = run_cli("config", "explain", check=True).stdout
+    shipped = sorted(ep.name for ep in entry_points(group=registry.ENTRY_POINT_GROUP))
+    assert len(shipped) >= 12
+    sections = dict(explain("run")) | {name: dict(explain(name))[name] for name in shipped}
+    for name, parameters in sections.items():
+        assert (f"stages.{name}" if name != "run" else "run config (top-level keys)") in out
+        for parameter in parameters:
+            assert parameter.description, f"{name}: {parameter.key} has no description"
+            assert f"  {parameter.key}: {parameter.type}" in out
+        if name != "run":  # every field of the stage's own model is there (nested ones as dotted keys)
+            fields = registry.get(name).Params.model_fields
+            assert all(any(p.key.split(".")[0].split("[")[0] == f for p in parameters) for f in fields), name
+    assert "  anchor.gate.reject_sigma" not in out and "  gate.reject_sigma: float = 3.0" in out
+    assert "  backend[classical].grabcut_iterations: int = 4" in out
+    one = run_cli("config", "explain", "decode", check=True).stdout
+    assert one.startswith("stages.decode\n") and "stages.mask" not in one
+    wrong = run_cli("config", "explain", "decod")
+    assert wrong.returncode == 2 and "did you mean 'decode'?" in wrong.stderr
+
+
+def test_every_option_of_every_command_says_what_it_does():
+    import typer.main
+
+    from pipeline.cli import app, register_commands
+
+    register_commands(app)
+    group = typer.main.get_command(app)
+    undocumented = []
+
+    def visit(command, path):
+        for sub in getattr(command, "commands", {}).values():
+            visit(sub, [*path, sub.name])
+        for param in command.params:
+            if not getattr(param, "help", None) and param.name != "help":
+                undocumented.append(f"compose {' '.join(path)} {param.name}")
+
+    visit(group, [])
+    assert undocumented == []

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+from importlib.metadata import entry_points
 
 import pytest
 
 from pipeline.config import ConfigError, load_config
 from pipeline.executor import InProcessExecutor
 from pipeline.graph import GraphError
+from pipeline.registry import ENTRY_POINT_GROUP
 
 from conftest import run_cli, write_config
 
@@ -38,9 +40,9 @@ BASE = "store: store\ncorpus: corpus\n"
         (BASE + "stages: {decode: {default_hfov_deg: 200}}\n", "bad.yaml: stages.decode.default_hfov_deg"),
         (
             BASE + "stages: {decode: {max_frames: true}}\n",
-            "bad.yaml: stages.decode.max_frames: Value error, expected a number",
+            "bad.yaml: stages.decode.max_frames: expected a number",
         ),
-        (BASE + "stages: {decod: {}}\n", "bad.yaml: stages.decod: no stage named 'decod'"),
+        (BASE + "stages: {decod: {}}\n", "bad.yaml: stages.decod: no stage named 'decod'; did you mean 'decode'?"),
         (
             BASE + "stages: {decode: {}, anchor: {gate: {reject_sigma: 0}}}\n",
             "bad.yaml: stages.anchor.gate.reject_sigma: Input should be greater than 0",
@@ -55,7 +57,8 @@ BASE = "store: store\ncorpus: corpus\n"
         ),
         (BASE + "stages: {}\n", "bad.yaml: stages: list at least one stage"),
         ("corpus: c\nstages: {decode: {}}\n", "bad.yaml: store: Field required"),
-        (BASE + "seed: one\nstages: {decode: {}}\n", "bad.yaml: seed: Input should be a valid integer"),
+        (BASE + "seed: 1\nstages: {decode: {}}\n", "bad.yaml: seed: unknown key"),
+        (BASE + "fingerprint: fast\nstages: {decode: {}}\n", "bad.yaml: fingerprint: Input should be 'auto'"),
         (BASE + "executor: {kind: slurm}\nstages: {decode: {}}\n", "bad.yaml: executor.kind"),
         (
             BASE + "plugins: [no_such_module_here]\nstages: {decode: {}}\n",
@@ -69,6 +72,30 @@ def test_bad_config_names_file_and_key(tmp_path, text, expected):
     with pytest.raises(ConfigError) as info:
         load_config(str(_config(tmp_path, text)))
     assert expected in str(info.value)
+
+
+def test_every_mistake_in_a_config_is_reported_at_once_with_a_suggestion(tmp_path):
+    text = (
+        BASE + "executor: {quarantine_afer: 2}\n"
+        "stages:\n"
+        "  decode: {max_frame: 10}\n"
+        "  mask: {backend: {name: synthetc}}\n"
+        "  pointmap: {backend: {name: synthetic, depth_nose: 0.1}}\n"
+        "  anchr: {}\n"
+    )
+    result = run_cli("run", str(_config(tmp_path, text)))
+    shipped = sorted(ep.name for ep in entry_points(group=ENTRY_POINT_GROUP))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    lines = result.stderr.removeprefix("error: ").splitlines()
+    path = tmp_path / "bad.yaml"
+    assert lines == [
+        f"{path}: executor.quarantine_afer: unknown key; did you mean 'quarantine_after'?",
+        f"{path}: stages.decode.max_frame: unknown key; did you mean 'max_frames'?",
+        f"{path}: stages.mask.backend: unknown mask backend 'synthetc'; did you mean 'synthetic'? (available: "
+        "classical, provided, rgbd, sam2, sam3, synthetic) (got {'name': 'synthetc'})",
+        f"{path}: stages.pointmap.backend.depth_nose: unknown key; did you mean 'depth_noise'?",
+        f"{path}: stages.anchr: no stage named 'anchr'; did you mean 'anchor'? (available: {', '.join(shipped)})",
+    ]
 
 
 def test_missing_config_file(tmp_path):

@@ -55,13 +55,21 @@ def artifact_files(store: Path) -> list[str]:
 
 
 def test_same_artifacts_byte_for_byte_as_in_process(ray_session, synth_corpus, tmp_path):
-    inprocess = write_config(tmp_path / "a.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "a")
+    """...and the same progress events from inside each video (every one, with no throttling)."""
+    manifest = synth_corpus / "manifest.csv"
+    every_event = {"progress_interval_s": 0}
+    inprocess = write_config(tmp_path / "a.yaml", manifest, ALL_STAGES, store=tmp_path / "a", executor=every_event)
     on_ray = write_config(
-        tmp_path / "b.yaml", synth_corpus / "manifest.csv", ALL_STAGES, store=tmp_path / "b", executor={"kind": "ray"}
+        tmp_path / "b.yaml", manifest, ALL_STAGES, store=tmp_path / "b", executor={"kind": "ray", **every_event}
     )
-    first = InProcessExecutor(load_config(str(inprocess)), progress=False).run()
-    second = RayExecutor(load_config(str(on_ray)), progress=False).run()
+    events: dict[str, list] = {"inprocess": [], "ray": []}
+    first = InProcessExecutor(load_config(str(inprocess)), progress=False, on_progress=events["inprocess"].append).run()
+    second = RayExecutor(load_config(str(on_ray)), progress=False, on_progress=events["ray"].append).run()
     assert not first.failures and not second.failures
+    seen = {name: {(e.stage, e.video_id, e.done, e.total, e.unit) for e in got} for name, got in events.items()}
+    decode = sorted(e for e in seen["inprocess"] if e[0] == "decode" and e[1] == "synth_002_000")
+    assert decode == [("decode", "synth_002_000", k, 10, "frames") for k in range(1, 11)]
+    assert seen["ray"] == seen["inprocess"]
     assert second.stages["pointmap"].done == 3 and second.stages["catalog"].done == 1
     files = artifact_files(tmp_path / "a")
     assert files == artifact_files(tmp_path / "b") and len(files) > 20

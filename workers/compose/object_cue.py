@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from pipeline import progress
 from workers.geometry.icp import ICPParams, icp_relative_rotation
 
 
@@ -21,7 +22,7 @@ class ObjectCueParams(BaseModel):
     max_correspondence_ratio: float = Field(
         0.3, gt=0, description="ICP correspondence threshold as a fraction of the RMS radius"
     )
-    max_iterations: int = Field(30, ge=1)
+    max_iterations: int = Field(30, ge=1, description="ICP iterations per frame pair at most")
     min_points: int = Field(30, ge=3, description="fewer points in either cloud: no object cue for the pair")
 
 
@@ -60,7 +61,7 @@ def object_rotations(
     ok = np.zeros(len(pairs), bool)
     fitness = np.zeros(len(pairs))
     rmse = np.ones(len(pairs))
-    for k, (i, j) in enumerate(pairs):
+    for k, (i, j) in enumerate(progress.track(pairs, unit="pairs")):
         for f in (i, j):
             if f not in clouds:
                 clouds[f] = subsample(points[f], params.max_points, f)

@@ -37,8 +37,10 @@ class FeasibilityParams(BaseModel):
     scale: float | None = Field(None, gt=0, description="position scale (None: auto)")
     camera: Pose | None = Field(None, description="manual T_base_cam (overrides the placement; scale still applies)")
     grasp: Pose | None = Field(None, description="manual T_eef_obj (overrides the grasp search)")
-    grasp_spins: int = Field(8, ge=1)
-    grasp_tilts_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    grasp_spins: int = Field(8, ge=1, description="grasp orientations tried about the approach axis (evenly spaced)")
+    grasp_tilts_deg: tuple[float, ...] = Field(
+        (-30.0, 0.0, 30.0), description="tilts of the approach axis tried with each spin, degrees"
+    )
     search_stride: int = Field(8, ge=1, description="the grasp search checks every N-th frame")
     position_tolerance_m: float = Field(0.01, gt=0, description="IK position residual above this: unreachable")
     rotation_tolerance_deg: float = Field(5.0, gt=0, description="IK rotation residual above this: unreachable")
@@ -57,8 +59,12 @@ class FeasibilityParams(BaseModel):
     tracking_slow_frames: int = Field(3, ge=0, description="frames either side of a badly tracked one also slowed")
     control_hz: float = Field(20.0, gt=0, description="OSC control rate of the dynamic check (robosuite's default)")
     dynamic: bool = Field(True, description="also replay in robosuite with OSC_POSE")
-    tracking_position_tolerance_m: float = Field(0.03, gt=0)
-    tracking_rotation_tolerance_deg: float = Field(10.0, gt=0)
+    tracking_position_tolerance_m: float = Field(
+        0.03, gt=0, description="largest end-effector position error of the OSC replay, metres"
+    )
+    tracking_rotation_tolerance_deg: float = Field(
+        10.0, gt=0, description="largest end-effector rotation error of the OSC replay, degrees"
+    )
     gripper: float = Field(1.0, ge=-1, le=1, description="gripper command during the replay (1 closed, -1 open)")
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from pipeline import progress
 from workers.robot.panda import PandaKinematics
 
 PLACEMENT = "placement"
@@ -107,7 +108,8 @@ class RobotRenderer:
         (K,) in [-1, 1] (1 closed); the stand-in object held at ``T_eef_obj``."""
         mujoco, model, data = self.mujoco, self.model, self.data
         images = []
-        for q, p_eef, r_eef, command in zip(joints, eef_positions, eef_rotations, gripper, strict=True):
+        steps = zip(joints, eef_positions, eef_rotations, gripper, strict=True)
+        for q, p_eef, r_eef, command in progress.track(steps, len(joints), "steps"):
             r_obj = self.kin.base_rot @ r_eef @ r_eef_obj
             t_obj = self.kin.base_rot @ (r_eef @ t_eef_obj + p_eef) + self.kin.base_pos
             x, y, z, w = Rotation.from_matrix(r_obj).as_quat()

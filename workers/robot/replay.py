@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from pipeline import progress
 from workers.robot.panda import EEF_SITE, PandaKinematics
 
 
@@ -71,7 +72,7 @@ def replay(
     rotvecs = Rotation.from_matrix(rotations).as_rotvec()
     count = len(ticks_s)
     pos_err, rot_err = np.zeros(count), np.zeros(count)
-    for k in range(count):
+    for k in progress.track(range(count), unit="steps"):
         env.step(np.concatenate([positions[k], rotvecs[k], [gripper]]))
         p = base_rot.T @ (data.site_xpos[site] - base_pos)
         r = base_rot.T @ data.site_xmat[site].reshape(3, 3)

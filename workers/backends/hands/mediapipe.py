@@ -19,6 +19,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from pipeline import progress
 from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.geometry.camera import Intrinsics
@@ -28,10 +29,14 @@ from workers.tracks import Frames, HandDetection, HandTrack
 class Params(BackendParams):
     name: Literal["mediapipe"] = "mediapipe"
     model_complexity: Literal[0, 1] = Field(1, description="0: the lite landmark model, 1: the full one")
-    min_detection_confidence: float = Field(0.5, ge=0, le=1)
-    min_tracking_confidence: float = Field(0.5, ge=0, le=1)
-    max_num_hands: int = Field(2, ge=1)
-    select: Literal["most_confident", "left", "right"] = "most_confident"
+    min_detection_confidence: float = Field(0.5, ge=0, le=1, description="MediaPipe's palm detection threshold")
+    min_tracking_confidence: float = Field(
+        0.5, ge=0, le=1, description="below this landmark confidence MediaPipe detects the hand again"
+    )
+    max_num_hands: int = Field(2, ge=1, description="hands MediaPipe looks for per frame (one is kept: select)")
+    select: Literal["most_confident", "left", "right"] = Field(
+        "most_confident", description="which hand is kept when several are in view"
+    )
     mirrored: bool = Field(
         False, description="the footage is mirrored (selfie view): keep MediaPipe's handedness labels"
     )
@@ -112,4 +117,6 @@ class Backend:
 
     def estimate(self, video: VideoItem, frames: Frames) -> HandTrack:
         with self.tracker(static_images=False) as tracker:
-            return HandTrack.from_detections([self.detect(tracker, rgb, frames.intrinsics) for rgb in frames.images])
+            return HandTrack.from_detections(
+                [self.detect(tracker, rgb, frames.intrinsics) for rgb in progress.track(frames.images)]
+            )

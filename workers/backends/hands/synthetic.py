@@ -28,12 +28,12 @@ from workers.tracks import Frames, HandTrack
 
 class Params(provided.Params):
     name: Literal["synthetic"] = "synthetic"  # type: ignore[assignment]
-    seed: int = 0
-    joint_noise_m: float = Field(0.004, ge=0)
-    articulation_bias_m: float = Field(0.003, ge=0)
-    root_noise_m: float = Field(0.01, ge=0)
-    pixel_noise: float = Field(1.5, ge=0)
-    drop_probability: float = Field(0.03, ge=0, le=1)
+    seed: int = Field(0, description="seed of the simulated errors (with the video id)")
+    joint_noise_m: float = Field(0.004, ge=0, description="per-frame jitter of each joint, metres")
+    articulation_bias_m: float = Field(0.003, ge=0, description="per-video constant offset of each joint, metres")
+    root_noise_m: float = Field(0.01, ge=0, description="per-frame error of the whole hand's position, metres")
+    pixel_noise: float = Field(1.5, ge=0, description="2D keypoint jitter, pixels at a 640-px long side")
+    drop_probability: float = Field(0.03, ge=0, le=1, description="share of frames with no hand detected")
 
 
 class Backend(provided.Backend):

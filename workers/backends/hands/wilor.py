@@ -43,7 +43,9 @@ class Params(DeviceParams, BackendParams):
     name: Literal["wilor"] = "wilor"
     pretrained_dir: str = Field(description="folder whose pretrained_models/ holds " + ", ".join(WEIGHT_FILES))
     hand_conf: float = Field(0.3, ge=0, le=1, description="the hand detector's confidence threshold")
-    select: Literal["most_confident", "left", "right"] = "most_confident"
+    select: Literal["most_confident", "left", "right"] = Field(
+        "most_confident", description="which hand is kept when several are in view"
+    )
 
     def identity(self) -> dict:
         folder = os.path.join(os.path.expanduser(self.pretrained_dir), "pretrained_models")

@@ -23,6 +23,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from pipeline import progress
 from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE, grasp_centre, hand_scale
@@ -33,7 +34,7 @@ SKELETON = HAND_BONES + KNUCKLE_LINE
 
 class Params(BackendParams):
     name: Literal["classical"] = "classical"
-    grabcut_iterations: int = Field(4, ge=1)
+    grabcut_iterations: int = Field(4, ge=1, description="GrabCut iterations per fit")
     seed_radius: float = Field(
         0.6, gt=0, description="seed disc radius as a fraction of the wrist-to-fingertips distance"
     )
@@ -169,16 +170,24 @@ class Backend:
         images = frames.images
         grays = [cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) for img in images]
         joints = [hands.joints_px_at(k) for k in range(len(images))]
-        seeds = {k: self.seed(images[k], j) for k, j in enumerate(joints) if j is not None}
+        count = len(images)
+        seeds = {}
+        for k, j in enumerate(joints):  # progress: seeding is the first half of the work, propagation the second
+            if j is not None:
+                seeds[k] = self.seed(images[k], j)
+            progress.advance(k + 1, 2 * count)
         masks: list[np.ndarray | None] = [None] * len(images)
         scores = [0.0] * len(images)
         if not seeds:
             return MaskTrack(masks, np.array(scores))
         anchor = max(seeds, key=lambda k: seeds[k][1])
         masks[anchor], scores[anchor] = seeds[anchor][0], max(0.0, seeds[anchor][1])
+        propagated = 1
         for order in (range(anchor + 1, len(images)), range(anchor - 1, -1, -1)):
             previous = anchor
             for k in order:
+                propagated += 1
+                progress.advance(count + propagated, 2 * count)
                 prior = masks[previous]
                 if prior is None:
                     if k in seeds and seeds[k][1] > 0:

@@ -32,6 +32,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from pipeline import progress
 from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.backends.captured_depth import captured_depths
@@ -480,7 +481,9 @@ class Backend:
         images = frames.images
         per_frame = [
             self.regions(depth, images[k], frames.intrinsics, self.joints(hands, k), colours, rng)
-            for k, depth in enumerate(captured_depths(video, frames, "stages.mask.backend"))
+            for k, depth in enumerate(
+                progress.track(captured_depths(video, frames, "stages.mask.backend"), len(frames))
+            )
         ]
         masks, in_contact = self.track(per_frame)
         count = len(masks)

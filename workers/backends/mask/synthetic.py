@@ -24,10 +24,12 @@ from workers.tracks import Frames, HandTrack, MaskTrack
 
 class Params(provided.Params):
     name: Literal["synthetic"] = "synthetic"  # type: ignore[assignment]
-    seed: int = 0
+    seed: int = Field(0, description="seed of the simulated errors (with the video id)")
     boundary_px: int = Field(2, ge=0, description="largest per-frame erosion / dilation, pixels at a 640-px long side")
-    flicker_probability: float = Field(0.05, ge=0, le=1)
-    miss_probability: float = Field(0.03, ge=0, le=1)
+    flicker_probability: float = Field(
+        0.05, ge=0, le=1, description="share of frames whose boundary error is 3x larger"
+    )
+    miss_probability: float = Field(0.03, ge=0, le=1, description="share of frames with no mask")
 
 
 def _morph(mask: np.ndarray, radius: int) -> np.ndarray:

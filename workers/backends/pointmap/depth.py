@@ -17,6 +17,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
+from pipeline import progress
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
 from workers.geometry.camera import backproject
@@ -32,7 +33,7 @@ class Params(PretrainedParams):
         "depth-anything/Depth-Anything-V2-Metric-Indoor-Small-hf",
         description="metric depth checkpoint: a local directory or a hub id",
     )
-    batch_size: int = Field(4, ge=1)
+    batch_size: int = Field(4, ge=1, description="frames per depth network call")
     use_predicted_focal: bool = Field(
         True, description="Depth Pro: use its focal length when the manifest had no intrinsics"
     )
@@ -73,6 +74,7 @@ class Backend:
             d, f = self.predict(images[begin : begin + self.params.batch_size])
             depths += d
             focals += f
+            progress.advance(len(depths), len(images))
         intrinsics = frames.intrinsics
         known = [f for f in focals if f]
         if self.params.use_predicted_focal and known and frames.intrinsics_source != "manifest":

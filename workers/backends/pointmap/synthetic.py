@@ -34,7 +34,7 @@ from workers.tracks import IDENTITY_XYZW, Frames, MaskTrack, PointTrack
 class Params(BackendParams):
     name: Literal["synthetic"] = "synthetic"
     side_inputs: ClassVar[tuple[str, ...]] = ("gt_uri",)
-    seed: int = 0
+    seed: int = Field(0, description="seed of the simulated errors (with the video id)")
     depth_noise: float = Field(0.01, ge=0, description="per-pixel multiplicative depth noise (standard deviation)")
     scale_range: tuple[float, float] = Field(
         (0.7, 1.4), description="per-video unknown scale, log-uniform in this range"
