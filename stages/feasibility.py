@@ -58,7 +58,7 @@ def check_increasing(video_id: str, frames: np.ndarray, timestamps: np.ndarray) 
 
 class Feasibility(Stage):
     name = "feasibility"
-    version = "2"
+    version = "3"
     inputs = (WORLD,)
     outputs = (ROBOT, VERDICT)
     Params = FeasibilityStageParams

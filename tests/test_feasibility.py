@@ -116,6 +116,26 @@ def test_robosuite_prints_nothing_to_the_console():
     assert "robosuite" not in result.stdout + result.stderr, result.stdout + result.stderr
 
 
+def test_the_robot_scene_is_the_same_whatever_numpy_did_before():
+    """robosuite draws the cube's size and place from numpy's global generator: seeded, so feasibility and the
+    robot view do not depend on the process's history (they once differed from run to run)."""
+    from workers.robot.panda import make_env, seeded_scene
+
+    scenes = []
+    for history in (1, 2):
+        np.random.seed(history)
+        env = make_env(20.0)
+        with seeded_scene():
+            env.reset()
+        model, data = env.sim.model._model, env.sim.data._data
+        scenes.append((model.geom("cube_g0").size.copy(), data.xpos[model.body("cube_main").id].copy()))
+        after = np.random.random()
+        np.random.seed(history)
+        assert after == np.random.random(), "numpy's global state is left as it was"
+        env.close()
+    assert np.array_equal(scenes[0][0], scenes[1][0]) and np.array_equal(scenes[0][1], scenes[1][1])
+
+
 def test_frame_times_that_do_not_increase_fail_the_video_with_where():
     from pipeline.stage import StageError
     from stages.feasibility import check_increasing

@@ -13,6 +13,8 @@ import importlib.util
 import logging
 import sys
 import types
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,8 +58,26 @@ def import_robosuite():
     return robosuite
 
 
+SCENE_SEED = 0
+"""robosuite draws the Lift cube's size (when the scene is built) and its place (at every reset) from numpy's
+global generator; both are drawn from this seed instead, so the scene is the same in every process."""
+
+
+@contextmanager
+def seeded_scene(seed: int = SCENE_SEED) -> Iterator[None]:
+    """Run robosuite's scene randomness (``make_env``, ``env.reset()``) from ``seed``; numpy's global state is
+    restored afterwards, so nothing else's randomness changes."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
 def make_env(control_freq: float):
-    """robosuite Lift with a Panda under absolute OSC_POSE control in the base frame, headless."""
+    """robosuite Lift with a Panda under absolute OSC_POSE control in the base frame, headless; the same
+    scene in every process (``seeded_scene``)."""
     suite = import_robosuite()
     from robosuite.controllers import load_composite_controller_config
 
@@ -66,17 +86,18 @@ def make_env(control_freq: float):
     arm = config["body_parts"]["right"]
     arm["input_type"] = "absolute"
     arm["input_ref_frame"] = "base"
-    return suite.make(
-        "Lift",
-        robots="Panda",
-        controller_configs=config,
-        has_renderer=False,
-        has_offscreen_renderer=False,
-        use_camera_obs=False,
-        control_freq=control_freq,
-        ignore_done=True,
-        hard_reset=False,
-    )
+    with seeded_scene():
+        return suite.make(
+            "Lift",
+            robots="Panda",
+            controller_configs=config,
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            use_camera_obs=False,
+            control_freq=control_freq,
+            ignore_done=True,
+            hard_reset=False,
+        )
 
 
 @dataclass

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pipeline import progress
-from workers.robot.panda import EEF_SITE, PandaKinematics
+from workers.robot.panda import EEF_SITE, PandaKinematics, seeded_scene
 
 
 @dataclass
@@ -62,7 +62,8 @@ def replay(
 ) -> Replay:
     """Stream the control steps' targets (at ``ticks_s``, ``env``'s control rate) from rest at joint
     positions ``q0``; errors per frame of robot time ``times_s``."""
-    env.reset()
+    with seeded_scene():
+        env.reset()
     env.robots[0].set_robot_joint_positions(q0)
     env.sim.forward()
     model, data = env.sim.model._model, env.sim.data._data
