@@ -54,6 +54,12 @@ class ExecutorConfig(BaseModel):
         3, ge=1, description="attempts that die with their worker before a video is quarantined"
     )
     stages: dict[str, StageOptions] = Field(default_factory=dict, description="per-stage Ray scheduling")
+    lease_ttl_s: float = Field(
+        60.0,
+        gt=0,
+        description="a slot's lease (one run computes it, others wait) lapses this long after its holder stops "
+        "renewing it",
+    )
     progress_interval_s: float = Field(
         0.5, ge=0, description="seconds between progress reports from inside one stage's work on one video"
     )

@@ -56,7 +56,14 @@ class Executor:
         plan.store.write_json_atomic(layout.join(run_path, "config.json"), plan.config.resolved())
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
         display = RunDisplay(len(plan.videos), self.progress, self.on_progress)
-        runner = StageRunner(plan, self.force, self.quarantine_after, display.progress, self.progress_interval_s)
+        runner = StageRunner(
+            plan,
+            self.force,
+            self.quarantine_after,
+            display.progress,
+            self.progress_interval_s,
+            plan.config.run.executor.lease_ttl_s,
+        )
         try:
             for outcomes in self.video_outcomes(runner):
                 for outcome in outcomes:

@@ -77,8 +77,9 @@ class _Worker:
         self.progress_actor = progress
         self.last_report: Any = None
         sink = self._report if progress is not None else None
+        executor = config.run.executor
         self.runner = StageRunner(
-            Plan(config, videos=[]), force, quarantine_after, sink, config.run.executor.progress_interval_s
+            Plan(config, videos=[]), force, quarantine_after, sink, executor.progress_interval_s, executor.lease_ttl_s
         )
 
     def _report(self, event: ProgressEvent) -> None:

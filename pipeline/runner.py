@@ -1,7 +1,8 @@
 """Running one stage for one video (or for the corpus): the semantics every executor shares.
 
-A slot is skipped when its completion record holds its key (unless forced). Otherwise its
-directory is cleared, the stage runs, and the completion record is written last. Failures are
+A slot is skipped when its completion record holds its key (unless forced). Otherwise the runner
+takes the slot's lease (``pipeline.lease``: a run that finds another holding it waits for that
+result instead), its directory is cleared, the stage runs, and the completion record is written last. Failures are
 per slot: a ``StageError`` keeps its code, any other exception is recorded as ``error`` with its
 traceback. Every attempt is counted in ``<key>.attempts.json`` beside the slot before it starts and
 the count is removed when the attempt ends normally, so only attempts that died with their process
@@ -22,6 +23,7 @@ from typing import Any, Literal
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
 from pipeline.corpus import VideoItem
+from pipeline.lease import SlotLease
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink, reporting
 from pipeline.stage import CorpusContext, Inputs, StageError, VideoContext
@@ -55,12 +57,14 @@ class StageRunner:
         quarantine_after: int,
         progress: ProgressSink | None = None,
         progress_interval_s: float = 0.5,
+        lease_ttl_s: float = 60.0,
     ):
         self.plan = plan
         self.force = force
         self.quarantine_after = quarantine_after
         self.progress = progress
         self.progress_interval_s = progress_interval_s
+        self.lease_ttl_s = lease_ttl_s
         self._ready: set[str] = set()
         self._unusable: dict[str, StageError] = {}
         """Stages whose setup failed with a StageError (a model that cannot be loaded): their later videos fail
@@ -118,6 +122,37 @@ class StageRunner:
         forced = name in self.force
         if not forced and (completed := plan.completion(slot)) is not None:
             return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
+        lease = SlotLease(plan.store, slot.path, self.lease_ttl_s)
+        waited = False
+        while (holder := lease.acquire()) is not None:
+            if not waited:
+                log.info(
+                    "%s for %s is being computed by another run (%s, process %s); waiting for it",
+                    name,
+                    slot.video_id or "the corpus",
+                    holder.get("host"),
+                    holder.get("pid"),
+                )
+                waited = True
+            time.sleep(min(1.0, self.lease_ttl_s / 10.0))
+            if not forced and (completed := plan.completion(slot)) is not None:
+                return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
+        try:
+            if not forced and (completed := plan.completion(slot)) is not None:  # finished while we took the lease
+                return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
+            return self._execute_leased(slot, make_context, recorded_inputs, forced)
+        finally:
+            lease.release()
+
+    def _execute_leased(
+        self,
+        slot: Slot,
+        make_context: Callable[[ArtifactDir], VideoContext | CorpusContext],
+        recorded_inputs: dict[str, Any],
+        forced: bool,
+    ) -> Outcome:
+        """``execute`` for a slot whose lease this runner holds."""
+        plan, name = self.plan, slot.spec.name
         previous = plan.failure(slot) or {}
         if not forced and previous.get("code") == QUARANTINED:
             return self._failed(slot, QUARANTINED, previous.get("message", ""), None, write=False)

@@ -92,6 +92,25 @@ class Store:
             f.write(data)
         self.fs.move(tmp, path)
 
+    def create_exclusive(self, path: str, data: bytes) -> bool:
+        """Create the file ``path`` holding ``data`` unless it exists; whether this call created it. Atomic on
+        local (and NFS) file systems; on object stores a create-if-absent checked by reading back (see
+        ``pipeline.lease``)."""
+        if self._local:
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                return False
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            return True
+        if self.exists(path):
+            return False
+        with self.fs.open_output_stream(path) as f:
+            f.write(data)
+        return self.read_bytes(path) == data
+
     def read_json(self, path: str) -> dict[str, Any] | None:
         """The JSON object at ``path``, or None when there is none (or it is not a JSON object). A store that
         cannot be read at all raises ``StoreError``: an unreachable store is not a store without records."""

@@ -53,6 +53,7 @@ class TallyParams(StageParams):
     )
     crash: str | None = Field(None, description="overrides COMPOSE_TEST_CRASH")
     long_frames: int | None = Field(None, description="verdict 'long' above this many frames, else 'short'")
+    sleep_s: float = Field(0.0, description="seconds to wait between the two outputs (a slow stage)")
 
 
 @register_stage
@@ -70,6 +71,7 @@ class Tally(Stage):
         values = pc.multiply(frames.column("timestamp_s"), self.params.scale)
         table = pa.table({"frame_index": frames.column("frame_index"), "value": values}, schema=TALLY_SCHEMA)
         ctx.output.write_table(PART1, table)
+        time.sleep(self.params.sleep_s)
         crash = crash_requested(ctx.video.video_id, self.params.crash, self.params.calls_dir)
         if crash == "kill":
             os.kill(os.getpid(), signal.SIGKILL)
