@@ -61,7 +61,8 @@ def run(
     """Run the configured stages over the corpus; cached results are reused."""
     from pipeline.corpus import CorpusError
     from pipeline.graph import GraphError
-    from pipeline.launch import make_executor
+    from pipeline.launch import DriverLost, make_executor, run_supervised, uses_ray
+    from pipeline.status import collect_status
 
     setup_logging(verbose, log_file)
     loaded = load(config)
@@ -72,9 +73,21 @@ def run(
     except (CorpusError, GraphError, ValueError) as exc:
         die(str(exc))
     try:
-        summary = executor.run()
+        if uses_ray(loaded, address):  # the driver runs in a child process, so that its sudden end is reported
+            summary = run_supervised(loaded, address, (verbose, log_file), progress=progress, **selection)
+        else:
+            summary = executor.run()
     except StoreError as exc:
         die(f"{exc}; work that finished before stays finished", code=1)
+    except DriverLost as lost:
+        typer.echo(
+            f"error: the Ray driver ended abruptly (exit code {lost.exit_code}): Ray ends its driver when the "
+            "node's raylet dies (a Ray process killed, the machine out of memory). Work that finished stays "
+            f"finished; run `compose run {config}` again to resume. Where the store stands:",
+            err=True,
+        )
+        typer.echo(collect_status(loaded).render())
+        raise typer.Exit(1) from None
     typer.echo(summary.render())
     if summary.failed:
         raise typer.Exit(1)

@@ -78,6 +78,17 @@ class RunSummary:
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
 
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> RunSummary:
+        return cls(
+            run_id=data["run_id"],
+            videos=data["videos"],
+            stages={name: StageCounters(**counters) for name, counters in data["stages"].items()},
+            failures=[Failure(**failure) for failure in data["failures"]],
+            seconds=data["seconds"],
+            verdicts=data["verdicts"],
+        )
+
     def render(self) -> str:
         if self.all_cached:
             return "\n".join(

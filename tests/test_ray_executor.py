@@ -162,3 +162,46 @@ def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_
     # Only the unfinished video runs again. Ray may run it twice: a worker of the new instance died once in CI
     # ("connection error", while the killed instance was still being torn down) and Ray retried the task.
     assert {v for s, v in read_calls(calls_dir) if s == "tally"} == {"clip2"}, "finished videos are not recomputed"
+
+
+def test_a_driver_that_ray_ends_says_so_and_what_finished_and_the_rerun_resumes(small_corpus, calls_dir, tmp_path):
+    """Killing the node's dashboard agent takes its raylet down, and Ray then ends the driver process without a
+    Python exception: the supervising ``compose run`` still says what happened and where the store stands."""
+    import psutil
+
+    config = write_config(
+        tmp_path / "run.yaml",
+        small_corpus,
+        TALLY_STAGES,
+        plugins=["helpers.plugin_stages"],
+        executor={"kind": "ray", "num_cpus": 2, "stages": {"tally": {"concurrency": 1}}},
+    )
+    env = {**os.environ, "PYTHONPATH": str(TESTS_DIR), "COMPOSE_TEST_CRASH": "hang:clip2"}
+    compose = os.path.join(os.path.dirname(sys.executable), "compose")
+    driver = subprocess.Popen(
+        [compose, "run", str(config), "--no-progress"],
+        env=env,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    store = tmp_path / "store" / "tally"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2:
+        time.sleep(0.5)
+    agents = [
+        p for p in psutil.Process(driver.pid).children(recursive=True) if "dashboard/agent.py" in " ".join(p.cmdline())
+    ]
+    assert len(agents) == 1
+    agents[0].kill()
+    out, err = driver.communicate(timeout=120)
+    assert driver.returncode == 1
+    assert "error: the Ray driver ended abruptly" in err
+    assert f"run `compose run {config}` again to resume" in err
+    tally = next(line for line in out.splitlines() if line.startswith("tally "))
+    assert tally.split()[1:] == ["2", "0", "1"], out  # done, failed, pending
+    (calls_dir / "calls.log").unlink()
+    resumed = run_cli("run", str(config), "--no-progress", check=True)
+    assert "FAILED" not in resumed.stdout
+    assert {v for s, v in read_calls(calls_dir) if s == "tally"} == {"clip2"}, "finished videos are not recomputed"
