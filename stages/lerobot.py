@@ -18,7 +18,9 @@ replays; ``source_video: false`` leaves it out). Quaternions keep one sign along
 that makes consecutive ones agree), so a smooth turn is a smooth curve. The task string is the video's
 prompt. ``min_confident_share`` skips videos with too few confident frames (naming what drives their
 error); ``cut_to_confident`` exports only the steps that replay each video's longest confident run.
-``meta/info.json`` also holds ``cameras``: the robot camera's name and vertical field of view.
+``meta/info.json`` also holds ``cameras``: the robot camera's name, size, rate, intrinsics and
+``T_base_cam`` (``robot_camera``; for the ``placement`` camera, which follows each video's viewpoint,
+the intrinsics and pose of each episode).
 
 Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
 (``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
@@ -28,7 +30,7 @@ out of the store and validates it against its own metadata before it is committe
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 import pyarrow as pa
@@ -135,6 +137,27 @@ def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarr
     return confidence, share, why
 
 
+def robot_camera(views: list[RobotViewInfo]) -> dict[str, Any]:
+    """info.json's entry for the robot camera of the episodes rendered from ``views`` (one per episode, in
+    order): the view itself when all are the same; for the ``placement`` camera, which sits at each video's
+    own viewpoint, the shared name, size and rate with each episode's intrinsics and ``T_base_cam``. Views
+    that differ in camera, size or rate cannot share a feature: the export fails with what to rerun."""
+    if len({(v.camera, v.width, v.height, v.fps) for v in views}) > 1:
+        raise StageError(
+            "mixed_robot_views",
+            "the videos' robot views differ in camera, size or rate (the config changed between their runs): "
+            "rerun with --stage robot_view --force",
+        )
+    if all(v == views[0] for v in views):
+        return views[0].model_dump(mode="json")
+    shared = views[0].model_dump(mode="json", include={"camera", "width", "height", "fps"})
+    per_episode = [
+        {"episode_index": k, **v.model_dump(mode="json", include={"intrinsics", "T_base_cam"})}
+        for k, v in enumerate(views)
+    ]
+    return {**shared, "episodes": per_episode}
+
+
 class LeRobot(Stage):
     name = "lerobot"
     version = "5"
@@ -154,7 +177,7 @@ class LeRobot(Stage):
         exported: list[str] = []
         skipped: dict[str, str] = {}
         episodes: list[Episode] = []
-        cameras: set[str] = set()
+        views: list[RobotViewInfo] = []
         for video in progress.track(sorted(ctx.videos, key=lambda v: v.video_id), unit="videos"):
             vid = video.video_id
             if missing := ctx.missing(vid):
@@ -181,7 +204,7 @@ class LeRobot(Stage):
                 continue
             steps = np.arange(steps[0], steps[-1] + 1)
             rows = rows[steps]
-            cameras.add(inputs.read_json(ROBOT_VIEW_INFO, RobotViewInfo).model_dump_json())
+            views.append(inputs.read_json(ROBOT_VIEW_INFO, RobotViewInfo))
             gripper = view.column("gripper").to_numpy()[steps, None].astype(np.float64)
             if p.state == "joints":
                 state = np.hstack([column_array(view, "joint_pos_rad", (7,))[steps], gripper])
@@ -224,14 +247,8 @@ class LeRobot(Stage):
                 )
             )
             exported.append(vid)
-        if len(cameras) > 1:
-            raise StageError(
-                "mixed_robot_views",
-                "the videos' robot views differ in camera, size or rate (the config changed between their runs): "
-                "rerun with --stage robot_view --force",
-            )
-        camera = RobotViewInfo.model_validate_json(cameras.pop()) if cameras else None
-        fps = camera.fps if camera else 20
+        camera = robot_camera(views) if views else None
+        fps = views[0].fps if views else 20
         state_names = (
             [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
         )
@@ -252,7 +269,7 @@ class LeRobot(Stage):
                 fps,
                 p.image_size,
                 p.robot_type,
-                extra_info={"cameras": {IMAGE_KEY: camera.model_dump(mode="json")}} if camera else None,
+                extra_info={"cameras": {IMAGE_KEY: camera}} if camera else None,
                 codec=p.video_codec,
             )
         ctx.output.write_json(

@@ -403,3 +403,36 @@ def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, 
         result.stderr.count("OSC tracking error over tolerance") == 2 and "--set include_failed=true" in result.stderr
     )
     assert not (tmp_path / "dataset").exists() and not list(tmp_path.glob(".dataset.partial-*"))
+
+
+def test_the_robot_camera_in_info_json_is_per_episode_for_the_placement_camera_and_must_agree_otherwise():
+    from pipeline.stage import StageError
+    from stages.lerobot import robot_camera
+    from workers.formats import Pose, RobotViewInfo
+
+    def view(camera="frontview", width=320, fx=300.0, x=0.0):
+        return RobotViewInfo(
+            camera=camera,
+            width=width,
+            height=240,
+            fps=20,
+            intrinsics=(fx, fx, 160.0, 120.0),
+            T_base_cam=Pose(t_xyz_m=(x, 0, 1)),
+        )
+
+    fixed = robot_camera([view(), view()])
+    assert fixed == view().model_dump(mode="json"), "one camera for every episode: said once"
+    placed = robot_camera([view("placement", fx=300.0, x=0.1), view("placement", fx=250.0, x=0.2)])
+    assert {k: placed[k] for k in ("camera", "width", "height", "fps")} == {
+        "camera": "placement",
+        "width": 320,
+        "height": 240,
+        "fps": 20,
+    }
+    assert [(e["episode_index"], e["intrinsics"][0], e["T_base_cam"]["t_xyz_m"][0]) for e in placed["episodes"]] == [
+        (0, 300.0, 0.1),
+        (1, 250.0, 0.2),
+    ]
+    with pytest.raises(StageError, match="rerun with --stage robot_view --force") as info:
+        robot_camera([view(), view(width=640)])
+    assert info.value.code == "mixed_robot_views"
