@@ -132,7 +132,9 @@ def test_a_poison_video_is_quarantined_and_the_rest_completes(ray_session, small
     assert summary.stages["tally_summary"].done == 1, "the corpus stage runs over the videos that finished"
 
 
-def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_path):
+def start_a_driver_that_finishes_two_videos_of_three(small_corpus, tmp_path, **popen) -> tuple[Path, subprocess.Popen]:
+    """``compose run`` on Ray (its own process group) over three clips whose third hangs in ``tally``; returns
+    once the other two have finished it."""
     config = write_config(
         tmp_path / "run.yaml",
         small_corpus,
@@ -142,26 +144,31 @@ def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_
     )
     env = {**os.environ, "PYTHONPATH": str(TESTS_DIR), "COMPOSE_TEST_CRASH": "hang:clip2"}
     compose = os.path.join(os.path.dirname(sys.executable), "compose")
-    driver = subprocess.Popen(
-        [compose, "run", str(config), "--no-progress"],
-        env=env,
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    driver = subprocess.Popen([compose, "run", str(config), "--no-progress"], env=env, start_new_session=True, **popen)
     store = tmp_path / "store" / "tally"
     deadline = time.time() + 120
     while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2:
         time.sleep(0.5)
-    os.killpg(driver.pid, signal.SIGKILL)
-    driver.wait()
     assert len(list(store.rglob("_COMPLETE.json"))) == 2
+    return config, driver
+
+
+def assert_the_rerun_computes_only_the_unfinished_video(config: Path, calls_dir: Path) -> None:
     (calls_dir / "calls.log").unlink()
     resumed = run_cli("run", str(config), "--no-progress", check=True)
     assert "FAILED" not in resumed.stdout
-    # Only the unfinished video runs again. Ray may run it twice: a worker of the new instance died once in CI
-    # ("connection error", while the killed instance was still being torn down) and Ray retried the task.
+    # Ray may run it twice: a worker of the new instance died once in CI ("connection error", while the killed
+    # instance was still being torn down) and Ray retried the task.
     assert {v for s, v in read_calls(calls_dir) if s == "tally"} == {"clip2"}, "finished videos are not recomputed"
+
+
+def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_path):
+    config, driver = start_a_driver_that_finishes_two_videos_of_three(
+        small_corpus, tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait()
+    assert_the_rerun_computes_only_the_unfinished_video(config, calls_dir)
 
 
 def test_a_driver_that_ray_ends_says_so_and_what_finished_and_the_rerun_resumes(small_corpus, calls_dir, tmp_path):
@@ -169,27 +176,9 @@ def test_a_driver_that_ray_ends_says_so_and_what_finished_and_the_rerun_resumes(
     Python exception: the supervising ``compose run`` still says what happened and where the store stands."""
     import psutil
 
-    config = write_config(
-        tmp_path / "run.yaml",
-        small_corpus,
-        TALLY_STAGES,
-        plugins=["helpers.plugin_stages"],
-        executor={"kind": "ray", "num_cpus": 2, "stages": {"tally": {"concurrency": 1}}},
+    config, driver = start_a_driver_that_finishes_two_videos_of_three(
+        small_corpus, tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
-    env = {**os.environ, "PYTHONPATH": str(TESTS_DIR), "COMPOSE_TEST_CRASH": "hang:clip2"}
-    compose = os.path.join(os.path.dirname(sys.executable), "compose")
-    driver = subprocess.Popen(
-        [compose, "run", str(config), "--no-progress"],
-        env=env,
-        start_new_session=True,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    store = tmp_path / "store" / "tally"
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2:
-        time.sleep(0.5)
     agents = [
         p for p in psutil.Process(driver.pid).children(recursive=True) if "dashboard/agent.py" in " ".join(p.cmdline())
     ]
@@ -201,7 +190,4 @@ def test_a_driver_that_ray_ends_says_so_and_what_finished_and_the_rerun_resumes(
     assert f"run `compose run {config}` again to resume" in err
     tally = next(line for line in out.splitlines() if line.startswith("tally "))
     assert tally.split()[1:] == ["2", "0", "1"], out  # done, failed, pending
-    (calls_dir / "calls.log").unlink()
-    resumed = run_cli("run", str(config), "--no-progress", check=True)
-    assert "FAILED" not in resumed.stdout
-    assert {v for s, v in read_calls(calls_dir) if s == "tally"} == {"clip2"}, "finished videos are not recomputed"
+    assert_the_rerun_computes_only_the_unfinished_video(config, calls_dir)
