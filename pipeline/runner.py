@@ -27,6 +27,7 @@ from pipeline.lease import SlotLease
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink, reporting
 from pipeline.stage import CorpusContext, Inputs, StageError, VideoContext
+from pipeline.store import StoreError
 
 log = logging.getLogger("compose")
 QUARANTINED = "quarantined"
@@ -193,6 +194,8 @@ class StageRunner:
         except StageError as exc:
             plan.store.delete_file(attempts_path)
             return self._failed(slot, exc.code, exc.message, None)
+        except StoreError:  # the store itself, not this video: the run cannot go on
+            raise
         except Exception as exc:  # noqa: BLE001  (deliberate: any stage bug fails this slot only, with its traceback)
             plan.store.delete_file(attempts_path)
             return self._failed(slot, "error", f"{type(exc).__name__}: {exc}", traceback.format_exc())

@@ -8,10 +8,12 @@ read as finished, so a crash or a kill mid-write is indistinguishable from "not 
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import uuid
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import pyarrow as pa
 import pyarrow.fs as pafs
@@ -43,6 +45,31 @@ class StoreError(OSError):
     """The store cannot be read or written (unreachable, read-only, no permission): not a per-video failure."""
 
 
+Method = TypeVar("Method", bound=Callable[..., Any])
+
+
+def _store_io(action: str) -> Callable[[Method], Method]:
+    """Turn an I/O failure of a ``Store`` method into a ``StoreError`` that says what could not be done to which
+    store; a missing file stays ``FileNotFoundError`` (an absent record is no failure)."""
+
+    def wrap(method: Method) -> Method:
+        @functools.wraps(method)
+        def guarded(self: Store, *args: Any, **kwargs: Any) -> Any:
+            try:
+                return method(self, *args, **kwargs)
+            except (FileNotFoundError, StoreError):
+                raise
+            except OSError as exc:
+                raise StoreError(
+                    f"cannot {action} the store {redact_uri(self.uri)} ({exc}); check its URI, credentials, "
+                    "network, free space and permissions"
+                ) from exc
+
+        return guarded  # type: ignore[return-value]
+
+    return wrap
+
+
 class Store:
     """A root directory on a pyarrow filesystem, with the few operations the engine needs."""
 
@@ -61,26 +88,32 @@ class Store:
     def __reduce__(self) -> tuple[type[Store], tuple[str]]:
         return (Store, (self.uri,))
 
+    @_store_io("read")
     def exists(self, path: str) -> bool:
         return bool(self.fs.get_file_info(path).type != pafs.FileType.NotFound)
 
+    @_store_io("write")
     def ensure_dir(self, path: str) -> None:
         self.fs.create_dir(path, recursive=True)
 
+    @_store_io("write")
     def reset_dir(self, path: str) -> None:
         """Make ``path`` an empty directory, deleting whatever a previous attempt left there."""
         if self.exists(path):
             self.fs.delete_dir(path)
         self.fs.create_dir(path, recursive=True)
 
+    @_store_io("write")
     def delete_file(self, path: str) -> None:
         if self.exists(path):
             self.fs.delete_file(path)
 
+    @_store_io("read")
     def read_bytes(self, path: str) -> bytes:
         with self.fs.open_input_stream(path) as f:
             return bytes(f.read())
 
+    @_store_io("write")
     def write_bytes_atomic(self, path: str, data: bytes) -> None:
         """Write ``data`` so that readers see either nothing or all of it."""
         if not self._local:
@@ -92,6 +125,7 @@ class Store:
             f.write(data)
         self.fs.move(tmp, path)
 
+    @_store_io("write")
     def create_exclusive(self, path: str, data: bytes) -> bool:
         """Create the file ``path`` holding ``data`` unless it exists; whether this call created it. Atomic on
         local (and NFS) file systems; on object stores a create-if-absent checked by reading back (see
@@ -120,17 +154,15 @@ class Store:
             return None
         except json.JSONDecodeError:
             return None
-        except OSError as exc:
-            raise StoreError(
-                f"cannot read the store {redact_uri(self.uri)} ({exc}); check its URI, credentials and network"
-            ) from exc
         return value if isinstance(value, dict) else None
 
     def write_json_atomic(self, path: str, obj: Any) -> None:
         self.write_bytes_atomic(path, json.dumps(obj, indent=2, sort_keys=True).encode() + b"\n")
 
+    @_store_io("write")
     def write_table(self, path: str, table: pa.Table) -> None:
         pq.write_table(table, path, filesystem=self.fs, compression="zstd")
 
+    @_store_io("read")
     def read_table(self, path: str, columns: list[str] | None = None) -> pa.Table:
         return pq.read_table(path, columns=columns, filesystem=self.fs)

@@ -146,6 +146,11 @@ def test_an_unreachable_store_is_said_to_be_unreachable_and_its_credentials_are_
     assert (
         redact_uri("s3://AKIA:SECRET@bucket/x?secret_key=abc&region=eu") == "s3://***@bucket/x?secret_key=***&region=eu"
     )
+    (tmp_path / "a_file").write_text("not a folder")
+    config = write_config(tmp_path / "blocked.yaml", small_corpus, {"decode": {}}, store=tmp_path / "a_file" / "store")
+    result = run_cli("run", str(config), "--no-progress")
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert f"error: cannot write the store {tmp_path / 'a_file' / 'store'} (" in result.stderr
     config = write_config(tmp_path / "local.yaml", small_corpus, {"decode": {}}, store=tmp_path / "store")
     run_cli("run", str(config), "--no-progress", check=True)
     saved = next((tmp_path / "store" / "_runs").iterdir()) / "config.json"
