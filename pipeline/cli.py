@@ -61,22 +61,25 @@ def run(
     """Run the configured stages over the corpus; cached results are reused."""
     from pipeline.corpus import CorpusError
     from pipeline.graph import GraphError
-    from pipeline.launch import DriverLost, make_executor, run_supervised, uses_ray
+    from pipeline.launch import DriverLost, InvalidRun, make_executor, run_supervised, uses_ray
     from pipeline.status import collect_status
 
     setup_logging(verbose, log_file)
     loaded = load(config)
     selected = set(stage or [])
     selection = {"force": selected or {s.name for s in loaded.stages}} if force else {"only": selected or None}
+    ray = uses_ray(loaded, address)  # on Ray the driver runs in a child process, so that its sudden end is reported
     try:
-        executor = make_executor(loaded, address=address, progress=progress, **selection)
+        executor = None if ray else make_executor(loaded, progress=progress, **selection)
     except (CorpusError, GraphError, ValueError) as exc:
         die(str(exc))
     try:
-        if uses_ray(loaded, address):  # the driver runs in a child process, so that its sudden end is reported
+        if executor is None:
             summary = run_supervised(loaded, address, (verbose, log_file), progress=progress, **selection)
         else:
             summary = executor.run()
+    except InvalidRun as exc:
+        die(str(exc))
     except StoreError as exc:
         die(f"{exc}; work that finished before stays finished", code=1)
     except DriverLost as lost:

@@ -134,13 +134,13 @@ def _keys_at(model: type[BaseModel], loc: tuple[Any, ...], raw: Any) -> list[str
                 return []
             current = backends.params_class(name)
             continue
-        current = _model_in(field.annotation)
+        current = model_in(field.annotation)
         if current is None:
             return []
     return sorted(current.model_fields) if isinstance(current, type) and issubclass(current, BaseModel) else []
 
 
-def _model_in(annotation: Any) -> Any:
+def model_in(annotation: Any) -> Any:
     """The pydantic model an annotation holds (``Model``, ``Model | None``), or ``{"value": Model}`` for a
     ``dict[str, Model]``; None for anything else."""
     from typing import get_args, get_origin
@@ -148,10 +148,10 @@ def _model_in(annotation: Any) -> Any:
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return annotation
     if get_origin(annotation) is dict:
-        value = _model_in(get_args(annotation)[1])
+        value = model_in(get_args(annotation)[1])
         return {"value": value} if value is not None else None
     for argument in get_args(annotation):
-        found = _model_in(argument)
+        found = model_in(argument)
         if found is not None:
             return found
     return None

@@ -40,10 +40,8 @@ class Executor:
         self.progress = progress
         self.on_progress = on_progress
         """Called with every progress event from inside a slot (besides the display): for tools and tests."""
-        self.progress_interval_s = config.run.executor.progress_interval_s
         self.video_stages = [s.name for s in graph.video_stages if s.name in self.selected]
         self.corpus_stages = [s.name for s in graph.corpus_stages if s.name in self.selected]
-        self.quarantine_after = config.run.executor.quarantine_after
 
     def run(self) -> RunSummary:
         plan = self.plan
@@ -56,14 +54,7 @@ class Executor:
         plan.store.write_json_atomic(layout.join(run_path, "config.json"), plan.config.resolved())
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
         display = RunDisplay(len(plan.videos), self.progress, self.on_progress)
-        runner = StageRunner(
-            plan,
-            self.force,
-            self.quarantine_after,
-            display.progress,
-            self.progress_interval_s,
-            plan.config.run.executor.lease_ttl_s,
-        )
+        runner = StageRunner(plan, self.force, display.progress)
         try:
             for outcomes in self.video_outcomes(runner):
                 for outcome in outcomes:

@@ -53,14 +53,9 @@ def _default(field: Any) -> str:
     return json.dumps(value, default=str)
 
 
-def _nested_model(annotation: Any) -> type[BaseModel] | None:
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    return None
-
-
 def parameters(model: type[BaseModel], prefix: str = "") -> Iterator[Parameter]:
-    """The leaf parameters of ``model``, nested models flattened to dotted keys."""
+    """The leaf parameters of ``model``, nested models flattened to dotted keys (an optional model or a mapping
+    of models, such as ``executor.stages``, is one parameter)."""
     backends = getattr(model, "registry", None)
     for name, field in model.model_fields.items():
         key = f"{prefix}{name}"
@@ -73,8 +68,8 @@ def parameters(model: type[BaseModel], prefix: str = "") -> Iterator[Parameter]:
                     if parameter.key != f"{key}[{backend}].name":
                         yield parameter
             continue
-        nested = _nested_model(field.annotation)
-        if nested is not None:
+        nested = field.annotation
+        if isinstance(nested, type) and issubclass(nested, BaseModel):
             yield from parameters(nested, f"{key}.")
             continue
         yield Parameter(key, type_name(field.annotation), _default(field), field.description or "")
@@ -86,13 +81,12 @@ def explain(name: str | None = None) -> Iterator[tuple[str, list[Parameter]]]:
     from pipeline.config import RunConfig, StageOptions
 
     if name in (None, RUN):
-        run = [p for p in parameters(RunConfig) if not p.key.startswith(("executor.stages", "stages"))]
+        run = [p for p in parameters(RunConfig) if p.key not in ("executor.stages", "stages")]
         run += list(parameters(StageOptions, "executor.stages.<stage>."))
         run.append(Parameter("stages", "mapping", "(required)", RunConfig.model_fields["stages"].description or ""))
         yield RUN, run
-    for stage in registry.available() if name in (None, RUN) else [name]:
-        if name == RUN:
-            break
+    stages = registry.available() if name is None else [] if name == RUN else [name]
+    for stage in stages:
         yield stage, list(parameters(registry.get(stage).Params))
 
 

@@ -24,7 +24,7 @@ def make_executor(config: LoadedConfig, address: str | None = None, **options: A
     """``address`` "local" starts a local Ray instance, "auto" joins this machine's cluster, ``ray://...``
     connects a client; None follows ``executor.kind`` of the config. ``options`` go to the executor
     (``force``, ``only``, ``progress``)."""
-    if address is not None or config.run.executor.kind == "ray":
+    if uses_ray(config, address):
         from pipeline.ray_executor import RayExecutor
 
         return RayExecutor(config, address=None if address == "local" else address, **options)
@@ -33,6 +33,10 @@ def make_executor(config: LoadedConfig, address: str | None = None, **options: A
 
 def uses_ray(config: LoadedConfig, address: str | None) -> bool:
     return address is not None or config.run.executor.kind == "ray"
+
+
+class InvalidRun(Exception):
+    """The supervised driver could not start the run: its corpus or stage graph is invalid (the message says how)."""
 
 
 @dataclass
@@ -45,12 +49,18 @@ class DriverLost(Exception):
 def _drive(
     config_path: str, address: str | None, options: dict[str, Any], logs: tuple[bool, str | None], results: Connection
 ) -> None:
-    """The child process of ``run_supervised``: the run itself; its summary (or store error) goes back."""
+    """The child process of ``run_supervised``: the run itself; its summary (or why it could not run) goes back."""
     from pipeline.console import setup_logging
+    from pipeline.corpus import CorpusError
+    from pipeline.graph import GraphError
 
     setup_logging(*logs)
-    executor = make_executor(load_config(config_path), address=address, **options)
     try:
+        try:
+            executor = make_executor(load_config(config_path), address=address, **options)
+        except (CorpusError, GraphError, ValueError) as exc:
+            results.send(("invalid", str(exc)))
+            return
         results.send(("summary", executor.run().to_json()))
     except StoreError as exc:
         results.send(("store_error", str(exc)))
@@ -65,7 +75,7 @@ def run_supervised(
 ) -> RunSummary:
     """Run the config's Ray driver in a child process (``config.path`` is loaded again there; ``logs`` are
     ``setup_logging``'s arguments) and return its summary; raise ``DriverLost`` when the child ended without
-    one, ``StoreError`` when the store failed."""
+    one, ``StoreError`` when the store failed, ``InvalidRun`` when the corpus or the stage graph is invalid."""
     context = multiprocessing.get_context("spawn")
     receive, send = context.Pipe(duplex=False)
     child = context.Process(target=_drive, args=(config.path, address, options, logs, send), name="compose-driver")
@@ -83,4 +93,6 @@ def run_supervised(
         raise
     if kind == "store_error":
         raise StoreError(value)
+    if kind == "invalid":
+        raise InvalidRun(value)
     return RunSummary.from_json(value)

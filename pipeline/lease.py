@@ -56,18 +56,20 @@ class SlotLease:
         return {"host": HOST, "pid": os.getpid(), "token": self.token, "expires": time.time() + self.ttl_s}
 
     def acquire(self) -> dict[str, Any] | None:
-        """Claim the slot: None when it is now ours, else the live holder's record (wait and try again)."""
-        if self._create():
+        """Claim the slot: None when it is now ours (renewed from then on), else the live holder's record
+        (wait and try again)."""
+        holder = self._claim()
+        if holder is None:
             self._start_renewing()
+        return holder
+
+    def _claim(self) -> dict[str, Any] | None:
+        if self._create():
             return None
         holder = self.store.read_json(self.path)
-        if holder is None:  # gone in between, or being written: try once more, else report it as held
-            if self._create():
-                self._start_renewing()
-                return None
-            return {"host": "?", "pid": 0, "token": "", "expires": time.time() + self.ttl_s}
+        if holder is None:  # gone in between, or still being written: one more try, else report it as held
+            return None if self._create() else {"host": "?", "pid": 0, "token": "", "expires": time.time() + self.ttl_s}
         if self._stale(holder) and self._take_over(holder):
-            self._start_renewing()
             return None
         return holder
 

@@ -65,22 +65,11 @@ class _Worker:
     """Stages inside a Ray worker: their own plan and runner, built once per process or actor; progress
     events go to the driver's ``ProgressActor`` when there is one."""
 
-    def __init__(
-        self,
-        config: LoadedConfig,
-        stages: tuple[str, ...],
-        force: set[str],
-        quarantine_after: int,
-        progress: Any = None,
-    ):
+    def __init__(self, config: LoadedConfig, stages: tuple[str, ...], force: set[str], progress: Any = None):
         self.stages = list(stages)
         self.progress_actor = progress
         self.last_report: Any = None
-        sink = self._report if progress is not None else None
-        executor = config.run.executor
-        self.runner = StageRunner(
-            Plan(config, videos=[]), force, quarantine_after, sink, executor.progress_interval_s, executor.lease_ttl_s
-        )
+        self.runner = StageRunner(Plan(config, videos=[]), force, self._report if progress is not None else None)
 
     def _report(self, event: ProgressEvent) -> None:
         self.last_report = self.progress_actor.record.remote(asdict(event))
@@ -120,13 +109,12 @@ def _run_task(
     config: LoadedConfig,
     stages: tuple[str, ...],
     force: set[str],
-    quarantine_after: int,
     progress: Any = None,
 ) -> dict[str, Any]:
     """``map`` function for stages without a model: a worker per process, reused across rows."""
     token = (json.dumps(config.resolved(), sort_keys=True), stages, tuple(sorted(force)), str(progress))
     if token not in _task_workers:
-        _task_workers[token] = _Worker(config, stages, force, quarantine_after, progress)
+        _task_workers[token] = _Worker(config, stages, force, progress)
     return _task_workers[token].process_row(row)
 
 
@@ -213,7 +201,7 @@ class RayExecutor(Executor):
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
         actor = ray.remote(num_cpus=0)(ProgressActor).remote() if runner.progress is not None else None
         for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0))):
-            args = (self.plan.config, op.stages, self.force, self.quarantine_after, actor)
+            args = (self.plan.config, op.stages, self.force, actor)
             if op.actor:
                 dataset = dataset.map_batches(
                     StageActor,

@@ -51,21 +51,12 @@ class Outcome:
 class StageRunner:
     """Executes slots of a plan; stages are set up lazily, once, on their first real work."""
 
-    def __init__(
-        self,
-        plan: Plan,
-        force: set[str],
-        quarantine_after: int,
-        progress: ProgressSink | None = None,
-        progress_interval_s: float = 0.5,
-        lease_ttl_s: float = 60.0,
-    ):
+    def __init__(self, plan: Plan, force: set[str], progress: ProgressSink | None = None):
         self.plan = plan
         self.force = force
-        self.quarantine_after = quarantine_after
         self.progress = progress
-        self.progress_interval_s = progress_interval_s
-        self.lease_ttl_s = lease_ttl_s
+        self.settings = plan.config.run.executor
+        """``quarantine_after``, ``lease_ttl_s``, ``progress_interval_s``: the run config's, in every worker."""
         self._ready: set[str] = set()
         self._unusable: dict[str, StageError] = {}
         """Stages whose setup failed with a StageError (a model that cannot be loaded): their later videos fail
@@ -119,31 +110,38 @@ class StageRunner:
         make_context: Callable[[ArtifactDir], VideoContext | CorpusContext],
         recorded_inputs: dict[str, Any],
     ) -> Outcome:
-        plan, name = self.plan, slot.spec.name
-        forced = name in self.force
-        if not forced and (completed := plan.completion(slot)) is not None:
-            return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
-        lease = SlotLease(plan.store, slot.path, self.lease_ttl_s)
+        forced = slot.spec.name in self.force
+        if not forced and (cached := self._cached(slot)) is not None:
+            return cached
+        ttl_s = self.settings.lease_ttl_s
+        lease = SlotLease(self.plan.store, slot.path, ttl_s)
         waited = False
         while (holder := lease.acquire()) is not None:
             if not waited:
                 log.info(
                     "%s for %s is being computed by another run (%s, process %s); waiting for it",
-                    name,
+                    slot.spec.name,
                     slot.video_id or "the corpus",
                     holder.get("host"),
                     holder.get("pid"),
                 )
                 waited = True
-            time.sleep(min(1.0, self.lease_ttl_s / 10.0))
-            if not forced and (completed := plan.completion(slot)) is not None:
-                return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
+            time.sleep(min(1.0, ttl_s / 10.0))
+            if not forced and (cached := self._cached(slot)) is not None:
+                return cached
         try:
-            if not forced and (completed := plan.completion(slot)) is not None:  # finished while we took the lease
-                return Outcome(name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
+            if not forced and (cached := self._cached(slot)) is not None:  # finished while we took the lease
+                return cached
             return self._execute_leased(slot, make_context, recorded_inputs, forced)
         finally:
             lease.release()
+
+    def _cached(self, slot: Slot) -> Outcome | None:
+        """The slot's outcome when its completion record holds its key, else None."""
+        completed = self.plan.completion(slot)
+        if completed is None:
+            return None
+        return Outcome(slot.spec.name, slot.video_id, "cached", key=slot.key, verdict=completed.get("verdict"))
 
     def _execute_leased(
         self,
@@ -159,7 +157,7 @@ class StageRunner:
             return self._failed(slot, QUARANTINED, previous.get("message", ""), None, write=False)
         attempts_path = slot.path + ".attempts.json"
         died = 0 if forced else int((plan.store.read_json(attempts_path) or {}).get("died", 0))
-        if died >= self.quarantine_after:
+        if died >= self.settings.quarantine_after:
             message = (
                 f"quarantined after {died} attempts that ended with their worker process (crash, kill or "
                 f"out of memory); fix the input or the stage, then rerun with --force --stage {name}"
@@ -182,7 +180,7 @@ class StageRunner:
                 self._ready.add(name)
             ctx = make_context(plan.artifacts(slot))
             stage = plan.stages[name]
-            with reporting(name, slot.video_id, self.progress, self.progress_interval_s):
+            with reporting(name, slot.video_id, self.progress, self.settings.progress_interval_s):
                 if isinstance(ctx, VideoContext):
                     stage.process(ctx)
                 else:

@@ -68,7 +68,7 @@ class Report(Stage):
         from scipy.spatial.transform import Rotation
 
         from workers.compose.confidence import doubtful_causes, summarise
-        from workers.evaluation.metrics import align_rotations_first_frame, align_translations, trajectory_errors
+        from workers.evaluation.metrics import align_rotations_first_frame, align_translations, are_deg, ate
         from workers.evaluation.report import matched_frames
         from workers.evaluation.variants import trajectory_from_table
         from workers.export.plots import alpha_png, trajectory_png, weights_png
@@ -93,10 +93,9 @@ class Report(Stage):
             # The frames valid in both, as `compose eval` scores them: the same ARE and ATE as its full pipeline.
             rows, gt_rows = matched
             gt_r, gt_t = quat_to_matrix(truth.quat_xyzw[gt_rows]), truth.t_xyz_m[gt_rows]
-            scored = trajectory_errors(rotations[rows], translations[rows], gt_r, gt_t)
-            errors = {"ARE_deg": scored.are_deg, "ATE_m": scored.ate}
             aligned_r = align_rotations_first_frame(rotations[rows], gt_r)
             aligned_t = align_translations(translations[rows], gt_t)
+            errors = {"ARE_deg": are_deg(gt_r, aligned_r), "ATE_m": ate(gt_t, aligned_t)}
             ctx.output.write_bytes(
                 TRAJECTORY_PNG, trajectory_png(time_s[rows], aligned_t, relative(aligned_r), gt_t, relative(gt_r))
             )

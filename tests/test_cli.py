@@ -77,6 +77,16 @@ def test_unknown_stage_option(demo_corpus, tmp_path):
     config = write_config(tmp_path / "run.yaml", demo_corpus / "manifest.csv", {"decode": {}})
     result = run_cli("run", str(config), "--stage", "mask", "--force")
     assert result.returncode == 2 and "unknown stage(s) ['mask']" in result.stderr
+    # On Ray the driver (a child process) finds it and the parent says it, the same way.
+    config = write_config(
+        tmp_path / "ray.yaml",
+        demo_corpus / "manifest.csv",
+        {"decode": {}},
+        executor={"kind": "ray", "stages": {"dcode": {}}},
+    )
+    result = run_cli("run", str(config))
+    assert result.returncode == 2 and "executor.stages: unknown stage(s) ['dcode']" in result.stderr, result.stderr
+    assert "Traceback" not in result.stderr
 
 
 def test_shipped_configs_load(tmp_path):
