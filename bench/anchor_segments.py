@@ -7,8 +7,9 @@ selection corpora only; docs/method.md).
 
 The run must have finished compose (the anchor stage need not have run). Rows: run (the config's name:
 video ids repeat across corpora), video, family, start, end, chained_deg, direct_deg (errors of the
-segment's rotation), direct_icp_deg (the error of ICP's alone), proposed_deg (the correction the direct
-estimate asks for), the part of each error about the blind axis, and the gate's evidence.
+segment's rotation), direct_icp_deg and direct_hand_deg (the errors of each direct cue alone),
+proposed_deg, icp_proposed_deg and hand_proposed_deg (the correction the fused direct estimate and each
+cue ask for), the part of each error about the blind axis, and the gate's evidence.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from stages.compose import CHECKPOINT_KEY, INFO, NETWORK_INPUTS, PAIRS, TRAJECTO
 from workers.compose.checkpoint import load_model
 from workers.compose.confidence import ConfidenceParams
 from workers.compose.inference import direct_rotations
-from workers.compose.object_cue import ObjectCueParams, object_rotations
+from workers.compose.object_cue import ObjectCueParams
 from workers.datasets.gt_corpus import GroundTruth
 from workers.formats import ComposeInfo, column_array
 from workers.geometry.anchoring import segments
@@ -96,7 +97,6 @@ def segment_rows(
             continue
         init = np.stack([chained[e] @ chained[s].T for s, e in spans])
         direct = direct_rotations(model, inputs, spans, init)
-        icp_only = object_rotations(inputs.points, spans, ObjectCueParams(), init=init).rotations
         for k, (s, e) in enumerate(spans):
             if not (truth.valid[s] and truth.valid[e]):
                 continue
@@ -115,9 +115,16 @@ def segment_rows(
                     "chained_deg": float(np.degrees(np.linalg.norm(chained_error))),
                     "direct_deg": float(np.degrees(np.linalg.norm(direct_error))),
                     "direct_icp_deg": (
-                        float(np.degrees(rotation_angle(icp_only[k] @ true.T))) if ev.object_ok else np.nan
+                        float(np.degrees(rotation_angle(direct.object_rotations[k] @ true.T)))
+                        if ev.object_ok
+                        else np.nan
+                    ),
+                    "direct_hand_deg": (
+                        float(np.degrees(rotation_angle(direct.hand_rotations[k] @ true.T))) if ev.hand_ok else np.nan
                     ),
                     "proposed_deg": float(np.degrees(rotation_angle(direct.rotations[k] @ init[k].T))),
+                    "icp_proposed_deg": float(np.degrees(rotation_angle(direct.object_rotations[k] @ init[k].T))),
+                    "hand_proposed_deg": float(np.degrees(rotation_angle(direct.hand_rotations[k] @ init[k].T))),
                     "chained_blind_deg": float(np.degrees(abs(chained_error @ axis))),
                     "direct_blind_deg": float(np.degrees(abs(direct_error @ axis))),
                     "true_deg": float(np.degrees(rotation_angle(true))),

@@ -1,6 +1,8 @@
 """Run one pipeline configuration in this (fresh) process and print its figures as JSON.
 
-Used by ``bench/run.py`` so each measured run has its own peak resident memory.
+Used by ``bench/run.py`` so each measured run has its own peak resident memory: the high-water mark of
+this process's own address space (``VmHWM``), not ``getrusage``'s ``ru_maxrss``, which on Linux carries
+the parent's peak across fork and exec.
 
     python bench/child_run.py CONFIG [--stage S] [--force] [--address local]
 """
@@ -10,7 +12,21 @@ from __future__ import annotations
 import argparse
 import json
 import resource
+import sys
 import time
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory in MB (its own, since exec)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kB on Linux, bytes on macOS
+    return peak / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
 
 
 def main() -> None:
@@ -42,7 +58,7 @@ def main() -> None:
                 "wall_s": wall,
                 "run_s": summary.seconds,
                 "stages": stages,
-                "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                "peak_rss_mb": peak_rss_mb(),
             }
         )
     )

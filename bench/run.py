@@ -1,12 +1,13 @@
 """The project's benchmark: where the time goes, how cost grows, and how close we are to the floor.
 
 Every figure that matters is a ratio of two runs made here, in the same invocation, on the same
-synthetic corpus (320x240 clips with the synthetic backends), so a noisy machine shifts both sides:
+synthetic corpus (320x240 clips through decode and the synthetic perception backends; compose and the
+robot checks have benchmarks of their own), so a noisy machine shifts both sides:
 
 - per stage: frames per second, seconds per video, peak resident memory (each stage in a fresh process);
 - the floor: PyAV decode of every frame the pipeline uses; end-to-end time over the floor, per executor;
 - bookkeeping: run time not spent inside stages (engine, store, caching), as a share of the run;
-- cache: a fully cached rerun over the first run, and re-running the last per-video stage over the full run;
+- cache: a fully cached rerun over the first run, and re-running pointmap over the first run;
 - growth: time and peak memory for 1, 4, 16 videos of 60 frames and for 60, 150, 300 frames per video;
 - kernels: ICP per frame pair at 1k / 5k / 20k points, batched weighted Procrustes per frame;
 - Ray scaling: the same corpus on 1 and 2 CPUs.
@@ -156,7 +157,6 @@ def kernels(quick: bool) -> dict:
     started = time.perf_counter()
     weighted_procrustes(joints_i, joints_j, weights)
     out["procrustes_us_per_frame"] = 1e6 * (time.perf_counter() - started) / frames
-    out["network_ms_per_frame"] = None
     return out
 
 
@@ -280,7 +280,8 @@ def render(r: dict) -> str:
     for n, ms in k["icp_ms"].items():
         lines.append(f"| ICP, {int(n) // 1000}k points, point-to-point | {ms:.1f} ms per frame pair |")
     lines.append(f"| weighted Procrustes, batched | {k['procrustes_us_per_frame']:.1f} us per frame |")
-    lines.append("| compose network | not measured: the network is not in this tree yet |")
+    lines.append("| compose network and its parts | `bench/compose_inference.py` |")
+    lines.append("| kinematic check, retiming, OSC replay | `bench/robot_checks.py` |")
     lines += ["", "| target | met |", "|---|---|"] + [
         f"| {name} | {'yes' if ok else 'NO'} |" for name, ok in r["targets"].items()
     ]

@@ -3,8 +3,10 @@
 A corpus is either a directory (every video file in it), a glob pattern, or a manifest file
 (``.csv``, ``.jsonl`` or ``.parquet``) with a ``uri`` column and the optional columns in
 ``MANIFEST_COLUMNS``: ``video_id``, ``prompt``, ``fps``, the intrinsics ``fx, fy, cx, cy``,
-``depth_uri`` (captured depth) and ``gt_uri`` (a folder of ground truth, as ``compose synth`` and
-``compose import`` write it). Relative URIs in a manifest are relative to the manifest's directory.
+``depth_uri`` (captured depth), ``gt_uri`` (a folder of ground truth, as ``compose synth`` and
+``compose import`` write it) and ``start_time`` (when the first frame was captured: ISO 8601 with a time
+zone, such as ``2026-03-01T12:00:00Z``; the MCAP's clock starts there). Relative URIs in a manifest are
+relative to the manifest's directory.
 
 Video ids become store path components, so they are restricted to ``[A-Za-z0-9._-]``, may not
 start with ``.`` or ``_`` and must be unique. Ids derived from file names are sanitised; ids given
@@ -18,6 +20,7 @@ import math
 import os
 import re
 from dataclasses import asdict, dataclass
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
 import pyarrow as pa
@@ -29,7 +32,9 @@ import pyarrow.parquet as pq
 VIDEO_EXTENSIONS = (".mp4", ".mov", ".m4v", ".mkv", ".webm", ".avi")
 INTRINSICS_COLUMNS = ("fx", "fy", "cx", "cy")
 URI_COLUMNS = ("depth_uri", "gt_uri")
-MANIFEST_COLUMNS = ("uri", "video_id", "prompt", "fps", *INTRINSICS_COLUMNS, *URI_COLUMNS)
+VALUE_COLUMNS = ("start_time",)
+"""Manifest values only some stages read (``Stage.side_inputs``): not part of the video's fingerprint."""
+MANIFEST_COLUMNS = ("uri", "video_id", "prompt", "fps", *INTRINSICS_COLUMNS, *URI_COLUMNS, *VALUE_COLUMNS)
 _ID_OK = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]*$")
 _ID_BAD_CHARS = re.compile(r"[^A-Za-z0-9._-]+")
 
@@ -52,6 +57,7 @@ class VideoItem:
     cy: float | None = None
     depth_uri: str | None = None
     gt_uri: str | None = None
+    start_time: str | None = None  # ISO 8601, UTC: when the first frame was captured
 
     @property
     def intrinsics(self) -> tuple[float, float, float, float] | None:
@@ -63,15 +69,21 @@ class VideoItem:
     def fingerprint(self, mode: str = "auto") -> dict[str, Any]:
         """Everything about the source that can change a root stage's output: the manifest fields
         plus the video (and depth) file's stamp (``file_stamp``: size and modification time, with a
-        content hash in the ``sample`` and ``full`` modes). Ground truth is not part of it: only the
-        stages that read it have it in their keys (``Stage.side_inputs``)."""
-        fields = {k: v for k, v in asdict(self).items() if k != "gt_uri"}
+        content hash in the ``sample`` and ``full`` modes). Ground truth and the start time are not part
+        of it: only the stages that read them have them in their keys (``Stage.side_inputs``)."""
+        fields = {k: v for k, v in asdict(self).items() if k not in ("gt_uri", *VALUE_COLUMNS)}
         return {**fields, "file": file_stamp(self.uri, mode), "depth_file": file_stamp(self.depth_uri, mode)}
 
     def side_input(self, column: str) -> dict[str, Any] | None:
-        """The fingerprint of the file or folder that manifest column ``column`` names (None when unset)."""
+        """What a stage reading manifest column ``column`` depends on (None when unset): the fingerprint
+        of the file or folder a URI column names, or a value column's value."""
+        if column in VALUE_COLUMNS:
+            value = getattr(self, column)
+            return None if value is None else {"value": value}
         if column not in URI_COLUMNS:
-            raise KeyError(f"{column!r} is not a manifest file column; those are {list(URI_COLUMNS)}")
+            raise KeyError(
+                f"{column!r} is not a manifest side-input column; those are {list(URI_COLUMNS + VALUE_COLUMNS)}"
+            )
         uri = getattr(self, column)
         return None if uri is None else {"uri": uri, "stamp": file_stamp(uri)}
 
@@ -227,10 +239,41 @@ def _items_from_manifest(path: str) -> list[VideoItem]:
         fields: dict[str, Any] = {c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS}
         fields.update({c: None if row.get(c) is None else _resolve(str(row[c]), base) for c in URI_COLUMNS})
         prompt = None if row.get("prompt") is None else str(row["prompt"])
+        fields["start_time"] = _start_time(row.get("start_time"), where)
         items.append(
             VideoItem(video_id=video_id, uri=uri, prompt=prompt, fps=_positive(row.get("fps"), "fps", where), **fields)
         )
     return items
+
+
+def _start_time(value: Any, where: str) -> str | None:
+    """A manifest's ``start_time`` (ISO 8601 text, or a timestamp a CSV or Parquet reader made of it) as
+    ISO 8601 in UTC; a time without a time zone is refused rather than guessed."""
+    if value is None:
+        return None
+    if isinstance(value, datetime):
+        moment = value
+    else:
+        try:
+            moment = datetime.fromisoformat(str(value).strip())
+        except ValueError:
+            raise CorpusError(
+                f"{where}: start_time must be an ISO 8601 time such as 2026-03-01T12:00:00Z, got {value!r}"
+            ) from None
+    if moment.tzinfo is None:
+        raise CorpusError(
+            f"{where}: start_time {str(value)!r} has no time zone; write it in UTC with a trailing Z "
+            "(2026-03-01T12:00:00Z) or with its offset (2026-03-01T13:00:00+01:00)"
+        )
+    return moment.astimezone(UTC).isoformat().replace("+00:00", "Z")
+
+
+def epoch_ns(start_time: str | None) -> int:
+    """Nanoseconds since the Unix epoch of a ``VideoItem.start_time`` (0 when unknown)."""
+    if start_time is None:
+        return 0
+    since = datetime.fromisoformat(start_time) - datetime(1970, 1, 1, tzinfo=UTC)
+    return since // timedelta(microseconds=1) * 1000
 
 
 def _positive(value: Any, column: str, where: str) -> float | None:

@@ -1,6 +1,7 @@
 """mcap: one MCAP file per video for Foxglove (camera, object pose, hand skeleton, object points,
 alpha and joint weights, the per-frame confidence, the end effector when retargeted, and the ground-truth
-object pose when the corpus has one); see
+object pose when the corpus has one), on the capture's clock when the manifest gives the video's
+``start_time``; see
 ``workers.export.mcap_writer`` for the topics. ``compose export mcap`` publishes them as ``<video_id>.mcap``."""
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import tempfile
 import numpy as np
 
 from pipeline.artifact import Artifact
+from pipeline.corpus import epoch_ns
 from pipeline.stage import PublishContext, Resources, Stage, StageError, StageParams, VideoContext
 from stages.anchor import FINAL
 from stages.compose import PAIRS
@@ -33,7 +35,7 @@ class Mcap(Stage):
     resources = Resources(num_cpus=0.5)
 
     def side_inputs(self) -> tuple[str, ...]:
-        return ("gt_uri",)
+        return ("gt_uri", "start_time")
 
     def process(self, ctx: VideoContext) -> None:
         from workers.export.mcap_writer import VideoStreams, write_video_mcap
@@ -64,6 +66,7 @@ class Mcap(Stage):
             confidence=trajectory.column("confidence").to_numpy(),
             rotation_sigma_deg=trajectory.column("rotation_sigma_deg").to_numpy(),
             confidence_cue=trajectory.column("confidence_cue").to_pylist(),
+            start_ns=epoch_ns(ctx.video.start_time),
         )
         if ctx.video.gt_uri is not None:
             from workers.datasets.gt_corpus import GroundTruth

@@ -58,6 +58,7 @@ def test_manifest_formats_agree(tmp_path):
             "fy": 500.0,
             "cx": 320.0,
             "cy": 240.0,
+            "start_time": "2026-03-01T13:00:00.5+01:00",
         },
         {
             "uri": "s3://bucket/b.mp4",
@@ -68,6 +69,7 @@ def test_manifest_formats_agree(tmp_path):
             "fy": None,
             "cx": None,
             "cy": None,
+            "start_time": None,
         },
     ]
     csv_path = write_manifest(tmp_path / "m.csv", [{k: ("" if v is None else v) for k, v in r.items()} for r in rows])
@@ -81,6 +83,8 @@ def test_manifest_formats_agree(tmp_path):
     assert a.uri == str(tmp_path / "clips" / "a.mp4") and a.intrinsics == (500.0, 500.0, 320.0, 240.0)
     assert a.prompt == "pick up the mug" and a.fps == 30.0
     assert b.uri == "s3://bucket/b.mp4" and b.intrinsics is None and b.prompt is None
+    assert a.start_time == "2026-03-01T12:00:00.500000Z" and b.start_time is None
+    assert a.side_input("start_time") == {"value": a.start_time} and b.side_input("start_time") is None
 
 
 @pytest.mark.parametrize(
@@ -91,6 +95,8 @@ def test_manifest_formats_agree(tmp_path):
         ({"uri": "a.mp4", "fps": -3}, "fps must be a positive number"),
         ({"uri": "a.mp4", "fps": "fast"}, "fps must be a number"),
         ({"uri": ""}, "empty 'uri'"),
+        ({"uri": "a.mp4", "start_time": "2026-03-01T12:00:00"}, "start_time .* has no time zone"),
+        ({"uri": "a.mp4", "start_time": "noon"}, "start_time must be an ISO 8601 time"),
     ],
 )
 def test_bad_manifest_rows(tmp_path, row, message):

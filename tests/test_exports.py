@@ -244,6 +244,30 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
     assert np.allclose(list(calibration.K), [video.fx, 0, video.cx, 0, video.fy, video.cy, 0, 0, 1])
 
 
+def test_mcap_runs_on_the_capture_clock_of_the_manifests_start_time(finished_run, synth_corpus, tmp_path):
+    """Only the MCAP reads ``start_time``: given for one video, that video's MCAP is rewritten on its clock
+    and everything else stays cached."""
+    from mcap.reader import make_reader
+
+    manifest = pd.read_csv(synth_corpus / "manifest.csv")
+    for column in ("uri", "depth_uri", "gt_uri"):
+        manifest[column] = [str(synth_corpus / value) for value in manifest[column]]
+    manifest["start_time"] = ["2026-03-01T13:00:00.5+01:00"] + [""] * (len(manifest) - 1)
+    manifest.to_csv(tmp_path / "manifest.csv", index=False)
+    config = {**yaml.safe_load(finished_run.read_text()), "corpus": str(tmp_path / "manifest.csv")}
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump(config))
+    run = run_cli("run", str(tmp_path / "run.yaml"), "--no-progress", check=True)
+    assert re.search(r"^mcap\s+1\s+1\s", run.stdout, re.M) and re.search(r"^decode\s+0\s+2\s", run.stdout, re.M), (
+        run.stdout
+    )
+    run_cli("export", "mcap", str(tmp_path / "run.yaml"), "--out", str(tmp_path / "mcap"), check=True)
+    start = 1772366400_500000000  # 2026-03-01T12:00:00.5Z
+    for path, offset in zip(sorted((tmp_path / "mcap").glob("*.mcap")), (start, 0)):
+        with open(path, "rb") as f:
+            messages = list(make_reader(f).iter_messages(topics=["/camera/image"]))
+        assert [m.log_time for _, _, m in messages] == [offset + int(round(k / 24 * 1e9)) for k in range(16)]
+
+
 def test_the_report_scores_a_video_as_compose_eval_scores_the_full_pipeline(finished_run, synth_corpus, tmp_path):
     scores = tmp_path / "eval.json"
     run_cli("eval", "--pred", str(finished_run), "--gt", str(synth_corpus), "--out", str(scores), check=True)

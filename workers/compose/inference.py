@@ -191,6 +191,8 @@ class DirectEstimates:
 
     rotations: np.ndarray  # (S, 3, 3) fused, from the span's first frame to its last
     evidence: list[DirectEvidence]
+    object_rotations: np.ndarray  # (S, 3, 3) ICP's alone (the identity where the object cue is missing)
+    hand_rotations: np.ndarray  # (S, 3, 3) weighted Procrustes' alone (meaningless where the hand is missing)
 
 
 @torch.no_grad()
@@ -235,4 +237,4 @@ def direct_rotations(
                 articulation=float(column["articulation"][k]),
             )
         )
-    return DirectEstimates(fused, evidence_of)
+    return DirectEstimates(fused, evidence_of, r_obj, r_hand)

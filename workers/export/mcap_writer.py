@@ -1,6 +1,7 @@
 """One MCAP file per video with Foxglove's well-known schemas, written with ``foxglove-sdk``.
 
-Topics (log time = the frame's video timestamp):
+Topics (log time and message timestamps = the video's start time, the manifest's ``start_time``, plus the
+frame's video timestamp; without a start time they count from 0, the Unix epoch):
 - ``/camera/image``   CompressedImage (JPEG), frame ``camera``
 - ``/camera/calibration`` CameraCalibration (pinhole K and P of the stored frames, no distortion),
   frame ``camera``, once per frame (Foxglove's image panel pairs it with the image to overlay the
@@ -75,6 +76,7 @@ class VideoStreams:
     gt_quat_xyzw: np.ndarray | None = None  # (T, 4) ground-truth T_cam_obj
     gt_t_m: np.ndarray | None = None  # (T, 3)
     gt_valid: np.ndarray | None = None  # (T,) bool
+    start_ns: int = 0  # capture time of the first frame, ns since the Unix epoch (0: unknown)
 
 
 def _ns(seconds: float) -> int:
@@ -87,7 +89,7 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
     from foxglove import messages as m
 
     def stamp(seconds: float):
-        ns = _ns(seconds)
+        ns = s.start_ns + _ns(seconds)
         return m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
     def transform(t: float, parent: str, child: str, quat, trans):
@@ -125,7 +127,7 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
             for k, n in enumerate("xyz")
         ]
         for k, t in enumerate(s.timestamps_s):
-            ns = _ns(t)
+            ns = s.start_ns + _ns(t)
             image.log(
                 m.CompressedImage(timestamp=stamp(t), frame_id="camera", data=s.jpegs[k], format="jpeg"), log_time=ns
             )
