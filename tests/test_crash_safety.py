@@ -102,11 +102,14 @@ def test_interrupting_a_healthy_video_never_quarantines_it(tmp_path, small_corpu
         "COMPOSE_TEST_CALLS": str(calls_dir),
     }
     for attempt in range(3):
+        # A shell without job control starts background commands with SIGINT ignored, and Python keeps an
+        # ignored SIGINT ignored: restore the default so the child reacts to Ctrl-C as in a terminal.
         child = subprocess.Popen(
             [compose, "run", str(config), "--no-progress"],
             env=env,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         deadline = time.monotonic() + 60
         while read_calls(calls_dir).count(("tally", "clip1")) <= attempt and time.monotonic() < deadline:
