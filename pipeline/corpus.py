@@ -66,6 +66,14 @@ class VideoItem:
             return None
         return (self.fx, self.fy, self.cx, self.cy)  # type: ignore[return-value]
 
+    @property
+    def start_ns(self) -> int:
+        """``start_time`` in nanoseconds since the Unix epoch (0 when the manifest does not give it)."""
+        if self.start_time is None:
+            return 0
+        since = datetime.fromisoformat(self.start_time) - datetime(1970, 1, 1, tzinfo=UTC)
+        return since // timedelta(microseconds=1) * 1000
+
     def fingerprint(self, mode: str = "auto") -> dict[str, Any]:
         """Everything about the source that can change a root stage's output: the manifest fields
         plus the video (and depth) file's stamp (``file_stamp``: size and modification time, with a
@@ -266,14 +274,6 @@ def _start_time(value: Any, where: str) -> str | None:
             "(2026-03-01T12:00:00Z) or with its offset (2026-03-01T13:00:00+01:00)"
         )
     return moment.astimezone(UTC).isoformat().replace("+00:00", "Z")
-
-
-def epoch_ns(start_time: str | None) -> int:
-    """Nanoseconds since the Unix epoch of a ``VideoItem.start_time`` (0 when unknown)."""
-    if start_time is None:
-        return 0
-    since = datetime.fromisoformat(start_time) - datetime(1970, 1, 1, tzinfo=UTC)
-    return since // timedelta(microseconds=1) * 1000
 
 
 def _positive(value: Any, column: str, where: str) -> float | None:

@@ -12,7 +12,6 @@ import tempfile
 import numpy as np
 
 from pipeline.artifact import Artifact
-from pipeline.corpus import epoch_ns
 from pipeline.stage import PublishContext, Resources, Stage, StageError, StageParams, VideoContext
 from stages.anchor import FINAL
 from stages.compose import PAIRS
@@ -66,7 +65,7 @@ class Mcap(Stage):
             confidence=trajectory.column("confidence").to_numpy(),
             rotation_sigma_deg=trajectory.column("rotation_sigma_deg").to_numpy(),
             confidence_cue=trajectory.column("confidence_cue").to_pylist(),
-            start_ns=epoch_ns(ctx.video.start_time),
+            start_ns=ctx.video.start_ns,
         )
         if ctx.video.gt_uri is not None:
             from workers.datasets.gt_corpus import GroundTruth

@@ -84,6 +84,7 @@ def test_manifest_formats_agree(tmp_path):
     assert a.prompt == "pick up the mug" and a.fps == 30.0
     assert b.uri == "s3://bucket/b.mp4" and b.intrinsics is None and b.prompt is None
     assert a.start_time == "2026-03-01T12:00:00.500000Z" and b.start_time is None
+    assert a.start_ns == 1772366400_500000000 and b.start_ns == 0
     assert a.side_input("start_time") == {"value": a.start_time} and b.side_input("start_time") is None
 
 

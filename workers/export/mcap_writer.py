@@ -79,17 +79,17 @@ class VideoStreams:
     start_ns: int = 0  # capture time of the first frame, ns since the Unix epoch (0: unknown)
 
 
-def _ns(seconds: float) -> int:
-    return int(round(seconds * 1e9))
-
-
 def write_video_mcap(path: str, s: VideoStreams) -> None:
     import foxglove
     from foxglove import channels as ch
     from foxglove import messages as m
 
+    def clock_ns(seconds: float) -> int:
+        """The capture's clock at video time ``seconds``: log time and message stamps alike."""
+        return s.start_ns + int(round(seconds * 1e9))
+
     def stamp(seconds: float):
-        ns = s.start_ns + _ns(seconds)
+        ns = clock_ns(seconds)
         return m.Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
     def transform(t: float, parent: str, child: str, quat, trans):
@@ -127,7 +127,7 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
             for k, n in enumerate("xyz")
         ]
         for k, t in enumerate(s.timestamps_s):
-            ns = s.start_ns + _ns(t)
+            ns = clock_ns(t)
             image.log(
                 m.CompressedImage(timestamp=stamp(t), frame_id="camera", data=s.jpegs[k], format="jpeg"), log_time=ns
             )
