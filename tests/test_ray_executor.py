@@ -29,6 +29,9 @@ ALL_STAGES = {
     "pointmap": {"max_points": 300, **SYNTHETIC},
     "hands": SYNTHETIC,
     "catalog": {},
+    "compose": {},
+    "anchor": {"every": 4},
+    "feasibility": {"time_scale": 4.0, "grasp_spins": 4, "grasp_tilts_deg": [0.0]},
 }
 TALLY_STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
 
@@ -55,7 +58,8 @@ def artifact_files(store: Path) -> list[str]:
 
 
 def test_same_artifacts_byte_for_byte_as_in_process(ray_session, synth_corpus, tmp_path):
-    """...and the same progress events from inside each video (every one, with no throttling)."""
+    """Perception, ComPose, anchoring and the robot check (torch, BLAS and MuJoCo in Ray workers), and the same
+    progress events from inside each video (every one, with no throttling)."""
     manifest = synth_corpus / "manifest.csv"
     every_event = {"progress_interval_s": 0}
     inprocess = write_config(tmp_path / "a.yaml", manifest, ALL_STAGES, store=tmp_path / "a", executor=every_event)
@@ -70,7 +74,7 @@ def test_same_artifacts_byte_for_byte_as_in_process(ray_session, synth_corpus, t
     decode = sorted(e for e in seen["inprocess"] if e[0] == "decode" and e[1] == "synth_002_000")
     assert decode == [("decode", "synth_002_000", k, 10, "frames") for k in range(1, 11)]
     assert seen["ray"] == seen["inprocess"]
-    assert second.stages["pointmap"].done == 3 and second.stages["catalog"].done == 1
+    assert second.stages["feasibility"].done == 3 and second.stages["catalog"].done == 1
     files = artifact_files(tmp_path / "a")
     assert files == artifact_files(tmp_path / "b") and len(files) > 20
     mismatched = [f for f in files if not filecmp.cmp(tmp_path / "a" / f, tmp_path / "b" / f, shallow=False)]
