@@ -3,11 +3,13 @@
 Videos stream through the per-video stages depth-first (all stages of one video, then the next),
 so memory does not grow with the corpus; corpus-level stages run last, in the driver, over every
 video that finished their inputs. A stage's ``setup`` runs only when it first has work, so a fully
-cached run loads no model.
+cached run loads no model. Which videos are fully cached is decided first, in the driver, from one
+listing of each stage's state index (``pipeline.index``): only the others are run (or sent to Ray).
 """
 
 from __future__ import annotations
 
+import itertools
 import time
 import uuid
 from collections.abc import Iterable
@@ -15,7 +17,9 @@ from datetime import UTC, datetime
 
 from pipeline import layout
 from pipeline.config import LoadedConfig
+from pipeline.corpus import VideoItem
 from pipeline.display import RunDisplay
+from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink
 from pipeline.runner import Outcome, StageRunner
@@ -55,8 +59,13 @@ class Executor:
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
         display = RunDisplay(len(plan.videos), self.progress, self.on_progress)
         runner = StageRunner(plan, self.force, display.progress)
+        index = StateIndex(plan.store)
+        for name in self.video_stages:
+            index.ensure_built(name)
+        cached, pending = self.split_cached(index)
         try:
-            for outcomes in self.video_outcomes(runner):
+            for outcomes in itertools.chain(cached, self.video_outcomes(runner, pending)):
+                self._mark_cached(index, outcomes)
                 for outcome in outcomes:
                     record(summary, outcome)
                     if outcome.state in ("done", "cached") and outcome.video_id is not None and outcome.key is not None:
@@ -81,16 +90,50 @@ class Executor:
             plan.store.write_json_atomic(layout.join(run_path, "summary.json"), summary.to_json())
         return summary
 
-    def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
-        """Per video, the outcomes of its per-video stages, as each video finishes."""
+    def split_cached(self, index: StateIndex) -> tuple[list[list[Outcome]], list[VideoItem]]:
+        """The cached outcomes of the videos whose selected stages the index marks done under their current
+        keys (none when a stage is forced), and the other videos, still to run."""
+        cached: list[list[Outcome]] = []
+        pending: list[VideoItem] = []
+        listings = {name: index.listing(name) for name in self.video_stages}
+        for video in self.plan.videos:
+            if self.force & set(self.video_stages):
+                pending.append(video)
+                continue
+            slots = self.plan.video_slots(video)
+            outcomes = []
+            for name in self.video_stages:
+                listing = listings[name]
+                entry = None if listing is None else listing.get((video.video_id, slots[name].key))
+                if entry is None or entry.state != "done":
+                    break
+                outcomes.append(Outcome(name, video.video_id, "cached", key=slots[name].key, verdict=entry.verdict))
+            if len(outcomes) == len(self.video_stages):
+                cached.append(outcomes)
+            else:
+                pending.append(video)
+        return cached, pending
+
+    @staticmethod
+    def _mark_cached(index: StateIndex, outcomes: list[Outcome]) -> None:
+        """Mark the cached slots the index missed (a run ended between a record and its marker)."""
+        for o in outcomes:
+            if o.state == "cached" and o.video_id is not None and o.key is not None:
+                listing = index.listing(o.stage)
+                entry = None if listing is None else listing.get((o.video_id, o.key))
+                if entry is None or entry.state != "done":
+                    index.mark_done(o.stage, o.video_id, o.key, o.verdict)
+
+    def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:
+        """Per video of ``videos``, the outcomes of its per-video stages, as each video finishes."""
         raise NotImplementedError
 
 
 class InProcessExecutor(Executor):
     """Runs every slot in the calling process, one video at a time."""
 
-    def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
-        for video in self.plan.videos:
+    def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:
+        for video in videos:
             yield runner.run_video(video, {}, self.video_stages)
 
 

@@ -6,11 +6,13 @@ Store layout (``<root>`` is the ``store`` URI of the config)::
     <root>/<stage>/<video_id>/<key>/_COMPLETE.json      completion record, written last
     <root>/<stage>/<video_id>/<key>/_FAILED.json        failure record (code, message, attempts)
     <root>/<stage>/_corpus/<key>/...                    corpus-level stage output, same records
+    <root>/<stage>/_index/<video_id>~<key>~done[~<verdict>]   the state index (``pipeline.index``):
+    <root>/<stage>/_index/<video_id>~<key>~failed             empty markers, one listing per stage
     <root>/_runs/<run_id>/config.json                   the resolved config of one run
     <root>/_runs/<run_id>/summary.json                  that run's per-stage counters and timings
 
 Names depend only on stage, video id and cache key, never on worker count or listing order.
-Video ids cannot start with ``_``, so ``_corpus`` and ``_runs`` never collide with a video.
+Video ids cannot start with ``_``, so ``_corpus``, ``_index`` and ``_runs`` never collide with a video.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from __future__ import annotations
 COMPLETE_RECORD = "_COMPLETE.json"
 FAILED_RECORD = "_FAILED.json"
 CORPUS_SCOPE_DIR = "_corpus"
+INDEX_DIR = "_index"
 RUNS_DIR = "_runs"
 
 
@@ -32,6 +35,10 @@ def artifact_dir(root: str, stage: str, video_id: str, key: str) -> str:
 
 def corpus_artifact_dir(root: str, stage: str, key: str) -> str:
     return join(root, stage, CORPUS_SCOPE_DIR, key)
+
+
+def index_dir(root: str, stage: str) -> str:
+    return join(root, stage, INDEX_DIR)
 
 
 def run_dir(root: str, run_id: str) -> str:

@@ -182,9 +182,11 @@ class RayExecutor(Executor):
             ]
         return operators
 
-    def video_outcomes(self, runner: StageRunner) -> Iterable[list[Outcome]]:
+    def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:
         import ray.data
 
+        if not videos:  # all cached: no Ray at all
+            return
         self._init_ray()
         context = ray.data.DataContext.get_current()
         context.enable_progress_bars = False
@@ -192,11 +194,8 @@ class RayExecutor(Executor):
         logging.getLogger("ray.data").setLevel(logging.WARNING)
         # Its "progress bars disabled" notice: this executor shows its own progress.
         logging.getLogger("ray.data._internal.progress").setLevel(logging.ERROR)
-        if not self.plan.videos:
-            return
         rows = [
-            {"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"}
-            for v in self.plan.videos
+            {"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in videos
         ]
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
         actor = ray.remote(num_cpus=0)(ProgressActor).remote() if runner.progress is not None else None

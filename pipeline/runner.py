@@ -23,6 +23,7 @@ from typing import Any, Literal
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
 from pipeline.corpus import VideoItem
+from pipeline.index import StateIndex
 from pipeline.lease import SlotLease
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink, reporting
@@ -57,6 +58,7 @@ class StageRunner:
         self.progress = progress
         self.settings = plan.config.run.executor
         """``quarantine_after``, ``lease_ttl_s``, ``progress_interval_s``: the run config's, in every worker."""
+        self.index = StateIndex(plan.store)
         self._ready: set[str] = set()
         self._unusable: dict[str, StageError] = {}
         """Stages whose setup failed with a StageError (a model that cannot be loaded): their later videos fail
@@ -167,7 +169,7 @@ class StageRunner:
         if name in self._unusable:
             error = self._unusable[name]
             return self._failed(slot, error.code, error.message, None)
-        plan.store.reset_dir(slot.path)
+        self._clear(slot)
         plan.store.write_json_atomic(attempts_path, {"died": died + 1})
         started = time.perf_counter()
         try:
@@ -215,6 +217,8 @@ class StageRunner:
                 "verdict": ctx.verdict,
             },
         )
+        if slot.video_id is not None:
+            self.index.mark_done(name, slot.video_id, slot.key, ctx.verdict)
         plan.store.delete_file(attempts_path)
         return Outcome(
             name, slot.video_id, "done", key=slot.key, seconds=seconds, frames=ctx.frames, verdict=ctx.verdict
@@ -227,7 +231,7 @@ class StageRunner:
         if write:
             plan = self.plan
             previous = plan.failure(slot) or {}
-            plan.store.reset_dir(slot.path)
+            self._clear(slot)
             plan.store.write_json_atomic(
                 layout.join(slot.path, layout.FAILED_RECORD),
                 {
@@ -240,7 +244,16 @@ class StageRunner:
                     "traceback": tb,
                 },
             )
+            if slot.video_id is not None:
+                self.index.mark_failed(name, slot.video_id, slot.key)
         return Outcome(name, slot.video_id, "failed", key=slot.key, code=code, message=message)
+
+    def _clear(self, slot: Slot) -> None:
+        """Empty the slot's folder, its index markers first (so a done marker never outlives its record)."""
+        if slot.video_id is not None:
+            complete = self.plan.store.read_json(layout.join(slot.path, layout.COMPLETE_RECORD)) or {}
+            self.index.unmark(slot.spec.name, slot.video_id, slot.key, complete.get("verdict"))
+        self.plan.store.reset_dir(slot.path)
 
     def teardown(self) -> None:
         for name in sorted(self._ready):

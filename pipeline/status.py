@@ -1,7 +1,9 @@
 """``compose status``: what the store holds for the current config, without running anything.
 
 Keys are recomputed from the config and the corpus exactly as a run would, so "done" means "a run
-now would find this cached", and a video whose source or parameters changed shows as pending.
+now would find this cached", and a video whose source or parameters changed shows as pending. A
+stage's state comes from one listing of its state index (``pipeline.index``) where it is built, else
+from each slot's records.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from typing import Any
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
 from pipeline.config import LoadedConfig
+from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
 from pipeline.stage import StageSpec
 from pipeline.summary import Failure, StageStatus, StatusReport, add_verdict
@@ -19,15 +22,23 @@ from pipeline.summary import Failure, StageStatus, StatusReport, add_verdict
 
 def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None, str, dict[str, Any] | None]]:
     """Every slot of the config as it is now, with its state: (stage, video id, slot, state, completion
-    record when done).
+    record when done: only its verdict where the index said so).
 
     Per-video stages come first; a corpus-level stage's slot depends on which videos finished its
     inputs, so it follows them, with video id None, and is None ("pending") while no video has them.
     """
     done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
+    index = StateIndex(plan.store)
+    listings = {s.name: index.listing(s.name) for s in plan.graph.video_stages}
     for video in plan.videos:
         for name, video_slot in plan.video_slots(video).items():
-            state, record = plan.state_and_record(video_slot)
+            listing = listings[name]
+            if listing is None:  # an index not built yet: the slot's own records
+                state, record = plan.state_and_record(video_slot)
+            else:
+                entry = listing.get((video.video_id, video_slot.key))
+                state = "pending" if entry is None else entry.state
+                record = {"verdict": entry.verdict} if entry is not None and entry.state == "done" else None
             yield video_slot.spec, video.video_id, video_slot, state, record
             if state == "done":
                 done_keys[name][video.video_id] = video_slot.key

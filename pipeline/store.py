@@ -109,6 +109,18 @@ class Store:
             self.fs.delete_file(path)
 
     @_store_io("read")
+    def list_files(self, path: str, recursive: bool = False) -> list[str]:
+        """Paths of the files under the directory ``path`` (relative to it, ``/``-separated); [] when it does not
+        exist. One listing request per 1,000 entries on object stores."""
+        selector = pafs.FileSelector(path, recursive=recursive, allow_not_found=True)
+        prefix = path.rstrip("/") + "/"
+        return [
+            info.path[len(prefix) :]
+            for info in self.fs.get_file_info(selector)
+            if info.type == pafs.FileType.File and info.path.startswith(prefix)
+        ]
+
+    @_store_io("read")
     def read_bytes(self, path: str) -> bytes:
         with self.fs.open_input_stream(path) as f:
             return bytes(f.read())

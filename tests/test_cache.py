@@ -134,3 +134,74 @@ def test_a_video_replaced_by_one_of_the_same_size_and_time_is_noticed_with_a_con
     sample_rerun = InProcessExecutor(load_config(str(runs["sample"])), progress=False).run()
     assert stat_rerun.stages["decode"].cached == 1, "size and time alone cannot see the swap"
     assert sample_rerun.stages["decode"].cached == 0, "the content sample does"
+
+
+def completion_reads(monkeypatch) -> list[str]:
+    """Every completion or failure record read from the store from now on."""
+    from pipeline.store import Store
+
+    reads: list[str] = []
+    read_bytes = Store.read_bytes
+
+    def counting(self, path):
+        if path.endswith(("_COMPLETE.json", "_FAILED.json")):
+            reads.append(path)
+        return read_bytes(self, path)
+
+    monkeypatch.setattr(Store, "read_bytes", counting)
+    return reads
+
+
+def test_status_and_a_cached_run_read_the_state_index_not_each_slot(tmp_path, small_corpus, calls_dir, monkeypatch):
+    from pipeline.status import collect_status
+
+    stages = {**STAGES, "tally": {"long_frames": 7}}
+    config = write_config(tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"])
+    first = run(config)
+    reads = completion_reads(monkeypatch)
+    status = collect_status(load_config(str(config)))
+    assert status.stages["tally"].done == 3 and status.verdicts == first.verdicts
+    second = run(config)
+    assert second.all_cached and second.verdicts == first.verdicts
+    assert [r for r in reads if "/_corpus/" not in r] == [], "per-video state comes from one listing per stage"
+
+
+def test_an_index_is_built_once_from_the_records_of_a_store_without_one(tmp_path, small_corpus, calls_dir):
+    import shutil
+
+    from pipeline.status import collect_status
+
+    stages = {**STAGES, "tally": {"long_frames": 7}}
+    config = write_config(tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"])
+    first = run(config)
+    before = collect_status(load_config(str(config))).render()
+    for stage in ("decode", "tally"):
+        shutil.rmtree(tmp_path / "store" / stage / "_index")
+    assert collect_status(load_config(str(config))).render() == before, "without an index: each slot's records"
+    reset_calls(calls_dir)
+    rerun = run(config)
+    assert rerun.all_cached and rerun.verdicts == first.verdicts and read_calls(calls_dir) == []
+    markers = sorted(os.listdir(tmp_path / "store" / "tally" / "_index"))
+    assert markers[0] == "_BUILT" and len(markers) == 4 and all(m.split("~")[2] == "done" for m in markers[1:])
+    assert collect_status(load_config(str(config))).render() == before
+
+
+def test_a_marker_lost_in_a_crash_is_restored_and_a_failed_rerun_is_never_shown_done(
+    tmp_path, small_corpus, calls_dir, monkeypatch
+):
+    from pipeline.status import collect_status
+
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    run(config)
+    index = tmp_path / "store" / "tally" / "_index"
+    [clip1] = [m for m in os.listdir(index) if m.startswith("clip1~")]
+    (index / clip1).unlink()  # as if the run had ended between clip1's completion record and its marker
+    assert collect_status(load_config(str(config))).stages["tally"].done == 2
+    reset_calls(calls_dir)
+    assert run(config).stages["tally"].cached == 3 and read_calls(calls_dir) == [], "its record says it is done"
+    assert (index / clip1).exists()
+    monkeypatch.setenv("COMPOSE_TEST_CRASH", "raise:clip1")  # the same slots (same keys), forced, clip1 failing
+    assert run(config, force={"tally"}).stages["tally"].failed == 1
+    status = collect_status(load_config(str(config)))
+    assert (status.stages["tally"].done, status.stages["tally"].failed) == (2, 1)
+    assert [(f.video_id, f.code) for f in status.failures] == [("clip1", "error")]

@@ -79,8 +79,9 @@ def test_same_artifacts_byte_for_byte_as_in_process(ray_session, synth_corpus, t
     assert files == artifact_files(tmp_path / "b") and len(files) > 20
     mismatched = [f for f in files if not filecmp.cmp(tmp_path / "a" / f, tmp_path / "b" / f, shallow=False)]
     assert mismatched == []
-    again = RayExecutor(load_config(str(on_ray)), progress=False).run()
-    assert again.all_cached
+    cached = RayExecutor(load_config(str(on_ray)), progress=False)
+    cached._init_ray = lambda: pytest.fail("a fully cached run is decided in the driver, with no Ray work")  # type: ignore[method-assign]
+    assert cached.run().all_cached
 
 
 def tally_stages(calls_dir, crash: str) -> dict:
