@@ -2,7 +2,8 @@
 
 Outputs are written in place under ``<root>/<stage>/<video_id>/<key>/`` and a completion record is
 written last. On a local filesystem the record goes through a temporary name and an atomic rename;
-on object stores a single-object PUT is already atomic. A directory without its record is never
+on object stores a single-object PUT is already atomic (no directories are created there: keys
+need no parents). A directory without its record is never
 read as finished, so a crash or a kill mid-write is indistinguishable from "not started".
 """
 
@@ -39,6 +40,15 @@ def redact_uri(uri: str) -> str:
     secrets = "|".join(SECRET_QUERY_KEYS)
     query = re.sub(rf"(?i)(^|&)({secrets})=[^&]*", r"\1\2=***", parts.query)
     return urlunsplit((parts.scheme, netloc, parts.path, query, parts.fragment))
+
+
+def _filesystem_uri(uri: str) -> str:
+    """``uri`` as handed to pyarrow: an ``s3://`` store opens its files lazily unless the URI says otherwise,
+    so a small file is one PUT rather than a multipart upload's three requests (a write's errors still
+    surface when it is closed, inside the same store operation)."""
+    if uri.startswith("s3://") and "allow_delayed_open=" not in uri:
+        return uri + ("&" if "?" in uri else "?") + "allow_delayed_open=true"
+    return uri
 
 
 class StoreError(OSError):
@@ -78,7 +88,7 @@ class Store:
             uri = os.path.abspath(uri)
         self.uri = uri
         try:
-            self.fs, self.root = pafs.FileSystem.from_uri(uri)
+            self.fs, self.root = pafs.FileSystem.from_uri(_filesystem_uri(uri))
         except (OSError, ValueError) as exc:
             raise StoreError(
                 f"cannot open the store {redact_uri(uri)} ({exc}); check its URI, credentials and network"
@@ -94,14 +104,17 @@ class Store:
 
     @_store_io("write")
     def ensure_dir(self, path: str) -> None:
-        self.fs.create_dir(path, recursive=True)
+        """Create the directory ``path`` and its parents. Object stores have no directories (a key needs no
+        parent), so there this writes nothing: creating them would cost a request per level."""
+        if self._local:
+            self.fs.create_dir(path, recursive=True)
 
     @_store_io("write")
     def reset_dir(self, path: str) -> None:
         """Make ``path`` an empty directory, deleting whatever a previous attempt left there."""
         if self.exists(path):
             self.fs.delete_dir(path)
-        self.fs.create_dir(path, recursive=True)
+        self.ensure_dir(path)
 
     @_store_io("write")
     def delete_file(self, path: str) -> None:

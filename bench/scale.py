@@ -1,0 +1,179 @@
+"""How the engine's own cost grows with the corpus: wall time and store requests per video, driver memory.
+
+Corpora of N videos (hard links to one small file) through two no-op stages (``bench/scale_stages.py``),
+so what is measured is the engine: planning, leases, records, the state index. For each N, each in a
+fresh process: the first run, a fully cached rerun and ``compose status``, on a local store and (for
+``--s3-videos``) on an S3 server on loopback (moto), whose recorder counts every request.
+
+    .venv/bin/python bench/scale.py [--videos 1000 10000] [--s3-videos 1000 3000]
+
+Writes ``bench/results/scale.json`` and prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+HERE = Path(__file__).resolve().parent
+STAGES = {"scale_source": {}, "scale_step": {}}
+CREDENTIALS = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_DEFAULT_REGION": "us-east-1"}
+
+MEASURE = """
+import json, sys, time
+sys.path.insert(0, {bench!r})
+from child_run import peak_rss_mb
+from pipeline.config import load_config
+started = time.perf_counter()
+if {status!r}:
+    from pipeline.status import collect_status
+    report = collect_status(load_config({config!r}))
+    done = sum(s.done for s in report.stages.values())
+else:
+    from pipeline.executor import InProcessExecutor
+    summary = InProcessExecutor(load_config({config!r}), progress=False).run()
+    done = sum(c.done + c.cached for c in summary.stages.values())
+print(json.dumps({{"wall_s": time.perf_counter() - started, "peak_rss_mb": peak_rss_mb(), "slots": done}}))
+"""
+
+
+def write_corpus(folder: Path, videos: int) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    source = folder / "source.bin"
+    source.write_bytes(b"\0" * 1024)
+    lines = ["video_id,uri"]
+    for i in range(videos):
+        link = folder / f"v{i:07d}.bin"
+        os.link(source, link)
+        lines.append(f"v{i:07d},{link.name}")
+    manifest = folder / "manifest.csv"
+    manifest.write_text("\n".join(lines) + "\n")
+    return manifest
+
+
+def measure(config: Path, status: bool, env: dict[str, str]) -> dict:
+    code = MEASURE.format(bench=str(HERE), status=status, config=str(config))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        raise SystemExit(f"measurement failed:\n{out.stderr[-3000:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+class RecordedS3:
+    """moto's S3 server on a free loopback port with its request recorder (set up before moto is imported)."""
+
+    def __init__(self, folder: Path):
+        self.recording = folder / "requests.jsonl"
+        os.environ["MOTO_RECORDER_FILEPATH"] = str(self.recording)
+        import logging
+
+        from moto.server import ThreadedMotoServer
+
+        logging.getLogger("werkzeug").setLevel(logging.ERROR)  # a line per request otherwise
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.server = ThreadedMotoServer(ip_address="127.0.0.1", port=self.port)
+        self.server.start()
+        os.environ.update(CREDENTIALS)
+        import pyarrow.fs as pafs
+
+        pafs.S3FileSystem(
+            endpoint_override=f"127.0.0.1:{self.port}", scheme="http", region="us-east-1", allow_bucket_creation=True
+        ).create_dir("bench")
+
+    def uri(self, name: str) -> str:
+        return f"s3://bench/{name}?endpoint_override=127.0.0.1:{self.port}&scheme=http&region=us-east-1"
+
+    def _api(self, action: str) -> None:
+        import urllib.request
+
+        url = f"http://127.0.0.1:{self.port}/moto-api/recorder/{action}"
+        urllib.request.urlopen(urllib.request.Request(url, method="POST")).read()
+
+    def count(self, run) -> tuple[dict, int]:
+        """``run()``'s result and the number of requests the server got meanwhile."""
+        self._api("reset-recording")
+        self._api("start-recording")
+        try:
+            result = run()
+        finally:
+            self._api("stop-recording")
+        with open(self.recording) as f:
+            return result, sum(1 for line in f if line.strip())
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+def bench_corpus(folder: Path, videos: int, store: str, env: dict[str, str], s3: RecordedS3 | None) -> dict:
+    manifest = write_corpus(folder / "corpus", videos)
+    config = folder / "run.yaml"
+    config.write_text(
+        yaml.safe_dump({"store": store, "corpus": str(manifest), "plugins": ["scale_stages"], "stages": STAGES})
+    )
+    row: dict = {"videos": videos, "store": "s3" if s3 else "local"}
+    for name, status in (("first", False), ("cached", False), ("status", True)):
+        started = time.perf_counter()
+        if s3 is None:
+            result, requests = measure(config, status, env), None
+        else:
+            result, requests = s3.count(lambda status=status: measure(config, status, env))
+        row[name] = {**result, "process_s": time.perf_counter() - started, "requests": requests}
+    return row
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--videos", type=int, nargs="*", default=[1000, 10000])
+    parser.add_argument("--s3-videos", type=int, nargs="*", default=[1000, 3000])
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "scale.json")
+    args = parser.parse_args()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(HERE), os.environ.get("PYTHONPATH")]))}
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for videos in args.videos:
+            folder = Path(tmp) / f"local_{videos}"
+            rows.append(bench_corpus(folder, videos, str(folder / "store"), env, None))
+            print(json.dumps(rows[-1]), flush=True)
+        if args.s3_videos:
+            s3 = RecordedS3(Path(tmp))
+            env.update(CREDENTIALS)
+            try:
+                for videos in args.s3_videos:
+                    folder = Path(tmp) / f"s3_{videos}"
+                    rows.append(bench_corpus(folder, videos, s3.uri(f"store_{videos}"), env, s3))
+                    print(json.dumps(rows[-1]), flush=True)
+            finally:
+                s3.stop()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(rows, indent=1))
+    stages = len(STAGES)
+    print(f"\n{stages} no-op stages per video; ms per video (driver peak MB); requests per video on S3\n")
+    print("| store | videos | first run | cached run | status | status requests (bound) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for r in rows:
+        n = r["videos"]
+        cells = [
+            f"{1000 * r[k]['wall_s'] / n:.2f} ({r[k]['peak_rss_mb']:.0f} MB)" for k in ("first", "cached", "status")
+        ]
+        bound = stages * -(-n // 1000) + 10
+        requests = "" if r["status"]["requests"] is None else f"{r['status']['requests']} ({bound})"
+        if r["first"]["requests"] is not None:
+            cells[0] += f", {r['first']['requests'] / n:.1f} req"
+            cells[1] += f", {r['cached']['requests'] / n:.2f} req"
+        print(f"| {r['store']} | {n} | " + " | ".join(cells) + f" | {requests} |")
+
+
+if __name__ == "__main__":
+    main()
