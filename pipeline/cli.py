@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 import os
 from importlib.metadata import entry_points
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -55,11 +55,18 @@ def run(
     address: Annotated[
         str | None, typer.Option(help="run on Ray: 'local', 'auto' (a running cluster) or ray://HEAD:10001")
     ] = None,
+    shard: Annotated[
+        str | None,
+        typer.Option(
+            help="I/N: only the I-th of N shards of the corpus (by a hash of the video id), for N drivers "
+            "sharing one store; corpus-level stages are left for a run without --shard"
+        ),
+    ] = None,
     verbose: VerboseOption = False,
     log_file: LogFileOption = None,
 ) -> None:
     """Run the configured stages over the corpus; cached results are reused."""
-    from pipeline.corpus import CorpusError
+    from pipeline.corpus import CorpusError, parse_shard
     from pipeline.graph import GraphError
     from pipeline.launch import DriverLost, InvalidRun, make_executor, run_supervised, uses_ray
     from pipeline.status import collect_status
@@ -67,7 +74,14 @@ def run(
     setup_logging(verbose, log_file)
     loaded = load(config)
     selected = set(stage or [])
-    selection = {"force": selected or {s.name for s in loaded.stages}} if force else {"only": selected or None}
+    selection: dict[str, Any] = (
+        {"force": selected or {s.name for s in loaded.stages}} if force else {"only": selected or None}
+    )
+    if shard is not None:
+        try:
+            selection["shard"] = parse_shard(shard)
+        except ValueError as exc:
+            die(str(exc))
     ray = uses_ray(loaded, address)  # on Ray the driver runs in a child process, so that its sudden end is reported
     try:
         executor = None if ray else make_executor(loaded, progress=progress, **selection)

@@ -16,6 +16,7 @@ explicitly in a manifest are checked and rejected with a clear error.
 from __future__ import annotations
 
 import glob
+import hashlib
 import math
 import os
 import re
@@ -305,3 +306,22 @@ def _check_unique(items: list[VideoItem], spec: str) -> None:
                 f"{item.uri!r}); give each video a unique video_id in a manifest"
             )
         seen[item.video_id] = item.uri
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """``"I/N"`` (0 <= I < N) as ``(I, N)``; a ``ValueError`` saying what is expected otherwise."""
+    index, _, count = text.partition("/")
+    try:
+        shard = (int(index), int(count))
+    except ValueError:
+        shard = (-1, 0)
+    if not 0 <= shard[0] < shard[1]:
+        raise ValueError(f"--shard {text!r}: expected I/N with 0 <= I < N, e.g. 0/4 for the first of four shards")
+    return shard
+
+
+def in_shard(video_id: str, shard: tuple[int, int]) -> bool:
+    """Whether ``video_id`` belongs to shard ``(I, N)``: by a hash of the id, so every driver that runs one
+    shard of the same corpus agrees without talking to the others, whatever the manifest's order."""
+    digest = hashlib.sha256(video_id.encode()).digest()
+    return int.from_bytes(digest[:8], "big") % shard[1] == shard[0]

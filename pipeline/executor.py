@@ -17,7 +17,7 @@ from datetime import UTC, datetime
 
 from pipeline import layout
 from pipeline.config import LoadedConfig
-from pipeline.corpus import VideoItem
+from pipeline.corpus import VideoItem, in_shard
 from pipeline.display import RunDisplay
 from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
@@ -36,8 +36,13 @@ class Executor:
         only: set[str] | None = None,
         progress: bool | None = None,
         on_progress: ProgressSink | None = None,
+        shard: tuple[int, int] | None = None,
     ):
+        """``shard`` ``(I, N)``: run the per-video stages of the I-th of N hash shards of the corpus only."""
         self.plan = Plan(config)
+        self.shard = shard
+        if shard is not None:
+            self.plan.videos = [v for v in self.plan.videos if in_shard(v.video_id, shard)]
         graph = self.plan.graph
         self.force = graph.downstream(force) if force else set()
         self.selected = graph.upstream(only) if only else {s.name for s in graph.order}
@@ -45,13 +50,20 @@ class Executor:
         self.on_progress = on_progress
         """Called with every progress event from inside a slot (besides the display): for tools and tests."""
         self.video_stages = [s.name for s in graph.video_stages if s.name in self.selected]
-        self.corpus_stages = [s.name for s in graph.corpus_stages if s.name in self.selected]
+        self.corpus_stages = [s.name for s in graph.corpus_stages if s.name in self.selected and shard is None]
+        self.skipped_corpus_stages = [s.name for s in graph.corpus_stages if s.name in self.selected and shard]
 
     def run(self) -> RunSummary:
         plan = self.plan
         run_id = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
         names = self.video_stages + self.corpus_stages
-        summary = RunSummary(run_id=run_id, videos=len(plan.videos), stages={n: StageCounters() for n in names})
+        summary = RunSummary(
+            run_id=run_id,
+            videos=len(plan.videos),
+            stages={n: StageCounters() for n in names},
+            shard=None if self.shard is None else f"{self.shard[0]}/{self.shard[1]}",
+            skipped_corpus_stages=self.skipped_corpus_stages,
+        )
         started = time.perf_counter()
         run_path = layout.run_dir(plan.store.root, run_id)
         plan.store.ensure_dir(run_path)

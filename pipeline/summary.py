@@ -66,6 +66,9 @@ class RunSummary:
     failures: list[Failure] = field(default_factory=list)
     seconds: float = 0.0
     verdicts: Verdicts = field(default_factory=dict)
+    shard: str | None = None
+    """``"I/N"`` for a run over one shard of the corpus (its corpus-level stages are left for an unsharded run)."""
+    skipped_corpus_stages: list[str] = field(default_factory=list)
 
     @property
     def all_cached(self) -> bool:
@@ -87,15 +90,24 @@ class RunSummary:
             failures=[Failure(**failure) for failure in data["failures"]],
             seconds=data["seconds"],
             verdicts=data["verdicts"],
+            shard=data.get("shard"),
+            skipped_corpus_stages=data.get("skipped_corpus_stages", []),
         )
 
     def render(self) -> str:
+        videos = plural(self.videos, "video") + (f" (shard {self.shard})" if self.shard else "")
+        notes = (
+            [
+                f"not run in a shard: {', '.join(self.skipped_corpus_stages)} (corpus-level; run without --shard once "
+                "every shard has finished, which finds their work cached)"
+            ]
+            if self.skipped_corpus_stages
+            else []
+        )
         if self.all_cached:
-            return "\n".join(
-                [f"{plural(self.videos, 'video')}, all cached ({self.seconds:.2f} s)", *verdict_lines(self.verdicts)]
-            )
+            return "\n".join([f"{videos}, all cached ({self.seconds:.2f} s)", *verdict_lines(self.verdicts), *notes])
         header = f"{'stage':<14}{'done':>6}{'cached':>8}{'failed':>8}{'blocked':>9}{'s/video':>10}{'frames/s':>10}"
-        lines = [f"run {self.run_id}: {plural(self.videos, 'video')} in {self.seconds:.1f} s", header]
+        lines = [f"run {self.run_id}: {videos} in {self.seconds:.1f} s", header]
         for name, c in self.stages.items():
             per_video = f"{c.seconds / c.done:.2f}" if c.done else "-"
             fps = f"{c.frames / c.seconds:.1f}" if c.frames and c.seconds > 0 else "-"
@@ -103,7 +115,7 @@ class RunSummary:
         lines += verdict_lines(self.verdicts)
         for f in self.failures:
             lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
-        return "\n".join(lines)
+        return "\n".join(lines + notes)
 
 
 @dataclass

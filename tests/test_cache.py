@@ -205,3 +205,23 @@ def test_a_marker_lost_in_a_crash_is_restored_and_a_failed_rerun_is_never_shown_
     status = collect_status(load_config(str(config)))
     assert (status.stages["tally"].done, status.stages["tally"].failed) == (2, 1)
     assert [(f.video_id, f.code) for f in status.failures] == [("clip1", "error")]
+
+
+def test_shards_split_the_corpus_between_drivers_and_an_unsharded_run_finishes_it(tmp_path, small_corpus, calls_dir):
+    from conftest import run_cli
+
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    shards: list[list[str]] = []
+    for index in range(3):
+        reset_calls(calls_dir)
+        result = run_cli("run", str(config), "--no-progress", "--shard", f"{index}/3", check=True)
+        assert f"(shard {index}/3)" in result.stdout and "not run in a shard: tally_summary" in result.stdout
+        shards.append(sorted(v for s, v in read_calls(calls_dir) if s == "tally"))
+        assert ("tally_summary", "_corpus") not in read_calls(calls_dir)
+    assert sorted(v for shard in shards for v in shard) == ["clip0", "clip1", "clip2"], "each video in one shard"
+    reset_calls(calls_dir)
+    finished = run(config)
+    assert finished.stages["tally"].cached == 3 and finished.stages["tally_summary"].done == 1
+    assert read_calls(calls_dir) == [("tally_summary", "_corpus")]
+    bad = run_cli("run", str(config), "--shard", "3/3")
+    assert bad.returncode == 2 and "expected I/N with 0 <= I < N" in bad.stderr
