@@ -17,7 +17,7 @@ import logging
 import threading
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from pipeline.config import LoadedConfig, StageOptions
@@ -45,6 +45,8 @@ class Operator:
     num_cpus: float
     num_gpus: float
     options: StageOptions
+    size: int = 1
+    """Actors in the pool (an actor operator), or tasks at once (None in ``options.concurrency``: Ray's choice)."""
 
 
 class ProgressActor:
@@ -144,11 +146,13 @@ class RayExecutor(Executor):
                 logging_level=logging.WARNING,
             )
 
-    def operators(self, cluster_cpus: float) -> list[Operator]:
+    def operators(self, cluster_cpus: float, videos: int | None = None) -> list[Operator]:
         """The Ray Data operators: consecutive stages with default scheduling and the same needs
         share one (one actor start-up and one model load per worker instead of one per stage);
         a stage with its own ``executor.stages`` entry gets an operator of its own.
 
+        A CPU actor pool without ``concurrency`` gets as many actors as the cluster has room for
+        (its CPUs over the pool's CPUs per actor, at most one per video), so videos run side by side.
         Every actor pool holds its CPUs for the whole run, so when the declared defaults ask for
         more CPUs than the cluster has (a laptop), they are scaled down to fit rather than leaving
         the pipeline waiting for resources that never come.
@@ -170,17 +174,24 @@ class RayExecutor(Executor):
                 operators[-1] = Operator(last.stages + (name,), actor, max(last.num_cpus, num_cpus), num_gpus, options)
             else:
                 operators.append(Operator((name,), actor, num_cpus, num_gpus, options))
-        demand = sum(op.num_cpus * (op.options.concurrency or 1) for op in operators)
+        operators = [replace(op, size=self._pool_size(op, cluster_cpus, videos)) for op in operators]
+        demand = sum(op.num_cpus * op.size for op in operators)
         if demand > cluster_cpus:
             scale = cluster_cpus / demand
             log.info("scaled default CPUs per worker by %.2f to fit %.0f CPUs", scale, cluster_cpus)
             operators = [
-                op
-                if op.options.num_cpus is not None
-                else Operator(op.stages, op.actor, op.num_cpus * scale, op.num_gpus, op.options)
-                for op in operators
+                op if op.options.num_cpus is not None else replace(op, num_cpus=op.num_cpus * scale) for op in operators
             ]
         return operators
+
+    @staticmethod
+    def _pool_size(op: Operator, cluster_cpus: float, videos: int | None) -> int:
+        if op.options.concurrency is not None:
+            return op.options.concurrency
+        if not op.actor or op.num_gpus > 0 or op.num_cpus <= 0:
+            return 1
+        room = max(1, int(cluster_cpus // op.num_cpus))
+        return max(1, min(room, videos)) if videos is not None else room
 
     def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:
         import ray.data
@@ -199,7 +210,7 @@ class RayExecutor(Executor):
         ]
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
         actor = ray.remote(num_cpus=0)(ProgressActor).remote() if runner.progress is not None else None
-        for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0))):
+        for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0)), len(videos)):
             args = (self.plan.config, op.stages, self.force, actor)
             if op.actor:
                 dataset = dataset.map_batches(
@@ -207,7 +218,7 @@ class RayExecutor(Executor):
                     fn_constructor_args=args,
                     batch_size=op.options.batch_size,
                     batch_format="default",
-                    compute=ray.data.ActorPoolStrategy(size=op.options.concurrency or 1),
+                    compute=ray.data.ActorPoolStrategy(size=op.size),
                     num_cpus=op.num_cpus,
                     num_gpus=op.num_gpus or None,
                 )

@@ -103,6 +103,25 @@ def test_a_backend_declared_on_cuda_gets_gpu_workers_of_its_own(synth_corpus, tm
     assert operators["pointmap"].num_gpus == 0.0 and operators["decode"].num_gpus == 0.0
 
 
+def test_model_stages_get_an_actor_per_cpu_the_cluster_has_room_for(synth_corpus, tmp_path):
+    stages = {"decode": {}, "mask": SYNTHETIC, "pointmap": SYNTHETIC, "hands": SYNTHETIC}
+    config = write_config(tmp_path / "cpu.yaml", synth_corpus / "manifest.csv", stages)
+    executor = RayExecutor(load_config(str(config)), progress=False)
+    decode, models = executor.operators(8.0, videos=3)
+    assert models.stages == ("hands", "mask", "pointmap") and models.actor
+    assert (models.size, decode.size) == (3, 1), "one actor per video while the cluster has room"
+    decode, models = executor.operators(2.0, videos=10)
+    assert models.size == 2 and models.num_cpus * 2 + decode.num_cpus <= 2.0, "scaled to fit beside decode"
+    pinned = write_config(
+        tmp_path / "pinned.yaml",
+        synth_corpus / "manifest.csv",
+        stages,
+        executor={"stages": {"mask": {"concurrency": 1}}},
+    )
+    sizes = {op.stages: op.size for op in RayExecutor(load_config(str(pinned)), progress=False).operators(8.0, 3)}
+    assert sizes[("mask",)] == 1 and sizes[("hands",)] == sizes[("pointmap",)] == 3
+
+
 def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small_corpus, calls_dir, tmp_path):
     config = write_config(
         tmp_path / "run.yaml",
