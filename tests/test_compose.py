@@ -347,7 +347,7 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
     )
     run_cli("run", str(pipeline_config), check=True)
     store = tmp_path / "store" / "compose"
-    video_dir = sorted(store.iterdir())[0]
+    video_dir = sorted(p for p in store.iterdir() if not p.name.startswith("_"))[0]
     key_dir = next(p for p in video_dir.iterdir() if p.is_dir())
     trajectory = pq.read_table(key_dir / "trajectory.parquet")
     pairs = pq.read_table(key_dir / "pairs.parquet")
