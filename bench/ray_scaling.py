@@ -1,0 +1,95 @@
+"""Does Ray pay for itself: the same per-video work on a local Ray instance with 1 and with 2 CPUs.
+
+A synthetic corpus (``--videos`` clips of ``--frames`` frames at 320x240) through decode, the synthetic
+perception backends, ComPose and anchoring, where per-video work dominates; each run in a fresh process
+on an empty store: in-process, then Ray with ``num_cpus`` 1 and 2. The speed-up is the 1-CPU run's time
+over the 2-CPU run's (the engine's target: at least 1.8x).
+
+    .venv/bin/python bench/ray_scaling.py [--videos 8] [--frames 48]
+
+Writes ``bench/results/ray_scaling.json`` and prints the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import yaml
+
+HERE = Path(__file__).resolve().parent
+SYNTHETIC = {"backend": {"name": "synthetic"}}
+STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": SYNTHETIC, "hands": SYNTHETIC, "compose": {}, "anchor": {}}
+
+
+def timed_run(work: Path, name: str, manifest: Path, executor: dict) -> dict:
+    config = work / f"{name}.yaml"
+    config.write_text(
+        yaml.safe_dump({"store": str(work / name), "corpus": str(manifest), "executor": executor, "stages": STAGES})
+    )
+    out = subprocess.run(
+        [sys.executable, str(HERE / "child_run.py"), str(config)], capture_output=True, text=True, check=False
+    )
+    if out.returncode != 0:
+        raise SystemExit(f"{name} failed:\n{out.stderr[-3000:]}")
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    failed = {s: c["failed"] for s, c in result["stages"].items() if c["failed"]}
+    if failed:
+        raise SystemExit(f"{name}: failures {failed}")
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--videos", type=int, default=8)
+    parser.add_argument("--frames", type=int, default=48)
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "ray_scaling.json")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        subprocess.run(
+            [
+                str(Path(sys.executable).with_name("compose")),
+                "synth",
+                "--out",
+                str(work / "corpus"),
+                "--videos",
+                str(args.videos),
+                "--seed",
+                "21",
+                "--frames",
+                str(args.frames),
+                "--size",
+                "320x240",
+            ],
+            check=True,
+            capture_output=True,
+        )
+        manifest = work / "corpus" / "manifest.csv"
+        runs = {
+            "inprocess": timed_run(work, "inprocess", manifest, {}),
+            "ray_1cpu": timed_run(work, "ray_1cpu", manifest, {"kind": "ray", "num_cpus": 1}),
+            "ray_2cpu": timed_run(work, "ray_2cpu", manifest, {"kind": "ray", "num_cpus": 2}),
+        }
+    result = {
+        "videos": args.videos,
+        "frames": args.frames,
+        "wall_s": {name: r["wall_s"] for name, r in runs.items()},
+        "speedup_2_over_1_cpu": runs["ray_1cpu"]["wall_s"] / runs["ray_2cpu"]["wall_s"],
+        "ray_2cpu_over_inprocess": runs["ray_2cpu"]["wall_s"] / runs["inprocess"]["wall_s"],
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1))
+    print(
+        f"{args.videos} videos x {args.frames} frames (decode, synthetic perception, compose, anchor): "
+        + ", ".join(f"{name} {s:.1f} s" for name, s in result["wall_s"].items())
+        + f"; Ray 2 CPUs over 1: {result['speedup_2_over_1_cpu']:.2f}x"
+    )
+
+
+if __name__ == "__main__":
+    main()
