@@ -16,7 +16,11 @@ def import_dataset(
     src: Annotated[str, typer.Option(help="the dataset's root directory, in its official layout")],
     out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
     limit: Annotated[int | None, typer.Option(min=1, help="convert at most this many videos")] = None,
-    split: Annotated[str, typer.Option(help="HO-3D split: train or evaluation")] = "train",
+    split: Annotated[
+        str | None,
+        typer.Option(help="official split: DexYCB s0..s3 (s3: unseen objects, the paper's), HO-3D train or evaluation"),
+    ] = None,
+    subset: Annotated[str | None, typer.Option(help="DexYCB subset of --split: train, val or test")] = None,
     overwrite: OverwriteOption = False,
 ) -> None:
     """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
@@ -28,7 +32,13 @@ def import_dataset(
         die(f"unknown dataset {dataset!r}; choose one of {', '.join(DATASET_FORMATS)}")
     refuse_existing(out, overwrite)
     loader = importlib.import_module(f"workers.datasets.{dataset}")
-    options = {"limit": limit, **({"split": split} if dataset == "ho3d" else {})}
+    options: dict[str, object] = {"limit": limit}
+    if dataset == "ho3d":
+        options["split"] = split or "train"
+    elif dataset == "dexycb":
+        options.update(split=split, subset=subset)
+    elif split is not None or subset is not None:
+        die(f"{dataset}: --split and --subset are not supported for this dataset yet")
     try:
         manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
     except (FileNotFoundError, ValueError) as exc:

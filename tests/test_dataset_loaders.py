@@ -19,6 +19,8 @@ from workers.datasets.gt_corpus import GroundTruth, write_gt_corpus
 from workers.formats import column_array, decode_depth, decode_labels
 from workers.geometry.camera import project
 
+from conftest import run_cli
+
 W, H, FRAMES = 64, 48, 3
 K = np.array([[60.0, 0, 31.5], [0, 62.0, 23.5], [0, 0, 1]])
 
@@ -89,6 +91,46 @@ def test_dexycb(tmp_path):
     assert decode_depth(depth[1]["depth_png"], depth[1]["depth_scale_m"])[0, 0] == pytest.approx(0.501)
     mask = decode_labels(pq.read_table(out / "gt" / video.video_id / "masks.parquet").to_pylist()[0]["mask_png"])
     assert mask[15, 15] == 1 and mask[35, 35] == 2 and mask[2, 2] == 0, "only the grasped object is label 1"
+
+
+def test_dexycb_official_splits_have_the_benchmarks_sizes():
+    sizes = {}
+    for setup in ("s0", "s1", "s2", "s3"):
+        for subset in dexycb.SUBSETS:
+            subjects, cameras, keep = dexycb.split_members(setup, subset)
+            sizes[setup, subset] = (len(subjects) * sum(keep(i) for i in range(100)), len(cameras))
+    assert sizes["s3", "train"][0] + sizes["s3", "val"][0] == 850, "S3 train + val: 17 objects, 850 sequences"
+    assert sizes["s3", "test"] == (150, 8), "S3 test: 3 unseen objects, 150 sequences, every camera"
+    assert sizes["s0", "train"][0] == 800 and sizes["s1", "test"][0] == 200 and sizes["s2", "test"] == (1000, 1)
+    with pytest.raises(ValueError, match="choose --split s0, s1, s2 or s3"):
+        dexycb.split_members("s4", "test")
+
+
+def test_dexycb_import_of_the_s3_test_split_picks_held_out_objects_by_position(tmp_path):
+    root = tmp_path / "dexycb"
+    make_dexycb(root)  # the calibration; its one sequence is replaced by full subjects below
+    (root / "20200709-subject-01" / "20200709_141754" / "meta.yml").unlink()
+    meta = {"ycb_ids": [4, 14], "ycb_grasp_ind": 1, "mano_sides": ["right"], "num_frames": FRAMES}
+    for subject in dexycb.SUBJECTS:
+        for position in range(100):
+            sequence = root / subject / f"seq_{position:03d}"
+            sequence.mkdir(parents=True, exist_ok=True)
+            (sequence / "meta.yml").write_text(yaml.safe_dump(meta))
+    first_test = root / dexycb.SUBJECTS[0] / "seq_035"  # object group 7: the first held out for test
+    (root / "20200709-subject-01" / "20200709_141754" / "836212060125").rename(first_test / "836212060125")
+    out = tmp_path / "corpus"
+    result = run_cli(
+        "import", "dexycb", "--src", str(root), "--out", str(out), "--split", "s3", "--subset", "test", "--limit", "1"
+    )
+    assert result.returncode == 0, result.stderr
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert video.video_id == "20200709-subject-01_seq_035_836212060125"
+    (root / dexycb.SUBJECTS[4] / "seq_099" / "meta.yml").unlink()
+    args = ("import", "dexycb", "--src", str(root), "--split", "s3")
+    partial = run_cli(*args, "--out", str(tmp_path / "x"), "--subset", "val")
+    assert partial.returncode == 2 and "20200908-subject-05 holds 99 sequences" in partial.stderr
+    half = run_cli(*args, "--out", str(tmp_path / "y"))
+    assert half.returncode == 2 and "go together" in half.stderr
 
 
 def make_ho3d(root, version: str):
