@@ -18,9 +18,18 @@ def import_dataset(
     limit: Annotated[int | None, typer.Option(min=1, help="convert at most this many videos")] = None,
     split: Annotated[
         str | None,
-        typer.Option(help="official split: DexYCB s0..s3 (s3: unseen objects, the paper's), HO-3D train or evaluation"),
+        typer.Option(
+            help="official split: DexYCB s0..s3 (s3: unseen objects, the paper's), HO-3D train or evaluation, "
+            "OakInk split0 (the paper's), split1 or split2"
+        ),
     ] = None,
-    subset: Annotated[str | None, typer.Option(help="DexYCB subset of --split: train, val or test")] = None,
+    subset: Annotated[
+        str | None,
+        typer.Option(help="subset of --split: DexYCB train, val or test; OakInk train+val, train, val or test"),
+    ] = None,
+    joint_order: Annotated[
+        str, typer.Option(help="OakInk hand_j joint order: openpose (manotorch's, the default) or mano")
+    ] = "openpose",
     overwrite: OverwriteOption = False,
 ) -> None:
     """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
@@ -35,10 +44,14 @@ def import_dataset(
     options: dict[str, object] = {"limit": limit}
     if dataset == "ho3d":
         options["split"] = split or "train"
-    elif dataset == "dexycb":
+    elif dataset in ("dexycb", "oakink"):
         options.update(split=split, subset=subset)
-    elif split is not None or subset is not None:
-        die(f"{dataset}: --split and --subset are not supported for this dataset yet")
+    if dataset == "oakink":
+        if joint_order not in ("openpose", "mano"):
+            die(f"--joint-order {joint_order!r}: choose openpose or mano")
+        options["joint_order"] = joint_order
+    elif joint_order != "openpose":
+        die("--joint-order is for OakInk only")
     try:
         manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
     except (FileNotFoundError, ValueError) as exc:

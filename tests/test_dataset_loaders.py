@@ -225,6 +225,26 @@ def test_oakink_orders_frames_and_skips_handover(tmp_path):
     assert len(with_handover) == 2
 
 
+def test_oakink_official_split_files_select_their_entries_and_the_joint_order_is_an_option(tmp_path):
+    root = tmp_path / "oakink"
+    make_oakink(root)
+    everything = json.loads((root / "image" / "anno" / "seq_all.json").read_text())
+    test_entries = [e for e in everything if e[0].startswith("A01001_0001")][:2]  # two of its three frames
+    (root / "image" / "anno" / "split" / "split0").mkdir(parents=True)
+    (root / "image" / "anno" / "split" / "split0" / "seq_test.json").write_text(json.dumps(test_entries))
+    out = tmp_path / "corpus"
+    args = ("import", "oakink", "--src", str(root), "--out", str(out), "--split", "split0", "--subset", "test")
+    assert run_cli(*args, "--joint-order", "mano").returncode == 0
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert GroundTruth(str(out / "gt" / video.video_id)).poses().valid.tolist() == [True, True]
+    joints = column_array(pq.read_table(out / "gt" / video.video_id / "hand_joints.parquet"), "joints_cam_m", (21, 3))
+    assert np.allclose(joints[0], _joints(0)[MANO_TO_OPENPOSE]), "--joint-order mano reorders MANO to OpenPose"
+    missing = run_cli(*args[:-1], "train", "--overwrite")
+    assert missing.returncode == 2 and "split_train_val/split0/example_split_train.json" in missing.stderr
+    wrong = run_cli(*args[:-1], "testing", "--overwrite")
+    assert wrong.returncode == 2 and "choose --split split0, split1, split2" in wrong.stderr
+
+
 def test_loaders_say_what_is_missing(tmp_path):
     with pytest.raises(FileNotFoundError, match="DexYCB root"):
         next(dexycb.iter_videos(str(tmp_path)))

@@ -12,7 +12,11 @@ One video per (sequence, view), frames in OakInk's own order (hand_index * 1000 
 The joints' order is not documented by OakInk; manotorch, which produced them, emits the
 OpenPose order, which is the default here (``joint_order="mano"`` reorders from MANO instead).
 Sequence category ``<object>_<intent>_<subject>``: intent 0004 is the bimanual hand-over, which
-the paper excludes and so do we unless ``include_handover``.
+the paper excludes and so do we unless ``include_handover``. ``split`` / ``subset`` read one of the
+official splits instead of ``seq_all.json`` (the same entries, fewer): ``split0`` (default), ``split1``
+(unseen subjects), ``split2`` (unseen objects) from ``anno/split/<split>/seq_{train,test}.json``
+(subsets ``train+val`` and ``test``) and ``anno/split_train_val/<split>/example_split_{train,val}.json``
+(``train``, ``val``); the paper evaluates on ``split0`` ``test``.
 """
 
 from __future__ import annotations
@@ -34,13 +38,34 @@ INTENTS = {"0001": "use", "0002": "hold", "0003": "lift up", "0004": "hand over"
 HANDOVER = "0004"
 
 
+SPLITS = ("split0", "split1", "split2")
+SUBSETS = ("train+val", "train", "val", "test")
+
+
+def index_file(root: str, split: str | None, subset: str | None) -> str:
+    """The entry list to read: ``seq_all.json``, or the official ``split`` / ``subset`` file."""
+    anno = os.path.join(root, "image", "anno")
+    if split is None and subset is None:
+        return os.path.join(anno, "seq_all.json")
+    if split not in SPLITS or subset not in SUBSETS:
+        raise ValueError(
+            f"OakInk split {split!r} / subset {subset!r}: choose --split {', '.join(SPLITS)} (split0 is the default "
+            f"split the paper tests on) and --subset {', '.join(SUBSETS)}"
+        )
+    if subset in ("train+val", "test"):
+        return os.path.join(anno, "split", split, f"seq_{'train' if subset == 'train+val' else 'test'}.json")
+    return os.path.join(anno, "split_train_val", split, f"example_split_{subset}.json")
+
+
 def iter_videos(
     root: str,
     include_handover: bool = False,
     joint_order: Literal["openpose", "mano"] = "openpose",
     limit: int | None = None,
+    split: str | None = None,
+    subset: str | None = None,
 ) -> Iterator[GTVideo]:
-    index_path = os.path.join(root, "image", "anno", "seq_all.json")
+    index_path = index_file(root, split, subset)
     if not os.path.exists(index_path):
         raise FileNotFoundError(f"{index_path!r} does not exist: is {root!r} the OakInk root?")
     with open(index_path) as f:
