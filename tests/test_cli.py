@@ -95,6 +95,7 @@ def test_shipped_configs_load(tmp_path):
     from workers.compose.training import load_train_config
 
     paths = sorted((REPO / "configs").glob("*.yaml")) + sorted((REPO / "configs" / "protocol").glob("*.yaml"))
+    paths += sorted((REPO / "configs" / "paper").glob("*.yaml"))
     for path in paths:
         if path.name.startswith("train_") and "run" in yaml.safe_load(path.read_text()):
             config = load_train_config(str(path))

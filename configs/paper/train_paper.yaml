@@ -1,0 +1,10 @@
+# The paper's training (docs/reproduce.md): the `paper` preset (DINOv2 ViT-S/14 on 224-pixel crops),
+# AdamW, batch 128, lr 1e-4, weight decay 1e-4, cosine schedule over 30 epochs, on DexYCB S3 train + val
+# (the paper adds HOI4D, which has no converter here yet).
+#   compose train configs/paper/train_paper.yaml
+run: [dexycb_s3_train.yaml, dexycb_s3_val.yaml]
+out: ../../runs/paper/train
+threads: 16
+model: {preset: paper, evidence: true, overrides: {backbone_id: ../../weights/dinov2-small}}
+data: {max_gap: 3, val_videos: 40}
+optim: {epochs: 30, batch_size: 128, lr: 1.0e-4, weight_decay: 1.0e-4}
