@@ -406,3 +406,13 @@ def test_training_config_errors_name_the_file_and_what_is_wrong(synth_corpus, tm
     missing = _write_train_config(tmp_path / "train.yaml", no_hands, tmp_path / "out")
     result = run_cli("train", str(missing))
     assert result.returncode == 2 and "needs the stages decode, mask, pointmap, hands; missing: hands" in result.stderr
+
+
+def test_a_run_resumes_on_another_device_or_thread_count_but_not_with_another_recipe():
+    from workers.compose.training import TrainConfig, _same_run
+
+    started = TrainConfig(run="r.yaml", out="o", device="cuda", threads=16)
+    assert _same_run(started.model_dump(), TrainConfig(run="r.yaml", out="o", device="cpu", threads=2))
+    saved_before_devices = {k: v for k, v in started.model_dump().items() if k != "device"}
+    assert _same_run(saved_before_devices, TrainConfig(run="r.yaml", out="o"))
+    assert not _same_run(started.model_dump(), TrainConfig(run="r.yaml", out="o", optim={"lr": 1e-3}))

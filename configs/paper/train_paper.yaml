@@ -5,6 +5,7 @@
 run: [dexycb_s3_train.yaml, dexycb_s3_val.yaml]
 out: ../../runs/paper/train
 threads: 16
+device: auto          # CUDA when visible (the paper trained on one GPU)
 model: {preset: paper, evidence: true, overrides: {backbone_id: ../../weights/dinov2-small}}
 data: {max_gap: 3, val_videos: 40}
 optim: {epochs: 30, batch_size: 128, lr: 1.0e-4, weight_decay: 1.0e-4}

@@ -56,8 +56,8 @@ def drift_loss(steps: torch.Tensor, steps_gt: torch.Tensor) -> torch.Tensor:
     along a trajectory) from its noise (which averages out), and weigh them alike; chained over a segment,
     bias costs what it costs the trajectory.
     """
-    chained = torch.eye(3, dtype=steps.dtype).expand(steps.shape[0], 3, 3)
-    chained_gt = torch.eye(3, dtype=steps_gt.dtype).expand(steps.shape[0], 3, 3)
+    chained = torch.eye(3, dtype=steps.dtype, device=steps.device).expand(steps.shape[0], 3, 3)
+    chained_gt = torch.eye(3, dtype=steps_gt.dtype, device=steps_gt.device).expand(steps.shape[0], 3, 3)
     errors = []
     for k in range(steps.shape[1]):
         chained = steps[:, k] @ chained

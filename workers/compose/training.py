@@ -41,6 +41,7 @@ from workers.compose.inputs import VideoInputs
 from workers.compose.losses import DRIFT_PAIRS, PAIRS_ABC, compose_loss, drift_loss, geodesic
 from workers.compose.network import ComPoseConfig, ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
+from workers.devices import Device, torch_device
 
 log = logging.getLogger("compose.train")
 OPTIMIZER_FILE = "optimizer.safetensors"
@@ -94,6 +95,7 @@ class TrainConfig(Strict):
     out: str = Field(description="training output folder (last/, model/, metrics.csv)")
     seed: int = 0
     threads: int = Field(2, ge=1, description="torch CPU threads")
+    device: Device = Field("cpu", description="torch device to train on: cpu, cuda, or auto (CUDA when visible)")
     model: ModelSection = ModelSection()
     data: DataSection = DataSection()
     drift: DriftSection = DriftSection()
@@ -290,6 +292,16 @@ def sample_epoch(videos: list[TrainVideo], windows: list[np.ndarray], per_video:
     return [samples[k] for k in order]
 
 
+def on_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+def _same_run(saved: dict, config: TrainConfig) -> bool:
+    """Whether a saved run's config is ``config``'s, whatever device or threads either ran with."""
+    loose = ("device", "threads")
+    return {k: v for k, v in saved.items() if k not in loose} == config.model_dump(exclude=set(loose))
+
+
 @torch.no_grad()
 def validate(
     model: ComPoseNet, samples, batch_size: int, segments=(), drift: DriftSection | None = None
@@ -300,13 +312,16 @@ def validate(
     if not samples:
         return {}
     model.eval()
+    device = next(model.parameters()).device
     sums: dict[str, float] = {}
     for begin in range(0, len(samples), batch_size):
         chunk = samples[begin : begin + batch_size]
-        batch = batch_tensors(chunk)
+        batch = on_device(batch_tensors(chunk), device)
         loss, terms, r_fused, r_hand, alpha = forward_batch(model, batch)
-        halfway = fuse_rotations(batch["r_obj"], r_hand, torch.full(alpha.shape, 0.5, dtype=torch.float64))
-        uniform = hand_rotations(batch["joints_cam"], torch.full((len(chunk), 3, 21), 1.0 / 21), PAIRS_ABC)
+        half = torch.full(alpha.shape, 0.5, dtype=torch.float64, device=device)
+        halfway = fuse_rotations(batch["r_obj"], r_hand, half)
+        even = torch.full((len(chunk), 3, 21), 1.0 / 21, device=device)
+        uniform = hand_rotations(batch["joints_cam"], even, PAIRS_ABC)
         values = {
             "loss": loss,
             **terms,
@@ -321,7 +336,7 @@ def validate(
     out = {f"val_{k}": v / len(samples) for k, v in sums.items()}
     if segments and drift is not None:
         values = [
-            float(segment_drift(model, segment_batch(chunk, drift.frames), len(chunk)))
+            float(segment_drift(model, on_device(segment_batch(chunk, drift.frames), device), len(chunk)))
             for chunk in (segments[k : k + drift.segments] for k in range(0, len(segments), drift.segments))
         ]
         out["val_drift_deg"] = float(np.degrees(np.mean(values)))
@@ -368,7 +383,8 @@ def train(
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
     model_config = config.model.network_config()
-    model = ComPoseNet(model_config)
+    device = torch.device(torch_device(config.device))
+    model = ComPoseNet(model_config).to(device)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
     last_dir = os.path.join(config.out, "last")
@@ -377,7 +393,7 @@ def train(
     if os.path.isfile(os.path.join(last_dir, CONFIG_FILE)):
         with open(os.path.join(last_dir, CONFIG_FILE)) as f:
             saved = json.load(f)
-        if saved.get("train") != config.model_dump():
+        if not _same_run(saved.get("train") or {}, config):
             raise ValueError(f"{config.out} holds a training run with another config; choose a new `out` or delete it")
         from safetensors.torch import load_file
 
@@ -443,16 +459,14 @@ def train(
                 break
             for group in optimizer.param_groups:
                 group["lr"] = _lr_at(step, total_steps, config.optim.lr)
-            loss, terms, *_ = forward_batch(model, batch_tensors(chunk, config.data.colour_augment, colour_rng))
+            batch = on_device(batch_tensors(chunk, config.data.colour_augment, colour_rng), device)
+            loss, terms, *_ = forward_batch(model, batch)
             segments = (
                 sample_segments(train_videos, train_starts, config.drift.segments, segment_rng) if drifting else []
             )
             if segments:
-                terms["drift"] = segment_drift(
-                    model,
-                    segment_batch(segments, config.drift.frames, config.data.colour_augment, colour_rng),
-                    len(segments),
-                )
+                chains = segment_batch(segments, config.drift.frames, config.data.colour_augment, colour_rng)
+                terms["drift"] = segment_drift(model, on_device(chains, device), len(segments))
                 loss = loss + config.drift.weight * terms["drift"]
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
