@@ -71,7 +71,7 @@ class Executor:
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
         display = RunDisplay(len(plan.videos), self.progress, self.on_progress)
         runner = StageRunner(plan, self.force, display.progress)
-        index = StateIndex(plan.store)
+        index = runner.index
         for name in self.video_stages:
             index.ensure_built(name)
         cached, pending = self.split_cached(index)
@@ -105,19 +105,15 @@ class Executor:
     def split_cached(self, index: StateIndex) -> tuple[list[list[Outcome]], list[VideoItem]]:
         """The cached outcomes of the videos whose selected stages the index marks done under their current
         keys (none when a stage is forced), and the other videos, still to run."""
+        if self.force & set(self.video_stages):
+            return [], list(self.plan.videos)
         cached: list[list[Outcome]] = []
         pending: list[VideoItem] = []
-        listings = {name: index.listing(name) for name in self.video_stages}
         for video in self.plan.videos:
-            if self.force & set(self.video_stages):
-                pending.append(video)
-                continue
             slots = self.plan.video_slots(video)
             outcomes = []
             for name in self.video_stages:
-                listing = listings[name]
-                entry = None if listing is None else listing.get((video.video_id, slots[name].key))
-                if entry is None or entry.state != "done":
+                if (entry := index.done(name, video.video_id, slots[name].key)) is None:
                     break
                 outcomes.append(Outcome(name, video.video_id, "cached", key=slots[name].key, verdict=entry.verdict))
             if len(outcomes) == len(self.video_stages):
@@ -130,11 +126,10 @@ class Executor:
     def _mark_cached(index: StateIndex, outcomes: list[Outcome]) -> None:
         """Mark the cached slots the index missed (a run ended between a record and its marker)."""
         for o in outcomes:
-            if o.state == "cached" and o.video_id is not None and o.key is not None:
-                listing = index.listing(o.stage)
-                entry = None if listing is None else listing.get((o.video_id, o.key))
-                if entry is None or entry.state != "done":
-                    index.mark_done(o.stage, o.video_id, o.key, o.verdict)
+            if o.state != "cached" or o.video_id is None or o.key is None:
+                continue
+            if index.done(o.stage, o.video_id, o.key) is None:
+                index.mark_done(o.stage, o.video_id, o.key, o.verdict)
 
     def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:
         """Per video of ``videos``, the outcomes of its per-video stages, as each video finishes."""

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 from urllib.parse import quote, unquote
 
 from pipeline import layout
@@ -81,9 +81,11 @@ class StateIndex:
             self._listings[stage] = entries
         return self._listings[stage]
 
-    def forget(self) -> None:
-        """Read the listings again on next use."""
-        self._listings.clear()
+    def done(self, stage: str, video_id: str, key: str) -> Entry | None:
+        """The slot's done entry when the (built) index marks it done, else None."""
+        listing = self.listing(stage)
+        entry = None if listing is None else listing.get((video_id, key))
+        return entry if entry is not None and entry.state == "done" else None
 
     def mark_done(self, stage: str, video_id: str, key: str, verdict: str | None) -> None:
         self._put(stage, marker_name(video_id, key, "done", verdict))
@@ -91,9 +93,11 @@ class StateIndex:
     def mark_failed(self, stage: str, video_id: str, key: str) -> None:
         self._put(stage, marker_name(video_id, key, "failed"))
 
-    def unmark(self, stage: str, video_id: str, key: str, verdict: str | None) -> None:
-        """Remove the slot's markers (its done marker carries ``verdict``, the completion record's)."""
-        for name in (marker_name(video_id, key, "done", verdict), marker_name(video_id, key, "failed")):
+    def unmark(self, stage: str, video_id: str, key: str, complete: dict[str, Any] | None, failed: bool) -> None:
+        """Remove the slot's markers: the done one when it has a completion record ``complete`` (whose verdict
+        the marker's name carries), the failed one when it has a failure record."""
+        names = [marker_name(video_id, key, "done", complete.get("verdict"))] if complete is not None else []
+        for name in names + ([marker_name(video_id, key, "failed")] if failed else []):
             self.store.delete_file(layout.join(self.folder(stage), name))
 
     def _put(self, stage: str, name: str) -> None:

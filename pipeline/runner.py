@@ -166,10 +166,10 @@ class StageRunner:
             )
             plan.store.delete_file(attempts_path)
             return self._failed(slot, QUARANTINED, message, None)
+        self._clear(slot, plan.completion(slot) if forced else None, bool(previous))
         if name in self._unusable:
             error = self._unusable[name]
             return self._failed(slot, error.code, error.message, None)
-        self._clear(slot)
         plan.store.write_json_atomic(attempts_path, {"died": died + 1})
         started = time.perf_counter()
         try:
@@ -231,7 +231,7 @@ class StageRunner:
         if write:
             plan = self.plan
             previous = plan.failure(slot) or {}
-            self._clear(slot)
+            plan.store.reset_dir(slot.path)
             plan.store.write_json_atomic(
                 layout.join(slot.path, layout.FAILED_RECORD),
                 {
@@ -248,11 +248,12 @@ class StageRunner:
                 self.index.mark_failed(name, slot.video_id, slot.key)
         return Outcome(name, slot.video_id, "failed", key=slot.key, code=code, message=message)
 
-    def _clear(self, slot: Slot) -> None:
-        """Empty the slot's folder, its index markers first (so a done marker never outlives its record)."""
+    def _clear(self, slot: Slot, complete: dict[str, Any] | None, failed: bool) -> None:
+        """Empty the slot's folder, its index markers first (so a done marker never outlives its record):
+        ``complete`` is its completion record (only a forced slot can have one), ``failed`` whether it has a
+        failure record."""
         if slot.video_id is not None:
-            complete = self.plan.store.read_json(layout.join(slot.path, layout.COMPLETE_RECORD)) or {}
-            self.index.unmark(slot.spec.name, slot.video_id, slot.key, complete.get("verdict"))
+            self.index.unmark(slot.spec.name, slot.video_id, slot.key, complete, failed)
         self.plan.store.reset_dir(slot.path)
 
     def teardown(self) -> None:
