@@ -43,6 +43,8 @@ def import_dataset(
     loader = importlib.import_module(f"workers.datasets.{dataset}")
     options: dict[str, object] = {"limit": limit}
     if dataset == "ho3d":
+        if subset is not None:
+            die("--subset is for DexYCB and OakInk; HO-3D has only --split train or evaluation")
         options["split"] = split or "train"
     elif dataset in ("dexycb", "oakink"):
         options.update(split=split, subset=subset)

@@ -243,6 +243,11 @@ def test_oakink_official_split_files_select_their_entries_and_the_joint_order_is
     assert missing.returncode == 2 and "split_train_val/split0/example_split_train.json" in missing.stderr
     wrong = run_cli(*args[:-1], "testing", "--overwrite")
     assert wrong.returncode == 2 and "choose --split split0, split1, split2" in wrong.stderr
+    order = run_cli(*args, "--joint-order", "smplx", "--overwrite")
+    assert order.returncode == 2 and "--joint-order 'smplx': choose openpose or mano" in order.stderr
+    other = ("import", "ho3d", "--src", str(root), "--out", str(tmp_path / "h"))
+    assert "--joint-order is for OakInk only" in run_cli(*other, "--joint-order", "mano").stderr
+    assert "HO-3D has only --split train or evaluation" in run_cli(*other, "--subset", "test").stderr
 
 
 def test_loaders_say_what_is_missing(tmp_path):
