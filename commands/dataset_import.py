@@ -8,11 +8,11 @@ import typer
 
 from pipeline.console import OverwriteOption, die, refuse_existing
 
-DATASET_FORMATS = ("dexycb", "ho3d", "oakink")
+DATASET_FORMATS = ("dexycb", "ho3d", "oakink", "hoi4d")
 
 
 def import_dataset(
-    dataset: Annotated[str, typer.Argument(help="dexycb, ho3d or oakink")],
+    dataset: Annotated[str, typer.Argument(help="dexycb, ho3d, oakink or hoi4d")],
     src: Annotated[str, typer.Option(help="the dataset's root directory, in its official layout")],
     out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
     limit: Annotated[int | None, typer.Option(min=1, help="convert at most this many videos")] = None,
@@ -30,6 +30,23 @@ def import_dataset(
     joint_order: Annotated[
         str, typer.Option(help="OakInk hand_j joint order: openpose (manotorch's, the default) or mano")
     ] = "openpose",
+    sequences: Annotated[
+        str | None,
+        typer.Option(help="HOI4D: a list of sequence paths, one per line (its release.txt or test list)"),
+    ] = None,
+    cameras: Annotated[
+        str | None, typer.Option(help="HOI4D: its camera_params folder (default: <src>/camera_params)")
+    ] = None,
+    handpose: Annotated[
+        str | None,
+        typer.Option(help="HOI4D: the right-hand pose folder whose tree mirrors the sequences' (<seq>/<frame>.pickle)"),
+    ] = None,
+    mano: Annotated[
+        str | None, typer.Option(help="HOI4D with --handpose: the folder holding MANO_RIGHT.pkl (MANO's licence)")
+    ] = None,
+    include_articulated: Annotated[
+        bool, typer.Option(help="HOI4D: keep the articulated object classes the paper leaves out")
+    ] = False,
     overwrite: OverwriteOption = False,
 ) -> None:
     """Convert a public hand-object dataset into a corpus with ground truth that run and eval read."""
@@ -54,6 +71,15 @@ def import_dataset(
         options["joint_order"] = joint_order
     elif joint_order != "openpose":
         die("--joint-order is for OakInk only")
+    hoi4d_options = dict(
+        sequences=sequences, cameras=cameras, handpose=handpose, mano=mano, include_articulated=include_articulated
+    )
+    if dataset == "hoi4d":
+        if split is not None or subset is not None:
+            die("HOI4D has no --split / --subset: give its release or test list with --sequences")
+        options.update(hoi4d_options)
+    elif any(v not in (None, False) for v in hoi4d_options.values()):
+        die("--sequences, --cameras, --handpose, --mano and --include-articulated are for HOI4D only")
     try:
         manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
     except (FileNotFoundError, ValueError) as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -294,3 +295,144 @@ def test_an_annotation_pickle_that_would_run_code_is_refused(tmp_path):
         load_dataset_pickle(str(tmp_path / "evil.pkl"))
     (tmp_path / "plain.pkl").write_bytes(pickle.dumps({"objRot": np.eye(3), "camMat": [1.0, 2.0]}, protocol=2))
     assert np.array_equal(load_dataset_pickle(str(tmp_path / "plain.pkl"))["objRot"], np.eye(3))
+
+
+MANO_PARENTS = [-1, 0, 1, 2, 0, 4, 5, 0, 7, 8, 0, 10, 11, 0, 13, 14]
+TIP_JOINTS = (15, 3, 6, 12, 9)  # the last joint of the thumb, index, middle, ring, little finger (MANO order)
+
+
+def write_mano(folder, seed: int = 0):
+    """A randomly initialised model in MANO's file format (the real one is licensed): shapes and keys as
+    MANO_RIGHT.pkl, a sparse joint regressor, each vertex skinned to one joint, the tips to their finger's last."""
+    import scipy.sparse
+
+    from workers.datasets.mano import FINGERTIP_VERTICES
+
+    rng = np.random.default_rng(seed)
+    weights = np.zeros((778, 16))
+    weights[np.arange(778), np.arange(778) % 16] = 1.0
+    for vertex, joint in zip(FINGERTIP_VERTICES, TIP_JOINTS):
+        weights[vertex] = 0.0
+        weights[vertex, joint] = 1.0
+    regressor = rng.uniform(0, 1, (16, 778)) * (rng.uniform(0, 1, (16, 778)) < 0.05)
+    model = {
+        "v_template": rng.normal(scale=0.04, size=(778, 3)),
+        "shapedirs": rng.normal(scale=0.002, size=(778, 3, 10)),
+        "posedirs": rng.normal(scale=0.001, size=(778, 3, 135)),
+        "J_regressor": scipy.sparse.csc_matrix(regressor / regressor.sum(axis=1, keepdims=True)),
+        "weights": weights,
+        "kintree_table": np.array([[4294967295] + MANO_PARENTS[1:], list(range(16))]),
+        "f": rng.integers(0, 778, (1538, 3)),
+    }
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "MANO_RIGHT.pkl", "wb") as f:
+        pickle.dump(model, f, protocol=2)
+    return model
+
+
+def test_mano_joints_follow_the_kinematic_chain(tmp_path):
+    from workers.datasets.mano import FINGERTIP_VERTICES, load_mano, mano_joints
+
+    raw = write_mano(tmp_path)
+    model = load_mano(str(tmp_path))
+    betas, trans = np.linspace(-1, 1, 10), np.array([0.1, -0.05, 0.6])
+    shaped = raw["v_template"] + raw["shapedirs"] @ betas
+    rest = raw["J_regressor"].toarray() @ shaped
+    flat = mano_joints(model, np.zeros(48), betas, trans)
+    assert np.allclose(flat[:16], rest + trans) and np.allclose(flat[16:], shaped[list(FINGERTIP_VERTICES)] + trans)
+
+    turn = Rotation.from_euler("xyz", [20, -35, 50], degrees=True)
+    pose = np.zeros(48)
+    pose[:3] = turn.as_rotvec()
+    turned = mano_joints(model, pose, betas, trans)
+    unposed = np.concatenate([rest, mano_joints(model, pose * 0, betas, np.zeros(3))[16:]])
+    assert np.allclose(turned, (unposed - rest[0]) @ turn.as_matrix().T + rest[0] + trans, atol=1e-9), (
+        "the wrist turns all"
+    )
+
+    bend = np.zeros(48)
+    bend[3 * 3 : 3 * 3 + 3] = [0.0, 0.0, 0.6]  # the index finger's last joint
+    rigid = replace(model, posedirs=np.zeros_like(model.posedirs))  # no pose blend shapes: skinning alone
+    bent = mano_joints(rigid, bend, betas, np.zeros(3))
+    straight = mano_joints(rigid, np.zeros(48), betas, np.zeros(3))
+    assert list(np.flatnonzero(np.abs(bent - straight).max(axis=1) > 1e-9)) == [17], "only the index tip moves"
+    about = Rotation.from_rotvec([0.0, 0.0, 0.6]).as_matrix()
+    assert np.allclose(bent[17], about @ (straight[17] - rest[3]) + rest[3]), "about the joint it hangs from"
+    blended = mano_joints(model, bend, betas, np.zeros(3))
+    assert not np.allclose(blended[16:], bent[16:]), "pose blend shapes move the tips' vertices"
+
+    (tmp_path / "chumpy").mkdir()
+    (tmp_path / "chumpy" / "MANO_RIGHT.pkl").write_bytes(
+        b"\x80\x02cchumpy.ch\nCh\nq\x00)\x81q\x01."
+    )  # what the original release's pickles name
+    with pytest.raises(ValueError, match=r"clean_ch\.py"):
+        load_mano(str(tmp_path / "chumpy"))
+
+
+HOI4D_K = np.array([[60.0, 0, 31.5], [0, 62.0, 23.5], [0, 0, 1]])
+
+
+def make_hoi4d(root, mano_dir):
+    """Two sequences of camera ZY20210800001 (a mug, C2, and a laptop, C3: articulated), their camera
+    parameters and right-hand MANO poses, in HOI4D's layout."""
+    write_mano(mano_dir)
+    (root / "camera_params" / "ZY20210800001").mkdir(parents=True)
+    np.save(root / "camera_params" / "ZY20210800001" / "intrin.npy", HOI4D_K)
+    for category in (2, 3):
+        path = f"ZY20210800001/H1/C{category}/N01/S100/s01/T1"
+        for sub in ("align_rgb", "align_depth", "objpose"):
+            (root / path / sub).mkdir(parents=True)
+        (root / "handpose" / path).mkdir(parents=True)
+        for i in range(FRAMES):
+            cv2.imwrite(str(root / path / "align_rgb" / f"{i:05d}.jpg"), _image(i))
+            cv2.imwrite(str(root / path / "align_depth" / f"{i:05d}.png"), np.full((H, W), 600 + i, np.uint16))
+            euler = {"x": 0.1 * i, "y": -0.2, "z": 0.05 * i}
+            entry = {"label": "mug", "center": {"x": 0.01 * i, "y": 0.02, "z": 0.4}, "rotation": euler}
+            entry["dimensions"] = {"length": 0.1, "width": 0.08, "height": 0.12}
+            if i != 1:
+                (root / path / "objpose" / f"{i}.json").write_text(json.dumps({"dataList": [entry]}))
+            if i != 2:
+                hand = {"poseCoeff": np.full(48, 0.05 * i), "beta": np.zeros(10), "trans": np.array([0.0, 0.0, 0.45])}
+                hand["kps2D"] = np.zeros((21, 2))
+                with open(root / "handpose" / path / f"{i}.pickle", "wb") as f:
+                    pickle.dump(hand, f, protocol=2)
+
+
+def test_hoi4d_converts_rigid_sequences_with_mano_hands(tmp_path):
+    from workers.datasets import hoi4d
+    from workers.datasets.mano import load_mano, mano_joints
+
+    root = tmp_path / "hoi4d"
+    make_hoi4d(root, tmp_path / "mano")
+    out = tmp_path / "corpus"
+    args = ("import", "hoi4d", "--src", str(root), "--out", str(out), "--mano", str(tmp_path / "mano"))
+    run_cli(*args, "--handpose", str(root / "handpose"), check=True)
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert video.video_id == "hoi4d_ZY20210800001_H1_C2_N01_S100_s01_T1", "the laptop (articulated) is left out"
+    assert video.prompt == "pick up the mug"
+    poses = GroundTruth(video.gt_uri, video.video_id).poses()
+    assert list(poses.valid) == [True, False, True]
+    r = Rotation.from_euler("XYZ", [0.2, -0.2, 0.1]).as_matrix()
+    assert np.allclose(Rotation.from_quat(poses.quat_xyzw[2]).as_matrix(), r, atol=1e-6)
+    assert np.allclose(poses.t_xyz_m[2], [0.02, 0.02, 0.4])
+    hands = pq.read_table(next(out.rglob("hand_joints.parquet")))
+    joints = column_array(hands, "joints_cam_m", (21, 3))
+    expected = mano_joints(load_mano(str(tmp_path / "mano")), np.full(48, 0.05), np.zeros(10), [0.0, 0.0, 0.45])
+    assert np.allclose(joints[1], expected[MANO_TO_OPENPOSE], atol=1e-6)
+    assert list(hands.column("valid").to_pylist()) == [True, True, False]
+    depth = pq.read_table(next(out.rglob("depth.parquet")))
+    first = decode_depth(depth.column("depth_png")[0].as_py(), depth.column("depth_scale_m")[0].as_py())
+    assert first[0, 0] == pytest.approx(0.600, abs=1e-3)
+
+    listed = tmp_path / "list.txt"
+    listed.write_text("ZY20210800001/H1/C3/N01/S100/s01/T1\n")
+    both = list(hoi4d.iter_videos(str(root), sequences=str(listed), include_articulated=True))
+    assert [v.video_id for v in both] == ["hoi4d_ZY20210800001_H1_C3_N01_S100_s01_T1"]
+    assert both[0].joints_cam_m is None, "without --handpose no hands"
+    listed.write_text("ZY20210800001/H1/C5/N01/S100/s01/T1\n")
+    with pytest.raises(FileNotFoundError, match="1 of the 1 sequences listed"):
+        next(hoi4d.iter_videos(str(root), sequences=str(listed)))
+    no_mano = run_cli("import", "hoi4d", "--src", str(root), "--out", str(tmp_path / "x"), "--handpose", str(root))
+    assert no_mano.returncode == 2 and "pass --mano" in no_mano.stderr
+    with pytest.raises(FileNotFoundError, match="HOI4D release root"):
+        next(hoi4d.iter_videos(str(tmp_path)))
