@@ -89,7 +89,7 @@ class AnchorParams(StageParams):
 
 class Anchor(Stage):
     name = "anchor"
-    version = "2"
+    version = "3"
     inputs = (TRAJECTORY, PAIRS, INFO, *NETWORK_INPUTS)
     outputs = (FINAL, ANCHORED, WORLD, ANCHOR_INFO)
     Params = AnchorParams
@@ -134,7 +134,7 @@ class Anchor(Stage):
         inputs = read_video_inputs(
             ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
         )
-        per_frame = frame_evidence(inputs)
+        per_frame = frame_evidence(inputs, turns=info.fill_blind_turns)
         variances = pair_variances_of(ctx.inputs.read_table(PAIRS), per_frame.observability, p.confidence)
 
         spans = segments(len(table), p.every)
@@ -142,7 +142,9 @@ class Anchor(Stage):
         corrections: list[tuple[int, int, np.ndarray]] = []
         if spans:
             init = np.stack([rotations[e] @ rotations[s].T for s, e in spans])
-            direct = direct_rotations(model, inputs, spans, init, p.object_cue, torch_device(p.device), per_frame)
+            direct = direct_rotations(
+                model, inputs, spans, init, p.object_cue, torch_device(p.device), per_frame, info.fill_blind_turns
+            )
             for k, (s, e) in enumerate(spans):
                 if p.gate.enabled:
                     kept, weight, reason = gate(

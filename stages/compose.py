@@ -106,7 +106,7 @@ def read_video_inputs(
 
 class Compose(Stage):
     name = "compose"
-    version = "3"
+    version = "4"
     inputs = NETWORK_INPUTS
     outputs = (TRAJECTORY, PAIRS, TRANSLATION, INFO)
     Params = ComposeParams
@@ -122,7 +122,12 @@ class Compose(Stage):
         return {"checkpoint": file_digest(weights) if os.path.isfile(weights) else name}
 
     def setup(self) -> None:
-        from workers.compose.checkpoint import CheckpointError, load_model, resolve_checkpoint
+        from workers.compose.checkpoint import (
+            CheckpointError,
+            load_model,
+            resolve_checkpoint,
+            trained_with_filled_turns,
+        )
         from workers.devices import torch_device
 
         self.device = torch_device(self.params.device)
@@ -131,6 +136,7 @@ class Compose(Stage):
             self.model = load_model(self.checkpoint_dir, CHECKPOINT_KEY, self.device, self.params.backbone_id)
         except CheckpointError as exc:
             raise StageError("no_checkpoint", str(exc)) from exc
+        self.fill_blind_turns = trained_with_filled_turns(self.checkpoint_dir)  # the cue the network learnt on
 
     def process(self, ctx: VideoContext) -> None:
         from workers.compose.inference import predict_video
@@ -150,7 +156,9 @@ class Compose(Stage):
             raise StageError(
                 "no_cues", "no frame has object points or a detected hand: check the mask, pointmap and hands outputs"
             )
-        pred = predict_video(self.model, inputs, p.window, p.batch_size, p.object_cue, self.device, p.residual)
+        pred = predict_video(
+            self.model, inputs, p.window, p.batch_size, p.object_cue, self.device, p.residual, self.fill_blind_turns
+        )
         ctx.output.write_table(
             TRAJECTORY,
             trajectory_table(
@@ -169,6 +177,7 @@ class Compose(Stage):
                     pa.array(inputs.frame_index[:-1].astype(np.int32)),
                     pa.array(inputs.frame_index[1:].astype(np.int32)),
                     fixed_list(matrix_to_quat(pred.r_obj), QUAT),
+                    fixed_list(matrix_to_quat(pred.r_obj_filled), QUAT),
                     fixed_list(matrix_to_quat(pred.r_hand), QUAT),
                     pa.array(pred.alpha, pa.float64()),
                     fixed_list(matrix_to_quat(pred.r_fused), QUAT),
@@ -199,6 +208,7 @@ class Compose(Stage):
                 backbone_id=p.backbone_id,
                 window=p.window,
                 crop_margin=p.crop_margin,
+                fill_blind_turns=self.fill_blind_turns,
             ),
         )
         ctx.frames = len(inputs)

@@ -95,6 +95,13 @@ def test_paper_preset_runs_a_saved_random_dinov2_and_keeps_it_out_of_the_checkpo
     for a, b in zip(model.eval()(**batch, pairs=PAIRS_ABC), reloaded(**batch, pairs=PAIRS_ABC)):
         assert torch.equal(a, b)
 
+    # frozen features cached as float16 (what training keeps per frame) give the same outputs as the crops
+    features = model.backbone_features(batch["images"].reshape(-1, 224, 224, 3)).half().reshape(1, 3, 256, 384)
+    with torch.no_grad():
+        cached = model(**{**batch, "images": None}, pairs=PAIRS_ABC, features=features)
+        for a, b in zip(model(**batch, pairs=PAIRS_ABC), cached):
+            assert torch.allclose(a, b, atol=2e-3), (a, b)
+
 
 def test_missing_checkpoints_name_the_config_key(tmp_path, monkeypatch):
     with pytest.raises(CheckpointError, match=r"stages\.compose\.checkpoint: .*does not exist"):
@@ -416,3 +423,29 @@ def test_a_run_resumes_on_another_device_or_thread_count_but_not_with_another_re
     saved_before_devices = {k: v for k, v in started.model_dump().items() if k != "device"}
     assert _same_run(saved_before_devices, TrainConfig(run="r.yaml", out="o"))
     assert not _same_run(started.model_dump(), TrainConfig(run="r.yaml", out="o", optim={"lr": 1e-3}))
+
+
+@pytest.mark.slow
+def test_blind_turns_are_filled_only_for_a_checkpoint_trained_with_them(synth_corpus, tmp_path):
+    """A checkpoint's network learnt on one object cue: compose (and the anchor after it) feeds it that cue."""
+    import shutil
+
+    from workers.formats import column_array
+
+    fills = {}
+    for trained in (False, True):
+        checkpoint = tmp_path / f"ckpt_{trained}"
+        shutil.copytree(os.path.join("workers", "compose", "checkpoints", "cpu"), checkpoint)
+        saved = json.loads((checkpoint / "config.json").read_text())
+        saved.setdefault("train", {}).setdefault("model", {})["fill_blind_turns"] = trained
+        (checkpoint / "config.json").write_text(json.dumps(saved))
+        stages = {**PERCEPTION_STAGES, "compose": {"checkpoint": str(checkpoint)}, "anchor": {}}
+        store = tmp_path / f"store_{trained}"
+        config = write_config(tmp_path / f"run_{trained}.yaml", synth_corpus / "manifest.csv", stages, store=store)
+        run_cli("run", str(config), "--no-progress", check=True)
+        info = json.loads(next((store / "compose").rglob("compose.json")).read_text())
+        pairs = pq.read_table(next((store / "compose").rglob("pairs.parquet")))
+        icp, filled = column_array(pairs, "q_obj_xyzw", (4,)), column_array(pairs, "q_obj_filled_xyzw", (4,))
+        fills[trained] = (info["fill_blind_turns"], bool(np.allclose(icp, filled)))
+    assert fills[False] == (False, True), "trained without: ICP's rotation is what is fused"
+    assert fills[True] == (True, False), "trained with: some blind turn of the synthetic objects is filled"

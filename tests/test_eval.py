@@ -75,6 +75,7 @@ def write_prediction(folder, video_id, seed, hand_missing=()):
             pa.array(np.arange(FRAMES - 1, dtype=np.int32)),
             pa.array(np.arange(1, FRAMES, dtype=np.int32)),
             fixed_list(q_obj, QUAT),
+            fixed_list(q_obj, QUAT),
             fixed_list(q_hand, QUAT),
             pa.array(np.full(FRAMES - 1, 0.2)),
             fixed_list(q_obj, QUAT),

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from workers.compose.blind_turns import filled_object_rotations
 from workers.compose.evidence import FEATURES, frame_evidence, pair_evidence, rotation_observability
 from workers.compose.inputs import VideoInputs
 from workers.compose.object_cue import ObjectCueParams, object_rotations
@@ -113,3 +116,56 @@ def test_the_cue_angle_and_the_hand_flag_follow_the_cues():
     assert row["hand_ok"][0] == 0 and row["cue_angle"][0] == 0 and row["relative_motion"][0] == 0, (
         "no hand, no hand evidence"
     )
+
+
+def turned_pair(cloud: np.ndarray, object_turn: np.ndarray, hand_turn: np.ndarray, rng) -> VideoInputs:
+    """Two frames of ``cloud`` (the half facing the camera, noisy) turned by ``object_turn`` about its centre,
+    held by a hand turned by ``hand_turn`` about the same centre."""
+    centre = np.array([0.0, 0.0, 0.5])
+    frames = [cloud, cloud @ object_turn.T]
+    seen = [c[c[:, 2] < 0.0] * (1 + 0.005 * rng.normal(size=(int((c[:, 2] < 0).sum()), 1))) + centre for c in frames]
+    inputs = video(seen, [centre, centre])
+    joints = inputs.joints_cam.copy()
+    joints[1] = (joints[0] - centre) @ hand_turn.T + centre
+    return replace(inputs, joints_cam=joints)
+
+
+def filled(inputs: VideoInputs) -> tuple[np.ndarray, np.ndarray]:
+    """(ICP's rotation, the filled object cue) for the pair (0, 1)."""
+    cues = object_rotations(inputs.points, [(0, 1)], ObjectCueParams())
+    rotations = filled_object_rotations(inputs, frame_evidence(inputs, turns=True), [(0, 1)], cues)
+    return cues.rotations[0], rotations[0]
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(Rotation.from_matrix(a.T @ b).magnitude()))
+
+
+def test_the_hand_fills_the_spin_icp_cannot_see_and_icp_keeps_the_turn_it_sees():
+    rng = np.random.default_rng(3)
+    spin = Rotation.from_euler("y", 15, degrees=True).as_matrix()  # about the can's axis (its y, across the view)
+    tin = can(3000, rng)[:, [0, 2, 1]]  # axis along y
+    icp, cue = filled(turned_pair(tin, spin, spin, rng))
+    assert angle_deg(icp, spin) > 10.0, "ICP does not see the can spin"
+    assert angle_deg(cue, spin) < 3.0, "the hand's spin fills it"
+
+    brick = box(3000, rng)
+    turn = Rotation.from_euler("y", 15, degrees=True).as_matrix()
+    wrong_hand = Rotation.from_euler("x", 25, degrees=True).as_matrix()
+    icp, cue = filled(turned_pair(brick, turn, wrong_hand, rng))
+    assert angle_deg(icp, turn) < 3.0, "ICP sees the box turn"
+    assert angle_deg(cue, icp) < 0.15 * angle_deg(wrong_hand, icp), (
+        "a turn ICP sees stays ICP's, whatever the hand says"
+    )
+
+
+def test_without_the_hand_or_with_the_fill_off_the_object_cue_is_icps():
+    rng = np.random.default_rng(4)
+    spin = Rotation.from_euler("y", 15, degrees=True).as_matrix()
+    inputs = turned_pair(can(3000, rng)[:, [0, 2, 1]], spin, spin, rng)
+    cues = object_rotations(inputs.points, [(0, 1)], ObjectCueParams())
+    off = filled_object_rotations(inputs, frame_evidence(inputs, turns=True), [(0, 1)], cues, enabled=False)
+    assert np.allclose(off, cues.rotations)
+    no_hand = replace(inputs, hand_ok=np.array([True, False]))
+    kept = filled_object_rotations(no_hand, frame_evidence(no_hand, turns=True), [(0, 1)], cues)
+    assert np.allclose(kept, cues.rotations)

@@ -167,6 +167,16 @@ def test_the_reproduction_recipe_runs_from_an_official_layout_to_the_eval_table(
     assert len(metrics) == 3, metrics  # a header and the two epochs
     checkpoint = tmp_path / "runs" / "train" / "model"
     assert (checkpoint / "model.safetensors").is_file()
+    cached = sorted((tmp_path / "runs" / "train" / "features").glob("*.npy"))
+    assert len(cached) == 4, "each video's frames encoded once by DINOv2, kept for the next training run"
+
+    # another head recipe on the same frames reads those features instead of running DINOv2 again
+    recipe.update(out=str(tmp_path / "runs" / "train_again"))
+    recipe["data"].update(feature_cache=str(tmp_path / "runs" / "train" / "features"))
+    recipe["optim"].update(epochs=1, lr=3e-4)
+    (tmp_path / "train_again.yaml").write_text(yaml.safe_dump(recipe, sort_keys=False))
+    again = run_cli("train", str(tmp_path / "train_again.yaml"), "--no-progress", check=True)
+    assert "backbone features: 0 videos computed, 4 read" in again.stderr, again.stderr
 
     test = run_config(tmp_path, "test", checkpoint=str(checkpoint), device="cpu")
     run_cli("run", str(test), "--no-progress", check=True)

@@ -24,7 +24,8 @@ Per video, one row per decoded frame unless said otherwise:
   (the predicted absolute rotation error), ``confidence`` (0..1) and ``confidence_cue`` (what drives the
   error: ``workers.compose.confidence.CAUSES``);
 - ``PAIRS_SCHEMA`` (compose, per consecutive pair i -> j): the two rotation cues ``q_obj_xyzw`` (ICP)
-  and ``q_hand_xyzw`` (weighted Procrustes), ``alpha`` (weight of the hand cue), ``q_fused_xyzw``,
+  and ``q_hand_xyzw`` (weighted Procrustes), ``q_obj_filled_xyzw`` (ICP with the hand's turn about the
+  axes the cloud does not show: what is fused), ``alpha`` (weight of the hand cue), ``q_fused_xyzw``,
   ``obj_valid`` (False when ICP had too few points), ``hand_valid`` (False when either frame has no hand),
   ``joint_weights`` (21); relative rotations act in
   the camera frame, ``R_j = R_ij @ R_i``;
@@ -138,6 +139,7 @@ PAIRS_SCHEMA = pa.schema(
         ("frame_index", pa.int32()),
         ("next_frame_index", pa.int32()),
         ("q_obj_xyzw", QUAT),
+        ("q_obj_filled_xyzw", QUAT),
         ("q_hand_xyzw", QUAT),
         ("alpha", pa.float64()),
         ("q_fused_xyzw", QUAT),
@@ -229,6 +231,7 @@ class ComposeInfo(SideFile):
     backbone_id: str | None = None
     window: int
     crop_margin: float
+    fill_blind_turns: bool = False  # whether the object cue took the hand's turn where ICP is blind (as trained)
 
 
 class AnchorSegment(BaseModel):

@@ -76,6 +76,13 @@ def read_checkpoint_config(directory: str) -> dict:
         return json.load(f)
 
 
+def trained_with_filled_turns(directory: str) -> bool:
+    """Whether the checkpoint was trained on the object cue with its blind turns filled by the hand
+    (``workers.compose.blind_turns``); checkpoints from before that option were not."""
+    train = read_checkpoint_config(directory).get("train") or {}
+    return bool((train.get("model") or {}).get("fill_blind_turns", False))
+
+
 def load_model(name: str, config_key: str, device: str = "cpu", backbone_id: str | None = None) -> ComPoseNet:
     """Build the network a checkpoint describes and load its weights (strictly: every tensor must match)."""
     from safetensors.torch import load_file

@@ -53,6 +53,7 @@ FEATURES = (
     "gap",
 )
 OBSERVABILITY_POINTS = 400
+SMOOTH_NEIGHBOURS = 30
 CONTACT_GROW = 2
 """Crop pixels a fingertip may lie off the mask and still touch it (masks end at the visible boundary)."""
 
@@ -63,6 +64,9 @@ class FrameEvidence:
 
     observability: np.ndarray  # (T,) how well ICP can see the cloud turn about its least visible axis, 0..1
     blind_axis: np.ndarray  # (T, 3) that axis, a unit vector in the camera frame (zero without object points)
+    turn_values: np.ndarray  # (T, 3) ``turn_information``'s smooth-normal eigenvalues, ascending (0: not computed)
+    turn_axes: np.ndarray  # (T, 3, 3) their axes as columns, camera frame (identity: not computed)
+    has_turns: bool  # whether turn_values / turn_axes were computed (``frame_evidence(..., turns=True)``)
     points: np.ndarray  # (T,) cloud sizes
     area: np.ndarray  # (T,) mask areas in pixels
     contact: np.ndarray  # (T,) share of fingertips on the mask
@@ -81,38 +85,60 @@ def least_visible_turn(
 ) -> tuple[float, np.ndarray]:
     """(observability, axis): how well ICP can see the cloud turn about its least visible axis, in [0, 1]
     (about 0.4 for a sphere or a can's spin, near 1 for a box or a mug with its handle in view), and that
-    axis (a unit vector in the cloud's frame: the camera's).
+    axis (a unit vector in the cloud's frame: the camera's); from ``turn_information`` with normals from
+    12 neighbours, its smallest eigenvalue mapped as log10 from 1e-4 (0) to 1e-1 (1)."""
+    (values, axes), _ = turn_information(cloud, centroid, spread, rng)
+    return _observability(values), axes[:, 0]
 
-    The point-to-plane normal equations of the centred cloud (in units of its spread; normals from each
-    point's 12 nearest neighbours) over rotation and translation; translation is eliminated (Schur
-    complement), and the smallest eigenvalue of what remains is how flat the fit's residual is along the
-    least visible turn; it is mapped as log10 from 1e-4 (0) to 1e-1 (1).
-    """
+
+def _observability(values: np.ndarray) -> float:
+    return float(np.clip((np.log10(max(float(values[0]), 1e-6)) + 4.0) / 3.0, 0.0, 1.0))
+
+
+def turn_information(
+    cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator, smooth: bool = False
+) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray] | None]:
+    """How much a small turn of the cloud about each axis changes ICP's point-to-plane residual: the
+    eigenvalues (ascending) and eigenvectors (columns, camera frame) of the fit's normal equations over
+    rotation, with translation eliminated (Schur complement), for the centred cloud in units of its
+    spread. With normals from 12 neighbours (the ``observability`` feature's) and, when ``smooth``, also
+    from ``SMOOTH_NEIGHBOURS`` (less noisy normals: on a sphere or a can's side they stay radial, so its
+    blind turns give clearly small eigenvalues; ``workers.compose.blind_turns`` uses these), from one
+    neighbour search."""
     from scipy.spatial import cKDTree
 
     if len(cloud) > OBSERVABILITY_POINTS:
         cloud = cloud[rng.choice(len(cloud), OBSERVABILITY_POINTS, replace=False)]
     points = (np.asarray(cloud, np.float64) - centroid) / spread
-    _, neighbours = cKDTree(points).query(points, k=min(12, len(points)))
-    local = points[neighbours] - points[neighbours].mean(axis=1, keepdims=True)
-    normals = np.linalg.eigh(np.einsum("nki,nkj->nij", local, local))[1][:, :, 0]
-    jacobian = np.concatenate([np.cross(points, normals), normals], axis=1)
-    h = jacobian.T @ jacobian / len(points)
-    rotation = h[:3, :3] - h[:3, 3:] @ np.linalg.pinv(h[3:, 3:], rcond=1e-6) @ h[3:, :3]
-    values, axes = np.linalg.eigh(rotation)
-    observability = float(np.clip((np.log10(max(float(values[0]), 1e-6)) + 4.0) / 3.0, 0.0, 1.0))
-    return observability, axes[:, 0]
+    _, neighbours = cKDTree(points).query(points, k=min(SMOOTH_NEIGHBOURS if smooth else 12, len(points)))
+
+    def information(count: int) -> tuple[np.ndarray, np.ndarray]:
+        near = points[neighbours[:, :count]]
+        local = near - near.mean(axis=1, keepdims=True)
+        normals = np.linalg.eigh(np.einsum("nki,nkj->nij", local, local))[1][:, :, 0]
+        jacobian = np.concatenate([np.cross(points, normals), normals], axis=1)
+        h = jacobian.T @ jacobian / len(points)
+        rotation = h[:3, :3] - h[:3, 3:] @ np.linalg.pinv(h[3:, 3:], rcond=1e-6) @ h[3:, :3]
+        return np.linalg.eigh(rotation)
+
+    return information(12), information(SMOOTH_NEIGHBOURS) if smooth else None
 
 
-def frame_evidence(inputs: VideoInputs) -> FrameEvidence:
+def frame_evidence(inputs: VideoInputs, turns: bool = False) -> FrameEvidence:
+    """The per-frame quantities; ``turns``: also ``turn_values`` / ``turn_axes`` (for filling blind turns)."""
     count = len(inputs)
     rng = np.random.default_rng(0)
     observability = np.zeros(count)
     blind_axis = np.zeros((count, 3))
+    turn_values = np.zeros((count, 3))
+    turn_axes = np.tile(np.eye(3), (count, 1, 1))
     for k in np.flatnonzero(inputs.obj_ok):
-        observability[k], blind_axis[k] = least_visible_turn(
-            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng
+        (values, axes), smooth = turn_information(
+            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng, turns
         )
+        observability[k], blind_axis[k] = _observability(values), axes[:, 0]
+        if smooth is not None:
+            turn_values[k], turn_axes[k] = smooth
     size = inputs.mask_crops.shape[-1]
     grown = _grow(inputs.mask_crops > 0.5, CONTACT_GROW)
     tips = np.clip(np.round((inputs.joints_uv[:, list(FINGERTIPS)] + 1.0) * size / 2.0).astype(int), 0, size - 1)
@@ -127,6 +153,9 @@ def frame_evidence(inputs: VideoInputs) -> FrameEvidence:
     return FrameEvidence(
         observability,
         blind_axis,
+        turn_values,
+        turn_axes,
+        turns,
         np.array([len(p) for p in inputs.points], np.float64),
         inputs.mask_area.astype(np.float64),
         contact,
@@ -149,14 +178,19 @@ def _angle(r: np.ndarray) -> np.ndarray:
     return rotation_angle(r)
 
 
-def pair_evidence(
-    inputs: VideoInputs, frames: FrameEvidence, pairs: list[tuple[int, int]], cues: ObjectCues
-) -> np.ndarray:
-    """(P, len(FEATURES)) float32 evidence for ``pairs``, whose ICP results are ``cues`` (in the same order)."""
+def uniform_hand_rotations(joints_i: np.ndarray, joints_j: np.ndarray) -> np.ndarray:
+    """(P, 3, 3) Procrustes rotations of (P, 21, 3) joints onto (P, 21, 3) joints, every joint weighted alike."""
     import torch
 
     from workers.geometry.procrustes import weighted_procrustes
 
+    return weighted_procrustes(torch.from_numpy(joints_i), torch.from_numpy(joints_j)).numpy()
+
+
+def pair_evidence(
+    inputs: VideoInputs, frames: FrameEvidence, pairs: list[tuple[int, int]], cues: ObjectCues
+) -> np.ndarray:
+    """(P, len(FEATURES)) float32 evidence for ``pairs``, whose ICP results are ``cues`` (in the same order)."""
     if not pairs:
         return np.zeros((0, len(FEATURES)), np.float32)
     first = np.array([i for i, _ in pairs])
@@ -164,7 +198,7 @@ def pair_evidence(
     obj_ok = cues.ok
     hand_ok = inputs.hand_ok[first] & inputs.hand_ok[second]
     joints_i, joints_j = inputs.joints_cam[first], inputs.joints_cam[second]
-    r_hand = weighted_procrustes(torch.from_numpy(joints_i), torch.from_numpy(joints_j)).numpy()
+    r_hand = uniform_hand_rotations(joints_i, joints_j)
     rel_i = joints_i - joints_i[:, :1]
     rel_j = joints_j - joints_j[:, :1]
     size = np.maximum(np.linalg.norm(rel_i, axis=-1).mean(axis=-1), 1e-6)

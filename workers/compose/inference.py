@@ -1,10 +1,11 @@
 """ComPose over a whole video: sliding windows of N consecutive frames, one network call per batch
 of windows, per-pair predictions averaged over the windows that contain the pair.
 
-For each consecutive pair (i, i+1): R_obj by ICP, R_hand by weighted Procrustes with the averaged
-joint weights, R_fused = SLERP(R_obj, R_hand, alpha). Where a cue is missing the other is used
-alone (alpha is then recorded as 0 or 1); with neither the rotation is held. Absolute rotations
-chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``: without an object
+For each consecutive pair (i, i+1): R_obj by ICP (its turns about axes the cloud does not show taken
+from the hand for a checkpoint trained so: ``workers.compose.blind_turns``), R_hand by weighted
+Procrustes with the averaged joint weights, R_fused = SLERP(R_obj, R_hand, alpha). Where a cue is
+missing the other is used alone (alpha is then recorded as 0 or 1); with neither the rotation is
+held. Absolute rotations chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``: without an object
 template the object frame is the first frame's camera-aligned one (the metrics align rotations at
 the first frame). Translations are ``c_i + delta_i``; frames without object points take the
 linear interpolation of their neighbours and are marked invalid.
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from workers.compose.blind_turns import filled_object_rotations
 from workers.compose.evidence import FEATURES, FrameEvidence, frame_evidence, pair_evidence
 from workers.compose.fusion import fuse_cues, hand_rotations
 from workers.compose.inputs import VideoInputs
@@ -27,7 +29,8 @@ from workers.geometry.anchoring import DirectEvidence
 
 @dataclass
 class VideoPrediction:
-    r_obj: np.ndarray  # (T-1, 3, 3)
+    r_obj: np.ndarray  # (T-1, 3, 3) ICP's
+    r_obj_filled: np.ndarray  # (T-1, 3, 3) what is fused: ICP's, or with its blind turns filled (as trained)
     obj_ok: np.ndarray  # (T-1,)
     r_hand: np.ndarray  # (T-1, 3, 3)
     hand_ok: np.ndarray  # (T-1,)
@@ -115,9 +118,11 @@ def predict_video(
     object_cue: ObjectCueParams = ObjectCueParams(),
     device: str = "cpu",
     residual: bool = True,
+    fill_blind_turns: bool = False,
 ) -> VideoPrediction:
     """The video's ComPose trajectory; ``residual`` False leaves the translation at the cloud's centroid
-    (the network's residual is still returned, as ``delta``)."""
+    (the network's residual is still returned, as ``delta``); ``fill_blind_turns``: as the checkpoint was
+    trained (``workers.compose.blind_turns``)."""
     count = len(inputs)
     if count < 2:
         raise ValueError(f"ComPose needs at least 2 frames, got {count}")
@@ -126,9 +131,9 @@ def predict_video(
     starts = np.arange(count - size + 1)
     consecutive = [(i, i + 1) for i in range(count - 1)]
     cues = object_rotations(inputs.points, consecutive, object_cue)
-    evidence = (
-        pair_evidence(inputs, frame_evidence(inputs), consecutive, cues) if model.config.evidence_features else None
-    )
+    per_frame = frame_evidence(inputs, turns=fill_blind_turns)
+    r_obj_filled = filled_object_rotations(inputs, per_frame, consecutive, cues, fill_blind_turns)
+    evidence = pair_evidence(inputs, per_frame, consecutive, cues) if model.config.evidence_features else None
     tokens = encode_video(model, inputs, batch_size, device)
     alpha_sum = np.zeros(count - 1)
     weight_sum = np.zeros((count - 1, inputs.joints_cam.shape[1]))
@@ -159,7 +164,7 @@ def predict_video(
     r_hand = hand_rotations(joints[None], torch.from_numpy(weights)[None], consecutive)[0].numpy()
     hand_pair_ok = inputs.hand_ok[:-1] & inputs.hand_ok[1:]
     r_fused, used_alpha, r_hand = fuse_cues(
-        r_obj, obj_pair_ok, r_hand, hand_pair_ok, alpha, np.tile(np.eye(3), (count - 1, 1, 1))
+        r_obj_filled, obj_pair_ok, r_hand, hand_pair_ok, alpha, np.tile(np.eye(3), (count - 1, 1, 1))
     )
 
     rotations = [np.eye(3)]
@@ -171,6 +176,7 @@ def predict_video(
     translations = _interpolate(np.where(inputs.obj_ok[:, None], inputs.centroid + applied, 0.0), inputs.obj_ok)
     return VideoPrediction(
         r_obj=r_obj,
+        r_obj_filled=r_obj_filled,
         obj_ok=obj_pair_ok,
         r_hand=r_hand,
         hand_ok=hand_pair_ok,
@@ -204,22 +210,25 @@ def direct_rotations(
     object_cue: ObjectCueParams = ObjectCueParams(),
     device: str = "cpu",
     per_frame: FrameEvidence | None = None,
+    fill_blind_turns: bool = False,
 ) -> DirectEstimates:
     """Fused rotations from each span's first frame s to its last frame e, estimated directly (not chained):
-    ICP between the two frames started from ``init`` (S, 3, 3), weighted Procrustes between their joints,
+    ICP between the two frames started from ``init`` (S, 3, 3) (with the hand's turn about the axes it cannot
+    see where the checkpoint was trained so: ``fill_blind_turns``), weighted Procrustes between their joints,
     fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists. With each, its
     evidence (``workers.compose.evidence``; ``per_frame`` when already computed) for the anchor's gate."""
     frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
     cues = object_rotations(inputs.points, spans, object_cue, init=init)
     r_obj, obj_ok = cues.rotations, cues.ok
-    per_frame = per_frame if per_frame is not None else frame_evidence(inputs)
+    per_frame = per_frame if per_frame is not None else frame_evidence(inputs, turns=fill_blind_turns)
     features = pair_evidence(inputs, per_frame, spans, cues)
+    r_obj_filled = filled_object_rotations(inputs, per_frame, spans, cues, fill_blind_turns)
     evidence = torch.from_numpy(features[:, None]).to(device) if model.config.evidence_features else None
     weights, alpha, _ = model(**window_tensors(inputs, frames, device), pairs=[(0, 2)], evidence=evidence)
     joints = torch.from_numpy(inputs.joints_cam[frames])
     r_hand = hand_rotations(joints, weights.double().cpu(), [(0, 2)])[:, 0].numpy()
     hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]
-    fused, used, _ = fuse_cues(r_obj, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
+    fused, used, _ = fuse_cues(r_obj_filled, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
     column = {name: features[:, k] for k, name in enumerate(FEATURES)}
     evidence_of = []
     for k, (s, e) in enumerate(spans):

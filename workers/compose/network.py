@@ -235,19 +235,49 @@ class ComPoseNet(nn.Module):
             state = {k: v for k, v in state.items() if not k.startswith("backbone.")}
         return state
 
-    def encode_frames(self, images: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+    @property
+    def frozen_backbone(self) -> bool:
+        """Whether the backbone is frozen (DINOv2): its per-frame features never change during training, so
+        they can be computed once per frame and cached (``workers.compose.training.cache_frame_features``)."""
+        return self.config.backbone == "dinov2"
+
+    def backbone_features(self, images: torch.Tensor) -> torch.Tensor:
+        """(F, tokens, D) the backbone's patch tokens for F frames' crops (F, S, S, 3) uint8."""
+        c = self.config
+        pixels = images.reshape(-1, c.crop_size, c.crop_size, 3).permute(0, 3, 1, 2).float() / 255.0
+        return self.backbone((pixels - self.pixel_mean) / self.pixel_std)
+
+    def encode_frames(
+        self, images: torch.Tensor | None, masks: torch.Tensor, features: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """(F, tokens, D) image tokens fused with the mask, for F frames' crops (F, S, S, 3) uint8 and masks
         (F, S, S): the part of the network that depends on one frame alone, so a video's frames can be
-        encoded once and shared by every window that contains them."""
+        encoded once and shared by every window that contains them. ``features`` (F, tokens, D): the
+        frames' ``backbone_features`` already computed (then ``images`` is not read)."""
         c = self.config
         side = c.crop_size // c.patch_size
-        pixels = images.reshape(-1, c.crop_size, c.crop_size, 3).permute(0, 3, 1, 2).float() / 255.0
-        tokens = self.backbone((pixels - self.pixel_mean) / self.pixel_std)
+        if features is None:
+            if images is None:
+                raise ValueError("encode_frames needs the crops or their backbone features")
+            tokens = self.backbone_features(images)
+        else:
+            tokens = features.reshape(-1, c.tokens_per_frame, c.dim).float()
         mask_patches = nn.functional.adaptive_avg_pool2d(masks.reshape(-1, 1, c.crop_size, c.crop_size).float(), side)
         return self.mask_fusion(torch.cat([tokens, mask_patches.flatten(2).transpose(1, 2)], dim=-1))
 
     def forward(
-        self, images, masks, offsets, joints_uv, joints_cam, centroid, scene, pairs, evidence=None, frame_tokens=None
+        self,
+        images,
+        masks,
+        offsets,
+        joints_uv,
+        joints_cam,
+        centroid,
+        scene,
+        pairs,
+        evidence=None,
+        frame_tokens=None,
+        features=None,
     ):
         """Predict pair weights, alpha and per-frame residuals for a batch of windows.
 
@@ -256,12 +286,13 @@ class ComPoseNet(nn.Module):
         the object-centred cloud and hand joints (``workers.compose.inference.scene_points``), pairs: list of
         (i, j) slot indices, evidence (B, P, F): each pair's cue evidence (``workers.compose.evidence``; needed
         when the config has ``evidence_features``), frame_tokens (B, N, tokens, D): the frames already encoded
-        by ``encode_frames`` (then ``images`` and ``masks`` are not read). Returns weights (B, P, 21),
+        by ``encode_frames`` (then ``images`` and ``masks`` are not read), features (B, N, tokens, D): the
+        frames' ``backbone_features`` (then ``images`` is not read). Returns weights (B, P, 21),
         alpha (B, P), delta_unit (B, N, 3): the residual in units of each frame's point spread.
         """
         c = self.config
         batch, frames = offsets.shape[:2]
-        tokens = self.encode_frames(images, masks) if frame_tokens is None else frame_tokens
+        tokens = self.encode_frames(images, masks, features) if frame_tokens is None else frame_tokens
         position = sinusoid(offsets, c.dim)
         tokens = tokens.reshape(batch, frames, -1, c.dim) + position[:, :, None]
         count = tokens.shape[2]

@@ -32,6 +32,7 @@ import torch
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from workers.compose.blind_turns import filled_object_rotations
 from workers.compose.checkpoint import CONFIG_FILE, WEIGHTS_FILE, save_checkpoint
 from workers.compose.evidence import FEATURES as EVIDENCE_FEATURES
 from workers.compose.evidence import frame_evidence, pair_evidence
@@ -57,6 +58,11 @@ class ModelSection(Strict):
         False, description="the alpha head also sees each pair's cue evidence (workers.compose.evidence)"
     )
     overrides: dict = Field(default_factory=dict, description="ComPoseConfig fields that replace the preset's")
+    fill_blind_turns: bool = Field(
+        False,
+        description="train on the object cue with the hand's turn about each axis ICP cannot see "
+        "(workers/compose/blind_turns.py); the compose stage then fills them too",
+    )
 
     def network_config(self) -> ComPoseConfig:
         extra = {"evidence_features": len(EVIDENCE_FEATURES)} if self.evidence else {}
@@ -70,6 +76,11 @@ class DataSection(Strict):
     crop_margin: float = Field(1.3, ge=1.0)
     colour_augment: float = Field(
         0.0, ge=0, le=1, description="share of training windows whose colours are randomised (see recolour)"
+    )
+    feature_cache: str | None = Field(
+        None,
+        description="where a frozen backbone's per-frame features are kept (default: <out>/features); "
+        "used when colour_augment is 0",
     )
 
 
@@ -123,7 +134,10 @@ def load_train_config(path: str) -> TrainConfig:
     base = os.path.dirname(os.path.abspath(path))
     resolve = lambda p: p if os.path.isabs(p) else os.path.normpath(os.path.join(base, p))
     run = [resolve(r) for r in config.run] if isinstance(config.run, list) else resolve(config.run)
-    return config.model_copy(update={"run": run, "out": resolve(config.out)})
+    data = config.data
+    if data.feature_cache is not None:
+        data = data.model_copy(update={"feature_cache": resolve(data.feature_cache)})
+    return config.model_copy(update={"run": run, "out": resolve(config.out), "data": data})
 
 
 @dataclass
@@ -133,9 +147,10 @@ class TrainVideo:
     r_gt: np.ndarray  # (T, 3, 3) T_cam_obj rotations
     t_gt: np.ndarray  # (T, 3)
     usable: np.ndarray  # (T,) hand, object and ground truth all present
-    r_obj: dict[tuple[int, int], np.ndarray]  # ICP rotation of every pair a window can use
+    r_obj: dict[tuple[int, int], np.ndarray]  # object cue of every pair a window can use (ICP's, or filled)
     evidence: dict[tuple[int, int], np.ndarray]  # and its cue evidence (len(EVIDENCE_FEATURES),)
     run: int = 0  # which of the training config's runs it came from
+    features: np.ndarray | None = None  # (T, tokens, D) float16 frozen-backbone features (memory-mapped) or None
 
 
 def train_video(
@@ -151,8 +166,10 @@ def train_video(
         if usable[i] and usable[j]
     ]
     cues = object_rotations(inputs.points, pairs, config.object_cue)
-    evidence = pair_evidence(inputs, frame_evidence(inputs), pairs, cues)
-    r_obj = {pair: cues.rotations[k] for k, pair in enumerate(pairs) if cues.ok[k]}
+    per_frame = frame_evidence(inputs, turns=config.model.fill_blind_turns)
+    evidence = pair_evidence(inputs, per_frame, pairs, cues)
+    filled = filled_object_rotations(inputs, per_frame, pairs, cues, config.model.fill_blind_turns)
+    r_obj = {pair: filled[k] for k, pair in enumerate(pairs) if cues.ok[k]}
     return TrainVideo(
         video_id, inputs, r_gt, t_gt, usable, r_obj, {pair: evidence[k] for k, pair in enumerate(pairs) if cues.ok[k]}
     )
@@ -196,10 +213,74 @@ def recolour(images: torch.Tensor, rng: np.random.Generator) -> torch.Tensor:
     return pixels.clamp(0, 255).to(torch.uint8)
 
 
+def with_features(part: dict[str, torch.Tensor], video: TrainVideo, frames: np.ndarray) -> dict[str, torch.Tensor]:
+    """``part`` (a ``window_tensors`` dict for (B, N) ``frames``) with the video's cached backbone features."""
+    if video.features is not None:
+        part["features"] = torch.from_numpy(np.asarray(video.features[frames], dtype=np.float32))
+    return part
+
+
+def _backbone_digest(model: ComPoseNet) -> str:
+    import hashlib
+
+    digest = hashlib.sha256(json.dumps(model.config.model_dump(), sort_keys=True).encode())
+    for name, tensor in sorted(model.backbone.state_dict().items()):
+        digest.update(name.encode())
+        digest.update(tensor.detach().cpu().contiguous().numpy().tobytes())
+    return digest.hexdigest()
+
+
+@torch.no_grad()
+def cache_frame_features(
+    videos: list[TrainVideo], model: ComPoseNet, cache_dir: str, batch_size: int = 32, progress: bool | None = None
+) -> list[TrainVideo]:
+    """Each video with its frames' frozen-backbone features, computed once per frame and kept in
+    ``cache_dir`` as float16 ``.npy`` files (memory-mapped when read), so no window re-encodes a frame and a
+    later training run on the same frames (another head recipe, a resumed run) does not run the backbone.
+
+    A file's name is the digest of the backbone (its config and weights) and of the video's crops, so
+    another backbone, crop size or margin, or other perception outputs never reuse it.
+    """
+    import hashlib
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    device = next(model.parameters()).device
+    backbone = _backbone_digest(model)
+    os.makedirs(cache_dir, exist_ok=True)
+    out, computed = [], 0
+    for video in tqdm(
+        videos, desc="backbone features", unit="video", disable=None if progress is None else not progress
+    ):
+        key = hashlib.sha256(backbone.encode() + np.ascontiguousarray(video.inputs.crops).tobytes()).hexdigest()
+        path = os.path.join(cache_dir, f"{key[:32]}.npy")
+        if not os.path.isfile(path):
+            crops = video.inputs.crops
+            features = np.concatenate(
+                [
+                    model.backbone_features(torch.from_numpy(crops[k : k + batch_size]).to(device))
+                    .cpu()
+                    .numpy()
+                    .astype(np.float16)
+                    for k in range(0, len(crops), batch_size)
+                ]
+            )
+            partial = f"{path}.{os.getpid()}.partial.npy"
+            np.save(partial, features)
+            os.replace(partial, path)
+            computed += 1
+        out.append(replace(video, features=np.load(path, mmap_mode="r")))
+    log.info("backbone features: %d videos computed, %d read from %s", computed, len(videos) - computed, cache_dir)
+    return out
+
+
 def batch_tensors(
     samples: list[tuple[TrainVideo, np.ndarray]], augment: float = 0.0, rng: np.random.Generator | None = None
 ) -> dict[str, torch.Tensor]:
-    parts = [window_tensors(video.inputs, frames[None]) for video, frames in samples]
+    parts = [
+        with_features(window_tensors(video.inputs, frames[None]), video, frames[None]) for video, frames in samples
+    ]
     if augment > 0:
         for part in parts:
             if rng.uniform() < augment:
@@ -220,10 +301,17 @@ def batch_tensors(
     return batch
 
 
+NETWORK_KEYS = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid", "scene")
+
+
+def network_inputs(batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The network's keyword inputs from a batch (with the cached backbone features when it has them)."""
+    return {k: batch[k] for k in NETWORK_KEYS + (("features",) if "features" in batch else ())}
+
+
 def forward_batch(model: ComPoseNet, batch: dict[str, torch.Tensor]):
-    keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid", "scene")
     evidence = batch["evidence"] if model.config.evidence_features else None
-    weights, alpha, delta_unit = model(**{k: batch[k] for k in keys}, pairs=PAIRS_ABC, evidence=evidence)
+    weights, alpha, delta_unit = model(**network_inputs(batch), pairs=PAIRS_ABC, evidence=evidence)
     r_hand = hand_rotations(batch["joints_cam"], weights, PAIRS_ABC)
     r_fused = fuse_rotations(batch["r_obj"], r_hand, alpha.double())
     t_pred, delta = translations(batch["centroid"], batch["spread"], delta_unit.double())
@@ -246,7 +334,7 @@ def segment_batch(
     parts, r_obj, evidence, steps_gt = [], [], [], []
     for video, start in segments:
         windows = np.arange(start, start + frames - 2)[:, None] + np.arange(3)[None, :]
-        part = window_tensors(video.inputs, windows)
+        part = with_features(window_tensors(video.inputs, windows), video, windows)
         if augment > 0 and rng is not None and rng.uniform() < augment:
             recoloured = recolour(part["images"].reshape(-1, *part["images"].shape[2:]), rng)
             part["images"] = recoloured.reshape(part["images"].shape)
@@ -264,9 +352,8 @@ def segment_batch(
 def segment_drift(model: ComPoseNet, batch: dict[str, torch.Tensor], segments: int) -> torch.Tensor:
     """The drift loss of a ``segment_batch``: each consecutive pair fused from the window it opens (the last
     pair from the last window's second pair), chained along its segment."""
-    keys = ("images", "masks", "offsets", "joints_uv", "joints_cam", "centroid", "scene")
     evidence = batch["evidence"] if model.config.evidence_features else None
-    weights, alpha, _ = model(**{k: batch[k] for k in keys}, pairs=DRIFT_PAIRS, evidence=evidence)
+    weights, alpha, _ = model(**network_inputs(batch), pairs=DRIFT_PAIRS, evidence=evidence)
     r_hand = hand_rotations(batch["joints_cam"], weights, DRIFT_PAIRS)
     fused = fuse_rotations(batch["r_obj"], r_hand, alpha.double()).reshape(segments, -1, 2, 3, 3)
     steps = torch.cat([fused[:, :, 0], fused[:, -1:, 1]], dim=1)
@@ -297,9 +384,15 @@ def on_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
 
 
 def _same_run(saved: dict, config: TrainConfig) -> bool:
-    """Whether a saved run's config is ``config``'s, whatever device or threads either ran with."""
+    """Whether a saved run's config is ``config``'s, whatever device, threads or feature cache either ran with."""
     loose = ("device", "threads")
-    return {k: v for k, v in saved.items() if k not in loose} == config.model_dump(exclude=set(loose))
+
+    def recipe(values: dict) -> dict:
+        kept = {k: v for k, v in values.items() if k not in loose}
+        kept["data"] = {k: v for k, v in (kept.get("data") or {}).items() if k != "feature_cache"}
+        return kept
+
+    return recipe(saved) == recipe(config.model_dump())
 
 
 @torch.no_grad()
@@ -407,6 +500,14 @@ def train(
         return os.path.join(config.out, "model")
 
     videos = prepare(model_config)
+    if model.frozen_backbone:
+        if config.data.colour_augment > 0:
+            log.info(
+                "colour_augment > 0: the frozen backbone encodes each window's recoloured crops (no feature cache)"
+            )
+        else:
+            cache = config.data.feature_cache or os.path.join(config.out, "features")
+            videos = cache_frame_features(videos, model, cache, config.optim.batch_size, progress)
     train_videos, val_videos = split_videos(videos, config.data.val_videos)
     train_windows = [candidate_windows(v, config.data.max_gap) for v in train_videos]
     val_windows = [candidate_windows(v, config.data.max_gap) for v in val_videos]

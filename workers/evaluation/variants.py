@@ -7,7 +7,8 @@ a pair without any cue holds the rotation:
 
 - ``object_only``: the ICP rotation alone (alpha = 0);
 - ``hand_only``: the weighted-Procrustes rotation alone (alpha = 1);
-- ``fixed_alpha_0.5``: SLERP halfway where both cues exist, the one that exists elsewhere;
+- ``fixed_alpha_0.5``: SLERP halfway where both cues exist, the one that exists elsewhere (the object cue
+  with its blind turns filled by the hand, ``q_obj_filled_xyzw``, as the learned fusion blends it);
 - ``constant_alpha``: the same with a constant alpha chosen on a selection corpus (``compose eval --select-*``);
 - ``learned_alpha``: the fused rotations as written (the network's alpha and joint weights), chained,
   without re-anchoring or smoothing: the like-for-like comparison with the rows above;
@@ -104,6 +105,8 @@ def build_variants(pred: PredictedVideo, constant_alpha: float | None = None) ->
     if len(starts) != len(frame_index) - 1 or not np.array_equal(starts, frame_index[:-1]):
         raise ValueError("pairs.parquet must hold one row per consecutive pair of the trajectory's frames")
     q_obj = column_array(pairs, "q_obj_xyzw", (4,))
+    # the fusion baselines blend what the learned fusion blends: ICP with its blind turns filled by the hand
+    q_fusable = column_array(pairs, "q_obj_filled_xyzw", (4,)) if "q_obj_filled_xyzw" in pairs.column_names else q_obj
     q_hand = column_array(pairs, "q_hand_xyzw", (4,))
     obj_ok = pairs.column("obj_valid").to_numpy(zero_copy_only=False).astype(bool)
     hand_ok = (
@@ -115,11 +118,11 @@ def build_variants(pred: PredictedVideo, constant_alpha: float | None = None) ->
     relative = {
         "object_only": fused_steps(q_obj, obj_ok, q_hand, never, 0.0),
         "hand_only": fused_steps(q_obj, never, q_hand, hand_ok, 1.0),
-        "fixed_alpha_0.5": fused_steps(q_obj, obj_ok, q_hand, hand_ok, 0.5),
+        "fixed_alpha_0.5": fused_steps(q_fusable, obj_ok, q_hand, hand_ok, 0.5),
         "learned_alpha": column_array(pairs, "q_fused_xyzw", (4,)),
     }
     if constant_alpha is not None:
-        relative["constant_alpha"] = fused_steps(q_obj, obj_ok, q_hand, hand_ok, constant_alpha)
+        relative["constant_alpha"] = fused_steps(q_fusable, obj_ok, q_hand, hand_ok, constant_alpha)
     for name, steps in relative.items():
         out[name] = Trajectory(base.source_frame_index, _chain(base.rotations[0], steps), base.translations, base.valid)
     if pred.translation is not None:
