@@ -63,20 +63,9 @@ def test_cpu_preset_shapes_and_untrained_start():
 
 
 def test_paper_preset_runs_a_saved_random_dinov2_and_keeps_it_out_of_the_checkpoint(tmp_path):
-    from transformers import Dinov2Config, Dinov2Model
+    from helpers.models import save_tiny_dinov2
 
-    torch.manual_seed(0)
-    backbone_dir = tmp_path / "dinov2-tiny"
-    Dinov2Model(
-        Dinov2Config(
-            hidden_size=384,
-            num_hidden_layers=1,
-            num_attention_heads=6,
-            intermediate_size=96,
-            patch_size=14,
-            image_size=224,
-        )
-    ).save_pretrained(backbone_dir)
+    backbone_dir = save_tiny_dinov2(tmp_path / "dinov2-tiny")
     config = ComPoseConfig.preset_config("paper", backbone_id=str(backbone_dir), attention_pairs=1, joint_blocks=1)
     model = ComPoseNet(config)
     assert config.tokens_per_frame == 256 and config.dim == 384

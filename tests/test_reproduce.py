@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 from workers.datasets import dexycb
 
 from conftest import run_cli
+from helpers.models import save_tiny_dinov2
 
 pytestmark = [pytest.mark.slow]
 
@@ -113,23 +114,6 @@ def run_config(tmp_path: Path, subset: str, **compose) -> Path:
     return path
 
 
-def tiny_dinov2(path: Path) -> None:
-    import torch
-    from transformers import Dinov2Config, Dinov2Model
-
-    torch.manual_seed(0)
-    Dinov2Model(
-        Dinov2Config(
-            hidden_size=384,
-            num_hidden_layers=1,
-            num_attention_heads=6,
-            intermediate_size=96,
-            patch_size=14,
-            image_size=224,
-        )
-    ).save_pretrained(path)
-
-
 def test_the_reproduction_recipe_runs_from_an_official_layout_to_the_eval_table(tmp_path):
     make_dexycb(tmp_path / "dexycb")
     for subset in SEQUENCES:
@@ -154,7 +138,7 @@ def test_the_reproduction_recipe_runs_from_an_official_layout_to_the_eval_table(
     for config in runs:
         run_cli("run", str(config), "--no-progress", check=True)
 
-    tiny_dinov2(tmp_path / "dinov2-tiny")
+    save_tiny_dinov2(tmp_path / "dinov2-tiny")
     recipe = shipped("train_paper.yaml")
     assert recipe["model"]["preset"] == "paper" and recipe["optim"]["batch_size"] == 128
     recipe.update(run=[str(c) for c in runs], out=str(tmp_path / "runs" / "train"), threads=1, device="cpu")
