@@ -57,6 +57,7 @@ bench: setup
 	$(VENV)/bin/python bench/run.py
 	$(VENV)/bin/python bench/synth_generation.py
 	$(VENV)/bin/python bench/compose_inference.py
+	$(VENV)/bin/python bench/paper_training_step.py
 	$(VENV)/bin/python bench/robot_checks.py
 	$(VENV)/bin/python bench/mask_speed.py
 
