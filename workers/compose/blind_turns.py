@@ -10,7 +10,7 @@ cannot do that: a can's tilt is seen by ICP while its spin is seen only by the h
 
 With D = R_hand^T R_obj as a rotation vector d (in frame i's camera axes), the filled cue is
 ``R_hand Exp(W d)`` where ``W = V diag(w) V^T`` with V the source frame's turn axes and w_k going linearly
-from 0 at ``blind_information`` to 1 at ``visible_information`` in log10 of the axis's eigenvalue. The
+from 0 at ``BLIND_INFORMATION`` to 1 at ``VISIBLE_INFORMATION`` in log10 of the axis's eigenvalue. The
 hand rotation is the uniform-weight Procrustes one (the network's learned joint weights are not known
 before the network runs, and training and inference must see the same cue). The thresholds were chosen
 on the selection corpora (docs/method.md).
@@ -44,9 +44,8 @@ def fill_blind_turns(
     axes: np.ndarray,
 ) -> np.ndarray:
     """(P, 3, 3) object rotations with the hand's turn about each axis ICP cannot see, where ``both`` (P,)
-    cues exist (elsewhere ``r_obj`` unchanged); ``values`` (P, 3)
-    and ``axes`` (P, 3, 3) are each pair's source-frame turn information (``FrameEvidence.turn_values`` /
-    ``turn_axes``)."""
+    cues exist (elsewhere ``r_obj`` unchanged); ``values`` (P, 3) and ``axes`` (P, 3, 3) are each pair's
+    source-frame turn information (``FrameEvidence.turn_values`` / ``turn_axes``)."""
     out = np.array(r_obj, dtype=np.float64, copy=True)
     rows = np.flatnonzero(both)
     if not len(rows):

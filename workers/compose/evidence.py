@@ -76,19 +76,11 @@ class FrameEvidence:
 
 
 def rotation_observability(cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator) -> float:
-    """How well ICP can see the cloud turn about its worst axis, in [0, 1] (see ``least_visible_turn``)."""
-    return least_visible_turn(cloud, centroid, spread, rng)[0]
-
-
-def least_visible_turn(
-    cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator
-) -> tuple[float, np.ndarray]:
-    """(observability, axis): how well ICP can see the cloud turn about its least visible axis, in [0, 1]
-    (about 0.4 for a sphere or a can's spin, near 1 for a box or a mug with its handle in view), and that
-    axis (a unit vector in the cloud's frame: the camera's); from ``turn_information`` with normals from
-    12 neighbours, its smallest eigenvalue mapped as log10 from 1e-4 (0) to 1e-1 (1)."""
-    (values, axes), _ = turn_information(cloud, centroid, spread, rng)
-    return _observability(values), axes[:, 0]
+    """How well ICP can see the cloud turn about its least visible axis, in [0, 1] (about 0.4 for a sphere or
+    a can's spin, near 1 for a box or a mug with its handle in view): the smallest eigenvalue of
+    ``turn_information`` (normals from 12 neighbours) mapped as log10 from 1e-4 (0) to 1e-1 (1)."""
+    (values, _), _ = turn_information(cloud, centroid, spread, rng)
+    return _observability(values)
 
 
 def _observability(values: np.ndarray) -> float:

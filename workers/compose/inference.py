@@ -5,8 +5,8 @@ For each consecutive pair (i, i+1): R_obj by ICP (its turns about axes the cloud
 from the hand for a checkpoint trained so: ``workers.compose.blind_turns``), R_hand by weighted
 Procrustes with the averaged joint weights, R_fused = SLERP(R_obj, R_hand, alpha). Where a cue is
 missing the other is used alone (alpha is then recorded as 0 or 1); with neither the rotation is
-held. Absolute rotations chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``: without an object
-template the object frame is the first frame's camera-aligned one (the metrics align rotations at
+held. Absolute rotations chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``:
+without an object template the object frame is the first frame's camera-aligned one (the metrics align rotations at
 the first frame). Translations are ``c_i + delta_i``; frames without object points take the
 linear interpolation of their neighbours and are marked invalid.
 """
