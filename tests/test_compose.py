@@ -90,6 +90,8 @@ def test_paper_preset_runs_a_saved_random_dinov2_and_keeps_it_out_of_the_checkpo
         cached = model(**{**batch, "images": None}, pairs=PAIRS_ABC, features=features)
         for a, b in zip(model(**batch, pairs=PAIRS_ABC), cached):
             assert torch.allclose(a, b, atol=2e-3), (a, b)
+    with pytest.raises(ValueError, match="needs the crops or their backbone features"):
+        model.encode_frames(None, batch["masks"].reshape(-1, 224, 224))
 
 
 def test_missing_checkpoints_name_the_config_key(tmp_path, monkeypatch):

@@ -436,3 +436,34 @@ def test_hoi4d_converts_rigid_sequences_with_mano_hands(tmp_path):
     assert no_mano.returncode == 2 and "pass --mano" in no_mano.stderr
     with pytest.raises(FileNotFoundError, match="HOI4D release root"):
         next(hoi4d.iter_videos(str(tmp_path)))
+
+
+def test_hoi4d_and_mano_say_what_is_missing(tmp_path):
+    import shutil
+
+    from workers.datasets import hoi4d
+    from workers.datasets.mano import load_mano
+
+    root = tmp_path / "hoi4d"
+    make_hoi4d(root, tmp_path / "mano")
+    mug = root / "ZY20210800001/H1/C2/N01/S100/s01/T1"
+    with pytest.raises(FileNotFoundError, match=r"MANO_RIGHT\.pkl"):
+        load_mano(str(tmp_path))
+    with open(tmp_path / "mano" / "MANO_RIGHT.pkl", "wb") as f:
+        pickle.dump(
+            {"v_template": np.zeros((10, 3)), "J_regressor": np.zeros((16, 10)), "kintree_table": np.zeros((2, 16))}, f
+        )
+    with pytest.raises(ValueError, match="not a MANO model"):
+        load_mano(str(tmp_path / "mano"))
+    (root / "camera_params" / "ZY20210800001" / "intrin.npy").unlink()
+    with pytest.raises(FileNotFoundError, match="pass --cameras"):
+        next(hoi4d.iter_videos(str(root)))
+    shutil.rmtree(mug / "align_rgb")
+    (mug / "align_rgb").mkdir()
+    with pytest.raises(FileNotFoundError, match=r"decode image\.mp4"):
+        next(hoi4d.iter_videos(str(root), cameras=str(tmp_path)))
+    out = ("--out", str(tmp_path / "x"))
+    split = run_cli("import", "hoi4d", "--src", str(root), *out, "--split", "s3")
+    assert split.returncode == 2 and "--sequences" in split.stderr
+    foreign = run_cli("import", "ho3d", "--src", str(root), *out, "--handpose", str(root))
+    assert foreign.returncode == 2 and "are for HOI4D only" in foreign.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from workers.compose.blind_turns import filled_object_rotations
@@ -169,3 +170,5 @@ def test_without_the_hand_or_with_the_fill_off_the_object_cue_is_icps():
     no_hand = replace(inputs, hand_ok=np.array([True, False]))
     kept = filled_object_rotations(no_hand, frame_evidence(no_hand, turns=True), [(0, 1)], cues)
     assert np.allclose(kept, cues.rotations)
+    with pytest.raises(ValueError, match="needs the per-frame turn information"):
+        filled_object_rotations(inputs, frame_evidence(inputs), [(0, 1)], cues)

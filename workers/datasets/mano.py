@@ -72,6 +72,10 @@ def load_mano(folder: str, side: str = "right") -> ManoModel:
             raw = _ModelUnpickler(f, encoding="latin1").load()
     except pickle.UnpicklingError as exc:
         raise ValueError(f"{path}: cannot read this MANO model: {exc}") from None
+    required = ("v_template", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table")
+    if not isinstance(raw, dict) or (missing := [k for k in required if k not in raw]):
+        found = "not a dictionary" if not isinstance(raw, dict) else f"it lacks {', '.join(missing)}"
+        raise ValueError(f"{path}: not a MANO model ({found})")
     regressor = raw["J_regressor"]
     regressor = regressor.toarray() if hasattr(regressor, "toarray") else np.asarray(regressor)
     parents = np.asarray(raw["kintree_table"], np.int64)[0].copy()
