@@ -1,8 +1,10 @@
-"""Frames per second of the kinematic feasibility check and of the robosuite OSC replay.
+"""Frames per second of the kinematic feasibility check and of the OSC replay, against the physics floor.
 
 One smooth trajectory in front of the Panda (a 20 cm arc with a 60-degree turn), checked with the
-grasp search off and on; the replay streams the same targets to robosuite's OSC_POSE controller.
-The kinematic check should cost far less per frame than the tracking. Prints a Markdown table and
+grasp search off and on; the replay streams the same targets to the OSC_POSE controller, once through
+the project's own stepping (``workers.robot.osc``, what the feasibility stage runs) and once through
+robosuite's ``env.step`` (the baseline, same law, same scene). The floor is MuJoCo's physics alone for
+the same simulated time (the control steps' sub-steps, no controller). Prints a Markdown table and
 writes ``bench/results/robot_checks.json``.
 
     .venv/bin/python bench/robot_checks.py [--frames 240] [--fps 30]
@@ -65,10 +67,16 @@ def main() -> None:
         FeasibilityParams(dynamic=False),
     )
     kinematic_s = time.perf_counter() - started
-    started = time.perf_counter()
     times = np.arange(args.frames) / args.fps
-    tracked = replay(env, ik.q[0], times, *control_targets(kin, ik.q, times, times, args.fps), 1.0)
+    targets = control_targets(kin, ik.q, times, times, args.fps)
+    replay(env, ik.q[0], times[:8], targets[0][:8], targets[1][:8], targets[2][:8], 1.0)  # warm-up: the compiled law
+    started = time.perf_counter()
+    tracked = replay(env, ik.q[0], times, *targets, 1.0)
     replay_s = time.perf_counter() - started
+    started = time.perf_counter()
+    robosuite_replay(env, ik.q[0], targets[1], targets[2])
+    robosuite_s = time.perf_counter() - started
+    floor_s = physics_floor(env, ik.q[0], len(targets[0]))
     started = time.perf_counter()
     retime(ik.q, np.arange(args.frames) / args.fps, VELOCITY_LIMITS, ACCELERATION_LIMITS)
     retime_s = time.perf_counter() - started
@@ -77,7 +85,9 @@ def main() -> None:
         "IK only (DLS, warm-started)": ik_s,
         "kinematic check, grasp given (IK, limits, collisions, rates)": fixed_s,
         "kinematic check with grasp search (24 candidates)": kinematic_s,
-        "robosuite OSC_POSE replay (control at the video rate)": replay_s,
+        "OSC_POSE replay, own stepping (control at the video rate)": replay_s,
+        "OSC_POSE replay through robosuite's env.step (baseline)": robosuite_s,
+        "physics floor (MuJoCo steps alone, same simulated time)": floor_s,
         "retiming to the joint limits (toppra)": retime_s,
     }
     print(f"Robot checks, {args.frames} frames at {args.fps:g} fps (one trajectory)\n")
@@ -90,10 +100,41 @@ def main() -> None:
         f"({'; '.join(report.reasons) or 'no reasons'}); "
         f"mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm"
     )
+    print(
+        f"replay: own {replay_s / floor_s:.1f}x the physics floor, robosuite's {robosuite_s / floor_s:.1f}x "
+        f"({robosuite_s / replay_s:.1f}x slower); feasibility (kinematic check, grasp given, plus the replay) "
+        f"{(fixed_s + replay_s) / floor_s:.1f}x the floor, "
+        f"{(kinematic_s + replay_s) / floor_s:.1f}x with the grasp search"
+    )
     os.makedirs("bench/results", exist_ok=True)
     with open("bench/results/robot_checks.json", "w") as f:
         json.dump({"frames": args.frames, "fps": args.fps, "seconds": rows}, f, indent=2)
     env.close()
+
+
+def robosuite_replay(env, q0: np.ndarray, positions: np.ndarray, rotations: np.ndarray) -> None:
+    """The baseline: the same targets through robosuite's own ``env.step`` (OSC_POSE, absolute, base frame)."""
+    from workers.robot.panda import seeded_scene
+
+    with seeded_scene():
+        env.reset()
+    env.robots[0].set_robot_joint_positions(q0)
+    rotvecs = Rotation.from_matrix(rotations).as_rotvec()
+    for position, rotvec in zip(positions, rotvecs):
+        env.step(np.concatenate([position, rotvec, [1.0]]))
+
+
+def physics_floor(env, q0: np.ndarray, control_steps: int) -> float:
+    """Seconds of MuJoCo's physics alone (``mj_step``, no controller) for ``control_steps`` control steps."""
+    import mujoco
+
+    env.robots[0].set_robot_joint_positions(q0)
+    model, data = env.sim.model._model, env.sim.data._data
+    substeps = int(env.control_timestep / env.model_timestep)
+    started = time.perf_counter()
+    for _ in range(control_steps * substeps):
+        mujoco.mj_step(model, data)
+    return time.perf_counter() - started
 
 
 if __name__ == "__main__":

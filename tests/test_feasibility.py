@@ -147,3 +147,50 @@ def test_frame_times_that_do_not_increase_fail_the_video_with_where():
         ) as error:
             check_increasing("clip", np.arange(4), np.array(bad))
         assert error.value.code == "bad_timestamps"
+
+
+def test_the_replay_controller_moves_the_panda_as_robosuites_osc_pose_does(scene):
+    """The OSC law the replay steps itself (``workers.robot.osc``) against robosuite's own ``env.step`` with
+    the same absolute base-frame targets, from the same rest posture: the same motion, to rounding. (robosuite
+    computes the first sub-step after ``set_robot_joint_positions`` from the state its controller saw before
+    it; marking that state stale makes both start from the posture they were given.)"""
+    from workers.robot.osc import PandaOSC
+    from workers.robot.panda import EEF_SITE, seeded_scene
+
+    kin, env_for = scene
+    env = env_for(FPS)
+    data = env.sim.data._data
+    site = env.sim.model._model.site(EEF_SITE).id
+    kin.set(kin.home)
+    start_pos, start_rot = kin.eef_in_base()
+    s = np.linspace(0.0, 1.0, 30)
+    positions = start_pos + np.stack([0.12 * np.sin(np.pi * s), 0.08 * s, -0.08 * s], axis=1)
+    rotations = Rotation.from_rotvec(np.outer(np.radians(40.0) * s, [0.0, 0.6, 0.8])).as_matrix() @ start_rot
+    gripper = np.where(s < 0.5, 1.0, -1.0)
+
+    def robosuite_path():
+        with seeded_scene():
+            env.reset()
+        env.robots[0].set_robot_joint_positions(kin.home)
+        env.robots[0].part_controllers["right"].new_update = True
+        path = []
+        for k in range(len(s)):
+            env.step(np.concatenate([positions[k], Rotation.from_matrix(rotations[k]).as_rotvec(), [gripper[k]]]))
+            path.append(np.concatenate([data.site_xpos[site], data.qpos[:9]]))
+        return np.array(path)
+
+    def own_path():
+        with seeded_scene():
+            env.reset()
+        controller = PandaOSC(env)
+        controller.reset(kin.home)
+        path = []
+        for k in range(len(s)):
+            controller.step(positions[k], rotations[k], gripper[k])
+            path.append(np.concatenate([data.site_xpos[site], data.qpos[:9]]))
+        return np.array(path)
+
+    reference, own = robosuite_path(), own_path()
+    assert np.abs(reference[-1, :3] - reference[0, :3]).max() > 0.05  # the arm did move
+    np.testing.assert_allclose(own[:, :10], reference[:, :10], atol=1e-9)  # end effector and arm joints
+    np.testing.assert_allclose(own[:, 10:], reference[:, 10:], atol=1e-5)  # the fingers (contact, closing, opening)

@@ -1,6 +1,7 @@
-"""Dynamic check: stream end-effector targets to robosuite's OSC_POSE controller (absolute targets in
-the base frame, one per control step along the retimed joint path) and record the tracking error:
-per frame, the largest error of the control steps nearest to it."""
+"""Dynamic check: stream end-effector targets to the Panda's OSC_POSE controller in robosuite's scene
+(absolute targets in the base frame, one per control step along the retimed joint path; the law is
+``workers.robot.osc``, robosuite's OSC_POSE stepped on the scene's MuJoCo model) and record the tracking
+error: per frame, the largest error of the control steps nearest to it."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from pipeline import progress
+from workers.robot.osc import PandaOSC
 from workers.robot.panda import EEF_SITE, PandaKinematics, seeded_scene
 
 
@@ -64,21 +66,22 @@ def replay(
     positions ``q0``; errors per frame of robot time ``times_s``."""
     with seeded_scene():
         env.reset()
-    env.robots[0].set_robot_joint_positions(q0)
-    env.sim.forward()
+    controller = PandaOSC(env)
+    controller.reset(q0)
     model, data = env.sim.model._model, env.sim.data._data
     site = model.site(EEF_SITE).id
     base = model.body("robot0_base").id
     base_pos, base_rot = data.xpos[base].copy(), data.xmat[base].reshape(3, 3).copy()
-    rotvecs = Rotation.from_matrix(rotations).as_rotvec()
     count = len(ticks_s)
-    pos_err, rot_err = np.zeros(count), np.zeros(count)
+    reached_pos, reached_rot = np.zeros((count, 3)), np.zeros((count, 3, 3))
     for k in progress.track(range(count), unit="steps"):
-        env.step(np.concatenate([positions[k], rotvecs[k], [gripper]]))
-        p = base_rot.T @ (data.site_xpos[site] - base_pos)
-        r = base_rot.T @ data.site_xmat[site].reshape(3, 3)
-        pos_err[k] = np.linalg.norm(p - positions[k])
-        rot_err[k] = np.linalg.norm(Rotation.from_matrix(rotations[k] @ r.T).as_rotvec())
+        controller.step(positions[k], rotations[k], gripper)
+        reached_pos[k] = data.site_xpos[site]
+        reached_rot[k] = data.site_xmat[site].reshape(3, 3)
+    pos_err = np.linalg.norm((reached_pos - base_pos) @ base_rot - positions, axis=1)
+    rot_err = np.linalg.norm(
+        Rotation.from_matrix(rotations @ reached_rot.transpose(0, 2, 1) @ base_rot).as_rotvec(), axis=1
+    )
     # Each control step belongs to the frame nearest in time; a frame without one takes its nearest step's.
     owner = np.searchsorted((times_s[1:] + times_s[:-1]) / 2.0, ticks_s)
     frame_pos = np.full(len(times_s), -np.inf)
