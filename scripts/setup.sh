@@ -23,6 +23,6 @@ fi
 .venv/bin/uv pip sync --quiet --compile-bytecode --python .venv/bin/python requirements.lock
 .venv/bin/uv pip install --quiet --python .venv/bin/python --no-deps --no-build-isolation --reinstall-package compose-pipeline -e .
 rm -rf compose_pipeline.egg-info  # a build by-product; the installed metadata is the one that counts
-.venv/bin/python -c "from workers.robot.osc import warm; warm()"  # the robot replay's compiled OSC law, cached
+.venv/bin/python -c "from workers.robot import ik, osc; ik.warm(); osc.warm()"  # the robot checks' compiled kernels, cached
 touch .venv/.installed
 echo "setup: done (.venv)"

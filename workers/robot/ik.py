@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
-from scipy.spatial.transform import Rotation
 
+from workers.robot.kernels import dot, rotation_vector, spd_solve
 from workers.robot.panda import PandaKinematics
 
 
@@ -28,39 +29,80 @@ class IKResult:
     manipulability: np.ndarray  # (T,) sqrt(det(J J^T))
 
 
-def rotation_vector(m: np.ndarray) -> np.ndarray:
-    """Axis-angle of a rotation matrix; closed form (the IK loop calls this thousands of times a video)."""
-    cos = min(1.0, max(-1.0, (m[0, 0] + m[1, 1] + m[2, 2] - 1.0) / 2.0))
-    axis = np.array([m[2, 1] - m[1, 2], m[0, 2] - m[2, 0], m[1, 0] - m[0, 1]])
-    angle = float(np.arccos(cos))
-    if angle < 1e-6:
-        return axis / 2.0
-    if angle > np.pi - 1e-3:
-        return Rotation.from_matrix(m).as_rotvec()
-    return axis * (angle / (2.0 * np.sin(angle)))
+@numba.njit(cache=True)
+def base_pose_error(
+    site_pos: np.ndarray,
+    site_rot: np.ndarray,
+    base_pos: np.ndarray,
+    base_rot: np.ndarray,
+    position: np.ndarray,
+    rotation: np.ndarray,
+) -> np.ndarray:
+    """(6,) error of the end effector's world pose (``site_pos``, ``site_rot``) against a target in the
+    base frame: the position difference, then the rotation vector of ``rotation current^T``."""
+    base_t = base_rot.T.copy()
+    current_p = dot(base_t, (site_pos - base_pos).reshape(3, 1))[:, 0]
+    current_r = dot(base_t, site_rot)
+    error = np.empty(6)
+    error[:3] = position - current_p
+    error[3:] = rotation_vector(dot(rotation, current_r.T.copy()))
+    return error
+
+
+@numba.njit(cache=True)
+def dls_step(
+    jacp: np.ndarray,
+    jacr: np.ndarray,
+    dofs: np.ndarray,
+    base_rot: np.ndarray,
+    error: np.ndarray,
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    damping: float,
+    max_step: float,
+) -> np.ndarray:
+    """One damped least-squares step ``J^T (J J^T + damping^2 I)^-1 error`` from ``q`` (the world-frame
+    Jacobian rows of MuJoCo cut to the arm's ``dofs`` and turned into the base frame), its largest
+    joint change capped at ``max_step``, clipped to the joint limits."""
+    base_t = base_rot.T.copy()
+    jac = np.empty((6, len(dofs)))
+    jac[:3] = dot(base_t, jacp[:, dofs])
+    jac[3:] = dot(base_t, jacr[:, dofs])
+    system = dot(jac, jac.T.copy())
+    for i in range(6):
+        system[i, i] += damping * damping
+    step = dot(jac.T.copy(), spd_solve(system, error.reshape(6, 1)))[:, 0]
+    largest = np.abs(step).max()
+    if largest > max_step:
+        step *= max_step / largest
+    return np.minimum(np.maximum(q + step, lower), upper)
 
 
 def pose_error(kin: PandaKinematics, position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
-    current_p, current_r = kin.eef_in_base()
-    return np.concatenate([position - current_p, rotation_vector(rotation @ current_r.T)])
+    """The end effector's pose error (at the last ``kin.set``) against a base-frame target."""
+    site = kin.site
+    return base_pose_error(
+        kin.data.site_xpos[site], kin.data.site_xmat[site].reshape(3, 3), kin.base_pos, kin.base_rot, position, rotation
+    )
 
 
 def solve_frame(
     kin: PandaKinematics, q: np.ndarray, position: np.ndarray, rotation: np.ndarray, iterations: int, p: IKParams
 ) -> np.ndarray:
+    import mujoco
+
+    model, data = kin.model, kin.data
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    dofs = np.asarray(kin.dof_address, np.int64)
     q = q.copy()
-    eye = np.eye(6) * p.damping**2
     for _ in range(iterations):
         kin.set(q)
         error = pose_error(kin, position, rotation)
         if np.linalg.norm(error[:3]) < p.position_tolerance_m and np.linalg.norm(error[3:]) < p.rotation_tolerance_rad:
             break
-        jac = kin.jacobian_base()
-        step = jac.T @ np.linalg.solve(jac @ jac.T + eye, error)
-        largest = np.abs(step).max()
-        if largest > p.max_step_rad:
-            step *= p.max_step_rad / largest
-        q = np.clip(q + step, kin.lower, kin.upper)
+        mujoco.mj_jacSite(model, data, jacp, jacr, kin.site)
+        q = dls_step(jacp, jacr, dofs, kin.base_rot, error, q, kin.lower, kin.upper, p.damping, p.max_step_rad)
     return q
 
 
@@ -92,3 +134,13 @@ def solve_trajectory(
         pos_res[t], rot_res[t] = np.linalg.norm(error[:3]), np.linalg.norm(error[3:])
         manip[t] = float(np.sqrt(max(0.0, np.linalg.det(jac @ jac.T))))
     return IKResult(q, pos_res, rot_res, manip)
+
+
+def warm() -> None:
+    """Compile the IK's kernels (or load them from numba's cache) with the argument types the IK passes;
+    ``make setup`` calls it."""
+    eye, vector = np.eye(3), np.zeros(3)
+    base_pose_error(vector, eye, vector, eye, vector, eye)
+    dls_step(
+        np.ones((3, 9)), np.ones((3, 9)), np.arange(7), eye, np.ones(6), np.zeros(7), -np.ones(7), np.ones(7), 0.05, 0.2
+    )

@@ -20,52 +20,10 @@ import numba
 import numpy as np
 
 from workers.mujoco_gl import import_mujoco
+from workers.robot.kernels import dot, spd_solve
 
 NULLSPACE_KP = 10.0
 """Stiffness of the null-space pull towards the reset posture (robosuite's default)."""
-
-
-@numba.njit(cache=True)
-def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a b`` for small 2-D arrays, in plain loops (numba's BLAS-backed ``@`` costs seconds to compile
-    and more per call than it saves at these sizes)."""
-    out = np.zeros((a.shape[0], b.shape[1]))
-    for i in range(a.shape[0]):
-        for k in range(a.shape[1]):
-            for j in range(b.shape[1]):
-                out[i, j] += a[i, k] * b[k, j]
-    return out
-
-
-@numba.njit(cache=True)
-def spd_solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a^-1 b`` for a symmetric positive-definite ``a`` (n x n) and ``b`` (n x k), by Cholesky: the
-    inertias here are 3x3 to 7x7, where LAPACK's call overhead is most of the cost (and numba's LAPACK
-    bindings take seconds to compile)."""
-    n = a.shape[0]
-    low = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            total = a[i, j]
-            for k in range(j):
-                total -= low[i, k] * low[j, k]
-            if i == j:
-                low[i, i] = np.sqrt(max(total, 1e-300))
-            else:
-                low[i, j] = total / low[j, j]
-    x = b.copy()
-    for c in range(x.shape[1]):
-        for i in range(n):  # forward: L y = b
-            total = x[i, c]
-            for k in range(i):
-                total -= low[i, k] * x[k, c]
-            x[i, c] = total / low[i, i]
-        for i in range(n - 1, -1, -1):  # back: L^T x = y
-            total = x[i, c]
-            for k in range(i + 1, n):
-                total -= low[k, i] * x[k, c]
-            x[i, c] = total / low[i, i]
-    return x
 
 
 @numba.njit(cache=True)

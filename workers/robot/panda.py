@@ -118,6 +118,11 @@ class PandaKinematics:
     table_geom: int
     home: np.ndarray
 
+    def __post_init__(self) -> None:
+        ngeom = self.model.ngeom  # type: ignore[attr-defined]
+        self._robot_geom, self._arm_geom = np.zeros(ngeom, bool), np.zeros(ngeom, bool)
+        self._robot_geom[self.robot_geoms], self._arm_geom[self.arm_geoms] = True, True
+
     @classmethod
     def from_env(cls, env) -> PandaKinematics:
         import mujoco
@@ -183,16 +188,12 @@ class PandaKinematics:
         import mujoco
 
         self.data.qpos[self.qpos_address] = q
-        mujoco.mj_fwdPosition(self.model, self.data)
-        robot = set(self.robot_geoms.tolist())
-        arm = set(self.arm_geoms.tolist())
-        self_hit = table_hit = False
-        for contact in self.data.contact[: self.data.ncon]:
-            a, b = int(contact.geom1), int(contact.geom2)
-            if contact.dist > 0:
-                continue
-            if a in robot and b in robot and (a in arm or b in arm):
-                self_hit = True
-            elif (a in robot and b == self.table_geom) or (b in robot and a == self.table_geom):
-                table_hit = True
+        mujoco.mj_kinematics(self.model, self.data)  # poses, then contacts: all that collision needs
+        mujoco.mj_collision(self.model, self.data)
+        contacts = self.data.contact
+        touching = contacts.dist <= 0
+        a, b = contacts.geom1[touching], contacts.geom2[touching]
+        robot, arm = self._robot_geom, self._arm_geom
+        self_hit = bool((robot[a] & robot[b] & (arm[a] | arm[b])).any())
+        table_hit = bool(((robot[a] & (b == self.table_geom)) | (robot[b] & (a == self.table_geom))).any())
         return self_hit, table_hit
