@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import csv
 import os
+import socket
 import subprocess
 import sys
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -80,3 +82,37 @@ PERCEPTION_STAGES = {
     "pointmap": {"backend": {"name": "synthetic"}},
     "hands": {"backend": {"name": "synthetic"}},
 }
+
+
+CREDENTIALS = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1"}
+
+
+@pytest.fixture
+def s3_store(monkeypatch):
+    """A bucket ``compose`` on moto's S3 server on loopback, its credentials in the environment; yields the
+    store URL (``s3://compose/store?...``) and a filesystem on the server."""
+    import pyarrow.fs as pafs
+    from moto.server import ThreadedMotoServer
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port)
+    server.start()
+    for key, value in CREDENTIALS.items():
+        monkeypatch.setenv(key, value)
+    fs = pafs.S3FileSystem(
+        endpoint_override=f"127.0.0.1:{port}",
+        scheme="http",
+        region="us-east-1",
+        access_key="testing",
+        secret_key="testing",
+        allow_bucket_creation=True,
+    )
+    fs.create_dir("compose")
+    try:
+        yield f"s3://compose/store?endpoint_override=127.0.0.1:{port}&scheme=http&region=us-east-1", fs
+    finally:
+        # moto keeps its buckets in process memory, shared by every server it starts: empty them for the next test
+        urllib.request.urlopen(urllib.request.Request(f"http://127.0.0.1:{port}/moto-api/reset", method="POST"))
+        server.stop()

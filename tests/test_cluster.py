@@ -1,4 +1,5 @@
-"""A real local Ray cluster: `ray start --head` on 127.0.0.1, `compose submit`, artifacts, `ray stop`."""
+"""A real local Ray cluster: `ray start --head` on 127.0.0.1, `compose submit`, artifacts, `ray stop`; a
+second node (another raylet on this machine) killed mid-run with the store on an S3 server on loopback."""
 
 from __future__ import annotations
 
@@ -9,12 +10,14 @@ import socket
 import subprocess
 import sys
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
 import pytest
 
-from conftest import run_cli, write_config, write_manifest
+from conftest import TESTS_DIR, run_cli, write_config, write_manifest
+from helpers.plugin_stages import read_calls
 
 pytestmark = [pytest.mark.ray, pytest.mark.slow]
 
@@ -114,9 +117,15 @@ def cluster_logs(temp_dir: str, lines: int = 30) -> str:
 
 
 @contextlib.contextmanager
-def head_node():
-    """A fresh single-node cluster; yields (Jobs address, temp dir) and stops it afterwards."""
-    env = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}", "RAY_USAGE_STATS_ENABLED": "0"}
+def head_node(extra_env: dict[str, str] | None = None, ports_out: dict | None = None):
+    """A fresh single-node cluster; yields (Jobs address, temp dir) and stops it afterwards (every node of it).
+    ``extra_env`` reaches its workers; ``ports_out`` receives the head's ports."""
+    env = {
+        **os.environ,
+        "PATH": f"{BIN}{os.pathsep}{os.environ['PATH']}",
+        "RAY_USAGE_STATS_ENABLED": "0",
+        **(extra_env or {}),
+    }
     # Ray's token authentication is on by default: `ray start` needs the token that a bare ray.init()
     # would have created (~/.ray/auth_token), so make it first, as a user starting a cluster does.
     subprocess.run([str(BIN / "ray"), "get-auth-token", "--generate"], env=env, capture_output=True, check=True)
@@ -124,6 +133,8 @@ def head_node():
     temp_dir = tempfile.mkdtemp(prefix="ray-", dir="/tmp")
     try:
         ports = start_head(env, temp_dir)
+        if ports_out is not None:
+            ports_out.update(ports, env=env)
         yield f"http://127.0.0.1:{ports['--dashboard-port']}", temp_dir
     finally:
         subprocess.run([str(BIN / "ray"), "stop", "--force"], env=env, capture_output=True, timeout=120)
@@ -173,3 +184,83 @@ def test_submit_runs_the_job_on_the_cluster(small_corpus, tmp_path):
         "did not succeed: JOB_ENTRYPOINT_COMMAND_ERROR: Job entrypoint command failed with exit code 1" in failed.stderr
     )
     assert "FAILED decode clip" in failed.stdout
+
+
+NODE_PORT_FLAGS = (
+    "--node-manager-port",
+    "--object-manager-port",
+    "--runtime-env-agent-port",
+    "--metrics-export-port",
+    "--dashboard-agent-listen-port",
+    "--dashboard-agent-grpc-port",
+)
+
+
+def start_worker_node(head: dict, num_cpus: int) -> int:
+    """``ray start --address HEAD`` on loopback: a second raylet on this machine, with ports of its own;
+    returns its node manager port (which names its raylet process)."""
+    ports = dict(zip(NODE_PORT_FLAGS, free_ports(len(NODE_PORT_FLAGS))))
+    worker_low = worker_range_start(set(ports.values()) | {v for v in head.values() if isinstance(v, int)}, 7919)
+    args = [str(BIN / "ray"), "start", "--address", f"127.0.0.1:{head['--port']}", "--node-ip-address", "127.0.0.1"]
+    args += ["--num-cpus", str(num_cpus), "--disable-usage-stats"]
+    args += ["--min-worker-port", str(worker_low), "--max-worker-port", str(worker_low + WORKER_PORTS)]
+    args += [part for flag, port in ports.items() for part in (flag, str(port))]
+    result = subprocess.run(args, env=head["env"], capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-4000:]
+    return ports["--node-manager-port"]
+
+
+def kill_node(node_manager_port: int) -> int:
+    """SIGKILL the raylet serving ``node_manager_port`` and every process under it (its workers and actors), as
+    a machine that dies would; returns how many processes were killed."""
+    import psutil
+
+    raylets = [
+        p
+        for p in psutil.process_iter(["name", "cmdline"])
+        if "raylet" in (p.info["name"] or "")
+        and f"--node_manager_port={node_manager_port}" in (p.info["cmdline"] or [])
+    ]
+    assert len(raylets) == 1, f"expected one raylet on node manager port {node_manager_port}, found {len(raylets)}"
+    victims = [raylets[0], *raylets[0].children(recursive=True)]
+    for process in victims:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            process.kill()
+    return len(victims)
+
+
+def test_a_worker_node_killed_mid_run_loses_nothing_on_s3(s3_store, small_corpus, tmp_path):
+    """Two raylets (a 1-CPU head, a 2-CPU worker node), the store on moto's S3 server on loopback, six videos
+    through a slow stage; the worker node is killed while its workers are inside that stage. The run completes
+    on the head: every video finished exactly once, the killed ones run again, nothing partial is left."""
+    import pyarrow.fs as pafs
+
+    store, fs = s3_store
+    rows = [{"uri": str(small_corpus.parent / f"clip{i % 3}.mp4"), "video_id": f"v{i}"} for i in range(6)]
+    corpus = write_manifest(tmp_path / "manifest.csv", rows)
+    calls = tmp_path / "calls"
+    calls.mkdir()
+    stages = {"decode": {}, "tally": {"calls_dir": str(calls), "sleep_s": 4.0}}
+    config = write_config(tmp_path / "run.yaml", corpus, stages, store=store, plugins=["helpers.plugin_stages"])
+    head: dict = {}
+    with head_node({"PYTHONPATH": str(TESTS_DIR)}, head):  # the S3 credentials are in the environment
+        node = start_worker_node(head, num_cpus=2)
+        driver = subprocess.Popen(
+            [str(BIN / "compose"), "run", str(config), "--address", f"127.0.0.1:{head['--port']}", "--no-progress"],
+            env=head["env"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 240
+        while len(read_calls(calls)) < 3 and time.monotonic() < deadline and driver.poll() is None:
+            time.sleep(0.1)
+        started = len(read_calls(calls))
+        killed = kill_node(node)
+        output, _ = driver.communicate(timeout=300)
+    listing = fs.get_file_info(pafs.FileSelector("compose/store/tally", recursive=True, allow_not_found=True))
+    assert started >= 3 and killed >= 2, (started, killed, output)
+    assert driver.returncode == 0, output
+    finished = sorted(i.path.split("/")[3] for i in listing if i.base_name == "_COMPLETE.json")
+    assert finished == [f"v{i}" for i in range(6)], output
+    assert not [i.path for i in listing if ".tmp-" in i.base_name], "no partial artifact is visible"
+    tally_calls = [v for s, v in read_calls(calls) if s == "tally"]
+    assert sorted(set(tally_calls)) == [f"v{i}" for i in range(6)]
+    assert len(tally_calls) > 6, f"the videos in flight on the killed node ran again: {tally_calls}"

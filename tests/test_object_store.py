@@ -2,42 +2,12 @@
 
 from __future__ import annotations
 
-import socket
-
 import pyarrow.fs as pafs
-import pytest
 
-from conftest import run_cli, write_config
+from conftest import CREDENTIALS, run_cli, write_config
 from helpers.plugin_stages import read_calls
 
 STAGES = {"decode": {}, "tally": {}, "tally_summary": {}}
-CREDENTIALS = {"AWS_ACCESS_KEY_ID": "testing", "AWS_SECRET_ACCESS_KEY": "testing", "AWS_DEFAULT_REGION": "us-east-1"}
-
-
-@pytest.fixture
-def s3_store(monkeypatch):
-    from moto.server import ThreadedMotoServer
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=port)
-    server.start()
-    for key, value in CREDENTIALS.items():
-        monkeypatch.setenv(key, value)
-    fs = pafs.S3FileSystem(
-        endpoint_override=f"127.0.0.1:{port}",
-        scheme="http",
-        region="us-east-1",
-        access_key="testing",
-        secret_key="testing",
-        allow_bucket_creation=True,
-    )
-    fs.create_dir("compose")
-    try:
-        yield f"s3://compose/store?endpoint_override=127.0.0.1:{port}&scheme=http&region=us-east-1", fs
-    finally:
-        server.stop()
 
 
 def records(fs, stage: str, name: str = "_COMPLETE.json") -> list[str]:
