@@ -50,6 +50,14 @@ def base_pose_error(
 
 
 @numba.njit(cache=True)
+def within(error: np.ndarray, position_tolerance: float, rotation_tolerance: float) -> bool:
+    """Whether a pose error (position, rotation vector) is inside both tolerances."""
+    return bool(
+        np.sqrt((error[:3] ** 2).sum()) < position_tolerance and np.sqrt((error[3:] ** 2).sum()) < rotation_tolerance
+    )
+
+
+@numba.njit(cache=True)
 def dls_step(
     jacp: np.ndarray,
     jacr: np.ndarray,
@@ -99,7 +107,7 @@ def solve_frame(
     for _ in range(iterations):
         kin.set(q)
         error = pose_error(kin, position, rotation)
-        if np.linalg.norm(error[:3]) < p.position_tolerance_m and np.linalg.norm(error[3:]) < p.rotation_tolerance_rad:
+        if within(error, p.position_tolerance_m, p.rotation_tolerance_rad):
             break
         mujoco.mj_jacSite(model, data, jacp, jacr, kin.site)
         q = dls_step(jacp, jacr, dofs, kin.base_rot, error, q, kin.lower, kin.upper, p.damping, p.max_step_rad)
@@ -140,7 +148,7 @@ def warm() -> None:
     """Compile the IK's kernels (or load them from numba's cache) with the argument types the IK passes;
     ``make setup`` calls it."""
     eye, vector = np.eye(3), np.zeros(3)
-    base_pose_error(vector, eye, vector, eye, vector, eye)
+    within(base_pose_error(vector, eye, vector, eye, vector, eye), 5e-4, 5e-3)
     dls_step(
         np.ones((3, 9)), np.ones((3, 9)), np.arange(7), eye, np.ones(6), np.zeros(7), -np.ones(7), np.ones(7), 0.05, 0.2
     )
