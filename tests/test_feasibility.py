@@ -194,3 +194,20 @@ def test_the_replay_controller_moves_the_panda_as_robosuites_osc_pose_does(scene
     assert np.abs(reference[-1, :3] - reference[0, :3]).max() > 0.05  # the arm did move
     np.testing.assert_allclose(own[:, :10], reference[:, :10], atol=1e-9)  # end effector and arm joints
     np.testing.assert_allclose(own[:, 10:], reference[:, 10:], atol=1e-5)  # the fingers (contact, closing, opening)
+
+
+def test_the_compiled_rotation_vector_matches_scipy_up_to_a_half_turn():
+    """The IK's closed-form axis-angle (``workers.robot.kernels.rotation_vector``) against scipy, on random
+    axes at random angles, at tiny ones and within 2e-3 of a half turn (where it reads the axis off the
+    symmetric part)."""
+    from workers.robot.kernels import rotation_vector
+
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(600, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate(
+        [rng.uniform(0.0, np.pi, 200), rng.uniform(0.0, 1e-6, 200), np.pi - rng.uniform(0.0, 2e-3, 200)]
+    )
+    for rotvec in axes * angles[:, None]:
+        matrix = Rotation.from_rotvec(rotvec).as_matrix()
+        np.testing.assert_allclose(rotation_vector(matrix), Rotation.from_matrix(matrix).as_rotvec(), atol=1e-8)
