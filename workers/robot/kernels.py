@@ -2,7 +2,8 @@
 
 The IK and the OSC law work on 3x3 to 7x7 matrices thousands of times a video, where numpy's and
 LAPACK's per-call overhead is most of the cost and numba's BLAS / LAPACK bindings take seconds to
-compile; these are plain loops. ``warm`` compiles everything the robot checks use (``make setup``).
+compile; these are plain loops. ``workers.robot.ik.warm`` and ``workers.robot.osc.warm`` compile them and
+their callers once (``make setup``); numba keeps the machine code beside the modules.
 """
 
 from __future__ import annotations

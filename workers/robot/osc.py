@@ -6,8 +6,8 @@ position and orientation decoupled through their own operational-space inertias,
 compensation, a joint-space pull towards the reset posture in the null space, torques clipped to the
 actuators' ranges, and the gripper's binary open / close command ramped over five control steps).
 robosuite's ``env.step`` runs that law through several layers of Python objects at every physics
-sub-step, about 9x the cost of the physics itself; here it is one numba-compiled function on MuJoCo's
-arrays, about 1.5x (``bench/robot_checks.py``).
+sub-step, 8-10x the cost of the physics itself; here it is one numba-compiled function on MuJoCo's
+arrays, 1.0-1.4x (``bench/robot_checks.py``).
 
 It reads its gains, joint and actuator indices, reference posture and sub-step count from the robosuite
 environment, so it is the same controller on the same scene; ``tests/test_feasibility.py`` checks that
