@@ -1,8 +1,9 @@
 """The project's benchmark: where the time goes, how cost grows, and how close we are to the floor.
 
 Every figure that matters is a ratio of two runs made here, in the same invocation, on the same
-synthetic corpus (320x240 clips through decode and the synthetic perception backends; compose and the
-robot checks have benchmarks of their own), so a noisy machine shifts both sides:
+synthetic corpus (320x240 clips through the whole per-video chain: decode, the synthetic perception
+backends, ComPose with the shipped checkpoint, anchoring and the robot checks; ``compose_inference.py``
+and ``robot_checks.py`` take the last two apart), so a noisy machine shifts both sides:
 
 - per stage: frames per second, seconds per video, peak resident memory (each stage in a fresh process);
 - the floor: PyAV decode of every frame the pipeline uses; end-to-end time over the floor, per executor;
@@ -36,8 +37,17 @@ import yaml
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SYNTHETIC = {"backend": {"name": "synthetic"}}
-STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": SYNTHETIC, "hands": SYNTHETIC, "catalog": {}}
-VIDEO_STAGES = ["decode", "hands", "mask", "pointmap"]
+STAGES = {
+    "decode": {},
+    "mask": SYNTHETIC,
+    "pointmap": SYNTHETIC,
+    "hands": SYNTHETIC,
+    "catalog": {},
+    "compose": {},
+    "anchor": {},
+    "feasibility": {},
+}
+VIDEO_STAGES = ["decode", "hands", "mask", "pointmap", "compose", "anchor", "feasibility"]
 SIZE = (320, 240)
 
 
