@@ -74,7 +74,8 @@ class _Worker:
         self.runner = StageRunner(Plan(config, videos=[]), force, self._report if progress is not None else None)
 
     def _report(self, event: ProgressEvent) -> None:
-        self.last_report = self.progress_actor.record.remote(asdict(event))
+        if self.progress_actor is not None:
+            self.last_report = self.progress_actor.record.remote(asdict(event))
 
     def process_row(self, row: dict[str, Any]) -> dict[str, Any]:
         import ray
@@ -85,7 +86,11 @@ class _Worker:
         outcomes.extend(asdict(o) for o in self.runner.run_video(video, keys, self.stages))
         if self.last_report is not None:
             # One caller's calls run in order: once the last has run, the driver can drain all of this video's.
-            ray.get(self.last_report)
+            try:
+                ray.get(self.last_report)
+            except ray.exceptions.RayActorError as error:  # progress must never fail a video: go on without it
+                log.debug("progress events are no longer collected: %s", error)
+                self.progress_actor = None
             self.last_report = None
         return {
             "video_id": row["video_id"],
@@ -195,6 +200,7 @@ class RayExecutor(Executor):
 
     def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:
         import ray.data
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         if not videos:  # all cached: no Ray at all
             return
@@ -209,7 +215,11 @@ class RayExecutor(Executor):
             {"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in videos
         ]
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
-        actor = ray.remote(num_cpus=0)(ProgressActor).remote() if runner.progress is not None else None
+        actor = None
+        if runner.progress is not None:
+            # On the driver's own node: a worker node that dies must not take the run's progress with it.
+            here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
+            actor = ray.remote(num_cpus=0)(ProgressActor).options(scheduling_strategy=here).remote()
         for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0)), len(videos)):
             args = (self.plan.config, op.stages, self.force, actor)
             if op.actor:
