@@ -211,3 +211,13 @@ def test_the_compiled_rotation_vector_matches_scipy_up_to_a_half_turn():
     for rotvec in axes * angles[:, None]:
         matrix = Rotation.from_rotvec(rotvec).as_matrix()
         np.testing.assert_allclose(rotation_vector(matrix), Rotation.from_matrix(matrix).as_rotvec(), atol=1e-8)
+
+
+def test_the_replay_controller_refuses_scattered_model_indices():
+    """The OSC loop cuts the arm's joints and actuators out of MuJoCo's arrays as slices; indices that are not
+    consecutive (another robot model) are refused with what was found, not cut wrongly."""
+    from workers.robot.osc import span
+
+    assert span([3, 4, 5]) == slice(3, 6)
+    with pytest.raises(ValueError, match=r"consecutive model indices, got \[0, 2, 3\]"):
+        span([0, 2, 3])
