@@ -1,6 +1,6 @@
 """How the engine's own cost grows with the corpus: wall time and store requests per video, driver memory.
 
-Corpora of N videos (hard links to one small file) through two no-op stages (``bench/scale_stages.py``),
+Corpora of N videos (hard links to a few small files) through two no-op stages (``bench/scale_stages.py``),
 so what is measured is the engine: planning, leases, records, the state index. For each N, each in a
 fresh process: the first run, a fully cached rerun and ``compose status``, on a local store and (for
 ``--s3-videos``) on an S3 server on loopback (moto), whose recorder counts every request.
@@ -26,6 +26,7 @@ import yaml
 
 HERE = Path(__file__).resolve().parent
 STAGES = {"scale_source": {}, "scale_step": {}}
+LINKS_PER_FILE = 50_000
 CREDENTIALS = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_DEFAULT_REGION": "us-east-1"}
 
 MEASURE = """
@@ -48,10 +49,11 @@ print(json.dumps({{"wall_s": time.perf_counter() - started, "peak_rss_mb": peak_
 
 def write_corpus(folder: Path, videos: int) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    source = folder / "source.bin"
-    source.write_bytes(b"\0" * 1024)
     lines = ["video_id,uri"]
     for i in range(videos):
+        source = folder / f"source{i // LINKS_PER_FILE}.bin"  # a file system caps a file's hard links (ext4: 65,000)
+        if i % LINKS_PER_FILE == 0:
+            source.write_bytes(b"\0" * 1024)
         link = folder / f"v{i:07d}.bin"
         os.link(source, link)
         lines.append(f"v{i:07d},{link.name}")

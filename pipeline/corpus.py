@@ -15,19 +15,21 @@ explicitly in a manifest are checked and rejected with a clear error.
 
 from __future__ import annotations
 
+import csv
 import glob
 import hashlib
+import itertools
+import json
 import math
 import os
 import re
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
 import pyarrow as pa
-import pyarrow.csv as pacsv
 import pyarrow.fs as pafs
-import pyarrow.json as pajson
 import pyarrow.parquet as pq
 
 VIDEO_EXTENSIONS = (".mp4", ".mov", ".m4v", ".mkv", ".webm", ".avi")
@@ -171,48 +173,124 @@ def check_id(video_id: str, where: str) -> None:
         )
 
 
-def load_corpus(spec: str) -> list[VideoItem]:
-    """Read a corpus from a directory, a glob pattern or a manifest file; sorted by video id."""
+def iter_corpus(spec: str) -> Iterator[VideoItem]:
+    """The videos of a corpus as a stream, each row checked as it is read (ids unique is checked by the caller:
+    ``load_corpus`` here, ``pipeline.groups`` for the run's driver). Nothing is held but the row being read,
+    so a manifest of any size can be walked: a CSV or JSON Lines file is read row by row, a Parquet file
+    (or a directory of Parquet shards, read in name order) by record batch, a directory of videos by a
+    directory scan."""
     if os.path.isdir(spec):
-        paths = [os.path.join(spec, n) for n in os.listdir(spec) if n.lower().endswith(VIDEO_EXTENSIONS)]
-        items = _items_from_paths(sorted(paths), spec)
+        shards = sorted(e.path for e in os.scandir(spec) if e.is_file() and e.name.lower().endswith(".parquet"))
+        if shards:
+            for shard in shards:
+                yield from _items_from_manifest(shard, os.path.abspath(spec))
+            return
+        paths = (e.path for e in os.scandir(spec) if e.name.lower().endswith(VIDEO_EXTENSIONS))
+        yield from _items_from_paths(paths, spec)
     elif any(ch in spec for ch in "*?["):
-        items = _items_from_paths(sorted(glob.glob(spec, recursive=True)), spec)
+        yield from _items_from_paths(glob.iglob(spec, recursive=True), spec)
     elif os.path.isfile(spec):
-        items = _items_from_manifest(spec)
+        yield from _items_from_manifest(spec)
     else:
         raise CorpusError(
-            f"corpus {spec!r} does not exist: give a directory of videos, a glob pattern, or a "
-            "manifest (.csv, .jsonl, .parquet) with a 'uri' column"
+            f"corpus {spec!r} does not exist: give a directory of videos, a glob pattern, a manifest "
+            "(.csv, .jsonl, .parquet) with a 'uri' column, or a directory of Parquet manifest shards"
         )
+
+
+def load_corpus(spec: str) -> list[VideoItem]:
+    """The whole corpus as a list sorted by video id, ids checked unique (for commands that need it all; a run's
+    driver streams it through ``pipeline.groups`` instead)."""
+    items = sorted(iter_corpus(spec), key=lambda v: v.video_id)
     if not items:
         raise CorpusError(f"corpus {spec!r} holds no videos")
-    _check_unique(items, spec)
-    return sorted(items, key=lambda v: v.video_id)
+    for previous, item in itertools.pairwise(items):
+        if previous.video_id == item.video_id:
+            raise duplicate_error(spec, item.video_id, [previous.uri, item.uri])
+    return items
 
 
-def _items_from_paths(paths: list[str], spec: str) -> list[VideoItem]:
-    items = []
+def duplicate_error(spec: str, video_id: str, uris: list[str]) -> CorpusError:
+    return CorpusError(
+        f"corpus {spec!r}: duplicate video_id {video_id!r} (from {uris[0]!r} and {uris[1]!r}); give each video "
+        "a unique video_id in a manifest"
+    )
+
+
+def _items_from_paths(paths: Iterable[str], spec: str) -> Iterator[VideoItem]:
     for path in paths:
         stem = os.path.splitext(os.path.basename(path))[0]
         video_id = sanitise_id(stem)
         check_id(video_id, f"corpus {spec!r}, file {path!r}")
-        items.append(VideoItem(video_id=video_id, uri=os.path.abspath(path)))
-    return items
+        yield VideoItem(video_id=video_id, uri=os.path.abspath(path))
 
 
-def _read_manifest_table(path: str) -> pa.Table:
+MANIFEST_BATCH_ROWS = 1024
+"""Rows of a manifest turned into Python objects at a time."""
+
+
+def _manifest_rows(path: str) -> Iterator[tuple[list[str], Iterator[dict[str, Any]]]]:
+    """The manifest's column names and its rows as dicts, read as a stream. CSV cells are read as text
+    (a column of digits stays text: ``007`` is not the number 7) and converted where they are used."""
     ext = os.path.splitext(path)[1].lower()
     try:
         if ext == ".csv":
-            return pacsv.read_csv(path)
-        if ext in (".jsonl", ".ndjson"):
-            return pajson.read_json(path)
-        if ext == ".parquet":
-            return pq.read_table(path)
-    except (pa.ArrowInvalid, OSError) as exc:
+            yield _csv_header(path), _csv_rows(path)
+        elif ext in (".jsonl", ".ndjson"):
+            with open(path, encoding="utf-8") as f:
+                first = f.readline()
+            yield sorted(json.loads(first)) if first.strip() else [], _json_lines(path)
+        elif ext == ".parquet":
+            parquet = pq.ParquetFile(path)
+            batches = parquet.iter_batches(batch_size=MANIFEST_BATCH_ROWS)
+            yield parquet.schema_arrow.names, _rows(batches)
+        else:
+            raise CorpusError(f"manifest {path!r}: unknown manifest type {ext!r}; use .csv, .jsonl or .parquet")
+    except (pa.ArrowInvalid, OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
-    raise CorpusError(f"manifest {path!r}: unknown manifest type {ext!r}; use .csv, .jsonl or .parquet")
+
+
+def _csv_header(path: str) -> list[str]:
+    with open(path, newline="", encoding="utf-8") as f:
+        return next(csv.reader(f), [])
+
+
+def _csv_rows(path: str) -> Iterator[dict[str, Any]]:
+    """A CSV manifest's rows as dicts of text (Python's reader: it holds one row; pyarrow's streaming reader
+    grew by 26 MB over a 2.3 MB manifest)."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            for row_number, row in enumerate(csv.DictReader(f), start=1):
+                if None in row:
+                    raise CorpusError(f"manifest {path!r}, row {row_number}: more cells than the header has columns")
+                yield row
+    except (csv.Error, UnicodeDecodeError) as exc:
+        raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
+
+
+def _rows(batches: Iterable[pa.RecordBatch]) -> Iterator[dict[str, Any]]:
+    """The rows of ``batches`` as dicts, ``MANIFEST_BATCH_ROWS`` made at a time (a block of a CSV holds many)."""
+    for batch in batches:
+        for start in range(0, batch.num_rows, MANIFEST_BATCH_ROWS):
+            yield from batch.slice(start, MANIFEST_BATCH_ROWS).to_pylist()
+
+
+def _json_lines(path: str) -> Iterator[dict[str, Any]]:
+    with open(path, encoding="utf-8") as f:
+        for line_number, line in enumerate(f, start=1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise CorpusError(f"manifest {path!r} could not be parsed: line {line_number}: {exc}") from exc
+            if not isinstance(row, dict):
+                raise CorpusError(f"manifest {path!r}, line {line_number}: expected a JSON object, got {line[:60]!r}")
+            unknown = sorted(set(row) - set(MANIFEST_COLUMNS))
+            if unknown:
+                where = f"manifest {path!r}, line {line_number}"
+                raise CorpusError(f"{where}: unknown column(s) {unknown}; allowed: {list(MANIFEST_COLUMNS)}")
+            yield row
 
 
 def _clean(value: Any) -> Any:
@@ -220,39 +298,41 @@ def _clean(value: Any) -> Any:
     return None if value is None or value == "" else value
 
 
-def _items_from_manifest(path: str) -> list[VideoItem]:
-    table = _read_manifest_table(path)
-    columns = set(table.column_names)
-    unknown = sorted(columns - set(MANIFEST_COLUMNS))
-    if unknown:
-        raise CorpusError(f"manifest {path!r}: unknown column(s) {unknown}; allowed: {list(MANIFEST_COLUMNS)}")
-    if "uri" not in columns:
-        raise CorpusError(f"manifest {path!r} has no 'uri' column")
-    base = os.path.dirname(os.path.abspath(path))
-    items = []
-    for row_number, row in enumerate(table.to_pylist(), start=1):
-        where = f"manifest {path!r}, row {row_number}"
-        row = {k: _clean(v) for k, v in row.items()}
-        uri = row.get("uri")
-        if not uri:
-            raise CorpusError(f"{where}: empty 'uri'")
-        uri = _resolve(str(uri), base)
-        if row.get("video_id") is not None:
-            video_id = str(row["video_id"])
-        else:
-            video_id = sanitise_id(os.path.splitext(os.path.basename(uri))[0])
-        check_id(video_id, where)
-        given = [c for c in INTRINSICS_COLUMNS if row.get(c) is not None]
-        if given and len(given) != len(INTRINSICS_COLUMNS):
-            raise CorpusError(f"{where}: intrinsics need all of {list(INTRINSICS_COLUMNS)}, got only {given}")
-        fields: dict[str, Any] = {c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS}
-        fields.update({c: None if row.get(c) is None else _resolve(str(row[c]), base) for c in URI_COLUMNS})
-        prompt = None if row.get("prompt") is None else str(row["prompt"])
-        fields["start_time"] = _start_time(row.get("start_time"), where)
-        items.append(
-            VideoItem(video_id=video_id, uri=uri, prompt=prompt, fps=_positive(row.get("fps"), "fps", where), **fields)
-        )
-    return items
+def _items_from_manifest(path: str, base: str | None = None) -> Iterator[VideoItem]:
+    """``base``: the folder relative URIs are relative to (the manifest's own by default)."""
+    for columns, rows in _manifest_rows(path):
+        unknown = sorted(set(columns) - set(MANIFEST_COLUMNS))
+        if unknown:
+            raise CorpusError(f"manifest {path!r}: unknown column(s) {unknown}; allowed: {list(MANIFEST_COLUMNS)}")
+        if "uri" not in columns:
+            raise CorpusError(f"manifest {path!r} has no 'uri' column")
+        folder = base or os.path.dirname(os.path.abspath(path))
+        try:
+            for row_number, row in enumerate(rows, start=1):
+                yield _item_from_row(row, f"manifest {path!r}, row {row_number}", folder)
+        except (pa.ArrowInvalid, OSError) as exc:
+            raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
+
+
+def _item_from_row(raw: dict[str, Any], where: str, base: str) -> VideoItem:
+    row = {k: _clean(v) for k, v in raw.items()}
+    uri = row.get("uri")
+    if not uri:
+        raise CorpusError(f"{where}: empty 'uri'")
+    uri = _resolve(str(uri), base)
+    if row.get("video_id") is not None:
+        video_id = str(row["video_id"])
+    else:
+        video_id = sanitise_id(os.path.splitext(os.path.basename(uri))[0])
+    check_id(video_id, where)
+    given = [c for c in INTRINSICS_COLUMNS if row.get(c) is not None]
+    if given and len(given) != len(INTRINSICS_COLUMNS):
+        raise CorpusError(f"{where}: intrinsics need all of {list(INTRINSICS_COLUMNS)}, got only {given}")
+    fields: dict[str, Any] = {c: _positive(row.get(c), c, where) for c in INTRINSICS_COLUMNS}
+    fields.update({c: None if row.get(c) is None else _resolve(str(row[c]), base) for c in URI_COLUMNS})
+    prompt = None if row.get("prompt") is None else str(row["prompt"])
+    fields["start_time"] = _start_time(row.get("start_time"), where)
+    return VideoItem(video_id=video_id, uri=uri, prompt=prompt, fps=_positive(row.get("fps"), "fps", where), **fields)
 
 
 def _start_time(value: Any, where: str) -> str | None:
@@ -295,17 +375,6 @@ def _resolve(uri: str, base: str) -> str:
     if "://" in uri or os.path.isabs(uri):
         return uri
     return os.path.normpath(os.path.join(base, uri))
-
-
-def _check_unique(items: list[VideoItem], spec: str) -> None:
-    seen: dict[str, str] = {}
-    for item in items:
-        if item.video_id in seen:
-            raise CorpusError(
-                f"corpus {spec!r}: duplicate video_id {item.video_id!r} (from {seen[item.video_id]!r} and "
-                f"{item.uri!r}); give each video a unique video_id in a manifest"
-            )
-        seen[item.video_id] = item.uri
 
 
 def parse_shard(text: str) -> tuple[int, int]:

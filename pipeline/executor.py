@@ -3,27 +3,32 @@
 Videos stream through the per-video stages depth-first (all stages of one video, then the next),
 so memory does not grow with the corpus; corpus-level stages run last, in the driver, over every
 video that finished their inputs. A stage's ``setup`` runs only when it first has work, so a fully
-cached run loads no model. Which videos are fully cached is decided first, in the driver, from one
-listing of each stage's state index (``pipeline.index``): only the others are run (or sent to Ray).
+cached run loads no model. The driver walks the corpus in groups of bounded size (``pipeline.groups``:
+the whole corpus when it is small, hash buckets spilled to a temporary folder when it is not); per
+group, which videos are fully cached is decided from the stages' state index listings
+(``pipeline.index``), and only the others are run (or sent to Ray, ``RUN_BATCH`` videos at a time).
 """
 
 from __future__ import annotations
 
-import itertools
 import time
 import uuid
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from datetime import UTC, datetime
 
 from pipeline import layout
 from pipeline.config import LoadedConfig
-from pipeline.corpus import VideoItem, in_shard
+from pipeline.corpus import VideoItem
 from pipeline.display import RunDisplay
+from pipeline.groups import GROUP_VIDEOS, CorpusGroups, Group
 from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink
 from pipeline.runner import Outcome, StageRunner
 from pipeline.summary import Failure, RunSummary, StageCounters, add_verdict
+
+RUN_BATCH = GROUP_VIDEOS
+"""Videos still to run handed to ``video_outcomes`` at a time (one Ray Data pipeline each on Ray)."""
 
 
 class Executor:
@@ -41,8 +46,6 @@ class Executor:
         """``shard`` ``(I, N)``: run the per-video stages of the I-th of N hash shards of the corpus only."""
         self.plan = Plan(config)
         self.shard = shard
-        if shard is not None:
-            self.plan.videos = [v for v in self.plan.videos if in_shard(v.video_id, shard)]
         graph = self.plan.graph
         self.force = graph.downstream(force) if force else set()
         self.selected = graph.upstream(only) if only else {s.name for s in graph.order}
@@ -57,9 +60,12 @@ class Executor:
         plan = self.plan
         run_id = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ") + "-" + uuid.uuid4().hex[:6]
         names = self.video_stages + self.corpus_stages
+        runner = StageRunner(plan, self.force, None)
+        index = runner.index
+        groups = CorpusGroups(plan.config.run.corpus, index, self.video_stages, self.shard)
         summary = RunSummary(
             run_id=run_id,
-            videos=len(plan.videos),
+            videos=groups.count,
             stages={n: StageCounters() for n in names},
             shard=None if self.shard is None else f"{self.shard[0]}/{self.shard[1]}",
             skipped_corpus_stages=self.skipped_corpus_stages,
@@ -68,19 +74,21 @@ class Executor:
         run_path = layout.run_dir(plan.store.root, run_id)
         plan.store.ensure_dir(run_path)
         plan.store.write_json_atomic(layout.join(run_path, "config.json"), plan.config.resolved())
-        done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages}
-        display = RunDisplay(len(plan.videos), self.progress, self.on_progress)
-        runner = StageRunner(plan, self.force, display.progress)
-        index = runner.index
+        kept = {u for name in self.corpus_stages for u in plan.graph.by_name[name].cls.upstream()}
+        done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages if n in kept}
+        """The finished videos' keys of the stages a corpus-level stage reads (only those: nothing per video
+        is kept for a run without corpus-level stages)."""
+        display = RunDisplay(groups.count, self.progress, self.on_progress)
+        runner.progress = display.progress
         for name in self.video_stages:
             index.ensure_built(name)
-        cached, pending = self.split_cached(index)
         try:
-            for outcomes in itertools.chain(cached, self.video_outcomes(runner, pending)):
-                self._mark_cached(index, outcomes)
+            for outcomes, marked in self.walk(runner, groups):
+                self._mark_cached(index, outcomes, marked)
                 for outcome in outcomes:
                     record(summary, outcome)
-                    if outcome.state in ("done", "cached") and outcome.video_id is not None and outcome.key is not None:
+                    finished = outcome.state in ("done", "cached") and outcome.stage in done_keys
+                    if finished and outcome.video_id is not None and outcome.key is not None:
                         done_keys[outcome.stage][outcome.video_id] = outcome.key
                 if outcomes and outcomes[0].video_id is not None:
                     display.video_finished(outcomes[0].video_id, outcomes, progress_line(summary, self.video_stages))
@@ -102,33 +110,44 @@ class Executor:
             plan.store.write_json_atomic(layout.join(run_path, "summary.json"), summary.to_json())
         return summary
 
-    def split_cached(self, index: StateIndex) -> tuple[list[list[Outcome]], list[VideoItem]]:
-        """The cached outcomes of the videos whose selected stages the index marks done under their current
-        keys (none when a stage is forced), and the other videos, still to run."""
-        if self.force & set(self.video_stages):
-            return [], list(self.plan.videos)
-        cached: list[list[Outcome]] = []
-        pending: list[VideoItem] = []
-        for video in self.plan.videos:
-            slots = self.plan.video_slots(video)
-            outcomes = []
-            for name in self.video_stages:
-                if (entry := index.done(name, video.video_id, slots[name].key)) is None:
-                    break
-                outcomes.append(Outcome(name, video.video_id, "cached", key=slots[name].key, verdict=entry.verdict))
-            if len(outcomes) == len(self.video_stages):
-                cached.append(outcomes)
-            else:
-                pending.append(video)
-        return cached, pending
+    def walk(self, runner: StageRunner, groups: CorpusGroups) -> Iterator[tuple[list[Outcome], set[str]]]:
+        """Every video's outcomes with the stages the index already marks done for it: per group the fully
+        cached videos at once, the others run ``RUN_BATCH`` at a time."""
+        batch: dict[str, tuple[VideoItem, set[str]]] = {}
+
+        def run_batch() -> Iterator[tuple[list[Outcome], set[str]]]:
+            videos = [video for video, _ in batch.values()]
+            for outcomes in self.video_outcomes(runner, videos):
+                marked = batch[outcomes[0].video_id][1] if outcomes and outcomes[0].video_id in batch else set()
+                yield outcomes, marked
+            batch.clear()
+
+        for group in groups:
+            for video in group.videos:
+                slots = self.plan.video_slots(video)
+                marked = {n for n in self.video_stages if group.done(n, video.video_id, slots[n].key) is not None}
+                if len(marked) == len(self.video_stages) and not self.force & marked:
+                    yield self._cached_outcomes(video, slots, group), marked
+                else:
+                    batch[video.video_id] = (video, marked)
+            if len(batch) >= RUN_BATCH:
+                yield from run_batch()
+        if batch:
+            yield from run_batch()
+
+    def _cached_outcomes(self, video: VideoItem, slots: dict[str, Slot], group: Group) -> list[Outcome]:
+        outcomes = []
+        for name in self.video_stages:
+            entry = group.done(name, video.video_id, slots[name].key)
+            verdict = entry.verdict if entry is not None else None
+            outcomes.append(Outcome(name, video.video_id, "cached", key=slots[name].key, verdict=verdict))
+        return outcomes
 
     @staticmethod
-    def _mark_cached(index: StateIndex, outcomes: list[Outcome]) -> None:
+    def _mark_cached(index: StateIndex, outcomes: list[Outcome], marked: set[str]) -> None:
         """Mark the cached slots the index missed (a run ended between a record and its marker)."""
         for o in outcomes:
-            if o.state != "cached" or o.video_id is None or o.key is None:
-                continue
-            if index.done(o.stage, o.video_id, o.key) is None:
+            if o.state == "cached" and o.video_id is not None and o.key is not None and o.stage not in marked:
                 index.mark_done(o.stage, o.video_id, o.key, o.verdict)
 
     def video_outcomes(self, runner: StageRunner, videos: list[VideoItem]) -> Iterable[list[Outcome]]:

@@ -20,6 +20,7 @@ until a run rebuilds it from the records. Deleting slot folders by hand: delete 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 from urllib.parse import quote, unquote
@@ -54,6 +55,12 @@ def parse_marker(name: str) -> tuple[tuple[str, str], Entry] | None:
     return (parts[0], parts[1]), Entry(parts[2], verdict)  # type: ignore[arg-type]  # checked just above
 
 
+def keep(entries: dict[tuple[str, str], Entry], slot: tuple[str, str], entry: Entry) -> None:
+    """Add ``entry`` to ``entries`` unless the slot already has a done one (a done marker wins)."""
+    if slot not in entries or entry.state == "done":
+        entries[slot] = entry
+
+
 class StateIndex:
     """The index folders of one store; ``listing`` reads a stage's once per instance."""
 
@@ -69,23 +76,27 @@ class StateIndex:
         """``(video_id, key) -> Entry`` of every marked slot of ``stage``, or None while its index is not
         built (read the slots' records instead). A done marker wins over a failed one."""
         if stage not in self._listings:
-            names = self.store.list_files(self.folder(stage))
-            entries: dict[tuple[str, str], Entry] | None = None
-            if BUILT in names:
-                entries = {}
-                for name in names:
-                    if (parsed := parse_marker(name)) is not None:
-                        slot, entry = parsed
-                        if slot not in entries or entry.state == "done":
-                            entries[slot] = entry
-            self._listings[stage] = entries
+            entries: dict[tuple[str, str], Entry] = {}
+            built = self.scan(stage, lambda slot, entry: keep(entries, slot, entry))
+            self._listings[stage] = entries if built else None
         return self._listings[stage]
 
-    def done(self, stage: str, video_id: str, key: str) -> Entry | None:
-        """The slot's done entry when the (built) index marks it done, else None."""
-        listing = self.listing(stage)
-        entry = None if listing is None else listing.get((video_id, key))
-        return entry if entry is not None and entry.state == "done" else None
+    def scan(self, stage: str, sink: Callable[[tuple[str, str], Entry], None]) -> bool:
+        """Hand every marker of ``stage`` to ``sink`` as it is listed (nothing kept here: the run's driver
+        sorts them into its groups); whether the index is built."""
+        built = False
+        for name in self.store.iter_files(self.folder(stage)):
+            if name == BUILT:
+                built = True
+            elif (parsed := parse_marker(name)) is not None:
+                sink(*parsed)
+        return built
+
+    def is_built(self, stage: str) -> bool:
+        return self.listing(stage) is not None if stage in self._listings else self.store.exists(self._built(stage))
+
+    def _built(self, stage: str) -> str:
+        return layout.join(self.folder(stage), BUILT)
 
     def mark_done(self, stage: str, video_id: str, key: str, verdict: str | None) -> None:
         self._put(stage, marker_name(video_id, key, "done", verdict))
@@ -109,7 +120,7 @@ class StateIndex:
     def ensure_built(self, stage: str) -> None:
         """Build ``stage``'s index from its slots' records unless it is built (once per store and stage; a
         stage without slots yet only gets its ``_BUILT`` marker)."""
-        if self.listing(stage) is not None:
+        if self.is_built(stage):
             return
         stage_dir = layout.join(self.store.root, stage)
         records = [

@@ -51,14 +51,22 @@ class Plan:
     """A loaded config bound to its store, corpus and stage graph."""
 
     def __init__(self, config: LoadedConfig, videos: list[VideoItem] | None = None):
-        """``videos`` None lists the corpus; workers that get their videos in rows pass []."""
+        """``videos`` None: the corpus, read when ``videos`` is first asked for (a run's driver and ``compose
+        status`` never ask: they stream it, ``pipeline.groups``); workers that get their videos in rows pass []."""
         self.config = config
         self.store = Store(config.run.store)
         self.graph = StageGraph(config.stages, where=config.path)
-        self.videos: list[VideoItem] = load_corpus(config.run.corpus) if videos is None else videos
+        self._videos = videos
         self.stages: dict[str, Stage] = {spec.name: spec.build() for spec in self.graph.order}
         self.identities = {name: stage.identity() for name, stage in self.stages.items()}
         self.side_inputs = {name: stage.side_inputs() for name, stage in self.stages.items()}
+
+    @property
+    def videos(self) -> list[VideoItem]:
+        """The whole corpus, sorted by video id (read once)."""
+        if self._videos is None:
+            self._videos = load_corpus(self.config.run.corpus)
+        return self._videos
 
     def video_slot(self, spec: StageSpec, video: VideoItem, upstream_keys: dict[str, str]) -> Slot:
         upstream = spec.cls.upstream()

@@ -132,6 +132,7 @@ class RayExecutor(Executor):
         super().__init__(config, **kwargs)
         self.address = address if address is not None else config.run.executor.address
         self.options = config.run.executor.stages
+        self._progress_actor: Any = None
         unknown = sorted(set(self.options) - {s.name for s in self.plan.graph.order})
         if unknown:
             raise ValueError(f"{config.path}: executor.stages: unknown stage(s) {unknown}")
@@ -215,11 +216,11 @@ class RayExecutor(Executor):
             {"video_id": v.video_id, "video": json.dumps(asdict(v)), "keys": "{}", "outcomes": "[]"} for v in videos
         ]
         dataset: ray.data.Dataset = ray.data.from_items(rows, override_num_blocks=len(rows))
-        actor = None
-        if runner.progress is not None:
+        if runner.progress is not None and self._progress_actor is None:  # one for the run's batches
             # On the driver's own node: a worker node that dies must not take the run's progress with it.
             here = NodeAffinitySchedulingStrategy(ray.get_runtime_context().get_node_id(), soft=False)
-            actor = ray.remote(num_cpus=0)(ProgressActor).options(scheduling_strategy=here).remote()
+            self._progress_actor = ray.remote(num_cpus=0)(ProgressActor).options(scheduling_strategy=here).remote()
+        actor = self._progress_actor
         for op in self.operators(float(ray.cluster_resources().get("CPU", 1.0)), len(videos)):
             args = (self.plan.config, op.stages, self.force, actor)
             if op.actor:

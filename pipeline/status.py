@@ -14,34 +14,40 @@ from typing import Any
 from pipeline import layout
 from pipeline.artifact import ArtifactDir
 from pipeline.config import LoadedConfig
+from pipeline.groups import CorpusGroups
 from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
 from pipeline.stage import StageSpec
 from pipeline.summary import Failure, StageStatus, StatusReport, add_verdict
 
 
-def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None, str, dict[str, Any] | None]]:
+def walk_slots(
+    plan: Plan, groups: CorpusGroups | None = None
+) -> Iterator[tuple[StageSpec, str | None, Slot | None, str, dict[str, Any] | None]]:
     """Every slot of the config as it is now, with its state: (stage, video id, slot, state, completion
     record when done: only its verdict where the index said so).
 
-    Per-video stages come first; a corpus-level stage's slot depends on which videos finished its
-    inputs, so it follows them, with video id None, and is None ("pending") while no video has them.
+    Per-video stages come first, group by group (``groups``: the corpus walked in bounded memory, made here
+    when not given); a corpus-level stage's slot depends on which videos finished its inputs, so it follows
+    them, with video id None, and is None ("pending") while no video has them.
     """
-    done_keys: dict[str, dict[str, str]] = {s.name: {} for s in plan.graph.video_stages}
-    index = StateIndex(plan.store)
-    listings = {s.name: index.listing(s.name) for s in plan.graph.video_stages}
-    for video in plan.videos:
-        for name, video_slot in plan.video_slots(video).items():
-            listing = listings[name]
-            if listing is None:  # an index not built yet: the slot's own records
-                state, record = plan.state_and_record(video_slot)
-            else:
-                entry = listing.get((video.video_id, video_slot.key))
-                state = "pending" if entry is None else entry.state
-                record = {"verdict": entry.verdict} if entry is not None and entry.state == "done" else None
-            yield video_slot.spec, video.video_id, video_slot, state, record
-            if state == "done":
-                done_keys[name][video.video_id] = video_slot.key
+    video_stages = [s.name for s in plan.graph.video_stages]
+    if groups is None:
+        groups = CorpusGroups(plan.config.run.corpus, StateIndex(plan.store), video_stages)
+    kept = {u for s in plan.graph.corpus_stages for u in s.cls.upstream()}
+    done_keys: dict[str, dict[str, str]] = {name: {} for name in video_stages if name in kept}
+    for group in groups:
+        for video in group.videos:
+            for name, video_slot in plan.video_slots(video).items():
+                if group.listings[name] is None:  # an index not built yet: the slot's own records
+                    state, record = plan.state_and_record(video_slot)
+                else:
+                    entry = group.entry(name, video.video_id, video_slot.key)
+                    state = "pending" if entry is None else entry.state
+                    record = {"verdict": entry.verdict} if entry is not None and entry.state == "done" else None
+                yield video_slot.spec, video.video_id, video_slot, state, record
+                if state == "done" and name in done_keys:
+                    done_keys[name][video.video_id] = video_slot.key
     corpus_keys: dict[str, str] = {}
     for spec in plan.graph.corpus_stages:
         inputs = plan.corpus_inputs(spec, done_keys, corpus_keys)
@@ -54,8 +60,9 @@ def walk_slots(plan: Plan) -> Iterator[tuple[StageSpec, str | None, Slot | None,
 
 def collect_status(config: LoadedConfig) -> StatusReport:
     plan = Plan(config)
-    report = StatusReport(videos=len(plan.videos), stages={s.name: StageStatus() for s in plan.graph.order})
-    for spec, _, slot, state, record in walk_slots(plan):
+    groups = CorpusGroups(config.run.corpus, StateIndex(plan.store), [s.name for s in plan.graph.video_stages])
+    report = StatusReport(videos=groups.count, stages={s.name: StageStatus() for s in plan.graph.order})
+    for spec, _, slot, state, record in walk_slots(plan, groups):
         counts = report.stages[spec.name]
         setattr(counts, state, getattr(counts, state) + 1)
         if record is not None and (verdict := record.get("verdict")) and slot is not None:

@@ -13,7 +13,7 @@ import functools
 import json
 import os
 import uuid
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, TypeVar
 
 import pyarrow as pa
@@ -132,6 +132,24 @@ class Store:
             for info in self.fs.get_file_info(selector)
             if info.type == pafs.FileType.File and info.path.startswith(prefix)
         ]
+
+    def iter_files(self, path: str) -> Iterator[str]:
+        """The names of the files directly in the directory ``path``, as a stream: a directory scan on local disks
+        (nothing held but the entry being read); on object stores pyarrow returns a listing whole, so there it
+        is ``list_files`` (one request per 1,000 entries)."""
+        if not self._local:
+            yield from self.list_files(path)
+            return
+        try:
+            entries = os.scandir(path)
+        except FileNotFoundError:
+            return
+        except OSError as exc:
+            raise StoreError(f"cannot read the store {redact_uri(self.uri)} ({exc}); check its permissions") from exc
+        with entries:
+            for entry in entries:
+                if entry.is_file():
+                    yield entry.name
 
     @_store_io("read")
     def read_bytes(self, path: str) -> bytes:

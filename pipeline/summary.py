@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -10,24 +11,54 @@ def plural(count: int, noun: str) -> str:
     return f"{count} {noun}{'' if count == 1 else 's'}"
 
 
-Verdicts = dict[str, dict[str, list[str]]]
-"""``verdicts[stage][verdict]``: the videos (done or cached) with that verdict (``VideoContext.verdict``)."""
+SHOWN_VIDEOS = 8
+"""Videos named per verdict; the others are counted."""
 CORPUS = "(corpus)"
 
 
+@dataclass
+class VerdictTally:
+    """How many videos got a verdict, and the first ``SHOWN_VIDEOS`` of them by id: bounded, whatever the corpus."""
+
+    count: int = 0
+    videos: list[str] = field(default_factory=list)
+
+    def add(self, video_id: str) -> None:
+        self.count += 1
+        if len(self.videos) < SHOWN_VIDEOS or video_id < self.videos[-1]:
+            bisect.insort(self.videos, video_id)
+            del self.videos[SHOWN_VIDEOS:]
+
+
+Verdicts = dict[str, dict[str, VerdictTally]]
+"""``verdicts[stage][verdict]``: the videos (done or cached) with that verdict (``VideoContext.verdict``)."""
+
+
 def add_verdict(verdicts: Verdicts, stage: str, verdict: str, video_id: str | None) -> None:
-    verdicts.setdefault(stage, {}).setdefault(verdict, []).append(video_id or CORPUS)
+    verdicts.setdefault(stage, {}).setdefault(verdict, VerdictTally()).add(video_id or CORPUS)
 
 
-def describe_verdicts(by_verdict: dict[str, list[str]]) -> str:
+def verdicts_from_json(data: dict[str, dict[str, Any]]) -> Verdicts:
+    """Verdicts as ``to_json`` wrote them (or as lists of video ids, as summaries written before the tallies)."""
+    return {
+        stage: {
+            verdict: VerdictTally(len(t), sorted(t)[:SHOWN_VIDEOS]) if isinstance(t, list) else VerdictTally(**t)
+            for verdict, t in by_verdict.items()
+        }
+        for stage, by_verdict in data.items()
+    }
+
+
+def describe_verdicts(by_verdict: dict[str, VerdictTally]) -> str:
     """One stage's verdicts in words: counts, and the videos of each verdict but the most common."""
-    ranked = sorted(by_verdict.items(), key=lambda item: (-len(item[1]), item[0]))
-    if len(ranked) == 1 and ranked[0][1] == [CORPUS]:
+    ranked = sorted(by_verdict.items(), key=lambda item: (-item[1].count, item[0]))
+    if len(ranked) == 1 and ranked[0][1].videos == [CORPUS]:
         return ranked[0][0]
-    parts = [f"{len(ranked[0][1])} {ranked[0][0]}"]
-    for verdict, videos in ranked[1:]:
-        shown = ", ".join(sorted(videos)[:8]) + (f" and {len(videos) - 8} more" if len(videos) > 8 else "")
-        parts.append(f"{len(videos)} {verdict} ({shown})")
+    parts = [f"{ranked[0][1].count} {ranked[0][0]}"]
+    for verdict, tally in ranked[1:]:
+        more = tally.count - len(tally.videos)
+        shown = ", ".join(tally.videos) + (f" and {more} more" if more > 0 else "")
+        parts.append(f"{tally.count} {verdict} ({shown})")
     return "; ".join(parts)
 
 
@@ -89,7 +120,7 @@ class RunSummary:
             stages={name: StageCounters(**counters) for name, counters in data["stages"].items()},
             failures=[Failure(**failure) for failure in data["failures"]],
             seconds=data["seconds"],
-            verdicts=data["verdicts"],
+            verdicts=verdicts_from_json(data["verdicts"]),
             shard=data.get("shard"),
             skipped_corpus_stages=data.get("skipped_corpus_stages", []),
         )

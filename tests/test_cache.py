@@ -8,6 +8,7 @@ import yaml
 
 from pipeline.config import load_config
 from pipeline.executor import InProcessExecutor
+from pipeline.summary import VerdictTally
 
 from conftest import write_config
 from helpers.plugin_stages import read_calls
@@ -49,7 +50,7 @@ def test_verdicts_are_counted_for_done_and_cached_videos_and_in_the_status(tmp_p
     stages = {**STAGES, "tally": {"long_frames": 7}}
     config = write_config(tmp_path / "run.yaml", small_corpus, stages, plugins=["helpers.plugin_stages"])
     first = run(config)
-    assert first.verdicts["tally"] == {"short": ["clip0"], "long": ["clip1", "clip2"]}
+    assert first.verdicts["tally"] == {"short": VerdictTally(1, ["clip0"]), "long": VerdictTally(2, ["clip1", "clip2"])}
     assert "tally: 2 long; 1 short (clip0)" in first.render().splitlines()
     second = run(config)
     assert second.all_cached and second.verdicts == first.verdicts

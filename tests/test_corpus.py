@@ -126,3 +126,36 @@ def test_nan_intrinsics_in_a_parquet_manifest_are_an_error_not_the_default_camer
     )
     with pytest.raises(CorpusError, match="fx is NaN; leave the cell empty when it is unknown"):
         load_corpus(str(tmp_path / "m.parquet"))
+
+
+def test_csv_cells_are_read_as_text_so_an_id_of_digits_keeps_its_zeros(tmp_path):
+    manifest = write_manifest(tmp_path / "m.csv", [{"uri": "a.mp4", "video_id": "007", "fps": "30"}])
+    (item,) = load_corpus(str(manifest))
+    assert item.video_id == "007" and item.fps == 30.0
+
+
+def test_a_directory_of_parquet_shards_is_one_manifest(tmp_path):
+    shards = tmp_path / "manifest"
+    shards.mkdir()
+    pq.write_table(pa.Table.from_pylist([{"uri": "clips/b.mp4"}, {"uri": "clips/c.mp4"}]), shards / "part-1.parquet")
+    pq.write_table(pa.Table.from_pylist([{"uri": "clips/a.mp4", "fps": 25.0}]), shards / "part-0.parquet")
+    items = load_corpus(str(shards))
+    assert [i.video_id for i in items] == ["a", "b", "c"]
+    assert items[0].uri == str(shards / "clips" / "a.mp4") and items[0].fps == 25.0
+
+
+def test_a_malformed_json_lines_row_is_named_by_its_line(tmp_path):
+    manifest = tmp_path / "m.jsonl"
+    manifest.write_text('{"uri": "a.mp4"}\n{"uri": "b.mp4"\n')
+    with pytest.raises(CorpusError, match="could not be parsed: line 2"):
+        load_corpus(str(manifest))
+    manifest.write_text('{"uri": "a.mp4"}\n{"uri": "b.mp4", "promt": "x"}\n')
+    with pytest.raises(CorpusError, match=r"line 2: unknown column\(s\) \['promt'\]"):
+        load_corpus(str(manifest))
+
+
+def test_a_csv_row_with_more_cells_than_the_header_is_named(tmp_path):
+    manifest = tmp_path / "m.csv"
+    manifest.write_text("uri,prompt\na.mp4,pick\nb.mp4,pick,up the mug\n")
+    with pytest.raises(CorpusError, match="row 2: more cells than the header has columns"):
+        load_corpus(str(manifest))

@@ -140,6 +140,25 @@ def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small
     assert not list((tmp_path / "store" / "tally").rglob("*.tmp-*")), "no partial artifact is visible"
 
 
+def test_a_corpus_walked_in_buckets_goes_to_ray_a_batch_at_a_time(
+    ray_session, small_corpus, calls_dir, tmp_path, monkeypatch
+):
+    monkeypatch.setattr("pipeline.groups.GROUP_VIDEOS", 2)  # three videos: hash buckets
+    monkeypatch.setattr("pipeline.executor.RUN_BATCH", 2)  # and two Ray Data pipelines
+    config = write_config(
+        tmp_path / "run.yaml",
+        small_corpus,
+        tally_stages(calls_dir, ""),
+        plugins=["helpers.plugin_stages"],
+        executor={"kind": "ray"},
+    )
+    summary = RayExecutor(load_config(str(config)), progress=True).run()
+    assert [summary.stages[n].done for n in ("decode", "tally", "tally_summary")] == [3, 3, 1]
+    assert sorted(v for s, v in read_calls(calls_dir) if s == "tally") == ["clip0", "clip1", "clip2"]
+    rerun = RayExecutor(load_config(str(config)), progress=False).run()
+    assert rerun.all_cached
+
+
 def test_a_poison_video_is_quarantined_and_the_rest_completes(ray_session, small_corpus, calls_dir, tmp_path):
     config = write_config(
         tmp_path / "run.yaml",
