@@ -372,9 +372,19 @@ def test_mano_joints_follow_the_kinematic_chain(tmp_path):
 HOI4D_K = np.array([[60.0, 0, 31.5], [0, 62.0, 23.5], [0, 0, 1]])
 
 
+def hoi4d_mask(i):
+    """An RGB 2D mask: the mug (label 1, dark red) moving right, the right hand (label 2, dark green), a
+    second mug (label 3, olive: not the held object)."""
+    mask = np.zeros((H, W, 3), np.uint8)
+    mask[10:20, 10 + i : 30 + i] = (128, 0, 0)
+    mask[25:35, 20:40] = (0, 128, 0)
+    mask[40:46, 50:60] = (128, 128, 0)
+    return mask
+
+
 def make_hoi4d(root, mano_dir):
     """Two sequences of camera ZY20210800001 (a mug, C2, and a laptop, C3: articulated), their camera
-    parameters and right-hand MANO poses, in HOI4D's layout."""
+    parameters, right-hand MANO poses and the mug's colour-coded 2D masks (but for frame 2), in HOI4D's layout."""
     write_mano(mano_dir)
     (root / "camera_params" / "ZY20210800001").mkdir(parents=True)
     np.save(root / "camera_params" / "ZY20210800001" / "intrin.npy", HOI4D_K)
@@ -391,6 +401,9 @@ def make_hoi4d(root, mano_dir):
             entry["dimensions"] = {"length": 0.1, "width": 0.08, "height": 0.12}
             if i != 1:
                 (root / path / "objpose" / f"{i}.json").write_text(json.dumps({"dataList": [entry]}))
+            if category == 2 and i != 2:
+                (root / path / "2Dseg" / "mask").mkdir(parents=True, exist_ok=True)
+                cv2.imwrite(str(root / path / "2Dseg" / "mask" / f"{i:05d}.png"), hoi4d_mask(i)[..., ::-1])  # as BGR
             if i != 2:
                 hand = {"poseCoeff": np.full(48, 0.05 * i), "beta": np.zeros(10), "trans": np.array([0.0, 0.0, 0.45])}
                 hand["kps2D"] = np.zeros((21, 2))
@@ -423,6 +436,13 @@ def test_hoi4d_converts_rigid_sequences_with_mano_hands(tmp_path):
     depth = pq.read_table(next(out.rglob("depth.parquet")))
     first = decode_depth(depth.column("depth_png")[0].as_py(), depth.column("depth_scale_m")[0].as_py())
     assert first[0, 0] == pytest.approx(0.600, abs=1e-3)
+    labels = [decode_labels(png) for png in GroundTruth(video.gt_uri, video.video_id).labels_at(np.arange(3))]
+    for i in (0, 1):
+        expected = np.zeros((H, W), np.uint8)
+        expected[10:20, 10 + i : 30 + i] = 1
+        expected[25:35, 20:40] = 2
+        assert np.array_equal(labels[i], expected), "the held mug is 1, the right hand 2, the second mug background"
+    assert not labels[2].any(), "a frame without its mask file gets an empty mask"
 
     listed = tmp_path / "list.txt"
     listed.write_text("ZY20210800001/H1/C3/N01/S100/s01/T1\n")
@@ -455,6 +475,11 @@ def test_hoi4d_and_mano_say_what_is_missing(tmp_path):
         )
     with pytest.raises(ValueError, match="not a MANO model"):
         load_mano(str(tmp_path / "mano"))
+    cv2.imwrite(str(mug / "2Dseg" / "mask" / "00001.png"), np.zeros((10, 12, 3), np.uint8))
+    frames = iter(next(hoi4d.iter_videos(str(root))).frames)
+    next(frames)
+    with pytest.raises(ValueError, match=r"00001\.png' is \(12, 10\) but its frame is \(64, 48\)"):
+        next(frames)
     (root / "camera_params" / "ZY20210800001" / "intrin.npy").unlink()
     with pytest.raises(FileNotFoundError, match="pass --cameras"):
         next(hoi4d.iter_videos(str(root)))

@@ -88,6 +88,15 @@ def tally_stages(calls_dir, crash: str) -> dict:
     return {"decode": {}, "tally": {"calls_dir": str(calls_dir), "crash": crash}, "tally_summary": {}}
 
 
+def ray_tally_config(tmp_path, corpus, calls_dir, crash: str, **executor):
+    """A Ray run of the tally stages over ``corpus`` whose ``crash`` says which videos fail how."""
+    stages = tally_stages(calls_dir, crash)
+    config = write_config(
+        tmp_path / "run.yaml", corpus, stages, plugins=["helpers.plugin_stages"], executor={"kind": "ray", **executor}
+    )
+    return load_config(str(config))
+
+
 def test_a_backend_declared_on_cuda_gets_gpu_workers_of_its_own(synth_corpus, tmp_path):
     stages = {
         "decode": {},
@@ -123,14 +132,8 @@ def test_model_stages_get_an_actor_per_cpu_the_cluster_has_room_for(synth_corpus
 
 
 def test_errors_travel_in_rows_and_a_killed_worker_is_retried(ray_session, small_corpus, calls_dir, tmp_path):
-    config = write_config(
-        tmp_path / "run.yaml",
-        small_corpus,
-        tally_stages(calls_dir, "raise:clip0,kill_once:clip1"),
-        plugins=["helpers.plugin_stages"],
-        executor={"kind": "ray"},
-    )
-    summary = RayExecutor(load_config(str(config)), progress=False).run()
+    config = ray_tally_config(tmp_path, small_corpus, calls_dir, "raise:clip0,kill_once:clip1")
+    summary = RayExecutor(config, progress=False).run()
     assert summary.stages["tally"].done == 2 and summary.stages["tally"].failed == 1
     assert [(f.video_id, f.code) for f in summary.failures] == [("clip0", "error")]
     calls = [v for s, v in read_calls(calls_dir) if s == "tally"]
@@ -145,29 +148,17 @@ def test_a_corpus_walked_in_buckets_goes_to_ray_a_batch_at_a_time(
 ):
     monkeypatch.setattr("pipeline.groups.GROUP_VIDEOS", 2)  # three videos: hash buckets
     monkeypatch.setattr("pipeline.executor.RUN_BATCH", 2)  # and two Ray Data pipelines
-    config = write_config(
-        tmp_path / "run.yaml",
-        small_corpus,
-        tally_stages(calls_dir, ""),
-        plugins=["helpers.plugin_stages"],
-        executor={"kind": "ray"},
-    )
-    summary = RayExecutor(load_config(str(config)), progress=True).run()
+    config = ray_tally_config(tmp_path, small_corpus, calls_dir, "")
+    summary = RayExecutor(config, progress=True).run()
     assert [summary.stages[n].done for n in ("decode", "tally", "tally_summary")] == [3, 3, 1]
     assert sorted(v for s, v in read_calls(calls_dir) if s == "tally") == ["clip0", "clip1", "clip2"]
-    rerun = RayExecutor(load_config(str(config)), progress=False).run()
+    rerun = RayExecutor(config, progress=False).run()
     assert rerun.all_cached
 
 
 def test_a_poison_video_is_quarantined_and_the_rest_completes(ray_session, small_corpus, calls_dir, tmp_path):
-    config = write_config(
-        tmp_path / "run.yaml",
-        small_corpus,
-        tally_stages(calls_dir, "kill:clip2"),
-        plugins=["helpers.plugin_stages"],
-        executor={"kind": "ray", "quarantine_after": 2},
-    )
-    summary = RayExecutor(load_config(str(config)), progress=False).run()
+    config = ray_tally_config(tmp_path, small_corpus, calls_dir, "kill:clip2", quarantine_after=2)
+    summary = RayExecutor(config, progress=False).run()
     assert summary.stages["tally"].done == 2
     [failure] = summary.failures
     assert (failure.video_id, failure.code) == ("clip2", "quarantined")

@@ -8,14 +8,21 @@ instance, room, layout, task)::
     <root>/<seq>/objpose/<frame>.json        {"dataList" or "objects": [{"center", "rotation", "dimensions"}]}
     <cameras>/<ZY2021080000*>/intrin.npy     3x3 intrinsics of each camera
     <handpose>/<seq>/<frame>.pickle          right-hand MANO: poseCoeff (48), beta (10), trans (3), kps2D
+    <root>/<seq>/2Dseg/mask/00000.png ...    2D motion segmentation, RGB colour-coded labels
 
 The object pose is ``X_cam = R X_obj + center`` with ``R`` from the intrinsic "XYZ" Euler angles in
 ``rotation`` (radians), as HOI4D's own ``read_rtd`` reads it; the first entry is the object (rigid
 categories). Articulated categories (laptop, storage furniture, safe, bucket, scissors, pliers, trash
 can, lamp, stapler) are excluded, as in the paper, unless asked for. Hand joints come from the MANO
 parameters through the user's MANO model (``workers.datasets.mano``), reordered to OpenPose; without
-``--handpose`` the hands are left out (perception backends give them). HOI4D's 2D masks are colour
-coded per sequence and are not converted: run the corpus with a mask backend (``sam3``, ``rgbd``).
+``--handpose`` the hands are left out (perception backends give them). The 2D masks colour label k
+with entry k of the PASCAL VOC palette (HOI4D's ``utils/color_map.py``); which part each label is, per
+category, is HOI4D's ``definitions/motion segmentation/label.csv``: label 1 is the manipulated object
+(for an articulated category, its first part), label 2 the right hand, and the chair's label 3 and the
+bucket's and lamp's label 6 the left hand; other labels (a second mug, a ball, an apple) are
+background here. Masks become the corpus's ``masks.parquet`` (0 background, 1 object, 2 hand), for
+the ``provided`` mask backend; a frame without a mask file gets an empty mask (logged), a sequence
+without ``2Dseg/mask`` none.
 Frame files may be numbered with or without zero padding. ``sequences``: a list of sequence paths,
 one per line (HOI4D's ``release.txt`` or its test list), default every sequence under ``root``.
 """
@@ -24,6 +31,7 @@ from __future__ import annotations
 
 import glob
 import json
+import logging
 import os
 from collections.abc import Iterator
 
@@ -63,6 +71,31 @@ CATEGORIES = {
 """HOI4D's object classes (the C* of a sequence path)."""
 ARTICULATED = {3, 4, 6, 8, 9, 11, 14, 17, 18}
 SEQUENCE_DEPTH = 7
+OBJECT_LABEL = 1
+HAND_LABELS = {8: (2, 6), 17: (2, 6), 20: (2, 3)}
+"""Per category, the 2D mask labels that are hands (label.csv); every other category's is 2, the right hand."""
+
+log = logging.getLogger("compose")
+
+
+def voc_palette(count: int) -> np.ndarray:
+    """(count, 3) uint8 RGB colour of each label: label k's bits 0, 1, 2, 3, 4, 5 ... go to red, green, blue,
+    red, green, blue ..., most significant bit of each channel first (the PASCAL VOC palette)."""
+    labels = np.arange(count)
+    palette = np.zeros((count, 3), np.uint8)
+    for bit in range(8):
+        for channel in range(3):
+            palette[:, channel] |= (((labels >> (3 * bit + channel)) & 1) << (7 - bit)).astype(np.uint8)
+    return palette
+
+
+def mask_labels(rgb: np.ndarray, category: int) -> np.ndarray:
+    """(H, W) labels (0 background, 1 object, 2 hand) of one colour-coded HOI4D 2D mask (RGB order)."""
+    palette = voc_palette(8)
+    labels = np.zeros(rgb.shape[:2], np.uint8)
+    for label, value in ((OBJECT_LABEL, 1), *((hand, 2) for hand in HAND_LABELS.get(category, (2,)))):
+        labels[np.all(rgb == palette[label], axis=-1)] = value
+    return labels
 
 
 def iter_videos(
@@ -133,6 +166,15 @@ def _numbered(folder: str, extension: str) -> dict[int, str]:
     return out
 
 
+def _mask(masks: dict[int, str], frame: int, shape: tuple[int, ...], category: int) -> np.ndarray:
+    if frame not in masks:
+        return np.zeros(shape, np.uint8)
+    labels = mask_labels(read_rgb(masks[frame]), category)
+    if labels.shape != shape:
+        raise ValueError(f"HOI4D mask {masks[frame]!r} is {labels.shape[::-1]} but its frame is {shape[::-1]} (W, H)")
+    return labels
+
+
 def object_pose(path: str) -> tuple[np.ndarray, np.ndarray] | None:
     """(R, t) of the first annotated part in an objpose file, or None when it has none."""
     with open(path) as f:
@@ -154,6 +196,7 @@ def _video(root: str, path: str, cameras: str, handpose: str | None, model, cate
             "at 15 fps first, as HOI4D's utils/decode.py does"
         )
     depths = _numbered(os.path.join(folder, "align_depth"), ".png")
+    masks = _numbered(os.path.join(folder, "2Dseg", "mask"), ".png")
     poses = _numbered(os.path.join(folder, "objpose"), ".json")
     hands = _numbered(os.path.join(handpose, path), ".pickle") if handpose is not None else {}
     camera = path.split("/")[0]
@@ -179,10 +222,21 @@ def _video(root: str, path: str, cameras: str, handpose: str | None, model, cate
             joints.append(np.zeros((21, 3)))
             joints_valid.append(False)
 
+    unmasked = [frame for frame in frames if frame not in masks] if masks else []
+    if unmasked:
+        log.warning(
+            "HOI4D %s: %d of %d frames have no 2Dseg mask (first: %d); they get an empty mask",
+            path,
+            len(unmasked),
+            len(frames),
+            unmasked[0],
+        )
+
     def read_frames():
         for frame in frames:
             depth = read_image_raw(depths[frame]).astype(np.float64) * DEPTH_UNIT_M if frame in depths else None
-            yield read_rgb(images[frame]), depth, None
+            rgb = read_rgb(images[frame])
+            yield rgb, depth, _mask(masks, frame, rgb.shape[:2], category) if masks else None
 
     return GTVideo(
         video_id=safe_id("hoi4d", path),
