@@ -79,6 +79,7 @@ def main() -> None:
         "videos": args.videos,
         "frames": args.frames,
         "wall_s": {name: r["wall_s"] for name, r in runs.items()},
+        "stage_s": {name: {s: c["seconds"] for s, c in r["stages"].items()} for name, r in runs.items()},
         "speedup_2_over_1_cpu": runs["ray_1cpu"]["wall_s"] / runs["ray_2cpu"]["wall_s"],
         "ray_2cpu_over_inprocess": runs["ray_2cpu"]["wall_s"] / runs["inprocess"]["wall_s"],
     }
@@ -87,7 +88,9 @@ def main() -> None:
     print(
         f"{args.videos} videos x {args.frames} frames (decode, synthetic perception, compose, anchor): "
         + ", ".join(f"{name} {s:.1f} s" for name, s in result["wall_s"].items())
-        + f"; Ray 2 CPUs over 1: {result['speedup_2_over_1_cpu']:.2f}x"
+        + f"; Ray 2 CPUs over 1: {result['speedup_2_over_1_cpu']:.2f}x; seconds inside the stages, summed over "
+        + "videos: "
+        + ", ".join(f"{name} {sum(stages.values()):.1f} s" for name, stages in result["stage_s"].items())
     )
 
 
