@@ -6,7 +6,7 @@ video that finished their inputs. A stage's ``setup`` runs only when it first ha
 cached run loads no model. The driver walks the corpus in groups of bounded size (``pipeline.groups``:
 the whole corpus when it is small, hash buckets spilled to a temporary folder when it is not); per
 group, which videos are fully cached is decided from the stages' state index listings
-(``pipeline.index``), and only the others are run (or sent to Ray, ``RUN_BATCH`` videos at a time).
+(``pipeline.index``), and only the others are run (or sent to Ray), ``run_batch`` videos at a time.
 """
 
 from __future__ import annotations
@@ -27,12 +27,12 @@ from pipeline.progress import ProgressSink
 from pipeline.runner import Outcome, StageRunner
 from pipeline.summary import Failure, RunSummary, StageCounters, add_verdict
 
-RUN_BATCH = GROUP_VIDEOS
-"""Videos still to run handed to ``video_outcomes`` at a time (one Ray Data pipeline each on Ray)."""
-
 
 class Executor:
     """What both executors share: the plan, stage selection, run records and the summary."""
+
+    run_batch = GROUP_VIDEOS
+    """Videos still to run handed to ``video_outcomes`` at a time: what the driver holds of them."""
 
     def __init__(
         self,
@@ -112,7 +112,7 @@ class Executor:
 
     def walk(self, runner: StageRunner, groups: CorpusGroups) -> Iterator[tuple[list[Outcome], set[str]]]:
         """Every video's outcomes with the stages the index already marks done for it: per group the fully
-        cached videos at once, the others run ``RUN_BATCH`` at a time."""
+        cached videos at once, the others run ``run_batch`` at a time."""
         batch: dict[str, tuple[VideoItem, set[str]]] = {}
 
         def run_batch() -> Iterator[tuple[list[Outcome], set[str]]]:
@@ -130,7 +130,7 @@ class Executor:
                     yield self._cached_outcomes(video, slots, group), marked
                 else:
                     batch[video.video_id] = (video, marked)
-            if len(batch) >= RUN_BATCH:
+            if len(batch) >= self.run_batch:
                 yield from run_batch()
         if batch:
             yield from run_batch()

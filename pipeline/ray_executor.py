@@ -128,6 +128,10 @@ def _run_task(
 class RayExecutor(Executor):
     """Runs the per-video stages as a Ray Data pipeline; joins a cluster when ``address`` is set."""
 
+    run_batch = 16_384
+    """Each batch is one Ray Data pipeline, whose actor pools start (and load their models) anew, so batches are
+    large: about 8 MB of rows in the driver (a row is the video's manifest fields, about 0.5 KB)."""
+
     def __init__(self, config: LoadedConfig, address: str | None = None, **kwargs: Any):
         super().__init__(config, **kwargs)
         self.address = address if address is not None else config.run.executor.address

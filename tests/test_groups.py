@@ -77,7 +77,7 @@ def test_a_run_walked_in_buckets_matches_a_run_over_the_whole_corpus(tmp_path, s
     (tmp_path / "buckets").mkdir()
     _, whole = run(tmp_path / "whole")
     monkeypatch.setattr("pipeline.groups.GROUP_VIDEOS", 2)  # three videos: two buckets
-    monkeypatch.setattr("pipeline.executor.RUN_BATCH", 1)  # and one video a batch
+    monkeypatch.setattr(InProcessExecutor, "run_batch", 1)  # and one video a batch
     (calls_dir / "calls.log").unlink()
     config, buckets = run(tmp_path / "buckets")
     assert {n: (c.done, c.failed) for n, c in buckets.stages.items()} == {

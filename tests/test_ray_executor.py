@@ -147,7 +147,7 @@ def test_a_corpus_walked_in_buckets_goes_to_ray_a_batch_at_a_time(
     ray_session, small_corpus, calls_dir, tmp_path, monkeypatch
 ):
     monkeypatch.setattr("pipeline.groups.GROUP_VIDEOS", 2)  # three videos: hash buckets
-    monkeypatch.setattr("pipeline.executor.RUN_BATCH", 2)  # and two Ray Data pipelines
+    monkeypatch.setattr(RayExecutor, "run_batch", 2)  # and two Ray Data pipelines
     config = ray_tally_config(tmp_path, small_corpus, calls_dir, "")
     summary = RayExecutor(config, progress=True).run()
     assert [summary.stages[n].done for n in ("decode", "tally", "tally_summary")] == [3, 3, 1]
