@@ -9,6 +9,7 @@ read as finished, so a crash or a kill mid-write is indistinguishable from "not 
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -118,7 +119,8 @@ class Store:
 
     @_store_io("write")
     def delete_file(self, path: str) -> None:
-        if self.exists(path):
+        """Delete ``path`` if it exists (asking first would be one more request on object stores)."""
+        with contextlib.suppress(FileNotFoundError):
             self.fs.delete_file(path)
 
     @_store_io("read")
