@@ -229,25 +229,23 @@ MANIFEST_BATCH_ROWS = 1024
 """Rows of a manifest turned into Python objects at a time."""
 
 
-def _manifest_rows(path: str) -> Iterator[tuple[list[str], Iterator[dict[str, Any]]]]:
+def _manifest_rows(path: str) -> tuple[list[str], Iterator[dict[str, Any]]]:
     """The manifest's column names and its rows as dicts, read as a stream. CSV cells are read as text
     (a column of digits stays text: ``007`` is not the number 7) and converted where they are used."""
     ext = os.path.splitext(path)[1].lower()
     try:
         if ext == ".csv":
-            yield _csv_header(path), _csv_rows(path)
-        elif ext in (".jsonl", ".ndjson"):
+            return _csv_header(path), _csv_rows(path)
+        if ext in (".jsonl", ".ndjson"):
             with open(path, encoding="utf-8") as f:
                 first = f.readline()
-            yield sorted(json.loads(first)) if first.strip() else [], _json_lines(path)
-        elif ext == ".parquet":
+            return sorted(json.loads(first)) if first.strip() else [], _json_lines(path)
+        if ext == ".parquet":
             parquet = pq.ParquetFile(path)
-            batches = parquet.iter_batches(batch_size=MANIFEST_BATCH_ROWS)
-            yield parquet.schema_arrow.names, _rows(batches)
-        else:
-            raise CorpusError(f"manifest {path!r}: unknown manifest type {ext!r}; use .csv, .jsonl or .parquet")
+            return parquet.schema_arrow.names, _rows(parquet.iter_batches(batch_size=MANIFEST_BATCH_ROWS))
     except (pa.ArrowInvalid, OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
+    raise CorpusError(f"manifest {path!r}: unknown manifest type {ext!r}; use .csv, .jsonl or .parquet")
 
 
 def _csv_header(path: str) -> list[str]:
@@ -269,7 +267,7 @@ def _csv_rows(path: str) -> Iterator[dict[str, Any]]:
 
 
 def _rows(batches: Iterable[pa.RecordBatch]) -> Iterator[dict[str, Any]]:
-    """The rows of ``batches`` as dicts, ``MANIFEST_BATCH_ROWS`` made at a time (a block of a CSV holds many)."""
+    """The rows of a Parquet manifest's record batches as dicts, ``MANIFEST_BATCH_ROWS`` made at a time."""
     for batch in batches:
         for start in range(0, batch.num_rows, MANIFEST_BATCH_ROWS):
             yield from batch.slice(start, MANIFEST_BATCH_ROWS).to_pylist()
@@ -300,18 +298,18 @@ def _clean(value: Any) -> Any:
 
 def _items_from_manifest(path: str, base: str | None = None) -> Iterator[VideoItem]:
     """``base``: the folder relative URIs are relative to (the manifest's own by default)."""
-    for columns, rows in _manifest_rows(path):
-        unknown = sorted(set(columns) - set(MANIFEST_COLUMNS))
-        if unknown:
-            raise CorpusError(f"manifest {path!r}: unknown column(s) {unknown}; allowed: {list(MANIFEST_COLUMNS)}")
-        if "uri" not in columns:
-            raise CorpusError(f"manifest {path!r} has no 'uri' column")
-        folder = base or os.path.dirname(os.path.abspath(path))
-        try:
-            for row_number, row in enumerate(rows, start=1):
-                yield _item_from_row(row, f"manifest {path!r}, row {row_number}", folder)
-        except (pa.ArrowInvalid, OSError) as exc:
-            raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
+    columns, rows = _manifest_rows(path)
+    unknown = sorted(set(columns) - set(MANIFEST_COLUMNS))
+    if unknown:
+        raise CorpusError(f"manifest {path!r}: unknown column(s) {unknown}; allowed: {list(MANIFEST_COLUMNS)}")
+    if "uri" not in columns:
+        raise CorpusError(f"manifest {path!r} has no 'uri' column")
+    folder = base or os.path.dirname(os.path.abspath(path))
+    try:
+        for row_number, row in enumerate(rows, start=1):
+            yield _item_from_row(row, f"manifest {path!r}, row {row_number}", folder)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise CorpusError(f"manifest {path!r} could not be parsed: {exc}") from exc
 
 
 def _item_from_row(raw: dict[str, Any], where: str, base: str) -> VideoItem:
@@ -389,8 +387,14 @@ def parse_shard(text: str) -> tuple[int, int]:
     return shard
 
 
-def in_shard(video_id: str, shard: tuple[int, int]) -> bool:
-    """Whether ``video_id`` belongs to shard ``(I, N)``: by a hash of the id, so every driver that runs one
-    shard of the same corpus agrees without talking to the others, whatever the manifest's order."""
-    digest = hashlib.sha256(video_id.encode()).digest()
-    return int.from_bytes(digest[:8], "big") % shard[1] == shard[0]
+def id_hash(video_id: str) -> int:
+    """A 64-bit hash of a video id: what shards (``in_shard``) and the driver's buckets (``pipeline.groups``)
+    split a corpus by, and what its uniqueness check compares."""
+    return int.from_bytes(hashlib.sha256(video_id.encode()).digest()[:8], "big")
+
+
+def in_shard(video_id: str, shard: tuple[int, int], hashed: int | None = None) -> bool:
+    """Whether ``video_id`` (``hashed``: its ``id_hash``, when known) belongs to shard ``(I, N)``: by a hash of
+    the id, so every driver that runs one shard of the same corpus agrees without talking to the others,
+    whatever the manifest's order."""
+    return (id_hash(video_id) if hashed is None else hashed) % shard[1] == shard[0]

@@ -20,7 +20,7 @@ from pipeline import layout
 from pipeline.config import LoadedConfig
 from pipeline.corpus import VideoItem
 from pipeline.display import RunDisplay
-from pipeline.groups import GROUP_VIDEOS, CorpusGroups, Group
+from pipeline.groups import GROUP_VIDEOS, CorpusGroups
 from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink
@@ -74,7 +74,7 @@ class Executor:
         run_path = layout.run_dir(plan.store.root, run_id)
         plan.store.ensure_dir(run_path)
         plan.store.write_json_atomic(layout.join(run_path, "config.json"), plan.config.resolved())
-        kept = {u for name in self.corpus_stages for u in plan.graph.by_name[name].cls.upstream()}
+        kept = plan.graph.read_directly(self.corpus_stages)
         done_keys: dict[str, dict[str, str]] = {n: {} for n in self.video_stages if n in kept}
         """The finished videos' keys of the stages a corpus-level stage reads (only those: nothing per video
         is kept for a run without corpus-level stages)."""
@@ -125,23 +125,17 @@ class Executor:
         for group in groups:
             for video in group.videos:
                 slots = self.plan.video_slots(video)
-                marked = {n for n in self.video_stages if group.done(n, video.video_id, slots[n].key) is not None}
+                done = {n: e for n in self.video_stages if (e := group.done(n, video.video_id, slots[n].key))}
+                marked = set(done)
                 if len(marked) == len(self.video_stages) and not self.force & marked:
-                    yield self._cached_outcomes(video, slots, group), marked
+                    vid = video.video_id
+                    yield [Outcome(n, vid, "cached", slots[n].key, verdict=e.verdict) for n, e in done.items()], marked
                 else:
                     batch[video.video_id] = (video, marked)
             if len(batch) >= self.run_batch:
                 yield from run_batch()
         if batch:
             yield from run_batch()
-
-    def _cached_outcomes(self, video: VideoItem, slots: dict[str, Slot], group: Group) -> list[Outcome]:
-        outcomes = []
-        for name in self.video_stages:
-            entry = group.done(name, video.video_id, slots[name].key)
-            verdict = entry.verdict if entry is not None else None
-            outcomes.append(Outcome(name, video.video_id, "cached", key=slots[name].key, verdict=verdict))
-        return outcomes
 
     @staticmethod
     def _mark_cached(index: StateIndex, outcomes: list[Outcome], marked: set[str]) -> None:

@@ -87,6 +87,10 @@ class StageGraph:
                 out.update(spec.cls.upstream())
         return out
 
+    def read_directly(self, names: list[str]) -> set[str]:
+        """The stages that the stages ``names`` read themselves (what a corpus-level stage needs the keys of)."""
+        return {u for name in names for u in self.by_name[name].cls.upstream()}
+
     def _check_names(self, names: set[str]) -> None:
         unknown = sorted(names - set(self.by_name))
         if unknown:

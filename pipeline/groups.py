@@ -13,7 +13,6 @@ time. So what the driver holds grows with a bucket, not with the corpus; the tem
 
 from __future__ import annotations
 
-import hashlib
 import os
 import pickle
 import tempfile
@@ -24,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from pipeline.corpus import CorpusError, VideoItem, duplicate_error, in_shard, iter_corpus
+from pipeline.corpus import CorpusError, VideoItem, duplicate_error, id_hash, in_shard, iter_corpus
 from pipeline.index import Entry, StateIndex, keep
 
 GROUP_VIDEOS = 2048
@@ -53,10 +52,6 @@ class Group:
         return entry if entry is not None and entry.state == "done" else None
 
 
-def id_hash(video_id: str) -> int:
-    return int.from_bytes(hashlib.blake2b(video_id.encode(), digest_size=8).digest(), "big")
-
-
 class CorpusGroups:
     """The corpus ``spec`` (its ``shard`` ``(I, N)`` only, when given) as groups, with the index entries of
     ``stages``. Constructing it reads the corpus once (checking it); iterating walks the groups."""
@@ -81,9 +76,10 @@ class CorpusGroups:
         seen_any = False
         for video in iter_corpus(spec):
             seen_any = True
-            if shard is not None and not in_shard(video.video_id, shard):
+            hashed = id_hash(video.video_id)
+            if shard is not None and not in_shard(video.video_id, shard, hashed):
                 continue
-            hashes.append(id_hash(video.video_id))
+            hashes.append(hashed)
             if self._small is not None:
                 self._small.append(video)
                 if len(self._small) > group_videos:
@@ -100,20 +96,23 @@ class CorpusGroups:
         if not repeated:
             return
         uris: dict[str, list[str]] = {}
-        for video in self._videos():
-            if id_hash(video.video_id) in repeated:
+        for video, hashed in self._videos():
+            if hashed in repeated:
                 uris.setdefault(video.video_id, []).append(video.uri)
         for video_id, found in sorted(uris.items()):
             if len(found) > 1:
                 raise duplicate_error(self.spec, video_id, found)
 
-    def _videos(self) -> Iterator[VideoItem]:
+    def _videos(self) -> Iterator[tuple[VideoItem, int]]:
+        """The corpus's videos (its shard's) with their ``id_hash``."""
         if self._small is not None:
-            yield from self._small
+            for video in self._small:
+                yield video, id_hash(video.video_id)
             return
         for video in iter_corpus(self.spec):
-            if self.shard is None or in_shard(video.video_id, self.shard):
-                yield video
+            hashed = id_hash(video.video_id)
+            if self.shard is None or in_shard(video.video_id, self.shard, hashed):
+                yield video, hashed
 
     def __iter__(self) -> Iterator[Group]:
         if self._small is not None:
@@ -123,8 +122,8 @@ class CorpusGroups:
         buckets = -(-self.count // max(1, self.group_videos // 2))
         with tempfile.TemporaryDirectory(prefix="compose-groups-") as folder:
             spill = _Spill(folder, buckets)
-            for video in self._videos():
-                spill.add(id_hash(video.video_id), ("", *vars(video).values()))
+            for video, hashed in self._videos():
+                spill.add(hashed, ("", *vars(video).values()))
             built = {}
             for stage in self.stages:
 

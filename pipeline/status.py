@@ -34,7 +34,7 @@ def walk_slots(
     video_stages = [s.name for s in plan.graph.video_stages]
     if groups is None:
         groups = CorpusGroups(plan.config.run.corpus, StateIndex(plan.store), video_stages)
-    kept = {u for s in plan.graph.corpus_stages for u in s.cls.upstream()}
+    kept = plan.graph.read_directly([s.name for s in plan.graph.corpus_stages])
     done_keys: dict[str, dict[str, str]] = {name: {} for name in video_stages if name in kept}
     for group in groups:
         for video in group.videos:

@@ -152,6 +152,16 @@ def test_a_malformed_json_lines_row_is_named_by_its_line(tmp_path):
     manifest.write_text('{"uri": "a.mp4"}\n{"uri": "b.mp4", "promt": "x"}\n')
     with pytest.raises(CorpusError, match=r"line 2: unknown column\(s\) \['promt'\]"):
         load_corpus(str(manifest))
+    manifest.write_text('{"uri": "a.mp4"}\n["b.mp4"]\n')
+    with pytest.raises(CorpusError, match="line 2: expected a JSON object"):
+        load_corpus(str(manifest))
+
+
+def test_a_manifest_that_is_not_utf8_text_is_refused_by_name(tmp_path):
+    manifest = tmp_path / "m.csv"
+    manifest.write_bytes(b"uri\n\xff\xfe\x00clip.mp4\n")
+    with pytest.raises(CorpusError, match=r"m\.csv' could not be parsed"):
+        load_corpus(str(manifest))
 
 
 def test_a_csv_row_with_more_cells_than_the_header_is_named(tmp_path):

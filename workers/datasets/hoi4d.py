@@ -89,9 +89,12 @@ def voc_palette(count: int) -> np.ndarray:
     return palette
 
 
+LABEL_COLOURS = voc_palette(8)
+
+
 def mask_labels(rgb: np.ndarray, category: int) -> np.ndarray:
     """(H, W) labels (0 background, 1 object, 2 hand) of one colour-coded HOI4D 2D mask (RGB order)."""
-    palette = voc_palette(8)
+    palette = LABEL_COLOURS
     labels = np.zeros(rgb.shape[:2], np.uint8)
     for label, value in ((OBJECT_LABEL, 1), *((hand, 2) for hand in HAND_LABELS.get(category, (2,)))):
         labels[np.all(rgb == palette[label], axis=-1)] = value
