@@ -18,6 +18,7 @@ import yaml
 from workers.compose.confidence import CAUSES
 
 from conftest import PERCEPTION_STAGES, run_cli, write_config
+from helpers.mcap_check import mcap_problems
 
 pytestmark = [pytest.mark.slow]
 
@@ -205,7 +206,12 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
 
     result = run_cli("export", "mcap", str(finished_run), "--out", str(tmp_path / "mcap"), check=True)
     assert "2 MCAP files" in result.stdout
-    path = sorted((tmp_path / "mcap").glob("*.mcap"))[0]
+    files = sorted((tmp_path / "mcap").glob("*.mcap"))
+    assert {p.name: mcap_problems(p) for p in files} == {p.name: [] for p in files}
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(files[0].read_bytes()[: files[0].stat().st_size // 2])
+    assert mcap_problems(cut), "the structural check finds a file cut in half"
+    path = files[0]
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
