@@ -4,10 +4,13 @@ One smooth trajectory in front of the Panda (a 20 cm arc with a 60-degree turn),
 grasp search off and on; the replay streams the same targets to the OSC_POSE controller, once through
 the project's own stepping (``workers.robot.osc``, what the feasibility stage runs) and once through
 robosuite's ``env.step`` (the baseline, same law, same scene). The floor is MuJoCo's physics alone for
-the same simulated time (the control steps' sub-steps, no controller). Prints a Markdown table and
-writes ``bench/results/robot_checks.json``.
+the same simulated time (the control steps' sub-steps, no controller). Every part runs once per round,
+``--repeats`` rounds: the table keeps each part's fastest round (as ``timeit`` advises: a shared machine
+only ever adds time); the ratios to the floor are taken round by round, each against the same round's
+floor, and given as median and range (single rounds on this 2-core machine spread from 1.5x to 5.3x
+within one process). Prints a Markdown table and writes ``bench/results/robot_checks.json``.
 
-    .venv/bin/python bench/robot_checks.py [--frames 240] [--fps 30]
+    .venv/bin/python bench/robot_checks.py [--frames 240] [--fps 30] [--repeats 9]
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ import argparse
 import json
 import os
 import time
+from collections.abc import Callable
+from typing import Any, cast
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -25,6 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=240)
     parser.add_argument("--fps", type=float, default=30.0)
+    parser.add_argument("--repeats", type=int, default=9, help="rounds: every part once per round")
     args = parser.parse_args()
 
     from workers.robot.feasibility import FeasibilityParams, assess
@@ -45,55 +51,59 @@ def main() -> None:
     grasp = grasp_candidates(r_base[0], 1, (0.0,))[0]
     positions, rotations = eef_targets(r_base, t_base, grasp, np.zeros(3))
 
-    started = time.perf_counter()
     ik = solve_trajectory(kin, positions, rotations)
-    ik_s = time.perf_counter() - started
     from workers.geometry.rotations import matrix_to_quat
     from workers.robot.feasibility import Pose
 
     fixed = FeasibilityParams(dynamic=False, grasp=Pose(quat_xyzw=tuple(matrix_to_quat(grasp).tolist())))
+    searched = FeasibilityParams(dynamic=False)
     assess(kin, lambda fps: env, np.arange(8), np.arange(8) / args.fps, r_cam[:8], t_cam[:8], fixed)  # warm-up: imports
-    started = time.perf_counter()
-    assess(kin, lambda fps: env, np.arange(args.frames), s * (args.frames - 1) / args.fps, r_cam, t_cam, fixed)
-    fixed_s = time.perf_counter() - started
-    started = time.perf_counter()
-    _, report = assess(
-        kin,
-        lambda fps: env,
-        np.arange(args.frames),
-        s * (args.frames - 1) / args.fps,
-        r_cam,
-        t_cam,
-        FeasibilityParams(dynamic=False),
-    )
-    kinematic_s = time.perf_counter() - started
+    frames, stamps = np.arange(args.frames), s * (args.frames - 1) / args.fps
     times = np.arange(args.frames) / args.fps
     targets = control_targets(kin, ik.q, times, times, args.fps)
     replay(env, ik.q[0], times[:8], targets[0][:8], targets[1][:8], targets[2][:8], 1.0)  # warm-up: the compiled law
-    started = time.perf_counter()
-    tracked = replay(env, ik.q[0], times, *targets, 1.0)
-    replay_s = time.perf_counter() - started
-    started = time.perf_counter()
-    robosuite_replay(env, ik.q[0], targets[1], targets[2])
-    robosuite_s = time.perf_counter() - started
-    floor_s = physics_floor(env, ik.q[0], len(targets[0]))
-    started = time.perf_counter()
-    retime(ik.q, np.arange(args.frames) / args.fps, VELOCITY_LIMITS, ACCELERATION_LIMITS)
-    retime_s = time.perf_counter() - started
-
-    rows = {
-        "IK only (DLS, warm-started)": ik_s,
-        "kinematic check, grasp given (IK, limits, collisions, rates)": fixed_s,
-        "kinematic check with grasp search (24 candidates)": kinematic_s,
-        "OSC_POSE replay, own stepping (control at the video rate)": replay_s,
-        "OSC_POSE replay through robosuite's env.step (baseline)": robosuite_s,
-        "physics floor (MuJoCo steps alone, same simulated time)": floor_s,
-        "retiming to the joint limits (toppra)": retime_s,
+    parts: dict[str, Callable[[], object]] = {
+        "IK only (DLS, warm-started)": lambda: solve_trajectory(kin, positions, rotations),
+        "kinematic check, grasp given (IK, limits, collisions, rates)": lambda: assess(
+            kin, lambda fps: env, frames, stamps, r_cam, t_cam, fixed
+        ),
+        "kinematic check with grasp search (24 candidates)": lambda: assess(
+            kin, lambda fps: env, frames, stamps, r_cam, t_cam, searched
+        ),
+        "OSC_POSE replay, own stepping (control at the video rate)": lambda: replay(env, ik.q[0], times, *targets, 1.0),
+        "OSC_POSE replay through robosuite's env.step (baseline)": lambda: robosuite_replay(
+            env, ik.q[0], targets[1], targets[2]
+        ),
+        "physics floor (MuJoCo steps alone, same simulated time)": lambda: physics_floor(env, ik.q[0], len(targets[0])),
+        "retiming to the joint limits (toppra)": lambda: retime(ik.q, times, VELOCITY_LIMITS, ACCELERATION_LIMITS),
     }
-    print(f"Robot checks, {args.frames} frames at {args.fps:g} fps (one trajectory)\n")
+    timings: dict[str, list[float]] = {name: [] for name in parts}
+    results: dict[str, object] = {}
+    for _ in range(max(1, args.repeats)):  # every part once per round, so each round's ratios share one machine state
+        for name, run in parts.items():
+            started = time.perf_counter()
+            results[name] = run()
+            timings[name].append(time.perf_counter() - started)
+    names = list(parts)
+    fixed_name, search_name, replay_name, robosuite_name, floor_name = names[1:6]
+    _, report = cast(tuple, results[search_name])
+    tracked = cast(Any, results[replay_name])
+    seconds = {name: np.array(t) for name, t in timings.items()}
+    rows = {name: float(t.min()) for name, t in seconds.items()}
+    fixed_s, kinematic_s, replay_s = (rows[n] for n in (fixed_name, search_name, replay_name))
+    per_round = {
+        "replay": seconds[replay_name] / seconds[floor_name],
+        "robosuite": seconds[robosuite_name] / seconds[floor_name],
+        "feasibility, grasp given": (seconds[fixed_name] + seconds[replay_name]) / seconds[floor_name],
+        "feasibility with the grasp search": (seconds[search_name] + seconds[replay_name]) / seconds[floor_name],
+    }
+
+    print(
+        f"Robot checks, {args.frames} frames at {args.fps:g} fps (one trajectory, fastest of {args.repeats} rounds)\n"
+    )
     print("| part | frames / s | ms / frame |\n|---|---:|---:|")
-    for name, seconds in rows.items():
-        print(f"| {name} | {args.frames / seconds:.0f} | {1000 * seconds / args.frames:.2f} |")
+    for name, best in rows.items():
+        print(f"| {name} | {args.frames / best:.0f} | {1000 * best / args.frames:.2f} |")
     print(
         f"\nreplay / kinematic check per frame: {replay_s / fixed_s:.1f}x with the grasp given, "
         f"{replay_s / kinematic_s:.1f}x with the grasp search; kinematic check passed: {report.passed} "
@@ -101,14 +111,22 @@ def main() -> None:
         f"mean OSC tracking error {1000 * tracked.position_error_m.mean():.1f} mm"
     )
     print(
-        f"replay: own {replay_s / floor_s:.1f}x the physics floor, robosuite's {robosuite_s / floor_s:.1f}x "
-        f"({robosuite_s / replay_s:.1f}x slower); feasibility (kinematic check, grasp given, plus the replay) "
-        f"{(fixed_s + replay_s) / floor_s:.1f}x the floor, "
-        f"{(kinematic_s + replay_s) / floor_s:.1f}x with the grasp search"
+        "times the physics floor, each round against its own floor (median [min, max] over "
+        f"{len(seconds[floor_name])} rounds): "
+        + "; ".join(f"{name} {np.median(r):.1f}x [{r.min():.1f}, {r.max():.1f}]" for name, r in per_round.items())
     )
     os.makedirs("bench/results", exist_ok=True)
     with open("bench/results/robot_checks.json", "w") as f:
-        json.dump({"frames": args.frames, "fps": args.fps, "seconds": rows}, f, indent=2)
+        json.dump(
+            {
+                "frames": args.frames,
+                "fps": args.fps,
+                "seconds": {name: t.tolist() for name, t in seconds.items()},
+                "over_floor": {name: r.tolist() for name, r in per_round.items()},
+            },
+            f,
+            indent=2,
+        )
     env.close()
 
 
