@@ -11,6 +11,7 @@ anything runs, and ``ArtifactDir`` refuses to write or read anything undeclared.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -82,6 +83,26 @@ class ArtifactDir:
                 f"stage {self.stage!r} wrote {artifact} with schema\n{table.schema}\nbut declares\n{artifact.schema}"
             )
         self.store.write_table(path, table)
+
+    def write_tables(self, artifact: Artifact, tables: Iterable[pa.Table], group_rows: int = 65536) -> int:
+        """Write a table artifact from a stream of parts (a corpus-level table, one part per video) in
+        bounded memory: parts are checked against the declared schema as they come and written in row
+        groups of about ``group_rows`` rows. Returns the rows written."""
+        path = self.file(artifact)
+        schema = artifact.schema
+        if not isinstance(schema, pa.Schema):
+            raise TypeError(f"{artifact} is not a table artifact")
+
+        def checked() -> Iterator[pa.Table]:
+            for table in tables:
+                if not table.schema.equals(schema, check_metadata=False):
+                    raise TypeError(
+                        f"stage {self.stage!r} wrote a part of {artifact} with schema\n{table.schema}\n"
+                        f"but declares\n{schema}"
+                    )
+                yield table
+
+        return self.store.write_tables(path, schema, checked(), group_rows)
 
     def read_table(self, artifact: Artifact, columns: list[str] | None = None) -> pa.Table:
         return self.store.read_table(self.file(artifact), columns=columns)

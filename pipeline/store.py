@@ -14,7 +14,7 @@ import functools
 import json
 import os
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
 import pyarrow as pa
@@ -79,6 +79,10 @@ def _store_io(action: str) -> Callable[[Method], Method]:
         return guarded  # type: ignore[return-value]
 
     return wrap
+
+
+COMPACT_PARTS = 1024
+"""``Store.write_tables`` merges its pending parts into one table every this many parts."""
 
 
 class Store:
@@ -207,6 +211,24 @@ class Store:
     @_store_io("write")
     def write_table(self, path: str, table: pa.Table) -> None:
         pq.write_table(table, path, filesystem=self.fs, compression="zstd")
+
+    @_store_io("write")
+    def write_tables(self, path: str, schema: pa.Schema, tables: Iterable[pa.Table], group_rows: int) -> int:
+        """Write ``tables`` (each of ``schema``) one after another as one Parquet file, in row groups of about
+        ``group_rows`` rows, holding no more than one row group in memory; returns the rows written."""
+        rows, pending, pending_rows = 0, [], 0
+        with pq.ParquetWriter(path, schema, filesystem=self.fs, compression="zstd") as writer:
+            for table in tables:
+                pending.append(table)
+                pending_rows += table.num_rows
+                if len(pending) >= COMPACT_PARTS:  # a small table costs kilobytes of its own: merge them as they come
+                    pending = [pa.concat_tables(pending).combine_chunks()]
+                if pending_rows >= group_rows:
+                    writer.write_table(pa.concat_tables(pending), row_group_size=group_rows)
+                    rows, pending, pending_rows = rows + pending_rows, [], 0
+            if pending or not rows:
+                writer.write_table(pa.concat_tables(pending) if pending else schema.empty_table())
+        return rows + pending_rows
 
     @_store_io("read")
     def read_table(self, path: str, columns: list[str] | None = None) -> pa.Table:

@@ -1,12 +1,11 @@
 """catalog: one table describing every decoded video of the corpus (a corpus-level stage).
 
 ``catalog.parquet`` has the schema of decode's ``video.parquet``, one row per video that decoded,
-sorted by video id: the index that exports, reports and users start from.
+sorted by video id: the index that exports, reports and users start from. It is written as a stream,
+one video's row after another in row groups of 65,536, so a million-video catalog never sits in memory.
 """
 
 from __future__ import annotations
-
-import pyarrow as pa
 
 from pipeline.artifact import Artifact
 from pipeline.stage import CorpusContext, Resources, Stage
@@ -26,6 +25,6 @@ class Catalog(Stage):
 
     def process_corpus(self, ctx: CorpusContext) -> None:
         ids = sorted(v.video_id for v in ctx.videos if ctx.has(v.video_id, VIDEO))
-        tables = [ctx.inputs(video_id).read_table(VIDEO) for video_id in ids]
-        table = pa.concat_tables(tables) if tables else VIDEO_SCHEMA.empty_table()
-        ctx.output.write_table(CATALOG, table.cast(VIDEO_SCHEMA))
+        ctx.output.write_tables(
+            CATALOG, (ctx.inputs(video_id).read_table(VIDEO).cast(VIDEO_SCHEMA) for video_id in ids)
+        )
