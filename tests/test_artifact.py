@@ -41,5 +41,5 @@ def test_an_empty_stream_writes_an_empty_table_and_a_wrong_part_is_refused(tmp_p
     assert out.write_tables(TABLE, iter(())) == 0
     assert out.read_table(TABLE).num_rows == 0 and out.read_table(TABLE).schema.equals(SCHEMA)
     wrong = pa.table({"video_id": ["v"], "frames": [1.5]})
-    with pytest.raises(TypeError, match="wrote a part of catalog/catalog.parquet with schema"):
+    with pytest.raises(TypeError, match=r"wrote a part of catalog/catalog\.parquet with schema"):
         out.write_tables(TABLE, [*parts(2), wrong])
