@@ -29,7 +29,8 @@ out of the store and validates it against its own metadata before it is committe
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import itertools
+from collections.abc import Callable, Iterator
 from typing import Any, Literal
 
 import numpy as np
@@ -160,7 +161,7 @@ def robot_camera(views: list[RobotViewInfo]) -> dict[str, Any]:
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "5"
+    version = "6"
     scope = "corpus"
     inputs = (FRAMES, VIDEO, HANDS, FINAL, VERDICT, ROBOT_VIEW, ROBOT_VIEW_INFO)
     outputs = (DATASET, EXPORT)
@@ -169,15 +170,68 @@ class LeRobot(Stage):
     params: LeRobotParams
 
     def process_corpus(self, ctx: CorpusContext) -> None:
-        from workers.compose.confidence import longest_run
         from workers.export.lerobot import FeatureSpec, write_lerobot
 
         p = self.params
-        width, height = p.image_size
         exported: list[str] = []
         skipped: dict[str, str] = {}
-        episodes: list[Episode] = []
+        records: list[EpisodeRecord] = []
         views: list[RobotViewInfo] = []
+        episodes = self.episodes(ctx, exported, skipped, records, views)
+        head = next(episodes, None)  # the first episode's robot view gives the dataset's rate
+        state_names = (
+            [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
+        )
+        features = {
+            "observation.state": FeatureSpec(state_names),
+            "action": FeatureSpec(state_names),
+            "source.object_pose": FeatureSpec(NAMES_POSE),
+            "source.hand_joints": FeatureSpec([f"j{j}_{a}" for j in range(NUM_JOINTS) for a in "xyz"]),
+            "source.hand_detected": FeatureSpec(["detected"]),
+            "source.pose_confidence": FeatureSpec(["confidence"]),
+        }
+        info = None
+        if head is not None:
+            info = write_lerobot(
+                lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
+                itertools.chain([head], episodes),
+                features,
+                views[0].fps,
+                p.image_size,
+                p.robot_type,
+                extra_info=lambda: {"cameras": {IMAGE_KEY: robot_camera(views)}},
+                codec=p.video_codec,
+            )
+        ctx.output.write_json(
+            EXPORT,
+            ExportRecord(
+                exported=exported,
+                skipped=skipped,
+                total_frames=info["total_frames"] if info else 0,
+                fps=info["fps"] if info else None,
+                episodes=records,
+            ),
+        )
+        ctx.frames = info["total_frames"] if info else 0
+        ctx.verdict = f"{len(exported)} of {plural(len(exported) + len(skipped), 'video')} exported" + (
+            f", skipped {', '.join(sorted(skipped))}" if skipped else ""
+        )
+
+    def episodes(
+        self,
+        ctx: CorpusContext,
+        exported: list[str],
+        skipped: dict[str, str],
+        records: list[EpisodeRecord],
+        views: list[RobotViewInfo],
+    ) -> Iterator[Episode]:
+        """Each exportable video's episode, read when the writer asks for it (so the export holds one
+        episode's frames at a time); every video lands in ``exported`` (with its ``records`` entry and robot
+        view) or in ``skipped`` with the reason."""
+        from workers.compose.confidence import longest_run
+
+        p = self.params
+        width, height = p.image_size
         for video in progress.track(sorted(ctx.videos, key=lambda v: v.video_id), unit="videos"):
             vid = video.video_id
             if missing := ctx.missing(vid):
@@ -223,82 +277,34 @@ class LeRobot(Stage):
             frames = read_frames(inputs)
             demonstration = view.column("demonstration_s").to_numpy()[steps]
             prompt = inputs.read_table(VIDEO, columns=["prompt"]).column("prompt")[0].as_py()
-            episodes.append(
-                Episode(
-                    task=prompt or p.default_task,
-                    vectors={
-                        "observation.state": state,
-                        "action": np.vstack([state[1:], state[-1:]]),
-                        "source.object_pose": object_pose,
-                        "source.hand_joints": joints,
-                        "source.hand_detected": detected.astype(np.float32)[:, None],
-                        "source.pose_confidence": confidence[rows].astype(np.float32)[:, None],
-                    },
-                    videos={IMAGE_KEY: letterboxed(rendered(inputs, steps), width, height)},
-                    beside={SOURCE_VIDEO: letterboxed(picked(frames, rows), width, height)} if p.source_video else {},
-                    source={
-                        "video_id": vid,
-                        "passed": verdict.passed,
-                        "confident_share": share,
-                        "first_frame": int(rows[0]),
-                        "robot_duration_s": float(times[steps[-1]] - times[steps[0]]),
-                        "video_duration_s": float(demonstration[-1] - demonstration[0]),
-                    },
-                )
+            episode = Episode(
+                task=prompt or p.default_task,
+                vectors={
+                    "observation.state": state,
+                    "action": np.vstack([state[1:], state[-1:]]),
+                    "source.object_pose": object_pose,
+                    "source.hand_joints": joints,
+                    "source.hand_detected": detected.astype(np.float32)[:, None],
+                    "source.pose_confidence": confidence[rows].astype(np.float32)[:, None],
+                },
+                videos={IMAGE_KEY: letterboxed(rendered(inputs, steps), width, height)},
+                beside={SOURCE_VIDEO: letterboxed(picked(frames, rows), width, height)} if p.source_video else {},
             )
             exported.append(vid)
-        camera = robot_camera(views) if views else None
-        fps = views[0].fps if views else 20
-        state_names = (
-            [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
-        )
-        features = {
-            "observation.state": FeatureSpec(state_names),
-            "action": FeatureSpec(state_names),
-            "source.object_pose": FeatureSpec(NAMES_POSE),
-            "source.hand_joints": FeatureSpec([f"j{j}_{a}" for j in range(NUM_JOINTS) for a in "xyz"]),
-            "source.hand_detected": FeatureSpec(["detected"]),
-            "source.pose_confidence": FeatureSpec(["confidence"]),
-        }
-        info = None
-        if episodes:
-            info = write_lerobot(
-                lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
-                episodes,
-                features,
-                fps,
-                p.image_size,
-                p.robot_type,
-                extra_info={"cameras": {IMAGE_KEY: camera}} if camera else None,
-                codec=p.video_codec,
+            records.append(
+                EpisodeRecord(
+                    episode_index=len(records),
+                    video_id=vid,
+                    passed=verdict.passed,
+                    confident_share=round(share, 4),
+                    first_frame=int(rows[0]),
+                    robot_duration_s=round(float(times[steps[-1]] - times[steps[0]]), 4),
+                    video_duration_s=round(float(demonstration[-1] - demonstration[0]), 4),
+                    task=episode.task,
+                    length=episode.length,
+                )
             )
-        ctx.output.write_json(
-            EXPORT,
-            ExportRecord(
-                exported=exported,
-                skipped=skipped,
-                total_frames=info["total_frames"] if info else 0,
-                fps=info["fps"] if info else None,
-                episodes=[
-                    EpisodeRecord(
-                        episode_index=k,
-                        video_id=e.source["video_id"],
-                        passed=e.source["passed"],
-                        confident_share=round(e.source["confident_share"], 4),
-                        first_frame=e.source["first_frame"],
-                        robot_duration_s=round(e.source["robot_duration_s"], 4),
-                        video_duration_s=round(e.source["video_duration_s"], 4),
-                        task=e.task,
-                        length=e.length,
-                    )
-                    for k, e in enumerate(episodes)
-                ],
-            ),
-        )
-        ctx.frames = info["total_frames"] if info else 0
-        ctx.verdict = f"{len(exported)} of {plural(len(exported) + len(skipped), 'video')} exported" + (
-            f", skipped {', '.join(sorted(skipped))}" if skipped else ""
-        )
+            yield episode
 
     def publish(self, ctx: PublishContext) -> list[str]:
         from workers.export.lerobot import validate_lerobot

@@ -5,8 +5,8 @@ Layout (paths relative to the dataset root)::
     meta/info.json                       codebase_version "v3.0", fps, features, totals, path templates
     meta/tasks.parquet                   pandas frame indexed by the task string, column task_index
     meta/stats.json                      per-feature min / max / mean / std / count / q01 ... q99
-    meta/episodes/chunk-000/file-000.parquet   one row per episode: length, global index range,
-                                         data and video file addresses, video time range, stats
+    meta/episodes/chunk-XXX/file-XXX.parquet   one row per episode, 1,000 episodes a file: length, global
+                                         index range, data and video file addresses, video time range, stats
     data/chunk-XXX/file-XXX.parquet      frames of many episodes, up to ``data_files_size_in_mb``
     videos/observation.images.<camera>/chunk-XXX/file-XXX.mp4   AV1 (or H.264), a keyframe every 2, one per episode
     source/<name>/episode_XXXXXX.mp4     videos that are not features (lerobot's policies take every video
@@ -14,13 +14,17 @@ Layout (paths relative to the dataset root)::
 
 Dataset time is ``frame_index / fps`` with ``fps`` the integer nominal rate, as lerobot's
 timestamp checks expect. ``action[t]`` is the commanded target of step t+1 (the last frame holds).
+
+Episodes are written as they come from an iterable, so an export holds one episode's frames and at most
+one data file's and one episodes file's rows at a time; the dataset stats are merged episode by episode.
 """
 
 from __future__ import annotations
 
 import io
+import itertools
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +40,8 @@ VIDEO_FILE_SIZE_MB = 200
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
 VIDEO_PATH = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
 SOURCE_VIDEO_PATH = "source/{name}/episode_{episode_index:06d}.mp4"
-EPISODES_PATH = "meta/episodes/chunk-000/file-000.parquet"
+EPISODES_PATH = "meta/episodes/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
+EPISODES_PER_FILE = 1000
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 INDEX_COLUMNS = ("frame_index", "episode_index", "index", "task_index")
 KEYFRAME_INTERVAL = 2
@@ -57,7 +62,6 @@ class Episode:
     vectors: dict[str, np.ndarray]
     videos: dict[str, Frames]
     beside: dict[str, Frames] = field(default_factory=dict)
-    source: dict = field(default_factory=dict)
 
     @property
     def length(self) -> int:
@@ -100,49 +104,77 @@ def _image_stats(frames: list[np.ndarray]) -> dict[str, list]:
     return {k: (np.asarray(v).reshape(-1, 1, 1).tolist() if k != "count" else [len(sample)]) for k, v in stats.items()}
 
 
-def _merge_stats(per_episode: list[dict]) -> dict:
-    """Dataset stats from episode stats: exact count / min / max / mean / std; quantiles count-weighted."""
-    counts = np.array([s["count"][0] for s in per_episode], dtype=np.float64)
-    out = {"count": [int(counts.sum())]}
-    if counts.sum() == 0:  # never seen in any episode: the zeros of each
-        return per_episode[0] | out
-    seen = counts > 0
-    per_episode, counts = [s for s, k in zip(per_episode, seen, strict=True) if k], counts[seen]
-    means = np.array([s["mean"] for s in per_episode], dtype=np.float64)
-    stds = np.array([s["std"] for s in per_episode], dtype=np.float64)
-    w = (counts / counts.sum()).reshape(-1, *[1] * (means.ndim - 1))
-    mean = (w * means).sum(axis=0)
-    out["mean"] = mean.tolist()
-    out["std"] = np.sqrt((w * (stds**2 + (means - mean) ** 2)).sum(axis=0)).tolist()
-    out["min"] = np.min([s["min"] for s in per_episode], axis=0).tolist()
-    out["max"] = np.max([s["max"] for s in per_episode], axis=0).tolist()
-    for q in QUANTILES:
-        key = f"q{int(round(q * 100)):02d}"
-        out[key] = (w * np.array([s[key] for s in per_episode], dtype=np.float64)).sum(axis=0).tolist()
-    return out
+QUANTILE_KEYS = tuple(f"q{int(round(q * 100)):02d}" for q in QUANTILES)
+
+
+class MergedStats:
+    """Dataset stats from episode stats, merged one episode at a time: exact count / min / max / mean / std
+    (Chan's pairwise update of the mean and the sum of squared deviations); quantiles count-weighted. An
+    episode where the feature was never seen (count 0) carries no weight; a feature seen in none keeps the
+    first episode's zeros."""
+
+    def __init__(self) -> None:
+        self.first: dict | None = None
+        self.count = 0
+        self.mean = self.m2 = self.low = self.high = np.zeros(0)
+        self.quantiles: dict[str, np.ndarray] = {}
+
+    def add(self, stats: dict) -> None:
+        self.first = self.first or stats
+        count = int(stats["count"][0])
+        if count == 0:
+            return
+        mean, std = np.asarray(stats["mean"], np.float64), np.asarray(stats["std"], np.float64)
+        low, high = np.asarray(stats["min"]), np.asarray(stats["max"])
+        weighted = {k: count * np.asarray(stats[k], np.float64) for k in QUANTILE_KEYS}
+        if self.count == 0:
+            self.mean, self.m2, self.low, self.high, self.quantiles = mean, count * std**2, low, high, weighted
+        else:
+            total = self.count + count
+            delta = mean - self.mean
+            self.mean = self.mean + delta * (count / total)
+            self.m2 = self.m2 + count * std**2 + delta**2 * (self.count * count / total)
+            self.low, self.high = np.minimum(self.low, low), np.maximum(self.high, high)
+            self.quantiles = {k: self.quantiles[k] + weighted[k] for k in QUANTILE_KEYS}
+        self.count += count
+
+    def result(self) -> dict:
+        out: dict = {"count": [self.count]}
+        if self.count == 0:
+            return (self.first or {}) | out
+        out["mean"] = self.mean.tolist()
+        out["std"] = np.sqrt(self.m2 / self.count).tolist()
+        out["min"] = self.low.tolist()
+        out["max"] = self.high.tolist()
+        for key in QUANTILE_KEYS:
+            out[key] = (self.quantiles[key] / self.count).tolist()
+        return out
 
 
 def write_lerobot(
     write_bytes: Callable[[str, bytes], None],
-    episodes: list[Episode],
+    episodes: Iterable[Episode],
     features: dict[str, FeatureSpec],
     fps: int,
     size: tuple[int, int],
     robot_type: str = "panda",
-    extra_info: dict | None = None,
+    extra_info: Callable[[], dict] | None = None,
     codec: Codec = "av1",
 ) -> dict:
-    """Write the dataset through ``write_bytes(relative_path, data)``; returns info.json's content (with
-    ``extra_info``'s keys, which lerobot's readers leave alone)."""
+    """Write the dataset through ``write_bytes(relative_path, data)``, each episode as it comes; returns
+    info.json's content (with the keys ``extra_info()`` gives once every episode is written, which lerobot's
+    readers leave alone)."""
     import os
     import tempfile
 
     from workers.video_io import encode_mp4
 
-    if not episodes:
+    stream = iter(episodes)
+    head = next(stream, None)
+    if head is None:
         raise ValueError("no episode to export")
-    video_keys = list(episodes[0].videos)
-    beside_names = list(episodes[0].beside)
+    video_keys = list(head.videos)
+    beside_names = list(head.beside)
 
     def encode(frames: list[np.ndarray]) -> bytes:
         with tempfile.TemporaryDirectory() as tmp:
@@ -151,13 +183,25 @@ def write_lerobot(
             with open(path, "rb") as f:
                 return f.read()
 
-    tasks = list(dict.fromkeys(e.task for e in episodes))
-    task_index = {t: k for k, t in enumerate(tasks)}
+    task_index: dict[str, int] = {}
     width, height = size
     data_rows: list[pa.Table] = []
     data_file, data_bytes = 0, 0
-    episode_rows, episode_stats = [], []
-    index = 0
+    episode_rows: list[dict] = []
+    merged: dict[str, MergedStats] = {}
+    index = episodes_written = 0
+
+    def flush_episodes() -> None:
+        nonlocal episode_rows
+        if episode_rows:
+            file = (episodes_written - 1) // EPISODES_PER_FILE
+            buffer = io.BytesIO()
+            pa.Table.from_pylist(episode_rows).to_pandas().to_parquet(buffer)
+            write_bytes(
+                EPISODES_PATH.format(chunk_index=file // CHUNKS_SIZE, file_index=file % CHUNKS_SIZE),
+                buffer.getvalue(),
+            )
+            episode_rows = []
 
     def flush_data() -> None:
         nonlocal data_rows, data_file, data_bytes
@@ -171,8 +215,9 @@ def write_lerobot(
             data_rows, data_bytes = [], 0
             data_file += 1
 
-    for episode_index, episode in enumerate(episodes):
+    for episode_index, episode in enumerate(itertools.chain([head], stream)):
         length = episode.length
+        task_index.setdefault(episode.task, len(task_index))
         frame_index = np.arange(length, dtype=np.int64)
         columns = {
             "timestamp": pa.array((frame_index / fps).astype(np.float32)),
@@ -223,8 +268,8 @@ def write_lerobot(
             "data/file_index": data_file % CHUNKS_SIZE,
             "dataset_from_index": index,
             "dataset_to_index": index + length,
-            "meta/episodes/chunk_index": 0,
-            "meta/episodes/file_index": 0,
+            "meta/episodes/chunk_index": episode_index // EPISODES_PER_FILE // CHUNKS_SIZE,
+            "meta/episodes/file_index": episode_index // EPISODES_PER_FILE % CHUNKS_SIZE,
         }
         for key in video_keys:
             row[f"videos/{key}/chunk_index"] = episode_index // CHUNKS_SIZE
@@ -239,33 +284,34 @@ def write_lerobot(
                 dtype = np.int64 if integer else np.float64
                 row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=dtype).tolist()
         episode_rows.append(row)
-        episode_stats.append(stats)
+        for feature, values in stats.items():
+            merged.setdefault(feature, MergedStats()).add(values)
         index += length
+        episodes_written += 1
+        if episodes_written % EPISODES_PER_FILE == 0:
+            flush_episodes()
     flush_data()
-
-    buffer = io.BytesIO()
-    pa.Table.from_pylist(episode_rows).to_pandas().to_parquet(buffer)
-    write_bytes(EPISODES_PATH, buffer.getvalue())
+    flush_episodes()
     import pandas as pd
 
     buffer = io.BytesIO()
+    tasks = list(task_index)
     pd.DataFrame({"task_index": list(range(len(tasks)))}, index=pd.Index(tasks, name="task")).to_parquet(buffer)
     write_bytes("meta/tasks.parquet", buffer.getvalue())
-    merged = {name: _merge_stats([s[name] for s in episode_stats]) for name in episode_stats[0]}
-    write_bytes("meta/stats.json", json.dumps(merged, indent=2).encode())
+    write_bytes("meta/stats.json", json.dumps({k: m.result() for k, m in merged.items()}, indent=2).encode())
 
     scalar = lambda dtype: {"dtype": dtype, "shape": [1], "names": None}
     info = {
         "codebase_version": CODEBASE_VERSION,
         "robot_type": robot_type,
-        "total_episodes": len(episodes),
+        "total_episodes": episodes_written,
         "total_frames": index,
         "total_tasks": len(tasks),
         "chunks_size": CHUNKS_SIZE,
         "data_files_size_in_mb": DATA_FILE_SIZE_MB,
         "video_files_size_in_mb": VIDEO_FILE_SIZE_MB,
         "fps": int(fps),
-        "splits": {"train": f"0:{len(episodes)}"},
+        "splits": {"train": f"0:{episodes_written}"},
         "data_path": DATA_PATH,
         "video_path": VIDEO_PATH,
         "features": {
@@ -298,7 +344,7 @@ def write_lerobot(
             "task_index": scalar("int64"),
         },
         **({"source_videos": {"path": SOURCE_VIDEO_PATH, "names": beside_names}} if beside_names else {}),
-        **(extra_info or {}),
+        **(extra_info() if extra_info else {}),
     }
     write_bytes("meta/info.json", json.dumps(info, indent=2).encode())
     return info
@@ -306,6 +352,7 @@ def write_lerobot(
 
 def validate_lerobot(root: str) -> dict:
     """Check a dataset on local disk against its own metadata; raises ValueError naming the first problem."""
+    import glob
     import os
 
     import av
@@ -321,7 +368,10 @@ def validate_lerobot(root: str) -> dict:
         info = json.load(f)
     if info.get("codebase_version") != CODEBASE_VERSION:
         raise ValueError(f"{root}: codebase_version is {info.get('codebase_version')!r}, expected {CODEBASE_VERSION!r}")
-    episodes = pd.read_parquet(need(EPISODES_PATH))
+    files = sorted(glob.glob(os.path.join(root, "meta", "episodes", "chunk-*", "file-*.parquet")))
+    if not files:
+        raise ValueError(f"{root}: missing {EPISODES_PATH.format(chunk_index=0, file_index=0)}")
+    episodes = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
     tasks = pd.read_parquet(need("meta/tasks.parquet"))
     need("meta/stats.json")
     if len(episodes) != info["total_episodes"] or len(tasks) != info["total_tasks"]:
