@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
 import pytest
 
 import workers.export.lerobot as writer
@@ -39,7 +41,8 @@ def test_merged_stats_equal_the_stats_of_all_rows_at_once():
 def test_episodes_are_written_as_they_come_and_their_metadata_rolls_over_files(tmp_path, monkeypatch):
     """Five episodes, two episode rows a file: three metadata files, each row naming its own file; the writer
     asks for an episode only after writing the one before (it holds one episode at a time) and for info.json's
-    extra keys at the end; the dataset passes validation and its stats count every frame."""
+    extra keys at the end; the dataset passes validation and its stats count every frame; without one
+    episode's rows in its data file it fails validation."""
     monkeypatch.setattr(writer, "EPISODES_PER_FILE", 2)
     log: list[str] = []
 
@@ -77,6 +80,11 @@ def test_episodes_are_written_as_they_come_and_their_metadata_rolls_over_files(t
     stats = json.loads((tmp_path / "meta" / "stats.json").read_text())
     assert stats["observation.state"]["count"] == [20] and stats["episode_index"]["max"] == [4.0]
     assert np.allclose(stats["observation.state"]["mean"], np.arange(8) + 2.0)
+    data = tmp_path / "data" / "chunk-000" / "file-000.parquet"
+    table = pq.read_table(data)
+    pq.write_table(table.filter(pc.not_equal(table["episode_index"], 3)), data)
+    with pytest.raises(ValueError, match="episode 3 rows do not match its index range"):
+        validate_lerobot(str(tmp_path))
 
 
 def test_a_dataset_without_its_episode_metadata_is_refused(tmp_path):

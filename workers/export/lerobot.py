@@ -378,14 +378,15 @@ def validate_lerobot(root: str) -> dict:
         raise ValueError(f"{root}: info.json totals disagree with the episodes / tasks tables")
     video_keys = [k for k, v in info["features"].items() if v["dtype"] == "video"]
     total = 0
+    read_path, by_episode = "", {}
     for _, episode in episodes.iterrows():
         data_path = info["data_path"].format(
             chunk_index=int(episode["data/chunk_index"]), file_index=int(episode["data/file_index"])
         )
-        data = pq.read_table(
-            need(data_path), columns=["index", "episode_index", "frame_index", "task_index"]
-        ).to_pandas()
-        rows = data[data["episode_index"] == episode["episode_index"]]
+        if data_path != read_path:  # episodes come in file order: each data file is read once
+            data = pq.read_table(need(data_path), columns=["index", "episode_index", "frame_index", "task_index"])
+            read_path, by_episode = data_path, dict(tuple(data.to_pandas().groupby("episode_index", sort=False)))
+        rows = by_episode.get(episode["episode_index"], data.schema.empty_table().to_pandas())
         expected = np.arange(episode["dataset_from_index"], episode["dataset_to_index"])
         if len(rows) != episode["length"] or not np.array_equal(rows["index"].to_numpy(), expected):
             raise ValueError(f"{root}: episode {episode['episode_index']} rows do not match its index range")
