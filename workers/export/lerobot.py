@@ -104,6 +104,12 @@ def _image_stats(frames: list[np.ndarray]) -> dict[str, list]:
     return {k: (np.asarray(v).reshape(-1, 1, 1).tolist() if k != "count" else [len(sample)]) for k, v in stats.items()}
 
 
+def file_address(number: int) -> dict[str, int]:
+    """Where the ``number``-th file of a kind (data, video, episode metadata) lives: ``chunks_size`` files a
+    chunk, as the path templates and the episode rows name them."""
+    return {"chunk_index": number // CHUNKS_SIZE, "file_index": number % CHUNKS_SIZE}
+
+
 QUANTILE_KEYS = tuple(f"q{int(round(q * 100)):02d}" for q in QUANTILES)
 
 
@@ -194,12 +200,10 @@ def write_lerobot(
     def flush_episodes() -> None:
         nonlocal episode_rows
         if episode_rows:
-            file = (episodes_written - 1) // EPISODES_PER_FILE
             buffer = io.BytesIO()
             pa.Table.from_pylist(episode_rows).to_pandas().to_parquet(buffer)
             write_bytes(
-                EPISODES_PATH.format(chunk_index=file // CHUNKS_SIZE, file_index=file % CHUNKS_SIZE),
-                buffer.getvalue(),
+                EPISODES_PATH.format(**file_address((episodes_written - 1) // EPISODES_PER_FILE)), buffer.getvalue()
             )
             episode_rows = []
 
@@ -208,10 +212,7 @@ def write_lerobot(
         if data_rows:
             buffer = io.BytesIO()
             pq.write_table(pa.concat_tables(data_rows), buffer, compression="zstd")
-            write_bytes(
-                DATA_PATH.format(chunk_index=data_file // CHUNKS_SIZE, file_index=data_file % CHUNKS_SIZE),
-                buffer.getvalue(),
-            )
+            write_bytes(DATA_PATH.format(**file_address(data_file)), buffer.getvalue())
             data_rows, data_bytes = [], 0
             data_file += 1
 
@@ -253,8 +254,7 @@ def write_lerobot(
             if len(frames) != length:
                 raise ValueError(f"episode {episode_index}: {len(frames)} {key} frames for {length} rows")
             stats[key] = _image_stats(frames)
-            address = {"chunk_index": episode_index // CHUNKS_SIZE, "file_index": episode_index % CHUNKS_SIZE}
-            write_bytes(VIDEO_PATH.format(video_key=key, **address), encode(frames))
+            write_bytes(VIDEO_PATH.format(video_key=key, **file_address(episode_index)), encode(frames))
         for name, load in episode.beside.items():
             frames = load()
             if len(frames) != length:
@@ -264,19 +264,17 @@ def write_lerobot(
             "episode_index": episode_index,
             "tasks": [episode.task],
             "length": length,
-            "data/chunk_index": data_file // CHUNKS_SIZE,
-            "data/file_index": data_file % CHUNKS_SIZE,
+            **{f"data/{k}": v for k, v in file_address(data_file).items()},
             "dataset_from_index": index,
             "dataset_to_index": index + length,
-            "meta/episodes/chunk_index": episode_index // EPISODES_PER_FILE // CHUNKS_SIZE,
-            "meta/episodes/file_index": episode_index // EPISODES_PER_FILE % CHUNKS_SIZE,
+            **{f"meta/episodes/{k}": v for k, v in file_address(episode_index // EPISODES_PER_FILE).items()},
         }
         for key in video_keys:
-            row[f"videos/{key}/chunk_index"] = episode_index // CHUNKS_SIZE
-            row[f"videos/{key}/file_index"] = episode_index % CHUNKS_SIZE
+            row |= {f"videos/{key}/{k}": v for k, v in file_address(episode_index).items()}
             row[f"videos/{key}/from_timestamp"] = 0.0
             row[f"videos/{key}/to_timestamp"] = length / fps
         for feature, values in stats.items():
+            merged.setdefault(feature, MergedStats()).add(values)
             for stat, value in values.items():
                 # As lerobot's writer stores them: image stats keep their (3, 1, 1) nesting, counts are integers,
                 # and so are the extremes of the integer columns.
@@ -284,8 +282,6 @@ def write_lerobot(
                 dtype = np.int64 if integer else np.float64
                 row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=dtype).tolist()
         episode_rows.append(row)
-        for feature, values in stats.items():
-            merged.setdefault(feature, MergedStats()).add(values)
         index += length
         episodes_written += 1
         if episodes_written % EPISODES_PER_FILE == 0:
