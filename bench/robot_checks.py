@@ -62,20 +62,21 @@ def main() -> None:
     times = np.arange(args.frames) / args.fps
     targets = control_targets(kin, ik.q, times, times, args.fps)
     replay(env, ik.q[0], times[:8], targets[0][:8], targets[1][:8], targets[2][:8], 1.0)  # warm-up: the compiled law
+    ik_name = "IK only (DLS, warm-started)"
+    fixed_name = "kinematic check, grasp given (IK, limits, collisions, rates)"
+    search_name = "kinematic check with grasp search (24 candidates)"
+    replay_name = "OSC_POSE replay, own stepping (control at the video rate)"
+    robosuite_name = "OSC_POSE replay through robosuite's env.step (baseline)"
+    floor_name = "physics floor (MuJoCo steps alone, same simulated time)"
+    retime_name = "retiming to the joint limits (toppra)"
     parts: dict[str, Callable[[], object]] = {
-        "IK only (DLS, warm-started)": lambda: solve_trajectory(kin, positions, rotations),
-        "kinematic check, grasp given (IK, limits, collisions, rates)": lambda: assess(
-            kin, lambda fps: env, frames, stamps, r_cam, t_cam, fixed
-        ),
-        "kinematic check with grasp search (24 candidates)": lambda: assess(
-            kin, lambda fps: env, frames, stamps, r_cam, t_cam, searched
-        ),
-        "OSC_POSE replay, own stepping (control at the video rate)": lambda: replay(env, ik.q[0], times, *targets, 1.0),
-        "OSC_POSE replay through robosuite's env.step (baseline)": lambda: robosuite_replay(
-            env, ik.q[0], targets[1], targets[2]
-        ),
-        "physics floor (MuJoCo steps alone, same simulated time)": lambda: physics_floor(env, ik.q[0], len(targets[0])),
-        "retiming to the joint limits (toppra)": lambda: retime(ik.q, times, VELOCITY_LIMITS, ACCELERATION_LIMITS),
+        ik_name: lambda: solve_trajectory(kin, positions, rotations),
+        fixed_name: lambda: assess(kin, lambda fps: env, frames, stamps, r_cam, t_cam, fixed),
+        search_name: lambda: assess(kin, lambda fps: env, frames, stamps, r_cam, t_cam, searched),
+        replay_name: lambda: replay(env, ik.q[0], times, *targets, 1.0),
+        robosuite_name: lambda: robosuite_replay(env, ik.q[0], targets[1], targets[2]),
+        floor_name: lambda: physics_steps(env, ik.q[0], len(targets[0])),
+        retime_name: lambda: retime(ik.q, times, VELOCITY_LIMITS, ACCELERATION_LIMITS),
     }
     timings: dict[str, list[float]] = {name: [] for name in parts}
     results: dict[str, object] = {}
@@ -84,8 +85,6 @@ def main() -> None:
             started = time.perf_counter()
             results[name] = run()
             timings[name].append(time.perf_counter() - started)
-    names = list(parts)
-    fixed_name, search_name, replay_name, robosuite_name, floor_name = names[1:6]
     _, report = cast(tuple, results[search_name])
     tracked = cast(Any, results[replay_name])
     seconds = {name: np.array(t) for name, t in timings.items()}
@@ -142,17 +141,14 @@ def robosuite_replay(env, q0: np.ndarray, positions: np.ndarray, rotations: np.n
         env.step(np.concatenate([position, rotvec, [1.0]]))
 
 
-def physics_floor(env, q0: np.ndarray, control_steps: int) -> float:
-    """Seconds of MuJoCo's physics alone (``mj_step``, no controller) for ``control_steps`` control steps."""
+def physics_steps(env, q0: np.ndarray, control_steps: int) -> None:
+    """MuJoCo's physics alone (``mj_step``, no controller) for ``control_steps`` control steps: the floor."""
     import mujoco
 
     env.robots[0].set_robot_joint_positions(q0)
     model, data = env.sim.model._model, env.sim.data._data
-    substeps = int(env.control_timestep / env.model_timestep)
-    started = time.perf_counter()
-    for _ in range(control_steps * substeps):
+    for _ in range(control_steps * int(env.control_timestep / env.model_timestep)):
         mujoco.mj_step(model, data)
-    return time.perf_counter() - started
 
 
 if __name__ == "__main__":
