@@ -171,9 +171,7 @@ def record(summary: RunSummary, outcome: Outcome) -> None:
         counters.blocked += 1
     else:
         counters.add_failure(outcome.code or "error")
-        summary.failures.append(
-            Failure(outcome.stage, outcome.video_id, outcome.code or "error", outcome.message or "")
-        )
+        summary.add_failure(Failure(outcome.stage, outcome.video_id, outcome.code or "error", outcome.message or ""))
 
 
 def progress_line(summary: RunSummary, stages: list[str]) -> str:

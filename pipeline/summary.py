@@ -13,6 +13,8 @@ def plural(count: int, noun: str) -> str:
 
 SHOWN_VIDEOS = 8
 """Videos named per verdict; the others are counted."""
+SHOWN_FAILURES = 50
+"""Failures a run's summary keeps with their messages; the others are counted (``compose status`` lists them all)."""
 CORPUS = "(corpus)"
 
 
@@ -95,6 +97,9 @@ class RunSummary:
     videos: int
     stages: dict[str, StageCounters]
     failures: list[Failure] = field(default_factory=list)
+    """The first ``SHOWN_FAILURES`` failures of the run: the driver's memory and ``summary.json`` stay bounded
+    however much of a corpus fails; ``failures_total`` counts them all (and ``StageCounters`` by code)."""
+    failures_total: int = 0
     seconds: float = 0.0
     verdicts: Verdicts = field(default_factory=dict)
     shard: str | None = None
@@ -107,7 +112,12 @@ class RunSummary:
 
     @property
     def failed(self) -> bool:
-        return bool(self.failures)
+        return self.failures_total > 0
+
+    def add_failure(self, failure: Failure) -> None:
+        self.failures_total += 1
+        if len(self.failures) < SHOWN_FAILURES:
+            self.failures.append(failure)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -119,6 +129,7 @@ class RunSummary:
             videos=data["videos"],
             stages={name: StageCounters(**counters) for name, counters in data["stages"].items()},
             failures=[Failure(**failure) for failure in data["failures"]],
+            failures_total=data.get("failures_total", len(data["failures"])),
             seconds=data["seconds"],
             verdicts=verdicts_from_json(data["verdicts"]),
             shard=data.get("shard"),
@@ -146,6 +157,11 @@ class RunSummary:
         lines += verdict_lines(self.verdicts)
         for f in self.failures:
             lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
+        if self.failures_total > len(self.failures):
+            lines.append(
+                f"... and {plural(self.failures_total - len(self.failures), 'more failure')} "
+                "(`compose status CONFIG` lists every one; the counts by stage are above)"
+            )
         return "\n".join(lines + notes)
 
 

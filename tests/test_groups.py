@@ -113,3 +113,22 @@ def test_verdicts_hold_a_count_and_the_first_videos_whatever_the_corpus_size():
     assert RunSummary.from_json(summary.to_json()).verdicts == verdicts
     old = {**summary.to_json(), "verdicts": {"feasibility": {"passed": ["b", "a"]}}}  # a summary from before
     assert RunSummary.from_json(old).verdicts["feasibility"]["passed"].videos == ["a", "b"]
+
+
+def test_a_run_summary_keeps_the_first_failures_and_counts_every_one():
+    from pipeline.executor import record
+    from pipeline.runner import Outcome
+    from pipeline.summary import SHOWN_FAILURES, StageCounters
+
+    summary = RunSummary(run_id="r", videos=SHOWN_FAILURES + 30, stages={"decode": StageCounters()})
+    for i in range(SHOWN_FAILURES + 30):
+        record(summary, Outcome("decode", f"v{i:04d}", "failed", code="unreadable", message=f"v{i:04d}: no stream"))
+    assert summary.failed and summary.failures_total == SHOWN_FAILURES + 30
+    assert [f.video_id for f in summary.failures] == [f"v{i:04d}" for i in range(SHOWN_FAILURES)]
+    assert summary.stages["decode"].failures_by_code == {"unreadable": SHOWN_FAILURES + 30}
+    text = summary.render()
+    assert text.count("FAILED decode") == SHOWN_FAILURES and "... and 30 more failures (`compose status" in text
+    again = RunSummary.from_json(summary.to_json())
+    assert again.failures_total == SHOWN_FAILURES + 30 and again.failures == summary.failures
+    older = {k: v for k, v in summary.to_json().items() if k != "failures_total"}  # a summary from before the count
+    assert RunSummary.from_json(older).failures_total == SHOWN_FAILURES
