@@ -424,7 +424,11 @@ def test_lerobot_dataset_viz_renders_an_episode_of_the_export(finished_run, tmp_
 
 def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, tmp_path):
     strict = yaml.safe_load(finished_run.read_text())
-    strict["stages"]["feasibility"] = {**strict["stages"]["feasibility"], "tracking_position_tolerance_m": 1e-6}
+    strict["stages"]["feasibility"] = {  # no slower retries: each would replay the clip again, twice as slow
+        **strict["stages"]["feasibility"],
+        "tracking_position_tolerance_m": 1e-6,
+        "tracking_retries": 0,
+    }
     config = finished_run.parent / "strict.yaml"
     config.write_text(yaml.safe_dump(strict))
     result = run_cli("export", "lerobot", str(config), "--out", str(tmp_path / "dataset"))
