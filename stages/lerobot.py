@@ -49,7 +49,7 @@ from pipeline.stage import (
     StageError,
     StageParams,
 )
-from pipeline.summary import plural
+from pipeline.summary import SHOWN_VIDEOS, plural
 from stages.anchor import FINAL
 from stages.decode import FRAMES, VIDEO, read_frames
 from stages.feasibility import VERDICT
@@ -138,6 +138,15 @@ def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarr
     return confidence, share, why
 
 
+def export_verdict(exported: int, skipped: dict[str, str]) -> str:
+    """The run summary's word on the export: counts, and the first ``SHOWN_VIDEOS`` skipped videos by id
+    (a verdict is a tally key, so it stays short whatever the corpus; ``export.json`` has every reason)."""
+    named = sorted(skipped)[:SHOWN_VIDEOS]
+    more = f" and {len(skipped) - len(named)} more" if len(skipped) > len(named) else ""
+    listed = f", skipped {', '.join(named)}{more}" if skipped else ""
+    return f"{exported} of {plural(exported + len(skipped), 'video')} exported{listed}"
+
+
 def robot_camera(views: list[RobotViewInfo]) -> dict[str, Any]:
     """info.json's entry for the robot camera of the episodes rendered from ``views`` (one per episode, in
     order): the view itself when all are the same; for the ``placement`` camera, which sits at each video's
@@ -213,9 +222,7 @@ class LeRobot(Stage):
             ),
         )
         ctx.frames = info["total_frames"] if info else 0
-        ctx.verdict = f"{len(exported)} of {plural(len(exported) + len(skipped), 'video')} exported" + (
-            f", skipped {', '.join(sorted(skipped))}" if skipped else ""
-        )
+        ctx.verdict = export_verdict(len(exported), skipped)
 
     def episodes(
         self,

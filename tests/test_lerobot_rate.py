@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from stages.lerobot import confidence_verdict
+from stages.lerobot import confidence_verdict, export_verdict
 from stages.robot_view import nearest_frames
 from workers.compose.confidence import longest_run
 
@@ -39,3 +39,10 @@ def test_videos_short_of_confident_frames_are_skipped_naming_the_cause_and_cuts_
     assert why == "confidence: 62% of frames confident, below min_confident_share 70% (most doubtful frames: mask lost)"
     assert confidence_verdict(confidence_table(values, cues), 0.6)[2] is None
     assert longest_run(np.array(values)) == (4, 7) and longest_run(np.zeros(3)) == (0, 0)
+
+
+def test_the_export_verdict_names_the_first_skipped_videos_and_counts_the_rest():
+    assert export_verdict(3, {}) == "3 of 3 videos exported"
+    assert export_verdict(1, {"b": "why", "a": "why"}) == "1 of 3 videos exported, skipped a, b"
+    many = export_verdict(5, {f"v{i:03d}": "confidence" for i in range(20, 0, -1)})
+    assert many == "5 of 25 videos exported, skipped v001, v002, v003, v004, v005, v006, v007, v008 and 12 more"
