@@ -3,6 +3,9 @@ slots, states and run results as the whole corpus held at once."""
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 import pytest
 
 from pipeline.config import load_config
@@ -132,3 +135,14 @@ def test_a_run_summary_keeps_the_first_failures_and_counts_every_one():
     assert again.failures_total == SHOWN_FAILURES + 30 and again.failures == summary.failures
     older = {k: v for k, v in summary.to_json().items() if k != "failures_total"}  # a summary from before the count
     assert RunSummary.from_json(older).failures_total == SHOWN_FAILURES
+
+
+def test_a_corpus_stage_records_a_digest_of_its_inputs_not_every_video(tmp_path, small_corpus, calls_dir):
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    InProcessExecutor(load_config(str(config)), progress=False).run()
+    [record_path] = (tmp_path / "store" / "tally_summary").rglob("_COMPLETE.json")
+    recorded = json.loads(record_path.read_text())["inputs"]
+    tally_keys = {p.parts[-3]: p.parts[-2] for p in (tmp_path / "store" / "tally").rglob("_COMPLETE.json")}
+    assert len(tally_keys) == 3
+    blob = json.dumps(dict(sorted(tally_keys.items())), separators=(",", ":")).encode()
+    assert recorded["tally"] == {"videos": 3, "keys_sha256": hashlib.sha256(blob).hexdigest()}
