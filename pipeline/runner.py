@@ -18,7 +18,7 @@ import json
 import logging
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -29,7 +29,7 @@ from pipeline.index import StateIndex
 from pipeline.lease import SlotLease
 from pipeline.plan import Plan, Slot
 from pipeline.progress import ProgressSink, reporting
-from pipeline.stage import CorpusContext, Inputs, StageError, VideoContext
+from pipeline.stage import CorpusContext, Inputs, StageError, StageSpec, VideoContext
 from pipeline.store import StoreError
 
 log = logging.getLogger("compose")
@@ -57,6 +57,27 @@ def recorded_keys(keys: dict[str, str]) -> dict[str, Any]:
     the record it would grow it by about 50 bytes a video)."""
     blob = json.dumps(keys, sort_keys=True, separators=(",", ":")).encode()
     return {"videos": len(keys), "keys_sha256": hashlib.sha256(blob).hexdigest()}
+
+
+class FinishedSlots(Mapping[str, ArtifactDir]):
+    """``video_id -> ArtifactDir`` of one upstream stage's finished slots, each made when it is asked for:
+    a corpus-level stage over a million videos holds their keys (about 100 bytes a video), not an
+    ``ArtifactDir`` per video and upstream (about 300 bytes more each)."""
+
+    def __init__(self, plan: Plan, spec: StageSpec, keys: dict[str, str]):
+        self.plan, self.spec, self.finished = plan, spec, keys
+
+    def __getitem__(self, video_id: str) -> ArtifactDir:
+        return self.plan.artifacts(self.plan.slot_at(self.spec, video_id, self.finished[video_id]))
+
+    def __contains__(self, video_id: object) -> bool:
+        return video_id in self.finished
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.finished)
+
+    def __len__(self) -> int:
+        return len(self.finished)
 
 
 class StageRunner:
@@ -104,13 +125,13 @@ class StageRunner:
         slot = plan.corpus_slot(spec, inputs)
 
         def context(out: ArtifactDir) -> CorpusContext:
-            artifacts: dict[str, dict[str, ArtifactDir]] = {}
+            artifacts: dict[str, Mapping[str, ArtifactDir]] = {}
             for upstream, ids in inputs.items():
                 upstream_spec = plan.graph.by_name[upstream]
                 if upstream_spec.cls.scope == "corpus":
                     artifacts[upstream] = {layout.CORPUS_SCOPE_DIR: plan.artifacts(corpus_slots[upstream])}
                 else:
-                    artifacts[upstream] = {v: plan.artifacts(plan.slot_at(upstream_spec, v, k)) for v, k in ids.items()}
+                    artifacts[upstream] = FinishedSlots(plan, upstream_spec, ids)
             videos = [v for v in plan.videos if any(v.video_id in ids for ids in inputs.values())]
             return CorpusContext(videos=videos, slots=artifacts, output=out, declared=spec.cls.inputs)
 

@@ -17,6 +17,7 @@ which ``compose export`` stages, validates and commits it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import UnionType
 from typing import Any, ClassVar, Literal, TypeVar, Union, get_args, get_origin
@@ -130,7 +131,7 @@ class CorpusContext:
     """What ``Stage.process_corpus`` sees: the finished inputs of every video that has them."""
 
     videos: list[VideoItem]
-    slots: dict[str, dict[str, ArtifactDir]]
+    slots: Mapping[str, Mapping[str, ArtifactDir]]
     """``slots[stage_name][video_id]`` for each upstream stage and each video finished there."""
     output: ArtifactDir
     declared: tuple[Artifact, ...] = ()

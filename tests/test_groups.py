@@ -146,3 +146,20 @@ def test_a_corpus_stage_records_a_digest_of_its_inputs_not_every_video(tmp_path,
     assert len(tally_keys) == 3
     blob = json.dumps(dict(sorted(tally_keys.items())), separators=(",", ":")).encode()
     assert recorded["tally"] == {"videos": 3, "keys_sha256": hashlib.sha256(blob).hexdigest()}
+
+
+def test_a_corpus_stage_sees_its_upstream_slots_made_one_at_a_time_from_their_keys(tmp_path, small_corpus, calls_dir):
+    from pipeline.artifact import ArtifactDir
+    from pipeline.plan import Plan
+    from pipeline.runner import FinishedSlots
+
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    InProcessExecutor(load_config(str(config)), progress=False).run()
+    plan = Plan(load_config(str(config)))
+    keys = {p.parts[-3]: p.parts[-2] for p in (tmp_path / "store" / "tally").rglob("_COMPLETE.json")}
+    slots = FinishedSlots(plan, plan.graph.by_name["tally"], keys)
+    assert len(slots) == 3 and sorted(slots) == sorted(keys) and "nope" not in slots
+    video_id = sorted(keys)[0]
+    one = slots[video_id]
+    assert isinstance(one, ArtifactDir) and one.path.endswith(f"tally/{video_id}/{keys[video_id]}")
+    assert one.sizes(), "the slot's finished outputs are there to read"
