@@ -189,15 +189,20 @@ def submit(
 
 
 @app.command()
-def status(config: ConfigArg) -> None:
-    """Per stage, how many videos are done / failed / pending, and why each failed video failed."""
+def status(
+    config: ConfigArg,
+    all_failures: Annotated[
+        bool, typer.Option(help="list every failure with its message, not only the first 50 (one read each)")
+    ] = False,
+) -> None:
+    """Per stage, how many videos are done / failed / pending, and why the failed videos failed."""
     from pipeline.corpus import CorpusError
     from pipeline.graph import GraphError
     from pipeline.status import collect_status
 
     loaded = load(config)
     try:
-        report = collect_status(loaded)
+        report = collect_status(loaded, all_failures=all_failures)
     except (CorpusError, GraphError) as exc:
         die(str(exc))
     except StoreError as exc:

@@ -18,7 +18,7 @@ from pipeline.groups import CorpusGroups
 from pipeline.index import StateIndex
 from pipeline.plan import Plan, Slot
 from pipeline.stage import StageSpec
-from pipeline.summary import Failure, StageStatus, StatusReport, add_verdict
+from pipeline.summary import SHOWN_FAILURES, Failure, StageStatus, StatusReport, add_verdict
 
 
 def walk_slots(
@@ -58,7 +58,10 @@ def walk_slots(
             corpus_keys[spec.name] = slot.key
 
 
-def collect_status(config: LoadedConfig) -> StatusReport:
+def collect_status(config: LoadedConfig, all_failures: bool = False) -> StatusReport:
+    """The store's state for ``config``: counts per stage and state, verdicts, and the failures with their
+    messages: the first ``SHOWN_FAILURES`` (each is one read of its record; the rest are counted) or,
+    with ``all_failures``, every one."""
     plan = Plan(config)
     groups = CorpusGroups(config.run.corpus, StateIndex(plan.store), [s.name for s in plan.graph.video_stages])
     report = StatusReport(videos=groups.count, stages={s.name: StageStatus() for s in plan.graph.order})
@@ -68,10 +71,12 @@ def collect_status(config: LoadedConfig) -> StatusReport:
         if record is not None and (verdict := record.get("verdict")) and slot is not None:
             add_verdict(report.verdicts, spec.name, verdict, slot.video_id)
         if state == "failed" and slot is not None:
-            record = plan.failure(slot) or {}
-            report.failures.append(
-                Failure(spec.name, slot.video_id, record.get("code", "error"), record.get("message", ""))
-            )
+            report.failures_total += 1
+            if all_failures or len(report.failures) < SHOWN_FAILURES:
+                record = plan.failure(slot) or {}
+                report.failures.append(
+                    Failure(spec.name, slot.video_id, record.get("code", "error"), record.get("message", ""))
+                )
     return report
 
 

@@ -14,7 +14,8 @@ def plural(count: int, noun: str) -> str:
 SHOWN_VIDEOS = 8
 """Videos named per verdict; the others are counted."""
 SHOWN_FAILURES = 50
-"""Failures a run's summary keeps with their messages; the others are counted (``compose status`` lists them all)."""
+"""Failures a run's summary and ``compose status`` keep with their messages; the others are counted
+(``compose status --all-failures`` lists them all)."""
 CORPUS = "(corpus)"
 
 
@@ -160,7 +161,7 @@ class RunSummary:
         if self.failures_total > len(self.failures):
             lines.append(
                 f"... and {plural(self.failures_total - len(self.failures), 'more failure')} "
-                "(`compose status CONFIG` lists every one; the counts by stage are above)"
+                "(`compose status CONFIG --all-failures` lists every one; the counts by stage are above)"
             )
         return "\n".join(lines + notes)
 
@@ -179,6 +180,8 @@ class StatusReport:
     videos: int
     stages: dict[str, StageStatus]
     failures: list[Failure] = field(default_factory=list)
+    """The failures read with their messages (all of them, or the first ``SHOWN_FAILURES``)."""
+    failures_total: int = 0
     verdicts: Verdicts = field(default_factory=dict)
 
     def render(self) -> str:
@@ -188,4 +191,9 @@ class StatusReport:
         lines += verdict_lines(self.verdicts)
         for f in self.failures:
             lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
+        if self.failures_total > len(self.failures):
+            lines.append(
+                f"... and {plural(self.failures_total - len(self.failures), 'more failure')} "
+                "(`compose status CONFIG --all-failures` lists every one)"
+            )
         return "\n".join(lines)

@@ -226,3 +226,20 @@ def test_shards_split_the_corpus_between_drivers_and_an_unsharded_run_finishes_i
     assert read_calls(calls_dir) == [("tally_summary", "_corpus")]
     bad = run_cli("run", str(config), "--shard", "3/3")
     assert bad.returncode == 2 and "expected I/N with 0 <= I < N" in bad.stderr
+
+
+def test_status_reads_the_first_failures_and_counts_the_rest_unless_asked_for_all(
+    tmp_path, small_corpus, calls_dir, monkeypatch
+):
+    from pipeline.status import collect_status
+
+    config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
+    monkeypatch.setenv("COMPOSE_TEST_CRASH", "raise:clip0,raise:clip1,raise:clip2")
+    assert run(config).stages["tally"].failed == 3
+    monkeypatch.setattr("pipeline.status.SHOWN_FAILURES", 2)
+    status = collect_status(load_config(str(config)))
+    assert status.stages["tally"].failed == 3 and status.failures_total == 3
+    assert [f.video_id for f in status.failures] == ["clip0", "clip1"]
+    assert "... and 1 more failure (`compose status CONFIG --all-failures` lists every one)" in status.render()
+    every = collect_status(load_config(str(config)), all_failures=True)
+    assert [f.video_id for f in every.failures] == ["clip0", "clip1", "clip2"] and "more failure" not in every.render()

@@ -130,7 +130,8 @@ def test_a_run_summary_keeps_the_first_failures_and_counts_every_one():
     assert [f.video_id for f in summary.failures] == [f"v{i:04d}" for i in range(SHOWN_FAILURES)]
     assert summary.stages["decode"].failures_by_code == {"unreadable": SHOWN_FAILURES + 30}
     text = summary.render()
-    assert text.count("FAILED decode") == SHOWN_FAILURES and "... and 30 more failures (`compose status" in text
+    assert text.count("FAILED decode") == SHOWN_FAILURES
+    assert "... and 30 more failures (`compose status CONFIG --all-failures` lists every one" in text
     again = RunSummary.from_json(summary.to_json())
     assert again.failures_total == SHOWN_FAILURES + 30 and again.failures == summary.failures
     older = {k: v for k, v in summary.to_json().items() if k != "failures_total"}  # a summary from before the count

@@ -76,6 +76,11 @@ def write_report(
         f"<td class=l>{_e(f.message)}</td></tr>"
         for f in status.failures
     )
+    if status.failures_total > len(status.failures):
+        more = status.failures_total - len(status.failures)
+        failures += (
+            f"<tr><td class=l colspan=4>... and {more} more (<code>compose status --all-failures</code>)</td></tr>"
+        )
     sections = []
     for video in sorted(videos, key=lambda v: v.video_id):
         video_id, info = video.video_id, video.info
