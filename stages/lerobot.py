@@ -19,8 +19,8 @@ that makes consecutive ones agree), so a smooth turn is a smooth curve. The task
 prompt. ``min_confident_share`` skips videos with too few confident frames (naming what drives their
 error); ``cut_to_confident`` exports only the steps that replay each video's longest confident run.
 ``meta/info.json`` also holds ``cameras``: the robot camera's name, size, rate, intrinsics and
-``T_base_cam`` (``robot_camera``; for the ``placement`` camera, which follows each video's viewpoint,
-the intrinsics and pose of each episode).
+``T_base_cam`` (``RobotCamera``; the ``placement`` camera, which follows each video's viewpoint, has
+each episode's intrinsics and pose in its ``meta/episodes`` row).
 
 Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
 (``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
@@ -147,30 +147,57 @@ def export_verdict(exported: int, skipped: dict[str, str]) -> str:
     return f"{exported} of {plural(exported + len(skipped), 'video')} exported{listed}"
 
 
-def robot_camera(views: list[RobotViewInfo]) -> dict[str, Any]:
-    """info.json's entry for the robot camera of the episodes rendered from ``views`` (one per episode, in
-    order): the view itself when all are the same; for the ``placement`` camera, which sits at each video's
-    own viewpoint, the shared name, size and rate with each episode's intrinsics and ``T_base_cam``. Views
-    that differ in camera, size or rate cannot share a feature: the export fails with what to rerun."""
-    if len({(v.camera, v.width, v.height, v.fps) for v in views}) > 1:
-        raise StageError(
-            "mixed_robot_views",
-            "the videos' robot views differ in camera, size or rate (the config changed between their runs): "
-            "rerun with --stage robot_view --force",
-        )
-    if all(v == views[0] for v in views):
-        return views[0].model_dump(mode="json")
-    shared = views[0].model_dump(mode="json", include={"camera", "width", "height", "fps"})
-    per_episode = [
-        {"episode_index": k, **v.model_dump(mode="json", include={"intrinsics", "T_base_cam"})}
-        for k, v in enumerate(views)
-    ]
-    return {**shared, "episodes": per_episode}
+PER_EPISODE_CAMERA = ("intrinsics", "T_base_cam")
+"""What of the ``placement`` camera changes from episode to episode (it sits at each video's viewpoint)."""
+
+
+class RobotCamera:
+    """The robot camera of the exported episodes, one view at a time. A fixed camera is the same for every
+    episode and said once, in info.json; the ``placement`` camera's intrinsics and ``T_base_cam`` go into
+    each episode's ``meta/episodes`` row (``cameras/<image key>/...``), so info.json stays the same size
+    whatever the dataset's. Views that differ in camera, size or rate cannot share a feature: the export
+    fails with what to rerun."""
+
+    def __init__(self) -> None:
+        self.first: RobotViewInfo | None = None
+
+    def add(self, view: RobotViewInfo) -> dict[str, Any]:
+        """The episode's camera columns for its ``meta/episodes`` row (none for a fixed camera)."""
+        if self.first is None:
+            self.first = view
+        shared = ("camera", "width", "height", "fps")
+        if any(getattr(view, k) != getattr(self.first, k) for k in shared) or (
+            view.camera != "placement" and view != self.first
+        ):
+            raise StageError(
+                "mixed_robot_views",
+                "the videos' robot views differ in camera, size or rate (the config changed between their runs): "
+                "rerun with --stage robot_view --force",
+            )
+        if view.camera != "placement":
+            return {}
+        pose = view.T_base_cam
+        return {
+            f"cameras/{IMAGE_KEY}/intrinsics": list(view.intrinsics),
+            f"cameras/{IMAGE_KEY}/T_base_cam/quat_xyzw": list(pose.quat_xyzw),
+            f"cameras/{IMAGE_KEY}/T_base_cam/t_xyz_m": list(pose.t_xyz_m),
+        }
+
+    def info(self) -> dict[str, Any]:
+        """info.json's ``cameras`` entry: the view itself, or for the ``placement`` camera what every episode
+        shares and where the rest is."""
+        if self.first is None:
+            return {}
+        if self.first.camera != "placement":
+            return {IMAGE_KEY: self.first.model_dump(mode="json")}
+        shared = self.first.model_dump(mode="json", include={"camera", "width", "height", "fps"})
+        columns = [f"cameras/{IMAGE_KEY}/intrinsics", f"cameras/{IMAGE_KEY}/T_base_cam/{{quat_xyzw,t_xyz_m}}"]
+        return {IMAGE_KEY: {**shared, "per_episode": f"meta/episodes columns {', '.join(columns)}"}}
 
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "6"
+    version = "7"
     scope = "corpus"
     inputs = (FRAMES, VIDEO, HANDS, FINAL, VERDICT, ROBOT_VIEW, ROBOT_VIEW_INFO)
     outputs = (DATASET, EXPORT)
@@ -185,8 +212,8 @@ class LeRobot(Stage):
         exported: list[str] = []
         skipped: dict[str, str] = {}
         records: list[EpisodeRecord] = []
-        views: list[RobotViewInfo] = []
-        episodes = self.episodes(ctx, exported, skipped, records, views)
+        camera = RobotCamera()
+        episodes = self.episodes(ctx, exported, skipped, records, camera)
         head = next(episodes, None)  # the first episode's robot view gives the dataset's rate
         state_names = (
             [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
@@ -200,15 +227,15 @@ class LeRobot(Stage):
             "source.pose_confidence": FeatureSpec(["confidence"]),
         }
         info = None
-        if head is not None:
+        if head is not None and (head_view := camera.first) is not None:  # the head's view was added
             info = write_lerobot(
                 lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
                 itertools.chain([head], episodes),
                 features,
-                views[0].fps,
+                head_view.fps,
                 p.image_size,
                 p.robot_type,
-                extra_info=lambda: {"cameras": {IMAGE_KEY: robot_camera(views)}},
+                extra_info=lambda: {"cameras": camera.info()},
                 codec=p.video_codec,
             )
         ctx.output.write_json(
@@ -230,7 +257,7 @@ class LeRobot(Stage):
         exported: list[str],
         skipped: dict[str, str],
         records: list[EpisodeRecord],
-        views: list[RobotViewInfo],
+        camera: RobotCamera,
     ) -> Iterator[Episode]:
         """Each exportable video's episode, read when the writer asks for it (so the export holds one
         episode's frames at a time); every video lands in ``exported`` (with its ``records`` entry and robot
@@ -265,7 +292,7 @@ class LeRobot(Stage):
                 continue
             steps = np.arange(steps[0], steps[-1] + 1)
             rows = rows[steps]
-            views.append(inputs.read_json(ROBOT_VIEW_INFO, RobotViewInfo))
+            camera_columns = camera.add(inputs.read_json(ROBOT_VIEW_INFO, RobotViewInfo))
             gripper = view.column("gripper").to_numpy()[steps, None].astype(np.float64)
             if p.state == "joints":
                 state = np.hstack([column_array(view, "joint_pos_rad", (7,))[steps], gripper])
@@ -296,6 +323,7 @@ class LeRobot(Stage):
                 },
                 videos={IMAGE_KEY: letterboxed(rendered(inputs, steps), width, height)},
                 beside={SOURCE_VIDEO: letterboxed(picked(frames, rows), width, height)} if p.source_video else {},
+                metadata=camera_columns,
             )
             exported.append(vid)
             records.append(

@@ -368,6 +368,30 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
 
 
 @pytest.mark.lerobot
+def test_lerobot_loads_an_export_whose_placement_camera_is_in_each_episodes_row(finished_run, tmp_path):
+    python = Path(lerobot_python())
+    placed = yaml.safe_load(finished_run.read_text())
+    placed["stages"]["robot_view"] = {**(placed["stages"].get("robot_view") or {}), "camera": "placement"}
+    placed["store"] = str(tmp_path / "store")  # a copy: the other tests count the finished run's robot views
+    shutil.copytree(finished_run.parent / "store", placed["store"])
+    config = tmp_path / "placed.yaml"
+    config.write_text(yaml.safe_dump(placed))
+    out = tmp_path / "dataset"
+    run_cli("export", "lerobot", str(config), "--out", str(out), "--set", "include_failed=true", check=True)
+    info = json.loads((out / "meta" / "info.json").read_text())["cameras"]["observation.images.robot"]
+    assert info["camera"] == "placement" and "meta/episodes" in info["per_episode"] and "episodes" not in info
+    rows = pd.read_parquet(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    intrinsics = rows["cameras/observation.images.robot/intrinsics"].tolist()
+    assert len(intrinsics) == 2 and all(len(k) == 4 and k[0] > 0 for k in intrinsics)
+    assert all(len(t) == 3 for t in rows["cameras/observation.images.robot/T_base_cam/t_xyz_m"])
+    helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
+    result = in_lerobot_env([python, helper, out], tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    seen = json.loads(result.stdout.strip().splitlines()[-1])
+    assert seen["num_episodes"] == 2 and "cameras/observation.images.robot/intrinsics" in seen["episode_columns"]
+
+
+@pytest.mark.lerobot
 def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
     """`lerobot-train` (ACT, two steps on the CPU, no pretrained backbone: nothing is downloaded) on the export:
     its policy's inputs are the robot's state and camera, nothing from the human video."""
@@ -439,9 +463,9 @@ def test_export_with_no_passing_video_says_why_and_writes_nothing(finished_run, 
     assert not (tmp_path / "dataset").exists() and not list(tmp_path.glob(".dataset.partial-*"))
 
 
-def test_the_robot_camera_in_info_json_is_per_episode_for_the_placement_camera_and_must_agree_otherwise():
+def test_a_fixed_robot_camera_is_said_once_and_the_placement_cameras_go_in_each_episodes_row():
     from pipeline.stage import StageError
-    from stages.lerobot import robot_camera
+    from stages.lerobot import IMAGE_KEY, RobotCamera
     from workers.formats import Pose, RobotViewInfo
 
     def view(camera="frontview", width=320, fx=300.0, x=0.0):
@@ -454,19 +478,29 @@ def test_the_robot_camera_in_info_json_is_per_episode_for_the_placement_camera_a
             T_base_cam=Pose(t_xyz_m=(x, 0, 1)),
         )
 
-    fixed = robot_camera([view(), view()])
-    assert fixed == view().model_dump(mode="json"), "one camera for every episode: said once"
-    placed = robot_camera([view("placement", fx=300.0, x=0.1), view("placement", fx=250.0, x=0.2)])
-    assert {k: placed[k] for k in ("camera", "width", "height", "fps")} == {
+    fixed = RobotCamera()
+    assert fixed.add(view()) == {} and fixed.add(view()) == {}
+    assert fixed.info() == {IMAGE_KEY: view().model_dump(mode="json")}, "one camera for every episode: said once"
+    placed = RobotCamera()
+    rows = [placed.add(view("placement", fx=300.0, x=0.1)), placed.add(view("placement", fx=250.0, x=0.2))]
+    assert [
+        (r[f"cameras/{IMAGE_KEY}/intrinsics"][0], r[f"cameras/{IMAGE_KEY}/T_base_cam/t_xyz_m"][0]) for r in rows
+    ] == [
+        (300.0, 0.1),
+        (250.0, 0.2),
+    ]
+    assert rows[0][f"cameras/{IMAGE_KEY}/T_base_cam/quat_xyzw"] == [0.0, 0.0, 0.0, 1.0]
+    info = placed.info()[IMAGE_KEY]
+    assert {k: info[k] for k in ("camera", "width", "height", "fps")} == {
         "camera": "placement",
         "width": 320,
         "height": 240,
         "fps": 20,
     }
-    assert [(e["episode_index"], e["intrinsics"][0], e["T_base_cam"]["t_xyz_m"][0]) for e in placed["episodes"]] == [
-        (0, 300.0, 0.1),
-        (1, 250.0, 0.2),
-    ]
-    with pytest.raises(StageError, match="rerun with --stage robot_view --force") as info:
-        robot_camera([view(), view(width=640)])
-    assert info.value.code == "mixed_robot_views"
+    assert "meta/episodes" in info["per_episode"] and "intrinsics" not in info, "info.json does not grow per episode"
+    for first, second in ((view(), view(width=640)), (view(), view("placement")), (view(), view(fx=250.0))):
+        camera = RobotCamera()
+        camera.add(first)
+        with pytest.raises(StageError, match="rerun with --stage robot_view --force") as error:
+            camera.add(second)
+        assert error.value.code == "mixed_robot_views"

@@ -92,3 +92,24 @@ def test_a_dataset_without_its_episode_metadata_is_refused(tmp_path):
     (tmp_path / "meta" / "info.json").write_text(json.dumps({"codebase_version": writer.CODEBASE_VERSION}))
     with pytest.raises(ValueError, match=r"missing meta/episodes/chunk-000/file-000\.parquet"):
         validate_lerobot(str(Path(tmp_path)))
+
+
+def test_an_episodes_own_columns_land_in_its_metadata_row_and_may_not_replace_lerobots(tmp_path):
+    def write_bytes(path: str, data: bytes) -> None:
+        (tmp_path / path).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / path).write_bytes(data)
+
+    def episode(k: int, metadata: dict) -> Episode:
+        state = np.tile(np.arange(8, dtype=np.float64) + k, (3, 1))
+        frames = [np.full((16, 16, 3), 60 * k, np.uint8)] * 3
+        return Episode("task", {"observation.state": state}, {KEY: lambda: frames}, metadata=metadata)
+
+    features = {"observation.state": FeatureSpec(NAMES)}
+    column = f"cameras/{KEY}/intrinsics"
+    write_lerobot(
+        write_bytes, (episode(k, {column: [300.0 - k, 300.0, 8.0, 8.0]}) for k in range(2)), features, 20, (16, 16)
+    )
+    rows = pd.read_parquet(tmp_path / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    assert [list(v) for v in rows[column]] == [[300.0, 300.0, 8.0, 8.0], [299.0, 300.0, 8.0, 8.0]]
+    with pytest.raises(ValueError, match=r"episode 0: metadata columns \['length'\] are lerobot's own"):
+        write_lerobot(lambda path, data: None, iter([episode(0, {"length": 5})]), features, 20, (16, 16))

@@ -28,6 +28,7 @@ print(
         {
             "length": len(dataset),
             "num_episodes": dataset.num_episodes,
+            "episode_columns": list(episodes.column_names),
             "fps": dataset.fps,
             "boundaries": [[int(e["dataset_from_index"]), int(e["dataset_to_index"])] for e in episodes],
             "tasks": [dataset[int(e["dataset_from_index"])]["task"] for e in episodes],

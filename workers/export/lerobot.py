@@ -26,6 +26,7 @@ import itertools
 import json
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -62,6 +63,9 @@ class Episode:
     vectors: dict[str, np.ndarray]
     videos: dict[str, Frames]
     beside: dict[str, Frames] = field(default_factory=dict)
+    metadata: dict[str, Any] = field(default_factory=dict)
+    """More columns of its ``meta/episodes`` row (lerobot keeps columns it does not know), named as lerobot
+    names its own (``group/key/field``); they must not collide with the standard ones."""
 
     @property
     def length(self) -> int:
@@ -281,7 +285,9 @@ def write_lerobot(
                 integer = stat == "count" or (stat in ("min", "max") and feature in INDEX_COLUMNS)
                 dtype = np.int64 if integer else np.float64
                 row[f"stats/{feature}/{stat}"] = np.asarray(value, dtype=dtype).tolist()
-        episode_rows.append(row)
+        if clash := sorted(set(episode.metadata) & set(row)):
+            raise ValueError(f"episode {episode_index}: metadata columns {clash} are lerobot's own")
+        episode_rows.append(row | episode.metadata)
         index += length
         episodes_written += 1
         if episodes_written % EPISODES_PER_FILE == 0:
