@@ -147,16 +147,12 @@ def export_verdict(exported: int, skipped: dict[str, str]) -> str:
     return f"{exported} of {plural(exported + len(skipped), 'video')} exported{listed}"
 
 
-PER_EPISODE_CAMERA = ("intrinsics", "T_base_cam")
-"""What of the ``placement`` camera changes from episode to episode (it sits at each video's viewpoint)."""
-
-
 class RobotCamera:
     """The robot camera of the exported episodes, one view at a time. A fixed camera is the same for every
     episode and said once, in info.json; the ``placement`` camera's intrinsics and ``T_base_cam`` go into
     each episode's ``meta/episodes`` row (``cameras/<image key>/...``), so info.json stays the same size
-    whatever the dataset's. Views that differ in camera, size or rate cannot share a feature: the export
-    fails with what to rerun."""
+    whatever the dataset's. Views that differ in camera, size or rate (or a fixed camera's pose) cannot
+    share a feature: the export fails with what to rerun."""
 
     def __init__(self) -> None:
         self.first: RobotViewInfo | None = None
@@ -171,8 +167,8 @@ class RobotCamera:
         ):
             raise StageError(
                 "mixed_robot_views",
-                "the videos' robot views differ in camera, size or rate (the config changed between their runs): "
-                "rerun with --stage robot_view --force",
+                "the videos' robot views differ in camera, size or rate, or a fixed camera in its pose (the config "
+                "changed between their runs): rerun with --stage robot_view --force",
             )
         if view.camera != "placement":
             return {}
