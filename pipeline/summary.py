@@ -69,6 +69,17 @@ def verdict_lines(verdicts: Verdicts) -> list[str]:
     return [f"{stage}: {describe_verdicts(by_verdict)}" for stage, by_verdict in verdicts.items()]
 
 
+def failure_lines(failures: list[Failure], total: int, more: str = "") -> list[str]:
+    """A line per failure kept, and one counting the ``total - len(failures)`` that were not."""
+    lines = [f"FAILED {f.stage} {f.video_id or CORPUS} [{f.code}]: {f.message}" for f in failures]
+    if total > len(failures):
+        lines.append(
+            f"... and {plural(total - len(failures), 'more failure')} "
+            f"(`compose status CONFIG --all-failures` lists every one{more})"
+        )
+    return lines
+
+
 @dataclass
 class StageCounters:
     done: int = 0
@@ -156,13 +167,7 @@ class RunSummary:
             fps = f"{c.frames / c.seconds:.1f}" if c.frames and c.seconds > 0 else "-"
             lines.append(f"{name:<14}{c.done:>6}{c.cached:>8}{c.failed:>8}{c.blocked:>9}{per_video:>10}{fps:>10}")
         lines += verdict_lines(self.verdicts)
-        for f in self.failures:
-            lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
-        if self.failures_total > len(self.failures):
-            lines.append(
-                f"... and {plural(self.failures_total - len(self.failures), 'more failure')} "
-                "(`compose status CONFIG --all-failures` lists every one; the counts by stage are above)"
-            )
+        lines += failure_lines(self.failures, self.failures_total, "; the counts by stage are above")
         return "\n".join(lines + notes)
 
 
@@ -189,11 +194,5 @@ class StatusReport:
         for name, s in self.stages.items():
             lines.append(f"{name:<14}{s.done:>6}{s.failed:>8}{s.pending:>9}")
         lines += verdict_lines(self.verdicts)
-        for f in self.failures:
-            lines.append(f"FAILED {f.stage} {f.video_id or '(corpus)'} [{f.code}]: {f.message}")
-        if self.failures_total > len(self.failures):
-            lines.append(
-                f"... and {plural(self.failures_total - len(self.failures), 'more failure')} "
-                "(`compose status CONFIG --all-failures` lists every one)"
-            )
+        lines += failure_lines(self.failures, self.failures_total)
         return "\n".join(lines)
