@@ -13,8 +13,6 @@ quarantined with the reason instead of being tried again, until it is forced or 
 from __future__ import annotations
 
 import functools
-import hashlib
-import json
 import logging
 import time
 import traceback
@@ -49,14 +47,6 @@ class Outcome:
     code: str | None = None
     message: str | None = None
     verdict: str | None = None
-
-
-def recorded_keys(keys: dict[str, str]) -> dict[str, Any]:
-    """What a corpus-level stage's completion record says of one per-video upstream: how many videos and a
-    digest of their ``{video_id: key}`` map (the map itself is what the cache key hashes; written out in
-    the record it would grow it by about 50 bytes a video)."""
-    blob = json.dumps(keys, sort_keys=True, separators=(",", ":")).encode()
-    return {"videos": len(keys), "keys_sha256": hashlib.sha256(blob).hexdigest()}
 
 
 class FinishedSlots(Mapping[str, ArtifactDir]):
@@ -135,8 +125,10 @@ class StageRunner:
             videos = [v for v in plan.videos if any(v.video_id in ids for ids in inputs.values())]
             return CorpusContext(videos=videos, slots=artifacts, output=out, declared=spec.cls.inputs)
 
+        # Per-video upstreams by their count only: the slot's key already hashes their {video_id: key} map,
+        # which written out would grow the record by about 50 bytes a video and upstream.
         recorded = {
-            upstream: keys if plan.graph.by_name[upstream].cls.scope == "corpus" else recorded_keys(keys)
+            upstream: keys if plan.graph.by_name[upstream].cls.scope == "corpus" else {"videos": len(keys)}
             for upstream, keys in inputs.items()
         }
         return self.execute(slot, context, recorded), slot

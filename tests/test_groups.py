@@ -3,7 +3,6 @@ slots, states and run results as the whole corpus held at once."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 
 import pytest
@@ -138,15 +137,13 @@ def test_a_run_summary_keeps_the_first_failures_and_counts_every_one():
     assert RunSummary.from_json(older).failures_total == SHOWN_FAILURES
 
 
-def test_a_corpus_stage_records_a_digest_of_its_inputs_not_every_video(tmp_path, small_corpus, calls_dir):
+def test_a_corpus_stage_records_how_many_videos_it_read_not_every_videos_key(tmp_path, small_corpus, calls_dir):
     config = write_config(tmp_path / "run.yaml", small_corpus, STAGES, plugins=["helpers.plugin_stages"])
     InProcessExecutor(load_config(str(config)), progress=False).run()
     [record_path] = (tmp_path / "store" / "tally_summary").rglob("_COMPLETE.json")
-    recorded = json.loads(record_path.read_text())["inputs"]
-    tally_keys = {p.parts[-3]: p.parts[-2] for p in (tmp_path / "store" / "tally").rglob("_COMPLETE.json")}
-    assert len(tally_keys) == 3
-    blob = json.dumps(dict(sorted(tally_keys.items())), separators=(",", ":")).encode()
-    assert recorded["tally"] == {"videos": 3, "keys_sha256": hashlib.sha256(blob).hexdigest()}
+    record = json.loads(record_path.read_text())
+    assert record["inputs"] == {"tally": {"videos": 3}}, "the record's key already hashes the inputs' keys"
+    assert record_path.parent.name == record["key"]
 
 
 def test_a_corpus_stage_sees_its_upstream_slots_made_one_at_a_time_from_their_keys(tmp_path, small_corpus, calls_dir):
