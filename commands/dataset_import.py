@@ -45,7 +45,7 @@ def import_dataset(
         str | None, typer.Option(help="HOI4D with --handpose: the folder holding MANO_RIGHT.pkl (MANO's licence)")
     ] = None,
     include_articulated: Annotated[
-        bool, typer.Option(help="HOI4D: keep the articulated object classes the paper leaves out")
+        bool, typer.Option(help="HOI4D and OakInk: keep the articulated object classes the paper leaves out")
     ] = False,
     overwrite: OverwriteOption = False,
 ) -> None:
@@ -68,18 +68,18 @@ def import_dataset(
     if dataset == "oakink":
         if joint_order not in ("openpose", "mano"):
             die(f"--joint-order {joint_order!r}: choose openpose or mano")
-        options["joint_order"] = joint_order
+        options.update(joint_order=joint_order, include_articulated=include_articulated)
     elif joint_order != "openpose":
         die("--joint-order is for OakInk only")
-    hoi4d_options = dict(
-        sequences=sequences, cameras=cameras, handpose=handpose, mano=mano, include_articulated=include_articulated
-    )
+    hoi4d_options = dict(sequences=sequences, cameras=cameras, handpose=handpose, mano=mano)
     if dataset == "hoi4d":
         if split is not None or subset is not None:
             die("HOI4D has no --split / --subset: give its release or test list with --sequences")
-        options.update(hoi4d_options)
-    elif any(v not in (None, False) for v in hoi4d_options.values()):
-        die("--sequences, --cameras, --handpose, --mano and --include-articulated are for HOI4D only")
+        options.update(hoi4d_options, include_articulated=include_articulated)
+    elif any(v is not None for v in hoi4d_options.values()):
+        die("--sequences, --cameras, --handpose and --mano are for HOI4D only")
+    elif include_articulated and dataset != "oakink":
+        die("--include-articulated is for HOI4D and OakInk only")
     try:
         manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
     except (FileNotFoundError, ValueError) as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import shutil
 from dataclasses import replace
 
 import cv2
@@ -190,8 +191,11 @@ def make_oakink(root):
     anno = root / "image" / "anno"
     for sub in ("cam_intr", "hand_j", "obj_transf"):
         (anno / sub).mkdir(parents=True)
+    for category, obj_id in (("mug", "A01001"), ("scissors", "S10001")):  # OakInk-Shape's folders: the categories
+        (root / "shape" / "oakink_shape_v2" / category / obj_id).mkdir(parents=True)
     entries = []
-    for seq_id in ("A01001_0001_0000/2021-09-26-19-59-58", "A01001_0004_0001_0002/2021-09-27-10-00-00"):
+    seqs = ("A01001_0001_0000/2021-09-26-19-59-58", "A01001_0004_0001_0002/2021-09-27-10-00-00")
+    for seq_id in (*seqs, "S10001_0001_0000/2021-09-28-11-00-00"):
         (root / "image" / "stream_release_v2" / seq_id).mkdir(parents=True)
         for frame in (12, 10, 11):
             entries.append([seq_id, 0, frame, 1])
@@ -210,7 +214,7 @@ def make_oakink(root):
         cv2.imwrite(str(root / "image" / "stream_release_v2" / seq_id / f"{oakink.VIEWS[view]}_{frame}.png"), _image(i))
 
 
-def test_oakink_orders_frames_and_skips_handover(tmp_path):
+def test_oakink_orders_frames_and_skips_handover_and_articulated_objects(tmp_path):
     make_oakink(tmp_path / "oakink")
     out = tmp_path / "corpus"
     write_gt_corpus(str(out), oakink.iter_videos(str(tmp_path / "oakink")), "oakink", "test fixture")
@@ -223,7 +227,25 @@ def test_oakink_orders_frames_and_skips_handover(tmp_path):
         assert np.allclose(Rotation.from_quat(poses.quat_xyzw[i]).as_matrix(), r, atol=1e-6), "frames sorted by index"
         assert np.allclose(poses.t_xyz_m[i], t, atol=1e-6)
     with_handover = list(oakink.iter_videos(str(tmp_path / "oakink"), include_handover=True))
-    assert len(with_handover) == 2
+    assert [v.video_id.split("_")[2] for v in with_handover] == ["0001", "0004"], "the scissors stay out"
+    with_articulated = list(oakink.iter_videos(str(tmp_path / "oakink"), include_articulated=True))
+    assert [v.video_id.split("_")[1] for v in with_articulated] == ["A01001", "S10001"]
+
+
+def test_oakink_without_object_categories_says_where_they_come_from(tmp_path):
+    root = tmp_path / "oakink"
+    make_oakink(root)
+    shutil.rmtree(root / "shape" / "oakink_shape_v2" / "scissors")
+    with pytest.raises(ValueError, match="object S10001 has no category folder"):
+        list(oakink.iter_videos(str(root)))
+    shutil.rmtree(root / "shape")
+    args = ("import", "oakink", "--src", str(root), "--out", str(tmp_path / "corpus"))
+    missing = run_cli(*args)
+    assert missing.returncode == 2 and "oakink_shape_v2" in missing.stderr and "--include-articulated" in missing.stderr
+    assert run_cli(*args, "--include-articulated", "--overwrite").returncode == 0
+    assert len(load_corpus(str(tmp_path / "corpus" / "manifest.csv"))) == 2
+    elsewhere = run_cli("import", "ho3d", "--src", str(root), "--out", str(tmp_path / "h"), "--include-articulated")
+    assert elsewhere.returncode == 2 and "--include-articulated is for HOI4D and OakInk only" in elsewhere.stderr
 
 
 def test_oakink_official_split_files_select_their_entries_and_the_joint_order_is_an_option(tmp_path):
@@ -459,8 +481,6 @@ def test_hoi4d_converts_rigid_sequences_with_mano_hands(tmp_path):
 
 
 def test_hoi4d_and_mano_say_what_is_missing(tmp_path):
-    import shutil
-
     from workers.datasets import hoi4d
     from workers.datasets.mano import load_mano
 

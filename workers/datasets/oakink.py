@@ -9,6 +9,11 @@ Layout read::
 
 One video per (sequence, view), frames in OakInk's own order (hand_index * 1000 + frame_index).
 ``obj_transf`` maps object to camera (OpenCV) and ``hand_j`` is (21, 3) in the camera frame.
+Each object's category comes from OakInk-Shape's folders, ``<root>/shape/oakink_shape_v2/<category>/<obj_id>/``
+(OakInk-Image itself names objects by id only): sequences of an articulated category, whose parts
+move against each other so that one rigid pose per frame does not describe them, are left out as the
+paper leaves them out, unless ``include_articulated``. OakInk marks no object as articulated; the
+categories taken as such are ``ARTICULATED_CATEGORIES``, those whose parts turn about a hinge or slide.
 The joints' order is not documented by OakInk; manotorch, which produced them, emits the
 OpenPose order, which is the default here (``joint_order="mano"`` reorders from MANO instead).
 Sequence category ``<object>_<intent>_<subject>``: intent 0004 is the bimanual hand-over, which
@@ -36,6 +41,8 @@ FPS = 30.0
 VIEWS = ("north_east_color", "south_east_color", "north_west_color", "south_west_color")
 INTENTS = {"0001": "use", "0002": "hold", "0003": "lift up", "0004": "hand over"}
 HANDOVER = "0004"
+ARTICULATED_CATEGORIES = frozenset({"binoculars", "eyeglasses", "headphones", "pincer", "scissors", "stapler"})
+SHAPE_FOLDER = os.path.join("shape", "oakink_shape_v2")
 
 
 SPLITS = ("split0", "split1", "split2")
@@ -57,9 +64,28 @@ def index_file(root: str, split: str | None, subset: str | None) -> str:
     return os.path.join(anno, "split_train_val", split, f"example_split_{subset}.json")
 
 
+def object_categories(root: str) -> dict[str, str]:
+    """Each object id's category, from the folders of OakInk-Shape (``<category>/<obj_id>/``)."""
+    shape = os.path.join(root, SHAPE_FOLDER)
+    if not os.path.isdir(shape):
+        raise FileNotFoundError(
+            f"{shape!r} does not exist: OakInk's object categories, which tell the articulated objects the paper "
+            "leaves out, come from OakInk-Shape's folders; put its oakink_shape_v2 under <root>/shape, or pass "
+            "--include-articulated to keep every object"
+        )
+    categories: dict[str, str] = {}
+    for category in sorted(os.listdir(shape)):
+        folder = os.path.join(shape, category)
+        if os.path.isdir(folder):
+            for obj_id in os.listdir(folder):
+                categories.setdefault(obj_id, category)
+    return categories
+
+
 def iter_videos(
     root: str,
     include_handover: bool = False,
+    include_articulated: bool = False,
     joint_order: Literal["openpose", "mano"] = "openpose",
     limit: int | None = None,
     split: str | None = None,
@@ -70,14 +96,24 @@ def iter_videos(
         raise FileNotFoundError(f"{index_path!r} does not exist: is {root!r} the OakInk root?")
     with open(index_path) as f:
         entries = json.load(f)
+    categories = None if include_articulated else object_categories(root)
     groups: dict[tuple[str, int], list[list]] = defaultdict(list)
     for entry in entries:
         groups[(entry[0], int(entry[3]))].append(entry)
     produced = 0
     for (seq_id, view), members in sorted(groups.items()):
-        intent = seq_id.split("/")[0].split("_")[1]
+        obj_id, intent = seq_id.split("/")[0].split("_")[:2]
         if intent == HANDOVER and not include_handover:
             continue
+        if categories is not None:
+            if obj_id not in categories:
+                raise ValueError(
+                    f"OakInk sequence {seq_id!r}: object {obj_id} has no category folder under "
+                    f"{os.path.join(root, SHAPE_FOLDER)!r}, so whether it is articulated is unknown; use the "
+                    "OakInk-Shape release that matches the images, or pass --include-articulated to keep every object"
+                )
+            if categories[obj_id] in ARTICULATED_CATEGORIES:
+                continue
         if limit is not None and produced >= limit:
             return
         produced += 1
