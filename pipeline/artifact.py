@@ -11,7 +11,7 @@ anything runs, and ``ArtifactDir`` refuses to write or read anything undeclared.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import TypeVar
 
@@ -20,7 +20,7 @@ import pyarrow.fs as pafs
 from pydantic import BaseModel
 
 from pipeline import layout
-from pipeline.store import Store
+from pipeline.store import Store, TableWriter
 
 Model = TypeVar("Model", bound=BaseModel)
 
@@ -53,6 +53,31 @@ class Artifact:
 
     def __str__(self) -> str:
         return f"{self.stage}/{self.name}"
+
+
+class CheckedTableWriter:
+    """A ``TableWriter`` for one declared table artifact: each part is checked against its schema."""
+
+    def __init__(self, writer: TableWriter, stage: str, artifact: Artifact):
+        self.writer, self.stage, self.artifact = writer, stage, artifact
+
+    @property
+    def rows(self) -> int:
+        return self.writer.rows
+
+    def write(self, table: pa.Table) -> None:
+        if not table.schema.equals(self.writer.schema, check_metadata=False):
+            raise TypeError(
+                f"stage {self.stage!r} wrote a part of {self.artifact} with schema\n{table.schema}\n"
+                f"but declares\n{self.writer.schema}"
+            )
+        self.writer.write(table)
+
+    def __enter__(self) -> CheckedTableWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.writer.__exit__(*exc)  # type: ignore[arg-type]
 
 
 class ArtifactDir:
@@ -88,21 +113,19 @@ class ArtifactDir:
         """Write a table artifact from a stream of parts (a corpus-level table, one part per video) in
         bounded memory: parts are checked against the declared schema as they come and written in row
         groups of about ``group_rows`` rows. Returns the rows written."""
-        path = self.file(artifact)
+        with self.table_writer(artifact, group_rows) as writer:
+            for table in tables:
+                writer.write(table)
+        return writer.rows
+
+    def table_writer(self, artifact: Artifact, group_rows: int = 65536) -> CheckedTableWriter:
+        """``write_tables`` for a loop that makes the parts while it does other work: ``with`` it, ``write``
+        each part (checked against the declared schema)."""
         schema = artifact.schema
         if not isinstance(schema, pa.Schema):
             raise TypeError(f"{artifact} is not a table artifact")
-
-        def checked() -> Iterator[pa.Table]:
-            for table in tables:
-                if not table.schema.equals(schema, check_metadata=False):
-                    raise TypeError(
-                        f"stage {self.stage!r} wrote a part of {artifact} with schema\n{table.schema}\n"
-                        f"but declares\n{schema}"
-                    )
-                yield table
-
-        return self.store.write_tables(path, schema, checked(), group_rows)
+        writer = self.store.table_writer(self.file(artifact), schema, group_rows)
+        return CheckedTableWriter(writer, self.stage, artifact)
 
     def read_table(self, artifact: Artifact, columns: list[str] | None = None) -> pa.Table:
         return self.store.read_table(self.file(artifact), columns=columns)

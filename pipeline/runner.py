@@ -122,8 +122,9 @@ class StageRunner:
                     artifacts[upstream] = {layout.CORPUS_SCOPE_DIR: plan.artifacts(corpus_slots[upstream])}
                 else:
                     artifacts[upstream] = FinishedSlots(plan, upstream_spec, ids)
-            videos = [v for v in plan.videos if any(v.video_id in ids for ids in inputs.values())]
-            return CorpusContext(videos=videos, slots=artifacts, output=out, declared=spec.cls.inputs)
+            per_video = (ids for upstream, ids in inputs.items() if plan.graph.by_name[upstream].cls.scope != "corpus")
+            video_ids = sorted(set().union(*per_video))
+            return CorpusContext(video_ids=video_ids, slots=artifacts, output=out, declared=spec.cls.inputs)
 
         # Per-video upstreams by their count only: the slot's key already hashes their {video_id: key} map,
         # which written out would grow the record by about 50 bytes a video and upstream.

@@ -130,7 +130,9 @@ class VideoContext:
 class CorpusContext:
     """What ``Stage.process_corpus`` sees: the finished inputs of every video that has them."""
 
-    videos: list[VideoItem]
+    video_ids: list[str]
+    """The videos with at least one finished input, sorted: the ids the slots already hold, not the corpus's
+    rows (a corpus-level stage over a million videos would hold about 320 bytes more a video)."""
     slots: Mapping[str, Mapping[str, ArtifactDir]]
     """``slots[stage_name][video_id]`` for each upstream stage and each video finished there."""
     output: ArtifactDir

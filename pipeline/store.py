@@ -65,7 +65,7 @@ def _store_io(action: str) -> Callable[[Method], Method]:
 
     def wrap(method: Method) -> Method:
         @functools.wraps(method)
-        def guarded(self: Store, *args: Any, **kwargs: Any) -> Any:
+        def guarded(self: Any, *args: Any, **kwargs: Any) -> Any:
             try:
                 return method(self, *args, **kwargs)
             except (FileNotFoundError, StoreError):
@@ -82,7 +82,53 @@ def _store_io(action: str) -> Callable[[Method], Method]:
 
 
 COMPACT_PARTS = 1024
-"""``Store.write_tables`` merges its pending parts into one table every this many parts."""
+"""A ``TableWriter`` merges its pending parts into one table every this many parts."""
+
+
+class TableWriter:
+    """One Parquet file written from parts handed to ``write`` one at a time (each of ``schema``), in row
+    groups of about ``group_rows`` rows, holding no more than one row group in memory. A context manager:
+    the file is complete when the ``with`` block ends (``rows`` then counts what was written)."""
+
+    def __init__(self, store: Store, path: str, schema: pa.Schema, group_rows: int):
+        self.uri, self.path, self.schema, self.group_rows = store.uri, path, schema, group_rows
+        self.rows = 0
+        self._pending: list[pa.Table] = []
+        self._pending_rows = 0
+        self._writer = self._open(store.fs)
+
+    @_store_io("write")
+    def _open(self, fs: pafs.FileSystem) -> pq.ParquetWriter:
+        return pq.ParquetWriter(self.path, self.schema, filesystem=fs, compression="zstd")
+
+    @_store_io("write")
+    def write(self, table: pa.Table) -> None:
+        self._pending.append(table)
+        self._pending_rows += table.num_rows
+        if len(self._pending) >= COMPACT_PARTS:  # a small table costs kilobytes of its own: merge them as they come
+            self._pending = [pa.concat_tables(self._pending).combine_chunks()]
+        if self._pending_rows >= self.group_rows:
+            self._writer.write_table(pa.concat_tables(self._pending), row_group_size=self.group_rows)
+            self.rows += self._pending_rows
+            self._pending, self._pending_rows = [], 0
+
+    @_store_io("write")
+    def close(self) -> None:
+        if self._pending or not self.rows:
+            self._writer.write_table(pa.concat_tables(self._pending) if self._pending else self.schema.empty_table())
+            self.rows += self._pending_rows
+            self._pending, self._pending_rows = [], 0
+        self._writer.close()
+
+    def __enter__(self) -> TableWriter:
+        return self
+
+    def __exit__(self, kind: type[BaseException] | None, *_: object) -> None:
+        if kind is None:
+            self.close()
+        else:  # the part written so far is left without a record, which no reader takes for finished
+            with contextlib.suppress(Exception):
+                self._writer.close()
 
 
 class Store:
@@ -212,23 +258,18 @@ class Store:
     def write_table(self, path: str, table: pa.Table) -> None:
         pq.write_table(table, path, filesystem=self.fs, compression="zstd")
 
-    @_store_io("write")
+    def table_writer(self, path: str, schema: pa.Schema, group_rows: int) -> TableWriter:
+        """A Parquet file written part by part (``TableWriter``): for tables whose parts come from a loop
+        that also does other work (an export that writes its dataset and its per-video ledger together)."""
+        return TableWriter(self, path, schema, group_rows)
+
     def write_tables(self, path: str, schema: pa.Schema, tables: Iterable[pa.Table], group_rows: int) -> int:
-        """Write ``tables`` (each of ``schema``) one after another as one Parquet file, in row groups of about
-        ``group_rows`` rows, holding no more than one row group in memory; returns the rows written."""
-        rows, pending, pending_rows = 0, [], 0
-        with pq.ParquetWriter(path, schema, filesystem=self.fs, compression="zstd") as writer:
+        """Write ``tables`` (each of ``schema``) one after another as one Parquet file (``TableWriter``);
+        returns the rows written."""
+        with self.table_writer(path, schema, group_rows) as writer:
             for table in tables:
-                pending.append(table)
-                pending_rows += table.num_rows
-                if len(pending) >= COMPACT_PARTS:  # a small table costs kilobytes of its own: merge them as they come
-                    pending = [pa.concat_tables(pending).combine_chunks()]
-                if pending_rows >= group_rows:
-                    writer.write_table(pa.concat_tables(pending), row_group_size=group_rows)
-                    rows, pending, pending_rows = rows + pending_rows, [], 0
-            if pending or not rows:
-                writer.write_table(pa.concat_tables(pending) if pending else schema.empty_table())
-        return rows + pending_rows
+                writer.write(table)
+        return writer.rows
 
     @_store_io("read")
     def read_table(self, path: str, columns: list[str] | None = None) -> pa.Table:

@@ -24,7 +24,7 @@ class Catalog(Stage):
     resources = Resources(num_cpus=0.25)
 
     def process_corpus(self, ctx: CorpusContext) -> None:
-        ids = sorted(v.video_id for v in ctx.videos if ctx.has(v.video_id, VIDEO))
+        ids = [video_id for video_id in ctx.video_ids if ctx.has(video_id, VIDEO)]
         ctx.output.write_tables(
             CATALOG, (ctx.inputs(video_id).read_table(VIDEO).cast(VIDEO_SCHEMA) for video_id in ids)
         )

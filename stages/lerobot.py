@@ -22,8 +22,9 @@ error); ``cut_to_confident`` exports only the steps that replay each video's lon
 ``T_base_cam`` (``RobotCamera``; the ``placement`` camera, which follows each video's viewpoint, has
 each episode's intrinsics and pose in its ``meta/episodes`` row).
 
-Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``) and ``export.json``
-(``ExportRecord``: exported and skipped videos, with the reasons). Publishing copies the dataset
+Outputs: ``dataset/`` (the dataset tree, see ``workers.export.lerobot``), ``export_videos.parquet``
+(a row per video: its episode or why it was skipped, written as the export goes) and ``export.json``
+(``ExportRecord``: the counts and the first skipped videos with the reasons). Publishing copies the dataset
 out of the store and validates it against its own metadata before it is committed.
 """
 
@@ -38,7 +39,7 @@ import pyarrow as pa
 from pydantic import Field
 
 from pipeline import progress
-from pipeline.artifact import Artifact
+from pipeline.artifact import Artifact, CheckedTableWriter
 from pipeline.stage import (
     CorpusContext,
     Inputs,
@@ -49,7 +50,7 @@ from pipeline.stage import (
     StageError,
     StageParams,
 )
-from pipeline.summary import SHOWN_VIDEOS, plural
+from pipeline.summary import SHOWN_FAILURES, SHOWN_VIDEOS, plural
 from stages.anchor import FINAL
 from stages.decode import FRAMES, VIDEO, read_frames
 from stages.feasibility import VERDICT
@@ -57,8 +58,8 @@ from stages.hands import HANDS, read_hands
 from stages.robot_view import ROBOT_VIEW, ROBOT_VIEW_INFO
 from workers.export.lerobot import Episode, Frames
 from workers.formats import (
+    EXPORT_VIDEOS_SCHEMA,
     ROBOT_VIEW_SCHEMA,
-    EpisodeRecord,
     ExportRecord,
     FeasibilityVerdict,
     RobotViewInfo,
@@ -70,6 +71,7 @@ from workers.tracks import Frames as VideoFrames
 
 DATASET = Artifact("lerobot", "dataset/")
 EXPORT = Artifact("lerobot", "export.json", ExportRecord)
+EXPORT_VIDEOS = Artifact("lerobot", "export_videos.parquet", EXPORT_VIDEOS_SCHEMA)
 NAMES_POSE = ["x", "y", "z", "qx", "qy", "qz", "qw"]
 IMAGE_KEY = "observation.images.robot"
 SOURCE_VIDEO = "video"
@@ -138,13 +140,39 @@ def confidence_verdict(trajectory: pa.Table, min_share: float) -> tuple[np.ndarr
     return confidence, share, why
 
 
-def export_verdict(exported: int, skipped: dict[str, str]) -> str:
+def export_verdict(exported: int, skipped: int, first_skipped: list[str]) -> str:
     """The run summary's word on the export: counts, and the first ``SHOWN_VIDEOS`` skipped videos by id
-    (a verdict is a tally key, so it stays short whatever the corpus; ``export.json`` has every reason)."""
-    named = sorted(skipped)[:SHOWN_VIDEOS]
-    more = f" and {len(skipped) - len(named)} more" if len(skipped) > len(named) else ""
+    (a verdict is a tally key, so it stays short whatever the corpus; ``export_videos.parquet`` has every
+    reason)."""
+    named = sorted(first_skipped)[:SHOWN_VIDEOS]
+    more = f" and {skipped - len(named)} more" if skipped > len(named) else ""
     listed = f", skipped {', '.join(named)}{more}" if skipped else ""
-    return f"{exported} of {plural(exported + len(skipped), 'video')} exported{listed}"
+    return f"{exported} of {plural(exported + skipped, 'video')} exported{listed}"
+
+
+class ExportLedger:
+    """Where each video of the export went, a row at a time (``export_videos.parquet``), with the counts and
+    the first ``SHOWN_FAILURES`` skipped videos for ``export.json``: the export holds no list that grows
+    with the corpus."""
+
+    def __init__(self, writer: CheckedTableWriter):
+        self.writer = writer
+        self.exported = 0
+        self.skipped = 0
+        self.skipped_first: dict[str, str] = {}
+
+    def skip(self, video_id: str, reason: str, **known: Any) -> None:
+        self.skipped += 1
+        if len(self.skipped_first) < SHOWN_FAILURES:
+            self.skipped_first[video_id] = reason
+        self._row(video_id=video_id, skipped=reason, **known)
+
+    def export(self, video_id: str, **facts: Any) -> None:
+        self._row(video_id=video_id, episode_index=self.exported, **facts)
+        self.exported += 1
+
+    def _row(self, **row: Any) -> None:
+        self.writer.write(pa.Table.from_pylist([row], schema=EXPORT_VIDEOS_SCHEMA))
 
 
 class RobotCamera:
@@ -193,23 +221,38 @@ class RobotCamera:
 
 class LeRobot(Stage):
     name = "lerobot"
-    version = "7"
+    version = "8"
     scope = "corpus"
     inputs = (FRAMES, VIDEO, HANDS, FINAL, VERDICT, ROBOT_VIEW, ROBOT_VIEW_INFO)
-    outputs = (DATASET, EXPORT)
+    outputs = (DATASET, EXPORT_VIDEOS, EXPORT)
     Params = LeRobotParams
     resources = Resources(num_cpus=1.0)
     params: LeRobotParams
 
     def process_corpus(self, ctx: CorpusContext) -> None:
+        with ctx.output.table_writer(EXPORT_VIDEOS) as writer:
+            ledger = ExportLedger(writer)
+            info = self.write_dataset(ctx, ledger)
+        ctx.output.write_json(
+            EXPORT,
+            ExportRecord(
+                exported=ledger.exported,
+                skipped=ledger.skipped,
+                skipped_first=ledger.skipped_first,
+                total_frames=info["total_frames"] if info else 0,
+                fps=info["fps"] if info else None,
+            ),
+        )
+        ctx.frames = info["total_frames"] if info else 0
+        ctx.verdict = export_verdict(ledger.exported, ledger.skipped, list(ledger.skipped_first))
+
+    def write_dataset(self, ctx: CorpusContext, ledger: ExportLedger) -> dict[str, Any] | None:
+        """The dataset of every exportable video (its info.json), or None where no video is exportable."""
         from workers.export.lerobot import FeatureSpec, write_lerobot
 
         p = self.params
-        exported: list[str] = []
-        skipped: dict[str, str] = {}
-        records: list[EpisodeRecord] = []
         camera = RobotCamera()
-        episodes = self.episodes(ctx, exported, skipped, records, camera)
+        episodes = self.episodes(ctx, ledger, camera)
         head = next(episodes, None)  # the first episode's robot view gives the dataset's rate
         state_names = (
             [f"joint{k}" for k in range(1, 8)] + ["gripper"] if p.state == "joints" else NAMES_POSE + ["gripper"]
@@ -222,60 +265,40 @@ class LeRobot(Stage):
             "source.hand_detected": FeatureSpec(["detected"]),
             "source.pose_confidence": FeatureSpec(["confidence"]),
         }
-        info = None
-        if head is not None and (head_view := camera.first) is not None:  # the head's view was added
-            info = write_lerobot(
-                lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
-                itertools.chain([head], episodes),
-                features,
-                head_view.fps,
-                p.image_size,
-                p.robot_type,
-                extra_info=lambda: {"cameras": camera.info()},
-                codec=p.video_codec,
-            )
-        ctx.output.write_json(
-            EXPORT,
-            ExportRecord(
-                exported=exported,
-                skipped=skipped,
-                total_frames=info["total_frames"] if info else 0,
-                fps=info["fps"] if info else None,
-                episodes=records,
-            ),
+        if head is None or (head_view := camera.first) is None:  # the head's view is added with it
+            return None
+        return write_lerobot(
+            lambda path, data: ctx.output.write_bytes(DATASET, data, member=path),
+            itertools.chain([head], episodes),
+            features,
+            head_view.fps,
+            p.image_size,
+            p.robot_type,
+            extra_info=lambda: {"cameras": camera.info()},
+            codec=p.video_codec,
         )
-        ctx.frames = info["total_frames"] if info else 0
-        ctx.verdict = export_verdict(len(exported), skipped)
 
-    def episodes(
-        self,
-        ctx: CorpusContext,
-        exported: list[str],
-        skipped: dict[str, str],
-        records: list[EpisodeRecord],
-        camera: RobotCamera,
-    ) -> Iterator[Episode]:
+    def episodes(self, ctx: CorpusContext, ledger: ExportLedger, camera: RobotCamera) -> Iterator[Episode]:
         """Each exportable video's episode, read when the writer asks for it (so the export holds one
-        episode's frames at a time); every video lands in ``exported`` (with its ``records`` entry and robot
-        view) or in ``skipped`` with the reason."""
+        episode's frames at a time); every video goes into the ``ledger``, as an episode (with its robot
+        view added to ``camera``) or skipped with the reason."""
         from workers.compose.confidence import longest_run
 
         p = self.params
         width, height = p.image_size
-        for video in progress.track(sorted(ctx.videos, key=lambda v: v.video_id), unit="videos"):
-            vid = video.video_id
+        for vid in progress.track(ctx.video_ids, unit="videos"):
             if missing := ctx.missing(vid):
-                skipped[vid] = f"no finished {', '.join(missing)} output"
+                ledger.skip(vid, f"no finished {', '.join(missing)} output")
                 continue
             inputs = ctx.inputs(vid)
             verdict = inputs.read_json(VERDICT, FeasibilityVerdict)
             if not verdict.passed and not p.include_failed:
-                skipped[vid] = "feasibility failed: " + "; ".join(verdict.reasons)
+                ledger.skip(vid, "feasibility failed: " + "; ".join(verdict.reasons), passed=False)
                 continue
             trajectory = inputs.read_table(FINAL)
             confidence, share, short = confidence_verdict(trajectory, p.min_confident_share)
             if short:
-                skipped[vid] = short
+                ledger.skip(vid, short, passed=verdict.passed, confident_share=round(share, 4))
                 continue
             view = inputs.read_table(ROBOT_VIEW, columns=[c for c in ROBOT_VIEW_SCHEMA.names if c != "jpeg"])
             times = view.column("timestamp_s").to_numpy()
@@ -284,7 +307,8 @@ class LeRobot(Stage):
             keep = longest_run(confidence) if p.cut_to_confident else (0, len(trajectory))
             steps = np.flatnonzero((rows >= keep[0]) & (rows < keep[1]))
             if len(steps) < 2:
-                skipped[vid] = "confidence: no two consecutive confident frames to cut to"
+                reason = "confidence: no two consecutive confident frames to cut to"
+                ledger.skip(vid, reason, passed=verdict.passed, confident_share=round(share, 4))
                 continue
             steps = np.arange(steps[0], steps[-1] + 1)
             rows = rows[steps]
@@ -321,19 +345,15 @@ class LeRobot(Stage):
                 beside={SOURCE_VIDEO: letterboxed(picked(frames, rows), width, height)} if p.source_video else {},
                 metadata=camera_columns,
             )
-            exported.append(vid)
-            records.append(
-                EpisodeRecord(
-                    episode_index=len(records),
-                    video_id=vid,
-                    passed=verdict.passed,
-                    confident_share=round(share, 4),
-                    first_frame=int(rows[0]),
-                    robot_duration_s=round(float(times[steps[-1]] - times[steps[0]]), 4),
-                    video_duration_s=round(float(demonstration[-1] - demonstration[0]), 4),
-                    task=episode.task,
-                    length=episode.length,
-                )
+            ledger.export(
+                vid,
+                passed=verdict.passed,
+                confident_share=round(share, 4),
+                first_frame=int(rows[0]),
+                robot_duration_s=round(float(times[steps[-1]] - times[steps[0]]), 4),
+                video_duration_s=round(float(demonstration[-1] - demonstration[0]), 4),
+                task=episode.task,
+                length=episode.length,
             )
             yield episode
 
@@ -342,10 +362,12 @@ class LeRobot(Stage):
 
         assert ctx.corpus is not None
         record = ctx.corpus.read_json(EXPORT, ExportRecord)
+        more = record.skipped - len(record.skipped_first)
+        rest = f" and {more} more skipped videos (the stage's {EXPORT_VIDEOS.name} lists every one)" if more else ""
         if not record.exported:
-            reasons = "; ".join(f"{k}: {v}" for k, v in sorted(record.skipped.items()))
+            reasons = "; ".join(f"{k}: {v}" for k, v in record.skipped_first.items())
             raise PublishError(
-                f"no video passed the feasibility check, nothing to export ({reasons}); "
+                f"no video passed the feasibility check, nothing to export ({reasons}{rest}); "
                 "--set include_failed=true exports them anyway"
             )
         ctx.corpus.download(DATASET, ctx.staging)
@@ -353,7 +375,8 @@ class LeRobot(Stage):
             validate_lerobot(ctx.staging)
         except ValueError as exc:
             raise PublishError(f"the written dataset failed validation, nothing was published: {exc}") from exc
-        lines = [f"skipped {video_id}: {reason}" for video_id, reason in sorted(record.skipped.items())]
+        lines = [f"skipped {video_id}: {reason}" for video_id, reason in record.skipped_first.items()]
+        lines += [f"...{rest}"] if rest else []
         return lines + [
-            f"{plural(len(record.exported), 'episode')}, {plural(record.total_frames, 'frame')} at {record.fps} fps"
+            f"{plural(record.exported, 'episode')}, {plural(record.total_frames, 'frame')} at {record.fps} fps"
         ]

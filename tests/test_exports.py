@@ -150,11 +150,15 @@ def test_a_cut_export_keeps_the_robot_steps_of_the_longest_confident_run(finishe
     run_cli("export", "lerobot", str(finished_run), "--out", str(out), *args, check=True)
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet").to_pandas()
     assert (data["source.pose_confidence"] >= 0.5).all(), "every kept step replays a confident frame"
-    records = (finished_run.parent / "store" / "lerobot").rglob("export.json")  # the run's, and this export's
-    record = json.loads(max(records, key=lambda path: path.stat().st_mtime).read_text())
-    views = dict(zip(sorted(record["exported"] + list(record["skipped"])), robot_views(finished_run.parent / "store")))
-    assert record["episodes"], record["skipped"]
-    for episode in record["episodes"]:
+    ledgers = (finished_run.parent / "store" / "lerobot").rglob("export_videos.parquet")  # the run's, and this one's
+    ledger = max(ledgers, key=lambda path: path.stat().st_mtime)
+    record = json.loads((ledger.parent / "export.json").read_text())
+    rows = pq.read_table(ledger).to_pylist()
+    views = dict(zip([row["video_id"] for row in rows], robot_views(finished_run.parent / "store")))
+    episodes = [row for row in rows if row["skipped"] is None]
+    assert episodes and record["exported"] == len(episodes) and record["skipped"] == len(rows) - len(episodes)
+    assert [row["episode_index"] for row in episodes] == list(range(len(episodes)))
+    for episode in episodes:
         assert episode["length"] < len(views[episode["video_id"]]) or episode["first_frame"] == 0
         assert episode["robot_duration_s"] == pytest.approx((episode["length"] - 1) / 20, abs=1e-3)
     assert np.allclose(data["timestamp"][:2], [0.0, 1 / 20]), "a cut episode's time starts at 0"

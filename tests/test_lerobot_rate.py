@@ -7,7 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from stages.lerobot import confidence_verdict, export_verdict
+from pipeline.artifact import ArtifactDir
+from pipeline.store import Store
+from pipeline.summary import SHOWN_FAILURES
+from stages.lerobot import EXPORT_VIDEOS, ExportLedger, confidence_verdict, export_verdict
 from stages.robot_view import nearest_frames
 from workers.compose.confidence import longest_run
 
@@ -42,7 +45,27 @@ def test_videos_short_of_confident_frames_are_skipped_naming_the_cause_and_cuts_
 
 
 def test_the_export_verdict_names_the_first_skipped_videos_and_counts_the_rest():
-    assert export_verdict(3, {}) == "3 of 3 videos exported"
-    assert export_verdict(1, {"b": "why", "a": "why"}) == "1 of 3 videos exported, skipped a, b"
-    many = export_verdict(5, {f"v{i:03d}": "confidence" for i in range(20, 0, -1)})
+    assert export_verdict(3, 0, []) == "3 of 3 videos exported"
+    assert export_verdict(1, 2, ["b", "a"]) == "1 of 3 videos exported, skipped a, b"
+    many = export_verdict(5, 20, [f"v{i:03d}" for i in range(20, 0, -1)])
     assert many == "5 of 25 videos exported, skipped v001, v002, v003, v004, v005, v006, v007, v008 and 12 more"
+    assert export_verdict(5, 2000, [f"v{i:03d}" for i in range(1, 51)]).endswith("v008 and 1992 more")
+
+
+def test_the_export_ledger_writes_a_row_per_video_and_keeps_only_counts_and_the_first_skipped(tmp_path):
+    store = Store(str(tmp_path / "store"))
+    out = ArtifactDir(store, str(tmp_path / "store" / "lerobot"), "lerobot", (EXPORT_VIDEOS,))
+    store.ensure_dir(out.path)
+    with out.table_writer(EXPORT_VIDEOS, group_rows=16) as writer:
+        ledger = ExportLedger(writer)
+        for k in range(80):
+            if k % 20 == 0:
+                ledger.export(f"v{k:03d}", passed=True, confident_share=0.9, first_frame=0, length=12, task="pour")
+            else:
+                ledger.skip(f"v{k:03d}", f"feasibility failed: {k}", passed=False)
+    assert (ledger.exported, ledger.skipped, len(ledger.skipped_first)) == (4, 76, SHOWN_FAILURES)
+    assert next(iter(ledger.skipped_first.items())) == ("v001", "feasibility failed: 1")
+    rows = out.read_table(EXPORT_VIDEOS).to_pylist()
+    assert [row["video_id"] for row in rows] == [f"v{k:03d}" for k in range(80)]
+    assert [row["episode_index"] for row in rows if row["skipped"] is None] == [0, 1, 2, 3]
+    assert rows[79]["skipped"] == "feasibility failed: 79" and rows[79]["episode_index"] is None

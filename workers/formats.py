@@ -321,26 +321,32 @@ class RobotViewInfo(SideFile):
     T_base_cam: Pose = Field(description="the camera in the robot base frame, OpenCV axes (x right, y down, z forward)")
 
 
-class EpisodeRecord(SideFile):
-    episode_index: int
-    video_id: str
-    passed: bool
-    robot_duration_s: float = Field(description="the episode's length in robot time (its frames are k / fps)")
-    video_duration_s: float = Field(description="the stretch of the video it replays")
-    task: str
-    length: int
-    confident_share: float | None = Field(None, description="share of the video's frames with confidence >= 0.5")
-    first_frame: int = Field(0, description="the video frame the episode starts at (cut_to_confident)")
+EXPORT_VIDEOS_SCHEMA = pa.schema(
+    [
+        pa.field("video_id", pa.string(), nullable=False),
+        pa.field("episode_index", pa.int64()),  # null: skipped
+        pa.field("skipped", pa.string()),  # why the video is not an episode; null: exported
+        pa.field("passed", pa.bool_()),  # its feasibility verdict (null: not read)
+        pa.field("confident_share", pa.float64()),  # share of its frames with confidence >= 0.5
+        pa.field("first_frame", pa.int64()),  # the video frame the episode starts at (cut_to_confident)
+        pa.field("robot_duration_s", pa.float64()),  # the episode's length in robot time (frames k / fps)
+        pa.field("video_duration_s", pa.float64()),  # the stretch of the video it replays
+        pa.field("task", pa.string()),
+        pa.field("length", pa.int64()),  # frames
+    ]
+)
+"""``export_videos.parquet`` of the lerobot stage: one row per video, written as the export goes."""
 
 
 class ExportRecord(SideFile):
-    """``export.json`` of the lerobot stage: which videos became episodes, which were skipped and why."""
+    """``export.json`` of the lerobot stage: how many videos became episodes and how many were skipped, the
+    first skipped ones with the reason (``export_videos.parquet`` has a row for every video)."""
 
-    exported: list[str]
-    skipped: dict[str, str]
+    exported: int
+    skipped: int
+    skipped_first: dict[str, str] = Field(description="the first skipped videos by id, each with the reason")
     total_frames: int
     fps: int | None
-    episodes: list[EpisodeRecord]
 
 
 # --- image codecs ----------------------------------------------------------------------------------------------

@@ -97,7 +97,7 @@ class TallySummary(Stage):
     def process_corpus(self, ctx: CorpusContext) -> None:
         record_call(self.name, "_corpus")
         rows = []
-        for video_id in sorted(v.video_id for v in ctx.videos if ctx.has(v.video_id, PART2)):
+        for video_id in (v for v in ctx.video_ids if ctx.has(v, PART2)):
             total = pc.sum(ctx.inputs(video_id).read_table(PART2).column("value")).as_py() or 0.0
             rows.append({"video_id": video_id, "total": total})
         ctx.output.write_table(SUMMARY, pa.Table.from_pylist(rows, schema=SUMMARY_SCHEMA))
