@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from workers.backends.mask.rgbd import Backend, HandColours, Params, colour_bins
+from workers.backends.mask.rgbd import Backend, BoxedMask, HandColours, Params, absorb_breaks, colour_bins
 from workers.formats import decode_depth, decode_labels, decode_mask, encode_depth
 from workers.geometry.camera import project
 from workers.tracks import HandTrack
@@ -134,3 +134,28 @@ def test_rgbd_mask_without_depth_says_what_to_do(synth_corpus, tmp_path):
     result = run_cli("run", str(write_config(tmp_path / "run.yaml", manifest, stages)), "--no-progress")
     assert result.returncode == 1
     assert f"FAILED mask {video_id} [no_depth]" in result.stdout and "stages.mask.backend" in result.stdout
+
+
+def test_overlaps_counted_inside_the_boxes_and_breaks_absorbed_at_their_pixels_match_the_whole_frame():
+    """The shortcuts the mask takes at 1280x720 give what the whole-frame arithmetic gives."""
+    rng = np.random.default_rng(3)
+    masks = [np.zeros((60, 80), bool) for _ in range(4)]
+    masks[0][10:30, 5:40] = masks[1][20:50, 30:70] = masks[2][55:60, 0:3] = True
+    masks[0] &= rng.random((60, 80)) < 0.8
+    for a in masks:
+        for b in masks:
+            whole = (a & b).sum() / max(1, (a | b).sum())
+            assert BoxedMask(a).iou(BoxedMask(b)) == pytest.approx(whole, abs=0)
+    depth = rng.uniform(0.4, 0.6, (40, 50)).astype(np.float32)
+    on_break = rng.random((40, 50)) < 0.3
+    labels = np.where(on_break, 0, rng.integers(0, 4, (40, 50))).astype(np.int32)
+    expected, before = labels.copy(), int((labels != 0).sum())
+    limit = 0.01 + 0.02 * depth
+    for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):  # each neighbour over the whole frame, in turn
+        target = (slice(max(0, -dy), 40 - max(0, dy)), slice(max(0, -dx), 50 - max(0, dx)))
+        source = (slice(max(0, dy), 40 - max(0, -dy)), slice(max(0, dx), 50 - max(0, -dx)))
+        take = on_break[target] & (expected[target] == 0) & (expected[source] > 0)
+        take &= np.abs(depth[source] - depth[target]) <= limit[target]
+        expected[target][take] = expected[source][take]
+    absorb_breaks(labels, depth, on_break, 0.01)
+    assert (labels == expected).all() and (labels != 0).sum() > before, "some break pixels were absorbed"

@@ -6,7 +6,7 @@ as ``compose import`` and ``compose synth`` write it), indexed by source frame.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
@@ -17,8 +17,11 @@ from workers.formats import decode_depth, resize_nearest
 from workers.tracks import Frames
 
 
-def captured_depths(video: VideoItem, frames: Frames, backend_key: str) -> Iterator[np.ndarray]:
-    """Per decoded frame (H, W) float32 depth in metres at the decoded size (0: none).
+def captured_depths(
+    video: VideoItem, frames: Frames, backend_key: str, indices: Sequence[int] | None = None
+) -> Iterator[np.ndarray]:
+    """Per decoded frame (H, W) float32 depth in metres at the decoded size (0: none); with ``indices``,
+    only those frames', in that order (the others are not decoded).
 
     ``backend_key`` (e.g. ``stages.pointmap.backend``) is what the error tells the user to change
     when the video has no depth."""
@@ -36,4 +39,5 @@ def captured_depths(video: VideoItem, frames: Frames, backend_key: str) -> Itera
             f"the depth file {video.depth_uri!r} of {video.video_id!r} does not exist; fix the "
             f"manifest's depth_uri or choose another {backend_key}",
         ) from None
-    return (resize_nearest(decode_depth(png, scale), frames.width, frames.height) for png in pngs)
+    chosen = pngs if indices is None else [pngs[k] for k in indices]
+    return (resize_nearest(decode_depth(png, scale), frames.width, frames.height) for png in chosen)

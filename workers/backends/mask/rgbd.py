@@ -39,6 +39,8 @@ from workers.backends.captured_depth import captured_depths
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
 from workers.tracks import Frames, HandTrack, MaskTrack
 
+RANSAC_TRIES = 60
+"""Plane hypotheses (point triples) tried per frame by ``support_plane``."""
 SHIFT_M = 0.03
 """Joints whose median gap to the captured depth is larger than this are moved onto it (``joints_on_depth``)."""
 COLOUR_FRAMES = 6
@@ -132,20 +134,17 @@ def support_plane(
     if len(flat) < 50:
         return np.zeros(valid.shape, bool)
     sample = points.reshape(-1, 3)[flat]
-    best, best_count = None, 0
-    for _ in range(60):
-        a, b, c = sample[rng.integers(0, len(sample), size=3)]
-        normal = np.cross(b - a, c - a)
-        norm = np.linalg.norm(normal)
-        if norm < 1e-9:
-            continue
-        normal /= norm
-        count = int((np.abs((sample - a) @ normal) < tolerance + 0.01 * sample[:, 2]).sum())
-        if count > best_count:
-            best, best_count = (normal, a), count
-    if best is None or best_count < min_share * len(sample):
+    a, b, c = sample[rng.integers(0, len(sample), size=(RANSAC_TRIES, 3))].transpose(1, 0, 2)  # 60 point triples
+    normals = np.cross(b - a, c - a)
+    norms = np.linalg.norm(normals, axis=1)
+    usable = norms >= 1e-9
+    normals[usable] /= norms[usable, None]
+    distances = np.abs(((sample[None] - a[:, None]) @ normals[:, :, None])[..., 0]).T  # (sample, hypothesis)
+    counts = np.where(usable, (distances < (tolerance + 0.01 * sample[:, 2])[:, None]).sum(axis=0), 0)
+    best = int(np.argmax(counts))  # the first of the largest counts, as a loop keeping strict improvements
+    if counts[best] == 0 or counts[best] < min_share * len(sample):
         return np.zeros(valid.shape, bool)
-    normal, origin = best
+    normal, origin = normals[best], a[best]
     inliers = sample[np.abs((sample - origin) @ normal) < tolerance + 0.01 * sample[:, 2]]
     centre = inliers.mean(axis=0)
     normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1].astype(np.float32)
@@ -302,19 +301,46 @@ class HandColours:
 
 def absorb_breaks(labels: np.ndarray, depth: np.ndarray, on_break: np.ndarray, jump: float) -> None:
     """Give each pixel on the far side of a break the label of a 4-neighbour at its own depth (in place):
-    the break separates surfaces without eating a pixel ring around every occluder."""
+    the break separates surfaces without eating a pixel ring around every occluder. The neighbours are
+    tried right, left, down, up, each pass seeing the labels the earlier ones gave; only the break's
+    pixels are visited."""
     height, width = labels.shape
-    limit = jump + 0.02 * depth
+    ys, xs = np.nonzero(on_break)
+    limit = jump + 0.02 * depth[ys, xs]
     for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-        target = (slice(max(0, -dy), height - max(0, dy)), slice(max(0, -dx), width - max(0, dx)))
-        source = (slice(max(0, dy), height - max(0, -dy)), slice(max(0, dx), width - max(0, -dx)))
-        take = (
-            on_break[target]
-            & (labels[target] == 0)
-            & (labels[source] > 0)
-            & (np.abs(depth[source] - depth[target]) <= limit[target])
+        sy, sx = ys + dy, xs + dx
+        inside = (sy >= 0) & (sy < height) & (sx >= 0) & (sx < width)
+        ty, tx, sy, sx = ys[inside], xs[inside], sy[inside], sx[inside]
+        source = labels[sy, sx]
+        take = (labels[ty, tx] == 0) & (source > 0) & (np.abs(depth[sy, sx] - depth[ty, tx]) <= limit[inside])
+        labels[ty[take], tx[take]] = source[take]
+
+
+def mask_box(mask: np.ndarray) -> tuple[slice, slice] | None:
+    """The (rows, columns) slices of the box around a mask's pixels (None for an empty mask)."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if not len(rows):
+        return None
+    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
+
+
+class BoxedMask:
+    """A mask with its box and area, so that the overlap of two is counted inside their boxes' intersection."""
+
+    def __init__(self, mask: np.ndarray):
+        self.mask, self.box, self.area = mask, mask_box(mask), int(mask.sum())
+
+    def iou(self, other: BoxedMask) -> float:
+        if self.box is None or other.box is None:
+            return 0.0
+        rows = slice(max(self.box[0].start, other.box[0].start), min(self.box[0].stop, other.box[0].stop))
+        cols = slice(max(self.box[1].start, other.box[1].start), min(self.box[1].stop, other.box[1].stop))
+        both = (
+            int((self.mask[rows, cols] & other.mask[rows, cols]).sum())
+            if rows.stop > rows.start and cols.stop > cols.start
+            else 0
         )
-        labels[target][take] = labels[source][take]
+        return both / max(1, self.area + other.area - both)
 
 
 class Backend:
@@ -330,9 +356,7 @@ class Backend:
         chosen = set(with_hand[:: max(1, len(with_hand) // COLOUR_FRAMES)][:COLOUR_FRAMES])
         rng = np.random.default_rng(p.seed)
         skin, held = [], []
-        for k, depth in enumerate(captured_depths(video, frames, "stages.mask.backend")):
-            if k not in chosen:
-                continue
+        for k, depth in zip(sorted(chosen), captured_depths(video, frames, "stages.mask.backend", sorted(chosen))):
             joints = self.joints(hands, k)
             assert joints is not None
             bins = colour_bins(frames.images[k])
@@ -427,7 +451,15 @@ class Backend:
             return None
         radius = max(1, int(round(self.params.carry_px * max(previous.shape) / 640)))
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-        mask = keep[regions.labels] & (cv2.dilate(previous.astype(np.uint8), kernel) > 0)
+        box = mask_box(previous)
+        if box is None:
+            return None
+        rows = slice(max(0, box[0].start - radius), min(previous.shape[0], box[0].stop + radius))
+        cols = slice(max(0, box[1].start - radius), min(previous.shape[1], box[1].stop + radius))
+        mask = np.zeros(previous.shape, bool)  # nothing farther than the radius from the last mask's box is kept
+        mask[rows, cols] = keep[regions.labels[rows, cols]] & (
+            cv2.dilate(previous[rows, cols].astype(np.uint8), kernel) > 0
+        )
         return mask if mask.sum() >= self.params.min_keep * previous.sum() else None
 
     def track(self, per_frame: list[FrameRegions]) -> tuple[list[np.ndarray | None], np.ndarray]:
@@ -445,10 +477,11 @@ class Backend:
         in_contact = np.zeros(count, bool)
         if not any(h is not None for h in held):
             return masks, in_contact
+        boxed = [None if h is None else BoxedMask(h) for h in held]
 
         def agreement(k: int, j: int) -> float:
-            a, b = held[k], held[j] if 0 <= j < count else None
-            return 0.0 if a is None or b is None else float((a & b).sum() / max(1, (a | b).sum()))
+            a, b = boxed[k], boxed[j] if 0 <= j < count else None
+            return 0.0 if a is None or b is None else a.iou(b)
 
         start = max(
             (k for k in range(count) if held[k] is not None),
@@ -487,13 +520,14 @@ class Backend:
         ]
         masks, in_contact = self.track(per_frame)
         count = len(masks)
+        boxed = [None if mask is None else BoxedMask(mask) for mask in masks]
         scores = np.zeros(count)
-        for k, mask in enumerate(masks):
+        for k, mask in enumerate(boxed):
             if mask is None:
                 continue
             agreement = [
-                (mask & other).sum() / max(1, (mask | other).sum())
-                for other in (masks[k - 1] if k else None, masks[k + 1] if k + 1 < count else None)
+                mask.iou(other)
+                for other in (boxed[k - 1] if k else None, boxed[k + 1] if k + 1 < count else None)
                 if other is not None
             ]
             weight = 1.0 if in_contact[k] else p.carried_weight
