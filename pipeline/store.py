@@ -52,6 +52,32 @@ def _filesystem_uri(uri: str) -> str:
     return uri
 
 
+S3_TIMEOUTS = ("connect_timeout", "request_timeout")
+"""Query parameters of an ``s3://`` store that pyarrow's URI parser does not take: seconds the S3 client waits
+to connect and for a request (its default request timeout is 3 s, too short for a large listing page on a
+slow S3-compatible server)."""
+
+
+def _open_filesystem(uri: str) -> tuple[pafs.FileSystem, str]:
+    """``pyarrow.fs.FileSystem.from_uri``, with ``S3_TIMEOUTS`` taken from an ``s3://`` URI's query."""
+    from urllib.parse import parse_qsl, urlencode, urlsplit, urlunsplit
+
+    parts = urlsplit(uri)
+    query = parse_qsl(parts.query, keep_blank_values=True)
+    timeouts = {key: value for key, value in query if key in S3_TIMEOUTS}
+    if parts.scheme != "s3" or not timeouts:
+        fs, path = pafs.FileSystem.from_uri(uri)
+        return fs, str(path)
+    try:
+        seconds = {key: float(value) for key, value in timeouts.items()}
+    except ValueError:
+        raise ValueError(f"{' and '.join(timeouts)} must be seconds, got {timeouts}") from None
+    rest = urlencode([(key, value) for key, value in query if key not in S3_TIMEOUTS])
+    fs, root = pafs.FileSystem.from_uri(urlunsplit(parts._replace(query=rest)))
+    options = fs.__reduce__()[1][0]  # the options the URI gave, as S3FileSystem's keyword arguments
+    return pafs.S3FileSystem(**{**options, **seconds}), root
+
+
 class StoreError(OSError):
     """The store cannot be read or written (unreachable, read-only, no permission): not a per-video failure."""
 
@@ -139,7 +165,7 @@ class Store:
             uri = os.path.abspath(uri)
         self.uri = uri
         try:
-            self.fs, self.root = pafs.FileSystem.from_uri(_filesystem_uri(uri))
+            self.fs, self.root = _open_filesystem(_filesystem_uri(uri))
         except (OSError, ValueError) as exc:
             raise StoreError(
                 f"cannot open the store {redact_uri(uri)} ({exc}); check its URI, credentials and network"

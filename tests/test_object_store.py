@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pyarrow.fs as pafs
+import pytest
 
 from conftest import CREDENTIALS, run_cli, write_config
 from helpers.plugin_stages import read_calls
@@ -38,3 +39,23 @@ def test_run_rerun_and_interrupted_write_on_s3(s3_store, small_corpus, calls_dir
     assert read_calls(calls_dir) == []
     status = run_cli("status", str(config), env=CREDENTIALS, check=True).stdout
     assert "tally              3       0        0" in status
+
+
+def test_s3_client_timeouts_come_from_the_store_uri(s3_store):
+    """``request_timeout`` / ``connect_timeout`` (which pyarrow's URI parser refuses) reach the S3 client, the rest
+    of the URI is kept, and the store works; a timeout that is not a number is said to be one."""
+
+    from pipeline.store import Store, StoreError
+
+    uri, _ = s3_store
+    store = Store(uri + "&request_timeout=45&connect_timeout=2.5")
+    options = store.fs.__reduce__()[1][0]
+    assert (options["request_timeout"], options["connect_timeout"]) == (45.0, 2.5)
+    assert (
+        options["endpoint_override"] == uri.split("endpoint_override=")[1].split("&")[0]
+        and store.root == "compose/store"
+    )
+    store.write_bytes_atomic(store.root + "/probe.txt", b"ok")
+    assert store.read_bytes(store.root + "/probe.txt") == b"ok"
+    with pytest.raises(StoreError, match="request_timeout must be seconds"):
+        Store(uri + "&request_timeout=soon")
