@@ -3,9 +3,12 @@
 Corpora of N videos (hard links to a few small files) through two no-op stages (``bench/scale_stages.py``),
 so what is measured is the engine: planning, leases, records, the state index. For each N, each in a
 fresh process: the first run, a fully cached rerun and ``compose status``, on a local store and (for
-``--s3-videos``) on an S3 server on loopback (moto), whose recorder counts every request.
+``--s3-videos``) on an S3 server on loopback (moto), whose recorder counts every request. A first run on
+moto costs about 0.4 s a video (10 hours for 100,000), so ``--s3-seeded`` corpora are first run on a local
+store, whose files are then copied into the bucket as they are (the same keys an S3 run writes); the
+cached run and ``compose status`` are measured there.
 
-    .venv/bin/python bench/scale.py [--videos 1000 10000] [--s3-videos 1000 3000]
+    .venv/bin/python bench/scale.py [--videos 1000 10000] [--s3-videos 1000 3000] [--s3-seeded 100000]
 
 Writes ``bench/results/scale.json`` and prints a Markdown table.
 """
@@ -43,7 +46,9 @@ else:
     from pipeline.executor import InProcessExecutor
     summary = InProcessExecutor(load_config({config!r}), progress=False).run()
     done = sum(c.done + c.cached for c in summary.stages.values())
-print(json.dumps({{"wall_s": time.perf_counter() - started, "peak_rss_mb": peak_rss_mb(), "slots": done}}))
+    computed = sum(c.done for c in summary.stages.values())
+print(json.dumps({{"wall_s": time.perf_counter() - started, "peak_rss_mb": peak_rss_mb(), "slots": done,
+                   "computed": computed if not {status!r} else None}}))
 """
 
 
@@ -95,7 +100,10 @@ class RecordedS3:
         ).create_dir("bench")
 
     def uri(self, name: str) -> str:
-        return f"s3://bench/{name}?endpoint_override=127.0.0.1:{self.port}&scheme=http&region=us-east-1"
+        """A store in the bucket; moto lists a page by scanning the whole bucket, seconds for 100,000 videos'
+        objects, beyond the S3 client's default 3 s request timeout."""
+        query = f"endpoint_override=127.0.0.1:{self.port}&scheme=http&region=us-east-1&request_timeout=600"
+        return f"s3://bench/{name}?{query}"
 
     def _api(self, action: str) -> None:
         import urllib.request
@@ -117,13 +125,32 @@ class RecordedS3:
     def stop(self) -> None:
         self.server.stop()
 
+    def seed(self, local_store: Path, name: str) -> float:
+        """Put a local store's files into the bucket under ``name``, not recorded; returns the seconds. Through
+        moto's backend in this process: a PUT per file over HTTP runs at about 20 files a second here."""
+        from moto.core import DEFAULT_ACCOUNT_ID
+        from moto.s3.models import s3_backends
 
-def bench_corpus(folder: Path, videos: int, store: str, env: dict[str, str], s3: RecordedS3 | None) -> dict:
-    manifest = write_corpus(folder / "corpus", videos)
-    config = folder / "run.yaml"
+        started = time.perf_counter()
+        backend = s3_backends[DEFAULT_ACCOUNT_ID]["aws"]
+        for folder, _, files in os.walk(local_store):
+            prefix = Path(folder).relative_to(local_store).as_posix()
+            for file in files:
+                key = f"{name}/{file}" if prefix == "." else f"{name}/{prefix}/{file}"
+                backend.put_object("bench", key, (Path(folder) / file).read_bytes())
+        return time.perf_counter() - started
+
+
+def write_config(folder: Path, manifest: Path, store: str, name: str = "run") -> Path:
+    config = folder / f"{name}.yaml"
     config.write_text(
         yaml.safe_dump({"store": store, "corpus": str(manifest), "plugins": ["scale_stages"], "stages": STAGES})
     )
+    return config
+
+
+def bench_corpus(folder: Path, videos: int, store: str, env: dict[str, str], s3: RecordedS3 | None) -> dict:
+    config = write_config(folder, write_corpus(folder / "corpus", videos), store)
     row: dict = {"videos": videos, "store": "s3" if s3 else "local"}
     for name, status in (("first", False), ("cached", False), ("status", True)):
         started = time.perf_counter()
@@ -135,10 +162,25 @@ def bench_corpus(folder: Path, videos: int, store: str, env: dict[str, str], s3:
     return row
 
 
+def bench_seeded(folder: Path, videos: int, env: dict[str, str], s3: RecordedS3) -> dict:
+    """The first run on a local store, its files copied into the bucket, then the cached run and status there."""
+    manifest = write_corpus(folder / "corpus", videos)
+    local = write_config(folder, manifest, str(folder / "store"), "local")
+    row: dict = {"videos": videos, "store": "s3 (seeded)", "first_local": measure(local, False, env)}
+    row["seed_s"] = s3.seed(folder / "store", f"seeded_{videos}")
+    config = write_config(folder, manifest, s3.uri(f"seeded_{videos}"))
+    for name, status in (("cached", False), ("status", True)):
+        started = time.perf_counter()
+        result, requests = s3.count(lambda status=status: measure(config, status, env))
+        row[name] = {**result, "process_s": time.perf_counter() - started, "requests": requests}
+    return row
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--videos", type=int, nargs="*", default=[1000, 10000])
     parser.add_argument("--s3-videos", type=int, nargs="*", default=[1000, 3000])
+    parser.add_argument("--s3-seeded", type=int, nargs="*", default=[])
     parser.add_argument("--out", type=Path, default=HERE / "results" / "scale.json")
     args = parser.parse_args()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(HERE), os.environ.get("PYTHONPATH")]))}
@@ -148,13 +190,16 @@ def main() -> None:
             folder = Path(tmp) / f"local_{videos}"
             rows.append(bench_corpus(folder, videos, str(folder / "store"), env, None))
             print(json.dumps(rows[-1]), flush=True)
-        if args.s3_videos:
+        if args.s3_videos or args.s3_seeded:
             s3 = RecordedS3(Path(tmp))
             env.update(CREDENTIALS)
             try:
                 for videos in args.s3_videos:
                     folder = Path(tmp) / f"s3_{videos}"
                     rows.append(bench_corpus(folder, videos, s3.uri(f"store_{videos}"), env, s3))
+                    print(json.dumps(rows[-1]), flush=True)
+                for videos in args.s3_seeded:
+                    rows.append(bench_seeded(Path(tmp) / f"seeded_{videos}", videos, env, s3))
                     print(json.dumps(rows[-1]), flush=True)
             finally:
                 s3.stop()
@@ -166,14 +211,16 @@ def main() -> None:
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
         n = r["videos"]
-        cells = [
-            f"{1000 * r[k]['wall_s'] / n:.2f} ({r[k]['peak_rss_mb']:.0f} MB)" for k in ("first", "cached", "status")
-        ]
+        first = r.get("first", r.get("first_local"))
+        cells = [f"{1000 * m['wall_s'] / n:.2f} ({m['peak_rss_mb']:.0f} MB)" for m in (first, r["cached"], r["status"])]
         bound = stages * -(-n // 1000) + 10
         requests = "" if r["status"]["requests"] is None else f"{r['status']['requests']} ({bound})"
-        if r["first"]["requests"] is not None:
-            cells[0] += f", {r['first']['requests'] / n:.1f} req"
-            cells[1] += f", {r['cached']['requests'] / n:.2f} req"
+        if first.get("requests") is not None:
+            cells[0] += f", {first['requests'] / n:.1f} req"
+        if r["cached"]["requests"] is not None:
+            cells[1] += f", {r['cached']['requests']} req in all"
+        if "seed_s" in r:
+            cells[0] += f" on a local store; copied in {r['seed_s']:.0f} s"
         print(f"| {r['store']} | {n} | " + " | ".join(cells) + f" | {requests} |")
 
 
