@@ -3,10 +3,7 @@
 A synthetic corpus (``--videos`` clips of ``--frames`` frames at 320x240) through decode, the synthetic
 perception backends, ComPose and anchoring, where per-video work dominates; each run in a fresh process
 on an empty store: in-process, then Ray with ``num_cpus`` 1 and 2. The speed-up is the 1-CPU run's time
-over the 2-CPU run's (the engine's target: at least 1.8x). On a machine with no more cores than the
-workers, a run given 1 CPU still has the other cores for the driver, the raylet and Ray's other
-processes, which the 2-CPU run's workers share; so the 1-CPU run is also made pinned to one core
-(every process of it, by CPU affinity): one core's worth of machine against two.
+over the 2-CPU run's (the engine's target: at least 1.8x).
 
     .venv/bin/python bench/ray_scaling.py [--videos 8] [--frames 48]
 
@@ -17,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -30,18 +26,13 @@ SYNTHETIC = {"backend": {"name": "synthetic"}}
 STAGES = {"decode": {}, "mask": SYNTHETIC, "pointmap": SYNTHETIC, "hands": SYNTHETIC, "compose": {}, "anchor": {}}
 
 
-def timed_run(work: Path, name: str, manifest: Path, executor: dict, cores: set[int] | None = None) -> dict:
-    """One run in a fresh process (and its children) on ``cores`` (all of them by default)."""
+def timed_run(work: Path, name: str, manifest: Path, executor: dict) -> dict:
     config = work / f"{name}.yaml"
     config.write_text(
         yaml.safe_dump({"store": str(work / name), "corpus": str(manifest), "executor": executor, "stages": STAGES})
     )
     out = subprocess.run(
-        [sys.executable, str(HERE / "child_run.py"), str(config)],
-        capture_output=True,
-        text=True,
-        check=False,
-        preexec_fn=None if cores is None else lambda: os.sched_setaffinity(0, cores),
+        [sys.executable, str(HERE / "child_run.py"), str(config)], capture_output=True, text=True, check=False
     )
     if out.returncode != 0:
         raise SystemExit(f"{name} failed:\n{out.stderr[-3000:]}")
@@ -82,7 +73,6 @@ def main() -> None:
         runs = {
             "inprocess": timed_run(work, "inprocess", manifest, {}),
             "ray_1cpu": timed_run(work, "ray_1cpu", manifest, {"kind": "ray", "num_cpus": 1}),
-            "ray_1cpu_one_core": timed_run(work, "ray_1cpu_one_core", manifest, {"kind": "ray", "num_cpus": 1}, {0}),
             "ray_2cpu": timed_run(work, "ray_2cpu", manifest, {"kind": "ray", "num_cpus": 2}),
         }
     result = {
@@ -91,7 +81,6 @@ def main() -> None:
         "wall_s": {name: r["wall_s"] for name, r in runs.items()},
         "stage_s": {name: {s: c["seconds"] for s, c in r["stages"].items()} for name, r in runs.items()},
         "speedup_2_over_1_cpu": runs["ray_1cpu"]["wall_s"] / runs["ray_2cpu"]["wall_s"],
-        "speedup_2_over_1_core": runs["ray_1cpu_one_core"]["wall_s"] / runs["ray_2cpu"]["wall_s"],
         "ray_2cpu_over_inprocess": runs["ray_2cpu"]["wall_s"] / runs["inprocess"]["wall_s"],
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -99,8 +88,7 @@ def main() -> None:
     print(
         f"{args.videos} videos x {args.frames} frames (decode, synthetic perception, compose, anchor): "
         + ", ".join(f"{name} {s:.1f} s" for name, s in result["wall_s"].items())
-        + f"; Ray 2 CPUs over 1: {result['speedup_2_over_1_cpu']:.2f}x, over 1 pinned to one core: "
-        + f"{result['speedup_2_over_1_core']:.2f}x; seconds inside the stages, summed over "
+        + f"; Ray 2 CPUs over 1: {result['speedup_2_over_1_cpu']:.2f}x; seconds inside the stages, summed over "
         + "videos: "
         + ", ".join(f"{name} {sum(stages.values()):.1f} s" for name, stages in result["stage_s"].items())
     )
