@@ -69,3 +69,26 @@ def test_the_export_ledger_writes_a_row_per_video_and_keeps_only_counts_and_the_
     assert [row["video_id"] for row in rows] == [f"v{k:03d}" for k in range(80)]
     assert [row["episode_index"] for row in rows if row["skipped"] is None] == [0, 1, 2, 3]
     assert rows[79]["skipped"] == "feasibility failed: 79" and rows[79]["episode_index"] is None
+
+
+def test_publishing_an_export_with_more_skipped_videos_than_it_names_counts_the_rest(tmp_path):
+    """export.json keeps the first 50 skipped videos: publishing names those and says how many more the ledger
+    lists (here the export that exported nothing, which is refused with them)."""
+    import pytest
+
+    from pipeline.stage import PublishContext, PublishError
+    from stages.lerobot import EXPORT, LeRobot, LeRobotParams
+    from workers.formats import ExportRecord
+
+    store = Store(str(tmp_path / "store"))
+    corpus = ArtifactDir(store, str(tmp_path / "store" / "lerobot"), "lerobot", (EXPORT,))
+    store.ensure_dir(corpus.path)
+    first = {f"v{k:03d}": "feasibility failed" for k in range(SHOWN_FAILURES)}
+    corpus.write_json(EXPORT, ExportRecord(exported=0, skipped=80, skipped_first=first, total_frames=0, fps=None))
+    context = PublishContext(staging=str(tmp_path / "out"), config_path="", store_uri=store.uri, corpus=corpus)
+    with pytest.raises(PublishError) as refused:
+        LeRobot(LeRobotParams()).publish(context)
+    message = str(refused.value)
+    assert "v000: feasibility failed" in message and f"v{SHOWN_FAILURES - 1:03d}: feasibility" in message
+    assert "and 30 more skipped videos (the stage's export_videos.parquet lists every one)" in message
+    assert "include_failed=true" in message
