@@ -101,6 +101,11 @@ def test_interrupting_a_healthy_video_never_quarantines_it(tmp_path, small_corpu
         "COMPOSE_TEST_CRASH": "hang:clip1",
         "COMPOSE_TEST_CALLS": str(calls_dir),
     }
+
+    def hung(attempt: int) -> bool:
+        parts = glob.glob(os.path.join(tmp_path, "store", "tally", "clip1", "*", "part1.parquet"))
+        return read_calls(calls_dir).count(("tally", "clip1")) > attempt and bool(parts)
+
     for attempt in range(3):
         # A shell without job control starts background commands with SIGINT ignored, and Python keeps an
         # ignored SIGINT ignored: restore the default so the child reacts to Ctrl-C as in a terminal.
@@ -111,8 +116,10 @@ def test_interrupting_a_healthy_video_never_quarantines_it(tmp_path, small_corpu
             stderr=subprocess.DEVNULL,
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
+        # Interrupt inside the hang: this attempt's call recorded and its first file written (each attempt clears
+        # the slot before the call), not while the stage may still be in pyarrow's write of that file.
         deadline = time.monotonic() + 60
-        while read_calls(calls_dir).count(("tally", "clip1")) <= attempt and time.monotonic() < deadline:
+        while not hung(attempt) and time.monotonic() < deadline:
             time.sleep(0.1)
         time.sleep(0.3)
         child.send_signal(signal.SIGINT)
