@@ -6,9 +6,12 @@ fresh process: the first run, a fully cached rerun and ``compose status``, on a 
 ``--s3-videos``) on an S3 server on loopback (moto), whose recorder counts every request. A first run on
 moto costs about 0.4 s a video (10 hours for 100,000), so ``--s3-seeded`` corpora are first run on a local
 store, whose files are then copied into the bucket as they are (the same keys an S3 run writes); the
-cached run and ``compose status`` are measured there.
+cached run and ``compose status`` are measured there. ``--listing`` measures one stage's state index of N
+markers in the bucket read by ``Store.iter_files`` (a page at a time) against pyarrow's whole listing
+(``Store.list_files``, what ``iter_files`` was on object stores), each in a fresh process, in the same run.
 
     .venv/bin/python bench/scale.py [--videos 1000 10000] [--s3-videos 1000 3000] [--s3-seeded 100000]
+                                    [--listing 100000]
 
 Writes ``bench/results/scale.json`` and prints a Markdown table.
 """
@@ -49,6 +52,20 @@ else:
     computed = sum(c.done for c in summary.stages.values())
 print(json.dumps({{"wall_s": time.perf_counter() - started, "peak_rss_mb": peak_rss_mb(), "slots": done,
                    "computed": computed if not {status!r} else None}}))
+"""
+
+LIST = """
+import json, sys, time
+sys.path.insert(0, {bench!r})
+from child_run import peak_rss_mb
+from pipeline.store import Store
+store = Store({uri!r})
+before = peak_rss_mb()
+started = time.perf_counter()
+names = store.iter_files({folder!r}) if {paged!r} else store.list_files({folder!r})
+count = sum(1 for name in names if name.endswith("~done"))
+print(json.dumps({{"wall_s": time.perf_counter() - started, "markers": count,
+                   "peak_rss_mb": peak_rss_mb(), "growth_mb": peak_rss_mb() - before}}))
 """
 
 
@@ -140,6 +157,32 @@ class RecordedS3:
                 backend.put_object("bench", key, (Path(folder) / file).read_bytes())
         return time.perf_counter() - started
 
+    def seed_markers(self, name: str, markers: int) -> str:
+        """``markers`` done markers of a stage's state index under ``name`` (not recorded); its folder."""
+        from moto.core import DEFAULT_ACCOUNT_ID
+        from moto.s3.models import s3_backends
+
+        backend = s3_backends[DEFAULT_ACCOUNT_ID]["aws"]
+        for i in range(markers):
+            backend.put_object("bench", f"{name}/stage/_index/v{i:07d}~{i:040x}~done", b"")
+        return f"bench/{name}/stage/_index"
+
+
+def bench_listing(markers: int, env: dict[str, str], s3: RecordedS3) -> dict:
+    """One stage's index of ``markers`` read page by page and whole, each in a fresh process."""
+    folder = s3.seed_markers(f"listing_{markers}", markers)
+    row: dict = {"markers": markers}
+    for name, paged in (("whole", False), ("paged", True)):
+        code = LIST.format(bench=str(HERE), uri=s3.uri(f"listing_{markers}"), folder=folder, paged=paged)
+        run = lambda code=code: subprocess.run(
+            [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False
+        )
+        out, requests = s3.count(run)
+        if out.returncode != 0:
+            raise SystemExit(f"listing failed:\n{out.stderr[-3000:]}")
+        row[name] = {**json.loads(out.stdout.strip().splitlines()[-1]), "requests": requests}
+    return row
+
 
 def write_config(folder: Path, manifest: Path, store: str, name: str = "run") -> Path:
     config = folder / f"{name}.yaml"
@@ -181,6 +224,7 @@ def main() -> None:
     parser.add_argument("--videos", type=int, nargs="*", default=[1000, 10000])
     parser.add_argument("--s3-videos", type=int, nargs="*", default=[1000, 3000])
     parser.add_argument("--s3-seeded", type=int, nargs="*", default=[])
+    parser.add_argument("--listing", type=int, nargs="*", default=[], help="markers of one stage's index on S3")
     parser.add_argument("--out", type=Path, default=HERE / "results" / "scale.json")
     args = parser.parse_args()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(HERE), os.environ.get("PYTHONPATH")]))}
@@ -190,7 +234,7 @@ def main() -> None:
             folder = Path(tmp) / f"local_{videos}"
             rows.append(bench_corpus(folder, videos, str(folder / "store"), env, None))
             print(json.dumps(rows[-1]), flush=True)
-        if args.s3_videos or args.s3_seeded:
+        if args.s3_videos or args.s3_seeded or args.listing:
             s3 = RecordedS3(Path(tmp))
             env.update(CREDENTIALS)
             try:
@@ -201,10 +245,23 @@ def main() -> None:
                 for videos in args.s3_seeded:
                     rows.append(bench_seeded(Path(tmp) / f"seeded_{videos}", videos, env, s3))
                     print(json.dumps(rows[-1]), flush=True)
+                for markers in args.listing:
+                    rows.append(bench_listing(markers, env, s3))
+                    print(json.dumps(rows[-1]), flush=True)
             finally:
                 s3.stop()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(rows, indent=1))
+    listings, rows = [r for r in rows if "markers" in r], [r for r in rows if "markers" not in r]
+    if listings:
+        print("\n| markers | whole listing: s, peak MB (growth), requests | paged: s, peak MB (growth), requests |")
+        print("|---:|---:|---:|")
+        for r in listings:
+            cells = [
+                f"{m['wall_s']:.1f} s, {m['peak_rss_mb']:.0f} MB (+{m['growth_mb']:.0f}), {m['requests']}"
+                for m in (r["whole"], r["paged"])
+            ]
+            print(f"| {r['markers']} | " + " | ".join(cells) + " |")
     stages = len(STAGES)
     print(f"\n{stages} no-op stages per video; ms per video (driver peak MB); requests per video on S3\n")
     print("| store | videos | first run | cached run | status | status requests (bound) |")

@@ -125,7 +125,7 @@ class StateIndex:
         stage_dir = layout.join(self.store.root, stage)
         records = [
             path
-            for path in self.store.list_files(stage_dir, recursive=True)
+            for path in self.store.iter_files(stage_dir, recursive=True)
             if path.endswith((layout.COMPLETE_RECORD, layout.FAILED_RECORD))
             and not path.startswith((layout.INDEX_DIR + "/", layout.CORPUS_SCOPE_DIR + "/"))
         ]

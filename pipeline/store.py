@@ -21,6 +21,8 @@ import pyarrow as pa
 import pyarrow.fs as pafs
 import pyarrow.parquet as pq
 
+from pipeline.s3_listing import PagedLister, paged_lister
+
 
 def _is_uri(text: str) -> bool:
     return "://" in text
@@ -76,6 +78,20 @@ def _open_filesystem(uri: str) -> tuple[pafs.FileSystem, str]:
     fs, root = pafs.FileSystem.from_uri(urlunsplit(parts._replace(query=rest)))
     options = fs.__reduce__()[1][0]  # the options the URI gave, as S3FileSystem's keyword arguments
     return pafs.S3FileSystem(**{**options, **seconds}), root
+
+
+def _walk_local(folder: str, recursive: bool) -> Iterator[str]:
+    """The files under the local directory ``folder`` relative to it, one directory entry at a time."""
+    with os.scandir(folder) as entries:
+        for entry in entries:
+            if entry.is_file():
+                yield entry.name
+            elif recursive and entry.is_dir():
+                try:
+                    for name in _walk_local(entry.path, recursive):
+                        yield f"{entry.name}/{name}"
+                except FileNotFoundError:  # removed while it was walked: nothing of it is left to list
+                    continue
 
 
 class StoreError(OSError):
@@ -211,23 +227,29 @@ class Store:
             if info.type == pafs.FileType.File and info.path.startswith(prefix)
         ]
 
-    def iter_files(self, path: str) -> Iterator[str]:
-        """The names of the files directly in the directory ``path``, as a stream: a directory scan on local disks
-        (nothing held but the entry being read); on object stores pyarrow returns a listing whole, so there it
-        is ``list_files`` (one request per 1,000 entries)."""
-        if not self._local:
-            yield from self.list_files(path)
-            return
+    def iter_files(self, path: str, recursive: bool = False) -> Iterator[str]:
+        """The paths of the files under the directory ``path`` (relative to it, ``/``-separated), as a stream:
+        a directory scan on local disks (nothing held but the entry being read), S3's listing a page of 1,000
+        at a time on ``s3://`` stores (``pipeline.s3_listing``), else ``list_files`` (pyarrow's listing, whole)."""
+        if self._local:
+            entries = _walk_local(path, recursive)
+        elif (lister := self._paged_lister) is not None:
+            entries = lister(path, recursive)
+        else:
+            entries = iter(self.list_files(path, recursive))
         try:
-            entries = os.scandir(path)
+            yield from entries
         except FileNotFoundError:
             return
         except OSError as exc:
-            raise StoreError(f"cannot read the store {redact_uri(self.uri)} ({exc}); check its permissions") from exc
-        with entries:
-            for entry in entries:
-                if entry.is_file():
-                    yield entry.name
+            raise StoreError(
+                f"cannot read the store {redact_uri(self.uri)} ({exc}); check its URI, credentials, network and "
+                "permissions"
+            ) from exc
+
+    @functools.cached_property
+    def _paged_lister(self) -> PagedLister | None:
+        return paged_lister(self.fs)
 
     @_store_io("read")
     def read_bytes(self, path: str) -> bytes:

@@ -59,3 +59,45 @@ def test_s3_client_timeouts_come_from_the_store_uri(s3_store):
     assert store.read_bytes(store.root + "/probe.txt") == b"ok"
     with pytest.raises(StoreError, match="request_timeout must be seconds"):
         Store(uri + "&request_timeout=soon")
+
+
+def test_an_s3_folder_is_listed_a_page_at_a_time(s3_store):
+    """``iter_files`` on an ``s3://`` store asks for each page of 1,000 keys when the last one is used up (a key
+    put after the first name was handed over is listed: pyarrow's listing, taken whole at the start, has not
+    got it), and lists what pyarrow lists, files only, flat or recursive."""
+    from moto.core import DEFAULT_ACCOUNT_ID
+    from moto.s3.models import s3_backends
+
+    from pipeline.store import Store
+
+    uri, _ = s3_store
+    store = Store(uri)
+    backend = s3_backends[DEFAULT_ACCOUNT_ID]["aws"]  # this process's server: put keys without an HTTP request each
+    names = [f"clip{i:05d}~{i:040x}~done" for i in range(2345)]
+    for name in names:
+        backend.put_object("compose", f"store/stage/_index/{name}", b"")
+    backend.put_object("compose", "store/stage/_index/", b"")  # a folder's marker object, as pyarrow makes them
+    backend.put_object("compose", "store/stage/_index/nested/deeper.json", b"{}")
+    folder = store.root + "/stage/_index"
+
+    stream = store.iter_files(folder)
+    first = next(stream)
+    backend.put_object("compose", "store/stage/_index/zzz-late", b"")
+    listed = [first, *stream]
+    assert listed == [*names, "zzz-late"]
+    assert sorted(listed) == sorted(store.list_files(folder))
+    assert sorted(store.iter_files(folder, recursive=True)) == sorted(store.list_files(folder, recursive=True))
+    assert "nested/deeper.json" in store.iter_files(folder, recursive=True)
+    assert list(store.iter_files(store.root + "/no-such-stage")) == []
+
+
+def test_an_s3_listing_that_fails_names_the_store(s3_store):
+    from pipeline.s3_listing import paged_lister
+    from pipeline.store import Store, StoreError
+
+    uri, _ = s3_store
+    missing = Store(uri.replace("s3://compose/", "s3://no-such-bucket/"))
+    with pytest.raises(StoreError, match=r"cannot read the store s3://no-such-bucket/store.*NoSuchBucket"):
+        list(missing.iter_files(missing.root + "/stage/_index"))
+    assumed_role = pafs.S3FileSystem(region="us-east-1", role_arn="arn:aws:iam::123456789012:role/compose")
+    assert paged_lister(assumed_role) is None, "a role pyarrow assumes is left to pyarrow's own listing"
