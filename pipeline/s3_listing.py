@@ -31,7 +31,7 @@ def paged_lister(fs: pafs.FileSystem) -> PagedLister | None:
         return None
     from botocore.exceptions import BotoCoreError, ClientError
 
-    client = _client(options)
+    client = s3_client(options)
 
     def listing(folder: str, recursive: bool) -> Iterator[str]:
         bucket, _, key = folder.strip("/").partition("/")
@@ -49,7 +49,8 @@ def paged_lister(fs: pafs.FileSystem) -> PagedLister | None:
     return listing
 
 
-def _client(options: dict[str, Any]) -> Any:
+def s3_client(options: dict[str, Any]) -> Any:
+    """A botocore S3 client that reaches the bucket as a pyarrow ``S3FileSystem`` with ``options`` does."""
     import botocore.session
     from botocore import UNSIGNED
     from botocore.config import Config
@@ -57,12 +58,8 @@ def _client(options: dict[str, Any]) -> Any:
     scheme = options.get("scheme") or "https"
     endpoint = options.get("endpoint_override")
     proxy = options.get("proxy_options") or {}
-    settings: dict[str, Any] = {
-        "retries": {"mode": "standard"},
-        "s3": {"addressing_style": "virtual" if options.get("force_virtual_addressing") else "path"}
-        if endpoint or options.get("force_virtual_addressing")
-        else {},
-    }
+    addressing = "virtual" if options.get("force_virtual_addressing") else "path" if endpoint else "auto"
+    settings: dict[str, Any] = {"retries": {"mode": "standard"}, "s3": {"addressing_style": addressing}}
     if options.get("anonymous"):
         settings["signature_version"] = UNSIGNED
     if float(options.get("connect_timeout", -1)) > 0:
@@ -87,7 +84,7 @@ def _client(options: dict[str, Any]) -> Any:
     return session.create_client(
         "s3",
         region_name=options.get("region") or None,
-        endpoint_url=f"{scheme}://{endpoint}" if endpoint else None,
+        endpoint_url=(endpoint if "://" in endpoint else f"{scheme}://{endpoint}") if endpoint else None,
         use_ssl=scheme == "https",
         verify=options.get("tls_ca_file_path") or None,
         config=Config(**settings),

@@ -45,6 +45,7 @@ def test_s3_client_timeouts_come_from_the_store_uri(s3_store):
     """``request_timeout`` / ``connect_timeout`` (which pyarrow's URI parser refuses) reach the S3 client, the rest
     of the URI is kept, and the store works; a timeout that is not a number is said to be one."""
 
+    from pipeline.s3_listing import s3_client
     from pipeline.store import Store, StoreError
 
     uri, _ = s3_store
@@ -57,6 +58,11 @@ def test_s3_client_timeouts_come_from_the_store_uri(s3_store):
     )
     store.write_bytes_atomic(store.root + "/probe.txt", b"ok")
     assert store.read_bytes(store.root + "/probe.txt") == b"ok"
+    lister = s3_client(options)  # the paged listing's client follows the same options
+    assert lister.meta.endpoint_url == "http://" + options["endpoint_override"]
+    assert (lister.meta.config.read_timeout, lister.meta.config.connect_timeout) == (45.0, 2.5)
+    assert lister.meta.region_name == "us-east-1" and lister.meta.config.s3["addressing_style"] == "path"
+    assert list(store.iter_files(store.root)) == ["probe.txt"]
     with pytest.raises(StoreError, match="request_timeout must be seconds"):
         Store(uri + "&request_timeout=soon")
 
