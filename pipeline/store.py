@@ -101,6 +101,14 @@ class StoreError(OSError):
 Method = TypeVar("Method", bound=Callable[..., Any])
 
 
+def _unusable_store(action: str, uri: str, exc: OSError) -> StoreError:
+    """The ``StoreError`` for an I/O failure while doing ``action`` (read, write) to the store at ``uri``."""
+    return StoreError(
+        f"cannot {action} the store {redact_uri(uri)} ({exc}); check its URI, credentials, network, free space "
+        "and permissions"
+    )
+
+
 def _store_io(action: str) -> Callable[[Method], Method]:
     """Turn an I/O failure of a ``Store`` method into a ``StoreError`` that says what could not be done to which
     store; a missing file stays ``FileNotFoundError`` (an absent record is no failure)."""
@@ -113,10 +121,7 @@ def _store_io(action: str) -> Callable[[Method], Method]:
             except (FileNotFoundError, StoreError):
                 raise
             except OSError as exc:
-                raise StoreError(
-                    f"cannot {action} the store {redact_uri(self.uri)} ({exc}); check its URI, credentials, "
-                    "network, free space and permissions"
-                ) from exc
+                raise _unusable_store(action, self.uri, exc) from exc
 
         return guarded  # type: ignore[return-value]
 
@@ -241,11 +246,8 @@ class Store:
             yield from entries
         except FileNotFoundError:
             return
-        except OSError as exc:
-            raise StoreError(
-                f"cannot read the store {redact_uri(self.uri)} ({exc}); check its URI, credentials, network and "
-                "permissions"
-            ) from exc
+        except OSError as exc:  # raised while the stream is read, where ``_store_io`` cannot see it
+            raise _unusable_store("read", self.uri, exc) from exc
 
     @functools.cached_property
     def _paged_lister(self) -> PagedLister | None:
