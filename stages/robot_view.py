@@ -63,7 +63,7 @@ def nearest_frames(frame_times_s: np.ndarray, times_s: np.ndarray) -> np.ndarray
 
 class RobotView(Stage):
     name = "robot_view"
-    version = "2"
+    version = "3"
     inputs = (ROBOT, VERDICT, WORLD, VIDEO, MASKS, HANDS)
     outputs = (ROBOT_VIEW, ROBOT_VIEW_INFO)
     Params = RobotViewParams

@@ -221,3 +221,26 @@ def test_the_replay_controller_refuses_scattered_model_indices():
     assert span([3, 4, 5]) == slice(3, 6)
     with pytest.raises(ValueError, match=r"consecutive model indices, got \[0, 2, 3\]"):
         span([0, 2, 3])
+
+
+def test_the_robot_view_draws_the_visual_meshes_not_robosuites_collision_geometry(scene):
+    """robosuite puts each body's coarse collision shapes in geom group 0 (its own renderers hide them): the
+    robot camera's images show the Panda's visual meshes, the table and the stand-in object, nothing of group 0."""
+    from workers.mujoco_gl import import_mujoco
+    from workers.robot.render import COLLISION_GROUP, RobotRenderer
+
+    mujoco = import_mujoco()
+    kin, _ = scene
+    renderer = RobotRenderer(kin, 160, 120, camera="frontview")
+    renderer.renderer.enable_segmentation_rendering()  # each pixel: the id and type of what was drawn there
+    q = kin.data.qpos[kin.qpos_address].copy()
+    kin.set(q)
+    position, rotation = kin.eef_in_base()
+    try:
+        seen = renderer.render(q[None], position[None], rotation[None], np.ones(1), np.eye(3), np.zeros(3))[0]
+    finally:
+        renderer.close()
+    geoms = np.unique(seen[..., 0][seen[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)])
+    names = {kin.model.geom(int(g)).name for g in geoms}
+    assert COLLISION_GROUP not in set(kin.model.geom_group[geoms].tolist()), sorted(names)
+    assert {"table_visual", "cube_g0_vis"} <= names and sum(n.startswith("robot0_") for n in names) >= 5, names

@@ -7,9 +7,10 @@ at ``T_base_eef T_eef_obj`` (the grasp the retargeting chose; the video's object
 The camera is one of the scene's named cameras (``frontview``, robosuite's view of the whole arm and
 table, by default) or ``placement``: the retargeting's ``T_base_cam`` (the video's own viewpoint, scaled
 with the path) with the video's vertical field of view; it looks along the base's +x from the robot's
-side, so the arm hides much of the grasp. Shadows and
-reflections are off: they cost a third of the time of OSMesa's software renderer and say nothing a
-policy needs.
+side, so the arm hides much of the grasp. Only the visual meshes are drawn: robosuite puts every
+body's collision geometry (coarse green shapes) in geom group 0 and hides that group in its own
+renderers, and so does this one. Shadows and reflections are off: they cost a third of the time of
+OSMesa's software renderer and say nothing a policy needs.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ PLACEMENT = "placement"
 STAND_IN_JOINT = "cube_joint0"
 STAND_IN_GEOM = "cube_g0"
 FINGER_JOINTS = ("gripper0_right_finger_joint1", "gripper0_right_finger_joint2")
+COLLISION_GROUP = 0
+"""robosuite's geom group of collision geometry (its visual meshes are group 1)."""
 OPENCV_TO_MUJOCO = np.diag([1.0, -1.0, -1.0])
 """OpenCV camera axes (x right, y down, z forward) to MuJoCo's (x right, y up, looking along -z)."""
 
@@ -68,6 +71,7 @@ class RobotRenderer:
         self.renderer = mujoco.Renderer(model, height, width)
         self.options = mujoco.MjvOption()
         self.options.sitegroup[:] = 0  # robosuite's grip-site markers are for debugging, not for the view
+        self.options.geomgroup[COLLISION_GROUP] = 0
         self.stand_in = int(model.joint(STAND_IN_JOINT).qposadr[0])
         half_width = float(model.geom(STAND_IN_GEOM).size[0])
         self.fingers = [int(model.joint(name).qposadr[0]) for name in FINGER_JOINTS]
