@@ -22,6 +22,8 @@ from helpers.mcap_check import mcap_problems
 
 pytestmark = [pytest.mark.slow]
 
+ROBOT_FPS = 5
+"""The robot view's steps per second here (20 in a real dataset): every step is a software-rendered image."""
 ALL_STAGES = {
     **PERCEPTION_STAGES,
     "compose": {},
@@ -29,7 +31,7 @@ ALL_STAGES = {
     "feasibility": {"time_scale": 4.0, "grasp_spins": 4, "grasp_tilts_deg": [0.0]},
     "mcap": {},
     "report": {"thumbnails": 3},
-    "robot_view": {},
+    "robot_view": {"fps": ROBOT_FPS},
     "lerobot": {},
 }
 
@@ -74,15 +76,15 @@ def test_the_robot_view_replays_the_retimed_path_on_robot_time(finished_run):
     for view, verdict_path in zip(robot_views(store), verdicts, strict=True):
         verdict = json.loads(verdict_path.read_text())
         duration = verdict["summary"]["duration_s"]
-        assert len(view) == int(np.ceil(duration * 20 - 1e-9)) + 1, "one step per 1/20 s until the last frame"
-        assert np.allclose(view["timestamp_s"], np.arange(len(view)) / 20)
+        assert len(view) == int(np.ceil(duration * ROBOT_FPS - 1e-9)) + 1, "one step per 1/fps until the last frame"
+        assert np.allclose(view["timestamp_s"], np.arange(len(view)) / ROBOT_FPS)
         assert view["demonstration_s"].iloc[-1] == pytest.approx(15 / 24) and view["frame_index"].iloc[-1] == 15
         assert (np.diff(view["frame_index"]) >= 0).all() and view["frame_index"].iloc[0] == 0
         images = [decode_frame(view["jpeg"].iloc[k]) for k in (0, len(view) - 1)]
         assert images[0].shape == (240, 320, 3) and images[0].std() > 10, "a scene, not a blank frame"
         assert np.abs(images[0].astype(int) - images[1]).mean() > 0.5, "the arm moved between the first and last step"
     info = json.loads(next((store / "robot_view").rglob("robot_view.json")).read_text())
-    assert info["camera"] == "frontview" and info["fps"] == 20 and len(info["intrinsics"]) == 4
+    assert info["camera"] == "frontview" and info["fps"] == ROBOT_FPS and len(info["intrinsics"]) == 4
 
 
 def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_corpus, tmp_path):
@@ -94,7 +96,7 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     lengths = [len(view) for view in robot_views(finished_run.parent / "store")]
     total = sum(lengths)
     info = json.loads((out / "meta" / "info.json").read_text())
-    assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == 20
+    assert info["codebase_version"] == "v3.0" and info["total_episodes"] == 2 and info["fps"] == ROBOT_FPS
     assert info["features"]["observation.state"]["shape"] == [8]
     assert info["features"]["source.pose_confidence"]["shape"] == [1]
     # Only what a robot supplies is an observation (lerobot's policies take every observation.* as robot state).
@@ -121,7 +123,7 @@ def test_lerobot_export_has_the_v3_layout_and_reads_back(finished_run, synth_cor
     data = pq.read_table(out / "data" / "chunk-000" / "file-000.parquet").to_pandas()
     assert len(data) == info["total_frames"] == total
     assert np.array_equal(data["index"], np.arange(total)) and list(data["frame_index"][:3]) == [0, 1, 2]
-    assert np.allclose(data["timestamp"][:3], [0.0, 1 / 20, 2 / 20], atol=1e-6)
+    assert np.allclose(data["timestamp"][:3], [0.0, 1 / ROBOT_FPS, 2 / ROBOT_FPS], atol=1e-6)
     assert [tasks.index[k] for k in data["task_index"][[0, lengths[0]]]] == prompts
     state = np.stack(data["observation.state"].to_numpy())
     action = np.stack(data["action"].to_numpy())
@@ -160,8 +162,8 @@ def test_a_cut_export_keeps_the_robot_steps_of_the_longest_confident_run(finishe
     assert [row["episode_index"] for row in episodes] == list(range(len(episodes)))
     for episode in episodes:
         assert episode["length"] < len(views[episode["video_id"]]) or episode["first_frame"] == 0
-        assert episode["robot_duration_s"] == pytest.approx((episode["length"] - 1) / 20, abs=1e-3)
-    assert np.allclose(data["timestamp"][:2], [0.0, 1 / 20]), "a cut episode's time starts at 0"
+        assert episode["robot_duration_s"] == pytest.approx((episode["length"] - 1) / ROBOT_FPS, abs=1e-3)
+    assert np.allclose(data["timestamp"][:2], [0.0, 1 / ROBOT_FPS]), "a cut episode's time starts at 0"
 
 
 def test_a_dataset_that_fails_validation_is_never_published(finished_run, tmp_path, monkeypatch):
@@ -330,10 +332,12 @@ def lerobot_python() -> str:
     return python
 
 
-def exported_for_lerobot(finished_run: Path, tmp_path: Path) -> tuple[Path, Path]:
-    """(the lerobot environment's python, the finished run exported to ``tmp_path / "dataset"``)."""
+@pytest.fixture(scope="module")
+def export_for_lerobot(finished_run, tmp_path_factory) -> tuple[Path, Path]:
+    """(the lerobot environment's python, the finished run exported once for lerobot's own tools, which
+    only read it)."""
     python = Path(lerobot_python())
-    out = tmp_path / "dataset"
+    out = tmp_path_factory.mktemp("lerobot_export") / "dataset"
     run_cli("export", "lerobot", str(finished_run), "--out", str(out), "--set", "include_failed=true", check=True)
     return python, out
 
@@ -347,17 +351,43 @@ def in_lerobot_env(args: list, tmp_path: Path, timeout: int = 600) -> subprocess
     )
 
 
+def exported_with_the_placement_camera(finished_run: Path, tmp_path: Path) -> Path:
+    """The finished run exported to ``tmp_path / "placed"`` with the robot view rendered from each video's own
+    placement camera (in a copy of the store: the other tests count the finished run's robot views)."""
+    placed = yaml.safe_load(finished_run.read_text())
+    placed["stages"]["robot_view"] = {**(placed["stages"].get("robot_view") or {}), "camera": "placement"}
+    placed["store"] = str(tmp_path / "placed_store")
+    shutil.copytree(finished_run.parent / "store", placed["store"])
+    config = tmp_path / "placed.yaml"
+    config.write_text(yaml.safe_dump(placed))
+    out = tmp_path / "placed"
+    run_cli("export", "lerobot", str(config), "--out", str(out), "--set", "include_failed=true", check=True)
+    return out
+
+
 @pytest.mark.lerobot
-def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp_path):
-    """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`)."""
-    python, out = exported_for_lerobot(finished_run, tmp_path)
+def test_lerobot_itself_loads_the_export_offline_with_a_fixed_or_a_placement_camera(
+    finished_run, synth_corpus, tmp_path, export_for_lerobot
+):
+    """lerobot 0.4.4's LeRobotDataset, in its own environment (LEROBOT_PYTHON, built by `make test`), reads the
+    export with robosuite's fixed camera and the one whose camera is each video's placement (in each episode's
+    row of meta/episodes, where lerobot keeps per-episode columns)."""
+    python, out = export_for_lerobot
+    placed = exported_with_the_placement_camera(finished_run, tmp_path)
+    info = json.loads((placed / "meta" / "info.json").read_text())["cameras"]["observation.images.robot"]
+    assert info["camera"] == "placement" and "meta/episodes" in info["per_episode"] and "episodes" not in info
+    rows = pd.read_parquet(placed / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    intrinsics = rows["cameras/observation.images.robot/intrinsics"].tolist()
+    assert len(intrinsics) == 2 and all(len(k) == 4 and k[0] > 0 for k in intrinsics)
+    assert all(len(t) == 3 for t in rows["cameras/observation.images.robot/T_base_cam/t_xyz_m"])
+
     helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
-    result = in_lerobot_env([python, helper, out], tmp_path)
+    result = in_lerobot_env([python, helper, out, placed], tmp_path)  # one process: lerobot's import takes 20 s
     assert result.returncode == 0, result.stderr[-3000:]
-    seen = json.loads(result.stdout.strip().splitlines()[-1])
+    seen, seen_placed = (json.loads(line) for line in result.stdout.strip().splitlines()[-2:])
     prompts = pd.read_csv(synth_corpus / "manifest.csv").sort_values("video_id")["prompt"].tolist()
     lengths = [len(view) for view in robot_views(finished_run.parent / "store")]
-    assert seen["length"] == sum(lengths) and seen["num_episodes"] == 2 and seen["fps"] == 20
+    assert seen["length"] == sum(lengths) and seen["num_episodes"] == 2 and seen["fps"] == ROBOT_FPS
     assert seen["boundaries"] == [[0, lengths[0]], [lengths[0], sum(lengths)]]
     assert seen["tasks"] == prompts and seen["last_task"] == prompts[-1]
     assert (
@@ -369,37 +399,17 @@ def test_lerobot_itself_loads_the_export_offline(finished_run, synth_corpus, tmp
         "observation.images.robot": "VISUAL",
         "action": "ACTION",
     }
+    assert (
+        seen_placed["num_episodes"] == 2
+        and "cameras/observation.images.robot/intrinsics" in seen_placed["episode_columns"]
+    )
 
 
 @pytest.mark.lerobot
-def test_lerobot_loads_an_export_whose_placement_camera_is_in_each_episodes_row(finished_run, tmp_path):
-    python = Path(lerobot_python())
-    placed = yaml.safe_load(finished_run.read_text())
-    placed["stages"]["robot_view"] = {**(placed["stages"].get("robot_view") or {}), "camera": "placement"}
-    placed["store"] = str(tmp_path / "store")  # a copy: the other tests count the finished run's robot views
-    shutil.copytree(finished_run.parent / "store", placed["store"])
-    config = tmp_path / "placed.yaml"
-    config.write_text(yaml.safe_dump(placed))
-    out = tmp_path / "dataset"
-    run_cli("export", "lerobot", str(config), "--out", str(out), "--set", "include_failed=true", check=True)
-    info = json.loads((out / "meta" / "info.json").read_text())["cameras"]["observation.images.robot"]
-    assert info["camera"] == "placement" and "meta/episodes" in info["per_episode"] and "episodes" not in info
-    rows = pd.read_parquet(out / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
-    intrinsics = rows["cameras/observation.images.robot/intrinsics"].tolist()
-    assert len(intrinsics) == 2 and all(len(k) == 4 and k[0] > 0 for k in intrinsics)
-    assert all(len(t) == 3 for t in rows["cameras/observation.images.robot/T_base_cam/t_xyz_m"])
-    helper = Path(__file__).parent / "helpers" / "lerobot_load.py"
-    result = in_lerobot_env([python, helper, out], tmp_path)
-    assert result.returncode == 0, result.stderr[-3000:]
-    seen = json.loads(result.stdout.strip().splitlines()[-1])
-    assert seen["num_episodes"] == 2 and "cameras/observation.images.robot/intrinsics" in seen["episode_columns"]
-
-
-@pytest.mark.lerobot
-def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
+def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path, export_for_lerobot):
     """`lerobot-train` (ACT, two steps on the CPU, no pretrained backbone: nothing is downloaded) on the export:
     its policy's inputs are the robot's state and camera, nothing from the human video."""
-    python, out = exported_for_lerobot(finished_run, tmp_path)
+    python, out = export_for_lerobot
     train = python.parent / "lerobot-train"
     args = [
         "--dataset.repo_id=local/compose-export",
@@ -424,10 +434,10 @@ def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path):
 
 
 @pytest.mark.lerobot
-def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finished_run, tmp_path):
+def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finished_run, tmp_path, export_for_lerobot):
     """`aggregate_datasets` refuses datasets whose features (video codec and format included), fps or robot type
     differ: the export aggregates with one that `LeRobotDataset.create` wrote with the same features."""
-    python, out = exported_for_lerobot(finished_run, tmp_path)
+    python, out = export_for_lerobot
     helper = Path(__file__).parent / "helpers" / "lerobot_aggregate.py"
     result = in_lerobot_env([python, helper, out, tmp_path / "work"], tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
@@ -438,10 +448,10 @@ def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finish
 
 
 @pytest.mark.lerobot
-def test_lerobot_dataset_viz_renders_an_episode_of_the_export(finished_run, tmp_path):
+def test_lerobot_dataset_viz_renders_an_episode_of_the_export(finished_run, tmp_path, export_for_lerobot):
     """`lerobot-dataset-viz` (torchcodec on the system's FFmpeg, which scripts/setup_lerobot.sh installs) saves
     an episode as a Rerun recording."""
-    python, out = exported_for_lerobot(finished_run, tmp_path)
+    python, out = export_for_lerobot
     args = ["--repo-id", "local/compose-export", "--root", str(out), "--episode-index", "1", "--save", "1"]
     args += ["--output-dir", str(tmp_path / "viz"), "--num-workers", "0"]
     result = in_lerobot_env([python.parent / "lerobot-dataset-viz", *args], tmp_path)
