@@ -83,3 +83,4 @@ def test_depth_backend_refuses_relative_models_and_missing_ones(synth_corpus, tm
         assert run_cli("run", str(config)).returncode == 1
         status = run_cli("status", str(config)).stdout
         assert code in status and "stages.pointmap.backend.model" in status
+        assert ("no such file or directory" in status) == (code == "no_checkpoint"), status

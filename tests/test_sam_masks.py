@@ -272,3 +272,4 @@ def test_sam_backends_name_the_config_key_when_the_checkpoint_is_missing(clip, t
         assert run_cli("run", str(config)).returncode == 1
         status = run_cli("status", str(config)).stdout
         assert "no_checkpoint" in status and "stages.mask.backend.model" in status, status
+        assert "no such file or directory" in status, "a path that does not exist is said to be missing"

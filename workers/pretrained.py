@@ -23,23 +23,35 @@ def weights_identity(name: str) -> Any:
     return name
 
 
-def load_pretrained(model_cls, processor_cls, name: str, what: str, config_key: str, device: str):
-    """(model on ``device`` in eval mode, processor) for a local directory or hub id ``name``.
+def names_a_path(name: str) -> bool:
+    """Whether ``name`` can only be a local path: absolute, ``~``, ``./`` or ``../``, or with more than one
+    ``/`` (a hub id is ``repo`` or ``namespace/repo``)."""
+    return os.path.isabs(name) or name.startswith((".", "~")) or name.count("/") > 1
 
-    A missing one fails the video with ``no_checkpoint``, naming ``config_key`` and what to put there.
+
+def load_pretrained(model_class: str, processor_class: str, name: str, what: str, config_key: str, device: str):
+    """(model on ``device`` in eval mode, processor) for a local directory or hub id ``name``; the classes are
+    named in transformers' namespace.
+
+    A missing one fails the video with ``no_checkpoint``, naming ``config_key`` and what to put there; a
+    path that does not exist fails before transformers is imported (that import alone takes seconds).
     """
+    fix = (
+        f"set {config_key} to a local directory saved with save_pretrained, "
+        "or to a hub id on a machine that can reach the hub"
+    )
+    if names_a_path(name) and not os.path.exists(os.path.expanduser(name)):
+        raise StageError("no_checkpoint", f"cannot load {what} {name!r}: no such file or directory; {fix}")
+    import transformers
+
     try:
-        processor = processor_cls.from_pretrained(name)
-        model = model_cls.from_pretrained(name).to(device).eval()
+        processor = getattr(transformers, processor_class).from_pretrained(name)
+        model = getattr(transformers, model_class).from_pretrained(name).to(device).eval()
     except (
         OSError,
         ValueError,
     ) as exc:  # a missing directory is an OSError, or a ValueError when it is not a valid hub id either
-        raise StageError(
-            "no_checkpoint",
-            f"cannot load {what} {name!r} ({exc}); set {config_key} to a local directory "
-            "saved with save_pretrained, or to a hub id on a machine that can reach the hub",
-        ) from exc
+        raise StageError("no_checkpoint", f"cannot load {what} {name!r} ({exc}); {fix}") from exc
     return model, processor
 
 
@@ -54,9 +66,10 @@ class PretrainedParams(DeviceParams, BackendParams):
 
 
 def load_backend_model(
-    params: PretrainedParams, model_cls, processor_cls, what: str, config_key: str
+    params: PretrainedParams, model_class: str, processor_class: str, what: str, config_key: str
 ) -> tuple[str, Any, Any]:
-    """(torch device, model, processor) of a ``PretrainedParams`` backend, loaded once per worker."""
+    """(torch device, model, processor) of a ``PretrainedParams`` backend, loaded once per worker; the
+    classes are named in transformers' namespace (``"Sam2VideoModel"``)."""
     device = torch_device(params.device)
-    model, processor = load_pretrained(model_cls, processor_cls, params.model, what, config_key, device)
+    model, processor = load_pretrained(model_class, processor_class, params.model, what, config_key, device)
     return device, model, processor

@@ -28,11 +28,9 @@ class Params(PretrainedParams):
 
 class Backend:
     def __init__(self, params: Params):
-        from transformers import Sam2VideoModel, Sam2VideoProcessor
-
         self.params = params
         self.device, self.model, self.processor = load_backend_model(
-            params, Sam2VideoModel, Sam2VideoProcessor, "SAM 2 video model", MODEL_KEY
+            params, "Sam2VideoModel", "Sam2VideoProcessor", "SAM 2 video model", MODEL_KEY
         )
 
     def propagate(

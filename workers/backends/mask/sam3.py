@@ -63,11 +63,9 @@ def nearest_track(
 
 class Backend:
     def __init__(self, params: Params):
-        from transformers import Sam3VideoModel, Sam3VideoProcessor
-
         self.params = params
         self.device, self.model, self.processor = load_backend_model(
-            params, Sam3VideoModel, Sam3VideoProcessor, "SAM 3 video model", MODEL_KEY
+            params, "Sam3VideoModel", "Sam3VideoProcessor", "SAM 3 video model", MODEL_KEY
         )
 
     def tracks(

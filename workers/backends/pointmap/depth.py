@@ -41,11 +41,9 @@ class Params(PretrainedParams):
 
 class Backend:
     def __init__(self, params: Params):
-        from transformers import AutoImageProcessor, AutoModelForDepthEstimation
-
         self.params = params
         self.device, self.model, self.processor = load_backend_model(
-            params, AutoModelForDepthEstimation, AutoImageProcessor, "depth model", MODEL_KEY
+            params, "AutoModelForDepthEstimation", "AutoImageProcessor", "depth model", MODEL_KEY
         )
         kind = getattr(self.model.config, "depth_estimation_type", "metric")
         if kind != "metric":
