@@ -406,7 +406,7 @@ def test_lerobot_itself_loads_the_export_offline_with_a_fixed_or_a_placement_cam
 
 
 @pytest.mark.lerobot
-def test_lerobot_trains_act_on_the_robot_inputs_alone(finished_run, tmp_path, export_for_lerobot):
+def test_lerobot_trains_act_on_the_robot_inputs_alone(tmp_path, export_for_lerobot):
     """`lerobot-train` (ACT, two steps on the CPU, no pretrained backbone: nothing is downloaded) on the export:
     its policy's inputs are the robot's state and camera, nothing from the human video."""
     python, out = export_for_lerobot
@@ -448,7 +448,7 @@ def test_lerobot_aggregates_the_export_with_a_dataset_its_own_writer_made(finish
 
 
 @pytest.mark.lerobot
-def test_lerobot_dataset_viz_renders_an_episode_of_the_export(finished_run, tmp_path, export_for_lerobot):
+def test_lerobot_dataset_viz_renders_an_episode_of_the_export(tmp_path, export_for_lerobot):
     """`lerobot-dataset-viz` (torchcodec on the system's FFmpeg, which scripts/setup_lerobot.sh installs) saves
     an episode as a Rerun recording."""
     python, out = export_for_lerobot
