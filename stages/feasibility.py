@@ -58,7 +58,7 @@ def check_increasing(video_id: str, frames: np.ndarray, timestamps: np.ndarray) 
 
 class Feasibility(Stage):
     name = "feasibility"
-    version = "4"
+    version = "5"
     inputs = (WORLD,)
     outputs = (ROBOT, VERDICT)
     Params = FeasibilityStageParams

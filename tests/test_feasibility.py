@@ -73,6 +73,17 @@ def test_leaving_the_workspace_fails_as_unreachable_with_the_frame_range(scene):
     assert f"unreachable at frames {first_bad}-{FRAMES - 1}" in report.reasons
 
 
+def test_a_path_that_fails_the_kinematic_check_is_replayed_once_and_not_slowed_down_again(scene):
+    """Slower retimings are for a path the OSC cannot track in time; one the Panda cannot reach fails whatever
+    its timing, so its replay (kept for the report) runs once, at the retimed pace."""
+    table, report = run(scene, *line(1.2), scale=1.0)
+    assert not report.passed and any(r.startswith("unreachable") for r in report.reasons)
+    assert any(r.startswith("OSC tracking error over tolerance") for r in report.reasons), report.reasons
+    assert not any("slower retimings" in r for r in report.reasons), report.reasons
+    once, _ = run(scene, *line(1.2), scale=1.0, tracking_retries=0)
+    assert np.array_equal(table.column("timestamp_s").to_numpy(), once.column("timestamp_s").to_numpy())
+
+
 def fast_turn(frames: int = FRAMES):
     """A slow line with a 90-degree turn about the vertical in 4 frames (about 20 rad/s at 24 fps)."""
     _, translations = line(0.05, frames)

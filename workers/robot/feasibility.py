@@ -54,7 +54,10 @@ class FeasibilityParams(BaseModel):
         "off: the demonstration's own timing (times time_scale), and limits it breaks fail the check",
     )
     tracking_retries: int = Field(
-        3, ge=0, description="where the OSC cannot track the retimed path, retime twice as slow there, up to this often"
+        3,
+        ge=0,
+        description="where the OSC cannot track the retimed path, retime twice as slow there, up to this often "
+        "(not for a path that already fails the kinematic check: no timing would make it pass)",
     )
     tracking_slow_frames: int = Field(3, ge=0, description="frames either side of a badly tracked one also slowed")
     control_hz: float = Field(20.0, gt=0, description="OSC control rate of the dynamic check (robosuite's default)")
@@ -156,6 +159,8 @@ def assess(
     reasons += describe_runs("near-singular", frames, singular)
     reasons += describe_runs("self collision", frames, collisions[:, 0])
     reasons += describe_runs("table collision", frames, collisions[:, 1])
+    if reasons:
+        retries = 0  # no timing makes a path the Panda cannot follow pass: one replay records how it tracks
 
     tracking_pos = np.full(count, np.nan)
     tracking_rot = np.full(count, np.nan)
