@@ -12,9 +12,25 @@ from pipeline.console import LogFileOption, ProgressOption, VerboseOption, die, 
 
 if TYPE_CHECKING:
     from workers.compose.network import ComPoseConfig
-    from workers.compose.training import TrainConfig, TrainVideo
+    from workers.compose.train_config import TrainConfig
+    from workers.compose.training import TrainVideo
 
 log = logging.getLogger("compose.train")
+
+
+def run_paths(config: TrainConfig) -> list[str]:
+    return config.run if isinstance(config.run, list) else [config.run]
+
+
+def check_input_stages(config: TrainConfig) -> None:
+    """Each run config loads and has the stages the network's inputs come from (checked before torch loads)."""
+    from pipeline.config import load_config
+    from stages.compose import NETWORK_INPUTS
+
+    needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
+    for path in run_paths(config):
+        if missing := [n for n in needed if n not in {s.name for s in load_config(path).stages}]:
+            raise ValueError(f"{path}: training needs the stages {', '.join(needed)}; missing: {', '.join(missing)}")
 
 
 def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[TrainVideo]:
@@ -31,11 +47,9 @@ def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[Tra
     from workers.geometry.rotations import quat_to_matrix
 
     videos = []
-    for run, path in enumerate(config.run if isinstance(config.run, list) else [config.run]):
+    for run, path in enumerate(run_paths(config)):
         loaded = load_config(path)
         needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
-        if missing := [n for n in needed if n not in {s.name for s in loaded.stages}]:
-            raise ValueError(f"{path}: training needs the stages {', '.join(needed)}; missing: {', '.join(missing)}")
         summary = InProcessExecutor(loaded, only=set(needed)).run()
         log.info("input stages of %s: %s", path, summary.render().splitlines()[-1])
         plan = Plan(loaded)
@@ -72,12 +86,14 @@ def train(
 ) -> None:
     """Train the ComPose network on a corpus with ground truth; rerun the same command to resume."""
     from pipeline.config import ConfigError
-    from workers.compose.training import load_train_config
-    from workers.compose.training import train as run_training
+    from workers.compose.train_config import load_train_config
 
     setup_logging(verbose, log_file)
     try:
-        loaded = load_train_config(config)
+        loaded = load_train_config(config)  # both checked before torch is imported (seconds)
+        check_input_stages(loaded)
+        from workers.compose.training import train as run_training
+
         final = run_training(loaded, lambda model_config: prepare_videos(loaded, model_config), progress=progress)
     except (ConfigError, ValueError, FileNotFoundError) as exc:
         die(str(exc))

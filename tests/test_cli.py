@@ -92,7 +92,7 @@ def test_unknown_stage_option(demo_corpus, tmp_path):
 def test_shipped_configs_load(tmp_path):
     """Every shipped run config and training config validates (training configs are named train_*)."""
     from pipeline.config import load_config
-    from workers.compose.training import load_train_config
+    from workers.compose.train_config import load_train_config
 
     paths = sorted((REPO / "configs").glob("*.yaml")) + sorted((REPO / "configs" / "protocol").glob("*.yaml"))
     paths += sorted((REPO / "configs" / "paper").glob("*.yaml"))

@@ -197,7 +197,8 @@ def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_mi
 def test_model_is_the_best_validation_epoch_or_the_last(tmp_path):
     from safetensors.torch import load_file
 
-    from workers.compose.training import TrainConfig, _publish_model
+    from workers.compose.train_config import TrainConfig
+    from workers.compose.training import _publish_model
 
     torch.manual_seed(0)
     model = ComPoseNet(ComPoseConfig.preset_config("cpu", attention_pairs=1, joint_blocks=1))
@@ -407,7 +408,8 @@ def test_training_config_errors_name_the_file_and_what_is_wrong(synth_corpus, tm
 
 
 def test_a_run_resumes_on_another_device_or_thread_count_but_not_with_another_recipe():
-    from workers.compose.training import TrainConfig, _same_run
+    from workers.compose.train_config import TrainConfig
+    from workers.compose.training import _same_run
 
     started = TrainConfig(run="r.yaml", out="o", device="cuda", threads=16)
     assert _same_run(started.model_dump(), TrainConfig(run="r.yaml", out="o", device="cpu", threads=2))
