@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Annotated
 
 import typer
@@ -24,6 +25,9 @@ def synth(
             "left and right hands; distractors)"
         ),
     ] = "classic",
+    workers: Annotated[
+        int, typer.Option(min=0, help="processes rendering clips at once (0: one per CPU); any number, same bytes")
+    ] = 0,
     overwrite: OverwriteOption = False,
 ) -> None:
     """Write a small synthetic corpus of videos and its manifest, ready for `compose run`.
@@ -43,5 +47,6 @@ def synth(
     manifest = write_corpus(
         out,
         SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps, variety=variety),
+        workers=workers or len(os.sched_getaffinity(0)),  # the CPUs this process may run on
     )
     typer.echo(f"wrote {videos} videos and {manifest}")

@@ -21,7 +21,7 @@ def corpus_run(tmp_path, name: str, seed: int):
     from workers.synth import SynthSpec, write_corpus
 
     corpus = tmp_path / name
-    write_corpus(str(corpus), SynthSpec(videos=6, seed=seed, frames=32, width=160, height=120))
+    write_corpus(str(corpus), SynthSpec(videos=6, seed=seed, frames=32, width=160, height=120), workers=2)
     config = write_config(
         tmp_path / f"{name}.yaml",
         corpus / "manifest.csv",

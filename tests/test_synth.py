@@ -108,9 +108,9 @@ def test_ground_truth_tables_carry_labels(corpus):
     assert pose.column("contact").to_pylist()[0] is False, "the approach phase has no contact"
 
 
-def test_same_seed_same_bytes(corpus, tmp_path):
+def test_same_seed_same_bytes_rendered_by_any_number_of_processes(corpus, tmp_path):
     again = tmp_path / "again"
-    write_corpus(str(again), SPEC)
+    write_corpus(str(again), SPEC, workers=2)  # the fixture's corpus was rendered in this process
     digest = lambda root: {
         str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
         for p in sorted(root.rglob("*"))

@@ -23,7 +23,7 @@ import filecmp
 import json
 import os
 import tempfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -190,9 +190,15 @@ def write_gt_corpus(corpus_dir: str, videos: Iterator[GTVideo], name: str, sourc
     leaving files whose bytes did not change untouched, so regenerating the same corpus keeps a
     pipeline run over it fully cached.
     """
+    return publish_gt_corpus(corpus_dir, lambda staging: (write_gt_video(staging, v) for v in videos), name, source)
+
+
+def publish_gt_corpus(corpus_dir: str, write_videos: Callable[[str], Iterable[dict]], name: str, source: str) -> str:
+    """``write_gt_corpus`` for a caller that writes the videos into the staging folder itself (in other
+    processes, say): ``write_videos(staging)`` yields each video's manifest row, in manifest order."""
     os.makedirs(corpus_dir, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=corpus_dir, prefix=".staging-") as staging:
-        rows = [write_gt_video(staging, video) for video in videos]
+        rows = list(write_videos(staging))
         if not rows:
             raise ValueError(f"no videos to write into {corpus_dir!r}")
         with open(os.path.join(staging, "manifest.csv"), "w", newline="") as f:

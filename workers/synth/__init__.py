@@ -3,9 +3,14 @@ and releasing objects, with exact ground truth (see ``workers.datasets.gt_corpus
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 
-from workers.datasets.gt_corpus import write_gt_corpus
+from workers.datasets.gt_corpus import publish_gt_corpus, write_gt_corpus, write_gt_video
 from workers.synth.render import ClipSpec, render_clip
 
 
@@ -32,15 +37,33 @@ class SynthSpec:
         )
 
 
-def write_corpus(out_dir: str, spec: SynthSpec) -> str:
-    """Render ``spec.videos`` clips into ``out_dir``; returns the manifest path. Same spec, same bytes."""
+def write_corpus(out_dir: str, spec: SynthSpec, workers: int = 1) -> str:
+    """Render ``spec.videos`` clips into ``out_dir``; returns the manifest path. Same spec, same bytes, with
+    any number of ``workers`` (processes, each rendering whole clips: a clip depends on its seed and index
+    only)."""
     clips = [spec.clip(index) for index in range(spec.videos)]
-    videos = (render_clip(clip) for clip in clips)
-    if spec.variety == "classic":
-        return write_gt_corpus(out_dir, videos, name="synthetic", source=f"compose synth seed={spec.seed}")
-    return write_gt_corpus(
-        out_dir,
-        videos,
-        name=f"synthetic-{spec.variety}",
-        source=f"compose synth seed={spec.seed} variety={spec.variety}",
-    )
+    name = "synthetic" if spec.variety == "classic" else f"synthetic-{spec.variety}"
+    source = f"compose synth seed={spec.seed}" + ("" if spec.variety == "classic" else f" variety={spec.variety}")
+    workers = max(1, min(workers, len(clips)))
+    if workers == 1:
+        return write_gt_corpus(out_dir, (render_clip(clip) for clip in clips), name=name, source=source)
+
+    def write_videos(staging: str) -> Iterator[dict]:
+        # spawn, not fork: a forked child would share the parent's OpenGL and MuJoCo state
+        spawn = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(workers, mp_context=spawn, initializer=one_render_thread) as pool:
+            yield from pool.map(partial(render_into, staging), clips)
+
+    return publish_gt_corpus(out_dir, write_videos, name=name, source=source)
+
+
+def one_render_thread() -> None:
+    """In a worker process, before Mesa loads: one llvmpipe thread. Its default, a thread per CPU, makes one
+    process per CPU contend (2 processes on 2 cores at 640x480: 5.3 frames/s with one thread each, 4.9 with the
+    default; one process alone 3.9, bench/synth_generation.py)."""
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+
+
+def render_into(staging: str, clip: ClipSpec) -> dict:
+    """Render one clip into the staging folder; its manifest row (run in a worker process)."""
+    return write_gt_video(staging, render_clip(clip))
