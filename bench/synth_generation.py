@@ -17,7 +17,7 @@ import os
 import tempfile
 import time
 
-from workers.synth import SynthSpec, write_corpus
+from workers.synth import SynthSpec, usable_cpus, write_corpus
 from workers.synth.render import render_clip
 
 
@@ -37,7 +37,7 @@ def main() -> None:
     parser.add_argument("--videos", type=int, default=2)
     parser.add_argument("--frames", type=int, default=48)
     parser.add_argument("--size", default="640x480")
-    parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
+    parser.add_argument("--workers", type=int, default=usable_cpus())
     args = parser.parse_args()
     width, height = (int(v) for v in args.size.split("x"))
     spec = SynthSpec(videos=args.videos, seed=0, frames=args.frames, width=width, height=height)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from typing import Annotated
 
 import typer
@@ -34,7 +33,7 @@ def synth(
 
     With --overwrite into an existing corpus, files whose bytes are unchanged are left as they are, so
     regenerating the same corpus keeps a run over it cached."""
-    from workers.synth import SynthSpec, write_corpus
+    from workers.synth import SynthSpec, usable_cpus, write_corpus
     from workers.synth.render import VARIETIES
 
     refuse_existing(out, overwrite)
@@ -47,6 +46,6 @@ def synth(
     manifest = write_corpus(
         out,
         SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps, variety=variety),
-        workers=workers or len(os.sched_getaffinity(0)),  # the CPUs this process may run on
+        workers=workers or usable_cpus(),
     )
     typer.echo(f"wrote {videos} videos and {manifest}")

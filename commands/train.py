@@ -22,12 +22,18 @@ def run_paths(config: TrainConfig) -> list[str]:
     return config.run if isinstance(config.run, list) else [config.run]
 
 
+def input_stages() -> list[str]:
+    """The stages the network's inputs come from, in their order."""
+    from stages.compose import NETWORK_INPUTS
+
+    return list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
+
+
 def check_input_stages(config: TrainConfig) -> None:
     """Each run config loads and has the stages the network's inputs come from (checked before torch loads)."""
     from pipeline.config import load_config
-    from stages.compose import NETWORK_INPUTS
 
-    needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
+    needed = input_stages()
     for path in run_paths(config):
         if missing := [n for n in needed if n not in {s.name for s in load_config(path).stages}]:
             raise ValueError(f"{path}: training needs the stages {', '.join(needed)}; missing: {', '.join(missing)}")
@@ -49,8 +55,7 @@ def prepare_videos(config: TrainConfig, model_config: ComPoseConfig) -> list[Tra
     videos = []
     for run, path in enumerate(run_paths(config)):
         loaded = load_config(path)
-        needed = list(dict.fromkeys(a.stage for a in NETWORK_INPUTS))
-        summary = InProcessExecutor(loaded, only=set(needed)).run()
+        summary = InProcessExecutor(loaded, only=set(input_stages())).run()
         log.info("input stages of %s: %s", path, summary.render().splitlines()[-1])
         plan = Plan(loaded)
         found = 0

@@ -57,6 +57,12 @@ def write_corpus(out_dir: str, spec: SynthSpec, workers: int = 1) -> str:
     return publish_gt_corpus(out_dir, write_videos, name=name, source=source)
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on: its affinity where the system has one (Linux), else the machine's."""
+    affinity = getattr(os, "sched_getaffinity", None)
+    return len(affinity(0)) if affinity else os.cpu_count() or 1
+
+
 def one_render_thread() -> None:
     """In a worker process, before Mesa loads: one llvmpipe thread. Its default, a thread per CPU, makes one
     process per CPU contend (2 processes on 2 cores at 640x480: 5.3 frames/s with one thread each, 4.9 with the
