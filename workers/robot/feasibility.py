@@ -148,19 +148,18 @@ def assess(
 
     reasons = []
     times = demonstration * p.time_scale
-    retries = p.tracking_retries if p.retime else 0
     if p.retime:
         try:
             times = retime(ik.q, demonstration, VELOCITY_LIMITS, ACCELERATION_LIMITS, p.time_scale)
         except RetimingError as error:
             reasons.append(f"retiming failed: {error}")
-            retries = 0
     reasons += describe_runs("unreachable", frames, ~reachable)
     reasons += describe_runs("near-singular", frames, singular)
     reasons += describe_runs("self collision", frames, collisions[:, 0])
     reasons += describe_runs("table collision", frames, collisions[:, 1])
-    if reasons:
-        retries = 0  # no timing makes a path the Panda cannot follow pass: one replay records how it tracks
+    # Slower retimings only where the OSC lags a path the Panda can follow; no timing makes any other pass,
+    # so its one replay just records how it tracks.
+    retries = p.tracking_retries if p.retime and not reasons else 0
 
     tracking_pos = np.full(count, np.nan)
     tracking_rot = np.full(count, np.nan)
