@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from pipeline.console import OverwriteOption, die, refuse_existing
+from workers.datasets.common import PAPER_MAX_FRAMES
 
 DATASET_FORMATS = ("dexycb", "ho3d", "oakink", "hoi4d")
 
@@ -16,6 +17,14 @@ def import_dataset(
     src: Annotated[str, typer.Option(help="the dataset's root directory, in its official layout")],
     out: Annotated[str, typer.Option(help="output corpus directory (manifest.csv, videos/, gt/)")],
     limit: Annotated[int | None, typer.Option(min=1, help="convert at most this many videos")] = None,
+    max_frames: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="a longer sequence keeps every k-th frame, the fewest that leave at most this many "
+            "(the paper's 300; 0 keeps every frame)",
+        ),
+    ] = PAPER_MAX_FRAMES,
     split: Annotated[
         str | None,
         typer.Option(
@@ -58,7 +67,7 @@ def import_dataset(
         die(f"unknown dataset {dataset!r}; choose one of {', '.join(DATASET_FORMATS)}")
     refuse_existing(out, overwrite)
     loader = importlib.import_module(f"workers.datasets.{dataset}")
-    options: dict[str, object] = {"limit": limit}
+    options: dict[str, object] = {"limit": limit, "max_frames": max_frames}
     if dataset == "ho3d":
         if subset is not None:
             die("--subset is for DexYCB and OakInk; HO-3D has only --split train or evaluation")

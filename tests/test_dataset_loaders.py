@@ -512,3 +512,36 @@ def test_hoi4d_and_mano_say_what_is_missing(tmp_path):
     assert split.returncode == 2 and "--sequences" in split.stderr
     foreign = run_cli("import", "ho3d", "--src", str(root), *out, "--handpose", str(root))
     assert foreign.returncode == 2 and "are for HOI4D only" in foreign.stderr
+
+
+def test_long_sequences_keep_every_kth_frame_at_the_rate_it_leaves(tmp_path):
+    """The paper subsamples sequences of over 300 frames uniformly: each importer keeps every k-th frame (the
+    fewest k that leave at most ``max_frames``), its ground truth with it, and divides the frame rate by k."""
+    from workers.datasets import hoi4d
+    from workers.datasets.common import PAPER_MAX_FRAMES, frame_stride
+
+    assert [frame_stride(n, PAPER_MAX_FRAMES) for n in (72, 300, 301, 600, 601, 2000)] == [1, 1, 2, 2, 3, 7]
+    assert frame_stride(2000, 0) == frame_stride(2000, None) == 1
+    make_dexycb(tmp_path / "dexycb")
+    make_ho3d(tmp_path / "ho3d", "v3")
+    make_oakink(tmp_path / "oakink")
+    make_hoi4d(tmp_path / "hoi4d", tmp_path / "mano")
+    loaders = {
+        "dexycb": lambda **o: dexycb.iter_videos(str(tmp_path / "dexycb"), **o),
+        "ho3d": lambda **o: ho3d.iter_videos(str(tmp_path / "ho3d"), **o),
+        "oakink": lambda **o: oakink.iter_videos(str(tmp_path / "oakink"), **o),
+        "hoi4d": lambda **o: hoi4d.iter_videos(str(tmp_path / "hoi4d"), **o),
+    }
+    for name, videos in loaders.items():
+        [whole] = list(videos(max_frames=FRAMES))
+        [kept] = list(videos(max_frames=FRAMES - 1))
+        assert len(kept.quat_xyzw) == 2 and kept.fps == whole.fps / 2, name
+        assert np.array_equal(kept.quat_xyzw, whole.quat_xyzw[::2]) and np.array_equal(kept.t_xyz_m, whole.t_xyz_m[::2])
+        assert np.array_equal(kept.pose_valid, whole.pose_valid[::2]), name
+        images = [rgb for rgb, _, _ in kept.frames]
+        assert [int(image[0, 0, 0]) for image in images] == [int(_image(i)[0, 0, 0]) for i in (0, 2)], name
+
+    out = tmp_path / "corpus"
+    run_cli("import", "ho3d", "--src", str(tmp_path / "ho3d"), "--out", str(out), "--max-frames", "2", check=True)
+    [video] = load_corpus(str(out / "manifest.csv"))
+    assert video.fps == ho3d.FPS / 2 and len(GroundTruth(str(out / "gt" / video.video_id)).poses().valid) == 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import pickle
 import re
 
@@ -45,6 +46,21 @@ def object_prompt(ycb_name: str) -> str:
     """``"006_mustard_bottle"`` -> ``"pick up the mustard bottle"``."""
     words = re.sub(r"^\d+_", "", ycb_name).replace("_", " ").strip()
     return f"pick up the {words}"
+
+
+PAPER_MAX_FRAMES = 300
+"""The paper's appendix: "sequences exceeding 300 frames are subjected to uniform temporal subsampling"."""
+
+
+def frame_stride(frames: int, max_frames: int | None) -> int:
+    """Keep every ``stride``-th frame so that at most ``max_frames`` remain (None or 0: keep them all).
+
+    A whole-number stride is our reading of the paper's uniform subsampling: the clip keeps a constant
+    frame rate (the dataset's divided by the stride), which every later stage and the exports rely on,
+    where resampling to exactly ``max_frames`` would leave uneven steps between frames."""
+    if not max_frames or frames <= max_frames:
+        return 1
+    return math.ceil(frames / max_frames)
 
 
 def pose_to_quat_t(rotation: np.ndarray, translation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -28,7 +28,15 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import yaml
 
-from workers.datasets.common import YCB_CLASSES, object_prompt, pose_to_quat_t, read_image_raw, read_rgb, safe_id
+from workers.datasets.common import (
+    YCB_CLASSES,
+    frame_stride,
+    object_prompt,
+    pose_to_quat_t,
+    read_image_raw,
+    read_rgb,
+    safe_id,
+)
 from workers.datasets.gt_corpus import GTVideo
 
 FPS = 30.0
@@ -119,8 +127,10 @@ def iter_videos(
     limit: int | None = None,
     split: str | None = None,
     subset: str | None = None,
+    max_frames: int | None = None,
 ) -> Iterator[GTVideo]:
-    """Every (sequence, camera) video, or those of the official ``split`` (s0..s3) and ``subset``."""
+    """Every (sequence, camera) video, or those of the official ``split`` (s0..s3) and ``subset``; a
+    sequence longer than ``max_frames`` keeps every k-th frame (``frame_stride``)."""
     metas = sorted(glob.glob(os.path.join(root, "*", "*", "meta.yml")))
     if not metas:
         raise FileNotFoundError(f"{root!r} holds no <subject>/<sequence>/meta.yml: is this the DexYCB root?")
@@ -144,13 +154,15 @@ def iter_videos(
             if limit is not None and produced >= limit:
                 return
             produced += 1
-            yield _video(root, sequence_dir, serial, int(meta["num_frames"]), grasp, ycb_id, meta)
+            yield _video(root, sequence_dir, serial, int(meta["num_frames"]), grasp, ycb_id, meta, max_frames)
 
 
-def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta) -> GTVideo:
+def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta, max_frames) -> GTVideo:
     cam_dir = os.path.join(sequence_dir, serial)
+    stride = frame_stride(num_frames, max_frames)
+    kept = range(0, num_frames, stride)
     quats, trans, pose_valid, joints, joints_valid = [], [], [], [], []
-    for i in range(num_frames):
+    for i in kept:
         labels = np.load(os.path.join(cam_dir, f"labels_{i:06d}.npz"))
         pose = labels["pose_y"][grasp]
         q, t = pose_to_quat_t(pose[:, :3], pose[:, 3]) if np.any(pose) else (np.array([0, 0, 0, 1.0]), np.zeros(3))
@@ -162,17 +174,17 @@ def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta) -> GTVid
         joints_valid.append(not np.all(j3d == -1))
 
     def frames():
-        for i in range(num_frames):
+        for i in kept:
             yield read_rgb(os.path.join(cam_dir, f"color_{i:06d}.jpg"))
 
     def depth():
-        for i in range(num_frames):
+        for i in kept:
             yield (
                 read_image_raw(os.path.join(cam_dir, f"aligned_depth_to_color_{i:06d}.png")).astype(np.float64) / 1000.0
             )
 
     def masks():
-        for i in range(num_frames):
+        for i in kept:
             seg = np.load(os.path.join(cam_dir, f"labels_{i:06d}.npz"))["seg"]
             yield np.where(seg == ycb_id, 1, np.where(seg == HAND_LABEL, 2, 0)).astype(np.uint8)
 
@@ -181,7 +193,7 @@ def _video(root, sequence_dir, serial, num_frames, grasp, ycb_id, meta) -> GTVid
     return GTVideo(
         video_id=safe_id(subject, os.path.basename(sequence_dir), serial),
         frames=zip(frames(), depth(), masks()),
-        fps=FPS,
+        fps=FPS / stride,
         intrinsics=_intrinsics(root, serial),
         prompt=object_prompt(YCB_CLASSES.get(ycb_id, f"object_{ycb_id}")),
         quat_xyzw=np.array(quats),

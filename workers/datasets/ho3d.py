@@ -25,6 +25,7 @@ import numpy as np
 from workers.datasets.common import (
     MANO_TO_OPENPOSE,
     OPENCV_FROM_OPENGL,
+    frame_stride,
     load_dataset_pickle,
     object_prompt,
     pose_to_quat_t,
@@ -44,18 +45,23 @@ def decode_depth(bgr: np.ndarray) -> np.ndarray:
     return (bgr[:, :, 2].astype(np.float64) + 256.0 * bgr[:, :, 1].astype(np.float64)) * DEPTH_SCALE_M
 
 
-def iter_videos(root: str, split: str = "train", limit: int | None = None) -> Iterator[GTVideo]:
+def iter_videos(
+    root: str, split: str = "train", limit: int | None = None, max_frames: int | None = None
+) -> Iterator[GTVideo]:
+    """Each sequence of ``split``; one longer than ``max_frames`` keeps every k-th frame (``frame_stride``)."""
     sequences = sorted(d for d in glob.glob(os.path.join(root, split, "*")) if os.path.isdir(os.path.join(d, "meta")))
     if not sequences:
         raise FileNotFoundError(f"{root!r} has no {split}/<SEQ>/meta folders: is this the HO-3D root?")
     for count, sequence_dir in enumerate(sequences):
         if limit is not None and count >= limit:
             return
-        yield _video(sequence_dir, split)
+        yield _video(sequence_dir, split, max_frames)
 
 
-def _video(sequence_dir: str, split: str) -> GTVideo:
+def _video(sequence_dir: str, split: str, max_frames: int | None) -> GTVideo:
     ids = sorted(os.path.splitext(n)[0] for n in os.listdir(os.path.join(sequence_dir, "meta")) if n.endswith(".pkl"))
+    stride = frame_stride(len(ids), max_frames)
+    ids = ids[::stride]
     rgb_dir = os.path.join(sequence_dir, "rgb")
     extension = ".jpg" if os.path.exists(os.path.join(rgb_dir, ids[0] + ".jpg")) else ".png"
     quats, trans, pose_valid, joints, joints_valid = [], [], [], [], []
@@ -104,7 +110,7 @@ def _video(sequence_dir: str, split: str) -> GTVideo:
     return GTVideo(
         video_id=safe_id("ho3d", split, sequence),
         frames=zip(frames(), depth(), repeat(None)),
-        fps=FPS,
+        fps=FPS / stride,
         intrinsics=(cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]),
         prompt=object_prompt(name) if name else None,
         quat_xyzw=np.array(quats),

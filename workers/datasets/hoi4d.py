@@ -40,6 +40,7 @@ from scipy.spatial.transform import Rotation
 
 from workers.datasets.common import (
     MANO_TO_OPENPOSE,
+    frame_stride,
     load_dataset_pickle,
     pose_to_quat_t,
     read_image_raw,
@@ -109,6 +110,7 @@ def iter_videos(
     sequences: str | None = None,
     include_articulated: bool = False,
     limit: int | None = None,
+    max_frames: int | None = None,
 ) -> Iterator[GTVideo]:
     paths = _sequence_paths(root, sequences)
     cameras = cameras or os.path.join(root, "camera_params")
@@ -127,7 +129,7 @@ def iter_videos(
         if limit is not None and produced >= limit:
             return
         produced += 1
-        yield _video(root, path, cameras, handpose, model, category)
+        yield _video(root, path, cameras, handpose, model, category, max_frames)
 
 
 def _sequence_paths(root: str, sequences: str | None) -> list[str]:
@@ -190,7 +192,9 @@ def object_pose(path: str) -> tuple[np.ndarray, np.ndarray] | None:
     return rotation, np.array([first["center"][k] for k in "xyz"], np.float64)
 
 
-def _video(root: str, path: str, cameras: str, handpose: str | None, model, category: int) -> GTVideo:
+def _video(
+    root: str, path: str, cameras: str, handpose: str | None, model, category: int, max_frames: int | None
+) -> GTVideo:
     folder = os.path.join(root, path)
     images = _numbered(os.path.join(folder, "align_rgb"), ".jpg")
     if not images:
@@ -208,6 +212,8 @@ def _video(root: str, path: str, cameras: str, handpose: str | None, model, cate
         raise FileNotFoundError(f"{intrinsics_path!r} does not exist: pass --cameras, HOI4D's camera_params folder")
     k = np.load(intrinsics_path)
     frames = sorted(images)
+    stride = frame_stride(len(frames), max_frames)
+    frames = frames[::stride]
     quats, trans, valid, joints, joints_valid = [], [], [], [], []
     for frame in frames:
         pose = object_pose(poses[frame]) if frame in poses else None
@@ -244,7 +250,7 @@ def _video(root: str, path: str, cameras: str, handpose: str | None, model, cate
     return GTVideo(
         video_id=safe_id("hoi4d", path),
         frames=read_frames(),
-        fps=FPS,
+        fps=FPS / stride,
         intrinsics=(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2])),
         prompt=f"pick up the {CATEGORIES.get(category, 'object')}",
         quat_xyzw=np.array(quats),

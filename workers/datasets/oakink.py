@@ -34,7 +34,14 @@ from typing import Literal
 
 import numpy as np
 
-from workers.datasets.common import MANO_TO_OPENPOSE, load_dataset_pickle, pose_to_quat_t, read_rgb, safe_id
+from workers.datasets.common import (
+    MANO_TO_OPENPOSE,
+    frame_stride,
+    load_dataset_pickle,
+    pose_to_quat_t,
+    read_rgb,
+    safe_id,
+)
 from workers.datasets.gt_corpus import GTVideo
 
 FPS = 30.0
@@ -90,6 +97,7 @@ def iter_videos(
     limit: int | None = None,
     split: str | None = None,
     subset: str | None = None,
+    max_frames: int | None = None,
 ) -> Iterator[GTVideo]:
     index_path = index_file(root, split, subset)
     if not os.path.exists(index_path):
@@ -118,10 +126,11 @@ def iter_videos(
             return
         produced += 1
         members.sort(key=lambda e: int(e[1]) * 1000 + int(e[2]))
-        yield _video(root, seq_id, view, members, intent, joint_order)
+        stride = frame_stride(len(members), max_frames)
+        yield _video(root, seq_id, view, members[::stride], intent, joint_order, FPS / stride)
 
 
-def _video(root, seq_id, view, members, intent, joint_order) -> GTVideo:
+def _video(root, seq_id, view, members, intent, joint_order, fps) -> GTVideo:
     anno = os.path.join(root, "image", "anno")
     keys = ["__".join(str(x) for x in entry).replace("/", "__") for entry in members]
     quats, trans, joints = [], [], []
@@ -146,7 +155,7 @@ def _video(root, seq_id, view, members, intent, joint_order) -> GTVideo:
     return GTVideo(
         video_id=safe_id("oakink", seq_id, VIEWS[view].removesuffix("_color")),
         frames=frames(),
-        fps=FPS,
+        fps=fps,
         intrinsics=(cam[0, 0], cam[1, 1], cam[0, 2], cam[1, 2]),
         prompt=f"{INTENTS.get(intent, 'use')} the object",
         quat_xyzw=np.array(quats),
