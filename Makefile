@@ -22,8 +22,11 @@ demo: setup
 	$(VENV)/bin/compose export mcap configs/local.yaml --out runs/mcap --overwrite
 	$(VENV)/bin/compose export report configs/local.yaml --out runs/report --overwrite
 
+# Two pytest-xdist workers: each module on one worker, the Ray tests together (tests/conftest.py).
+# TEST_WORKERS=0 runs the suite in this one process.
+TEST_WORKERS ?= 2
 test: setup $(LEROBOT_VENV)/.installed
-	LEROBOT_PYTHON=$(abspath $(LEROBOT_VENV))/bin/python $(VENV)/bin/python -m pytest -q
+	LEROBOT_PYTHON=$(abspath $(LEROBOT_VENV))/bin/python $(VENV)/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup
 
 # The quick tier while editing: no Ray, no lerobot, nothing that takes several seconds.
 test-fast: setup

@@ -18,6 +18,15 @@ from helpers.media import write_clip
 TESTS_DIR = Path(__file__).resolve().parent
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """``make test`` runs the suite on two pytest-xdist workers (``--dist loadgroup``): a module's tests stay on
+    one worker, so its module-scoped fixtures are built once, and the tests that start Ray share one worker and
+    run one at a time, so two Ray clusters never compete for the same cores."""
+    for item in items:
+        group = "ray" if item.get_closest_marker("ray") else item.nodeid.split("::")[0]
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture
 def calls_dir(tmp_path, monkeypatch) -> Path:
     folder = tmp_path / "calls"

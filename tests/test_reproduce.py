@@ -4,7 +4,7 @@ perception, train the ``paper`` network two epochs, run the test split with that
 The shipped configs (``configs/paper/``) are used as they are, with only what this machine cannot have
 replaced: the paths (a temporary directory), the perception backends (the dataset's own annotations, the
 chain docs/reproduce.md names for a machine without the weights), DINOv2 (a tiny randomly initialised one
-saved with ``save_pretrained``) and the recipe's size (two epochs on a handful of windows).
+saved with ``save_pretrained``) and the recipe's size (two epochs on a handful of windows, 112-pixel crops).
 """
 
 from __future__ import annotations
@@ -142,7 +142,9 @@ def test_the_reproduction_recipe_runs_from_an_official_layout_to_the_eval_table(
     recipe = shipped("train_paper.yaml")
     assert recipe["model"]["preset"] == "paper" and recipe["optim"]["batch_size"] == 128
     recipe.update(run=[str(c) for c in runs], out=str(tmp_path / "runs" / "train"), threads=1, device="cpu")
-    recipe["model"]["overrides"].update(backbone_id=str(tmp_path / "dinov2-tiny"), attention_pairs=1, joint_blocks=1)
+    recipe["model"]["overrides"].update(
+        backbone_id=str(tmp_path / "dinov2-tiny"), crop_size=112, attention_pairs=1, joint_blocks=1
+    )
     recipe["data"].update(val_videos=1, windows_per_video=4)
     recipe["optim"].update(epochs=2, batch_size=4)
     (tmp_path / "train.yaml").write_text(yaml.safe_dump(recipe, sort_keys=False))
