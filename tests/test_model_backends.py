@@ -52,7 +52,8 @@ def test_monocular_depth_backend_runs_a_saved_depth_anything_model(synth_corpus,
         "pointmap": {"max_points": 800, "backend": {"name": "depth", "model": str(model), "batch_size": 3}},
     }
     config = write_config(tmp_path / "run.yaml", synth_corpus / "manifest.csv", stages)
-    run_cli("run", str(config), check=True)
+    result = run_cli("run", str(config), "--no-progress", check=True)
+    assert "Loading weights" not in result.stderr, "no progress bar of transformers' own in a run's log"
     tables = [pq.read_table(p) for p in sorted((tmp_path / "store" / "pointmap").rglob("points.parquet"))]
     assert len(tables) == 2
     for table in tables:

@@ -165,7 +165,8 @@ def test_the_reproduction_recipe_runs_from_an_official_layout_to_the_eval_table(
     assert "backbone features: 0 videos computed, 4 read" in again.stderr, again.stderr
 
     test = run_config(tmp_path, "test", checkpoint=str(checkpoint), device="cpu")
-    run_cli("run", str(test), "--no-progress", check=True)
+    tested = run_cli("run", str(test), "--no-progress", check=True)
+    assert "Loading weights" not in tested.stderr, "DINOv2 loads without a progress bar of transformers' own"
     info = json.loads(next((tmp_path / "runs" / "dexycb_s3_test" / "compose").rglob("compose.json")).read_text())
     assert Path(info["checkpoint"]) == checkpoint, "the test split ran the checkpoint just trained"
     report = tmp_path / "eval.json"

@@ -4,6 +4,8 @@ identity of the weights for the cache key."""
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 from pipeline.stage import StageError
@@ -21,6 +23,22 @@ def weights_identity(name: str) -> Any:
     if os.path.isdir(path):
         return {entry: weights_identity(os.path.join(path, entry)) for entry in sorted(os.listdir(path))}
     return name
+
+
+@contextmanager
+def quiet_weights_loading() -> Iterator[None]:
+    """transformers' progress bars off while weights load, as they were after: it draws one on stderr for
+    every checkpoint, terminal or not, and a run has its own progress (with ``--no-progress`` or in a log,
+    one line per video)."""
+    from transformers.utils import logging as transformers_logging
+
+    enabled = transformers_logging.is_progress_bar_enabled()
+    transformers_logging.disable_progress_bar()
+    try:
+        yield
+    finally:
+        if enabled:
+            transformers_logging.enable_progress_bar()
 
 
 def names_a_path(name: str) -> bool:
@@ -45,8 +63,9 @@ def load_pretrained(model_class: str, processor_class: str, name: str, what: str
     import transformers
 
     try:
-        processor = getattr(transformers, processor_class).from_pretrained(name)
-        model = getattr(transformers, model_class).from_pretrained(name).to(device).eval()
+        with quiet_weights_loading():
+            processor = getattr(transformers, processor_class).from_pretrained(name)
+            model = getattr(transformers, model_class).from_pretrained(name).to(device).eval()
     except (
         OSError,
         ValueError,

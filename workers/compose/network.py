@@ -121,13 +121,16 @@ class Dinov2Features(nn.Module):
         super().__init__()
         from transformers import Dinov2Model
 
+        from workers.pretrained import quiet_weights_loading
+
         if not config.backbone_id:
             raise ValueError(
                 "the dinov2 backbone needs backbone_id: a local DINOv2 directory "
                 "or a hub id such as facebook/dinov2-small"
             )
         try:
-            self.model = Dinov2Model.from_pretrained(config.backbone_id)
+            with quiet_weights_loading():
+                self.model = Dinov2Model.from_pretrained(config.backbone_id)
         except OSError as exc:
             raise FileNotFoundError(
                 f"cannot load DINOv2 weights {config.backbone_id!r} ({exc}); set the ComPose backbone_id to a local "
