@@ -530,7 +530,9 @@ def test_long_sequences_keep_every_kth_frame_at_the_rate_it_leaves(tmp_path):
         "dexycb": lambda **o: dexycb.iter_videos(str(tmp_path / "dexycb"), **o),
         "ho3d": lambda **o: ho3d.iter_videos(str(tmp_path / "ho3d"), **o),
         "oakink": lambda **o: oakink.iter_videos(str(tmp_path / "oakink"), **o),
-        "hoi4d": lambda **o: hoi4d.iter_videos(str(tmp_path / "hoi4d"), **o),
+        "hoi4d": lambda **o: hoi4d.iter_videos(
+            str(tmp_path / "hoi4d"), handpose=str(tmp_path / "hoi4d" / "handpose"), mano=str(tmp_path / "mano"), **o
+        ),
     }
     for name, videos in loaders.items():
         [whole] = list(videos(max_frames=FRAMES))
@@ -538,6 +540,7 @@ def test_long_sequences_keep_every_kth_frame_at_the_rate_it_leaves(tmp_path):
         assert len(kept.quat_xyzw) == 2 and kept.fps == whole.fps / 2, name
         assert np.array_equal(kept.quat_xyzw, whole.quat_xyzw[::2]) and np.array_equal(kept.t_xyz_m, whole.t_xyz_m[::2])
         assert np.array_equal(kept.pose_valid, whole.pose_valid[::2]), name
+        assert np.array_equal(kept.joints_cam_m, whole.joints_cam_m[::2]), name
         images = [rgb for rgb, _, _ in kept.frames]
         assert [int(image[0, 0, 0]) for image in images] == [int(_image(i)[0, 0, 0]) for i in (0, 2)], name
 
