@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.console import OverwriteOption, die, refuse_existing
+from pipeline.console import OverwriteOption, die, refuse_existing, video_lines
 from workers.datasets.common import PAPER_MAX_FRAMES
 
 DATASET_FORMATS = ("dexycb", "ho3d", "oakink", "hoi4d")
@@ -90,7 +90,7 @@ def import_dataset(
     elif include_articulated and dataset != "oakink":
         die("--include-articulated is for HOI4D and OakInk only")
     try:
-        manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src)
+        manifest = write_gt_corpus(out, loader.iter_videos(src, **options), dataset, src, video_lines())
     except (FileNotFoundError, ValueError) as exc:
         die(str(exc))
     typer.echo(f"wrote {manifest}")

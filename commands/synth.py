@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.console import OverwriteOption, die, refuse_existing
+from pipeline.console import OverwriteOption, die, refuse_existing, video_lines
 
 
 def synth(
@@ -47,5 +47,6 @@ def synth(
         out,
         SynthSpec(videos=videos, seed=seed, frames=frames, width=width, height=height, fps=fps, variety=variety),
         workers=workers or usable_cpus(),
+        on_video=video_lines(videos),
     )
     typer.echo(f"wrote {videos} videos and {manifest}")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import logging
 import sys
+import time
+from collections.abc import Callable
 from typing import Annotated, Any, NoReturn
 
 import typer
@@ -59,6 +61,20 @@ def refuse_existing(out: str, overwrite: bool) -> None:
     taken = os.path.isfile(out) or (os.path.isdir(out) and any(os.scandir(out)))
     if taken and not overwrite:
         die(f"{out} exists; pass --overwrite to replace it")
+
+
+def video_lines(total: int | None = None) -> Callable[[dict[str, Any]], None]:
+    """A line on stderr for each video a long command has written, ``[3/16] <video_id> (12.4 s)``, the
+    seconds since the first call's start; ``total`` where it is known beforehand."""
+    start, done = time.monotonic(), 0
+
+    def line(row: dict[str, Any]) -> None:
+        nonlocal done
+        done += 1
+        of = f"/{total}" if total else ""
+        typer.echo(f"[{done}{of}] {row['video_id']} ({time.monotonic() - start:.1f} s)", err=True)
+
+    return line
 
 
 def die(message: str, code: int = 2) -> NoReturn:

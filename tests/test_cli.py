@@ -36,10 +36,12 @@ def test_synth_is_deterministic(demo_corpus, tmp_path):
     run_cli("synth", "--out", str(again), *SMALL, check=True)
     assert _digests(again) == _digests(demo_corpus)
     other = tmp_path / "other"
-    run_cli(
+    made = run_cli(
         "synth", "--out", str(other), "--videos", "2", "--seed", "4", "--frames", "12", "--size", "96x72", check=True
     )
     assert _digests(other)["manifest.csv"] != _digests(demo_corpus)["manifest.csv"]
+    lines = [line.split(" (")[0] for line in made.stderr.splitlines() if line.startswith("[")]
+    assert lines == ["[1/2] synth_004_000", "[2/2] synth_004_001"], "a line per clip written, in order"
 
 
 def test_run_rerun_force_and_status(demo_corpus, tmp_path):

@@ -545,6 +545,9 @@ def test_long_sequences_keep_every_kth_frame_at_the_rate_it_leaves(tmp_path):
         assert [int(image[0, 0, 0]) for image in images] == [int(_image(i)[0, 0, 0]) for i in (0, 2)], name
 
     out = tmp_path / "corpus"
-    run_cli("import", "ho3d", "--src", str(tmp_path / "ho3d"), "--out", str(out), "--max-frames", "2", check=True)
+    imported = run_cli(
+        "import", "ho3d", "--src", str(tmp_path / "ho3d"), "--out", str(out), "--max-frames", "2", check=True
+    )
+    assert imported.stderr.startswith("[1] ho3d_train_ABF10 ("), "a line per video imported"
     [video] = load_corpus(str(out / "manifest.csv"))
     assert video.fps == ho3d.FPS / 2 and len(GroundTruth(str(out / "gt" / video.video_id)).poses().valid) == 2

@@ -183,22 +183,40 @@ def write_gt_video(corpus_dir: str, video: GTVideo) -> dict:
     }
 
 
-def write_gt_corpus(corpus_dir: str, videos: Iterator[GTVideo], name: str, source: str) -> str:
+OnVideo = Callable[[dict], None]
+"""Called with each video's manifest row once the video is written (a command's progress line)."""
+
+
+def write_gt_corpus(
+    corpus_dir: str, videos: Iterator[GTVideo], name: str, source: str, on_video: OnVideo | None = None
+) -> str:
     """Write every video, then the manifest and ``dataset.json``; returns the manifest path.
 
     Everything is built in a staging folder first and then moved into ``corpus_dir`` file by file,
     leaving files whose bytes did not change untouched, so regenerating the same corpus keeps a
     pipeline run over it fully cached.
     """
-    return publish_gt_corpus(corpus_dir, lambda staging: (write_gt_video(staging, v) for v in videos), name, source)
+    return publish_gt_corpus(
+        corpus_dir, lambda staging: (write_gt_video(staging, v) for v in videos), name, source, on_video
+    )
 
 
-def publish_gt_corpus(corpus_dir: str, write_videos: Callable[[str], Iterable[dict]], name: str, source: str) -> str:
+def publish_gt_corpus(
+    corpus_dir: str,
+    write_videos: Callable[[str], Iterable[dict]],
+    name: str,
+    source: str,
+    on_video: OnVideo | None = None,
+) -> str:
     """``write_gt_corpus`` for a caller that writes the videos into the staging folder itself (in other
     processes, say): ``write_videos(staging)`` yields each video's manifest row, in manifest order."""
     os.makedirs(corpus_dir, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=corpus_dir, prefix=".staging-") as staging:
-        rows = list(write_videos(staging))
+        rows = []
+        for row in write_videos(staging):
+            rows.append(row)
+            if on_video is not None:
+                on_video(row)
         if not rows:
             raise ValueError(f"no videos to write into {corpus_dir!r}")
         with open(os.path.join(staging, "manifest.csv"), "w", newline="") as f:

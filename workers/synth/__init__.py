@@ -10,7 +10,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import partial
 
-from workers.datasets.gt_corpus import publish_gt_corpus, write_gt_corpus, write_gt_video
+from workers.datasets.gt_corpus import OnVideo, publish_gt_corpus, write_gt_corpus, write_gt_video
 from workers.synth.render import ClipSpec, render_clip
 
 
@@ -37,16 +37,16 @@ class SynthSpec:
         )
 
 
-def write_corpus(out_dir: str, spec: SynthSpec, workers: int = 1) -> str:
+def write_corpus(out_dir: str, spec: SynthSpec, workers: int = 1, on_video: OnVideo | None = None) -> str:
     """Render ``spec.videos`` clips into ``out_dir``; returns the manifest path. Same spec, same bytes, with
     any number of ``workers`` (processes, each rendering whole clips: a clip depends on its seed and index
-    only)."""
+    only). ``on_video`` gets each clip's manifest row as it is written, in order."""
     clips = [spec.clip(index) for index in range(spec.videos)]
     name = "synthetic" if spec.variety == "classic" else f"synthetic-{spec.variety}"
     source = f"compose synth seed={spec.seed}" + ("" if spec.variety == "classic" else f" variety={spec.variety}")
     workers = max(1, min(workers, len(clips)))
     if workers == 1:
-        return write_gt_corpus(out_dir, (render_clip(clip) for clip in clips), name=name, source=source)
+        return write_gt_corpus(out_dir, (render_clip(clip) for clip in clips), name, source, on_video)
 
     def write_videos(staging: str) -> Iterator[dict]:
         # spawn, not fork: a forked child would share the parent's OpenGL and MuJoCo state
@@ -54,7 +54,7 @@ def write_corpus(out_dir: str, spec: SynthSpec, workers: int = 1) -> str:
         with ProcessPoolExecutor(workers, mp_context=spawn, initializer=one_render_thread) as pool:
             yield from pool.map(partial(render_into, staging), clips)
 
-    return publish_gt_corpus(out_dir, write_videos, name=name, source=source)
+    return publish_gt_corpus(out_dir, write_videos, name, source, on_video)
 
 
 def usable_cpus() -> int:
