@@ -16,6 +16,7 @@ import json
 import os
 import tempfile
 import time
+from pathlib import Path
 
 from workers.synth import SynthSpec, usable_cpus, write_corpus
 from workers.synth.render import render_clip
@@ -24,11 +25,9 @@ from workers.synth.render import render_clip
 def digests(root: str) -> dict[str, str]:
     """Every file under ``root`` (relative path) with the SHA-256 of its bytes."""
     return {
-        os.path.relpath(os.path.join(folder, name), root): hashlib.sha256(
-            open(os.path.join(folder, name), "rb").read()
-        ).hexdigest()
-        for folder, _, names in os.walk(root)
-        for name in names
+        str(path.relative_to(root)): hashlib.sha256(path.read_bytes()).hexdigest()
+        for path in Path(root).rglob("*")
+        if path.is_file()
     }
 
 

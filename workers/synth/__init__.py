@@ -10,7 +10,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from functools import partial
 
-from workers.datasets.gt_corpus import OnVideo, publish_gt_corpus, write_gt_corpus, write_gt_video
+from workers.datasets.gt_corpus import OnVideo, publish_gt_corpus, write_gt_video
 from workers.synth.render import ClipSpec, render_clip
 
 
@@ -45,10 +45,11 @@ def write_corpus(out_dir: str, spec: SynthSpec, workers: int = 1, on_video: OnVi
     name = "synthetic" if spec.variety == "classic" else f"synthetic-{spec.variety}"
     source = f"compose synth seed={spec.seed}" + ("" if spec.variety == "classic" else f" variety={spec.variety}")
     workers = max(1, min(workers, len(clips)))
-    if workers == 1:
-        return write_gt_corpus(out_dir, (render_clip(clip) for clip in clips), name, source, on_video)
 
     def write_videos(staging: str) -> Iterator[dict]:
+        if workers == 1:
+            yield from (render_into(staging, clip) for clip in clips)
+            return
         # spawn, not fork: a forked child would share the parent's OpenGL and MuJoCo state
         spawn = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(workers, mp_context=spawn, initializer=one_render_thread) as pool:
@@ -71,5 +72,5 @@ def one_render_thread() -> None:
 
 
 def render_into(staging: str, clip: ClipSpec) -> dict:
-    """Render one clip into the staging folder; its manifest row (run in a worker process)."""
+    """Render one clip into the staging folder; its manifest row (in this process or a worker's)."""
     return write_gt_video(staging, render_clip(clip))
