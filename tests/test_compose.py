@@ -285,6 +285,22 @@ def _write_train_config(path, run_config, out, epochs=3):
     return path
 
 
+def _finished_training_builds_no_network(config_path, monkeypatch) -> None:
+    """A finished run answers before the network exists: the `paper` preset would load DINOv2 for nothing."""
+    from workers.compose import training
+    from workers.compose.train_config import load_train_config
+
+    def no_network(*args, **kwargs):
+        raise AssertionError("a finished training run built the network")
+
+    def no_videos(model_config):
+        raise AssertionError("a finished training run prepared its videos")
+
+    monkeypatch.setattr(training, "ComPoseNet", no_network)
+    config = load_train_config(str(config_path))
+    assert training.train(config, no_videos) == os.path.join(config.out, "model")
+
+
 def _metric_epochs(out) -> list[str]:
     """The epochs with a complete row in ``metrics.csv``."""
     with open(out / "metrics.csv") as f:
@@ -292,7 +308,9 @@ def _metric_epochs(out) -> list[str]:
 
 
 @pytest.mark.slow
-def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_use_it(synth_corpus, tmp_path):
+def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_use_it(
+    synth_corpus, tmp_path, monkeypatch
+):
     import signal
     import subprocess
     import sys
@@ -331,6 +349,7 @@ def test_train_killed_mid_run_resumes_to_the_same_model_then_the_stage_and_eval_
     changed = run_cli("train", str(killed), "--no-progress")
     assert changed.returncode == 2 and "another config" in changed.stderr
     assert "already finished" in run_cli("train", str(straight), "--no-progress", check=True).stderr
+    _finished_training_builds_no_network(straight, monkeypatch)
     info = json.loads((tmp_path / "straight" / "model" / "config.json").read_text())
     with open(tmp_path / "straight" / "metrics.csv") as f:
         rows = list(csv.DictReader(f))

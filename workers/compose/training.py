@@ -289,6 +289,18 @@ def on_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str,
     return {k: v.to(device) for k, v in batch.items()}
 
 
+def _saved_run(last_dir: str, config: TrainConfig) -> dict | None:
+    """The saved state of ``config``'s run in ``last_dir`` (its epoch, step and best), None before the first
+    epoch ends; a run there with another recipe is refused."""
+    if not os.path.isfile(os.path.join(last_dir, CONFIG_FILE)):
+        return None
+    with open(os.path.join(last_dir, CONFIG_FILE)) as f:
+        saved: dict = json.load(f)
+    if not _same_run(saved.get("train") or {}, config):
+        raise ValueError(f"{config.out} holds a training run with another config; choose a new `out` or delete it")
+    return saved
+
+
 def _same_run(saved: dict, config: TrainConfig) -> bool:
     """Whether a saved run's config is ``config``'s, whatever device, threads or feature cache either ran with."""
     loose = ("device", "threads")
@@ -379,6 +391,13 @@ def train(
     there is training left to do); returns the finished checkpoint directory."""
     from tqdm import tqdm
 
+    last_dir = os.path.join(config.out, "last")
+    best_dir = os.path.join(config.out, "best")
+    saved = _saved_run(last_dir, config)
+    if saved is not None and saved["epoch"] >= config.optim.epochs:
+        log.info("training already finished (%d epochs)", saved["epoch"])
+        return os.path.join(config.out, "model")  # before the network is built: no backbone is loaded for nothing
+
     torch.manual_seed(config.seed)
     torch.set_num_threads(config.threads)
     model_config = config.model.network_config()
@@ -386,14 +405,8 @@ def train(
     model = ComPoseNet(model_config).to(device)
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=config.optim.lr, weight_decay=config.optim.weight_decay)
-    last_dir = os.path.join(config.out, "last")
-    best_dir = os.path.join(config.out, "best")
     start_epoch, step, best = 0, 0, math.inf
-    if os.path.isfile(os.path.join(last_dir, CONFIG_FILE)):
-        with open(os.path.join(last_dir, CONFIG_FILE)) as f:
-            saved = json.load(f)
-        if not _same_run(saved.get("train") or {}, config):
-            raise ValueError(f"{config.out} holds a training run with another config; choose a new `out` or delete it")
+    if saved is not None:
         from safetensors.torch import load_file
 
         model.load_state_dict(load_file(os.path.join(last_dir, WEIGHTS_FILE)), strict=False)
@@ -401,9 +414,6 @@ def train(
         start_epoch, step = saved["epoch"], saved["step"]
         best = math.inf if saved.get("best") is None else saved["best"]
         log.info("resuming from %s after epoch %d", last_dir, start_epoch)
-    if start_epoch >= config.optim.epochs:
-        log.info("training already finished (%d epochs)", start_epoch)
-        return os.path.join(config.out, "model")
 
     videos = prepare(model_config)
     if model.frozen_backbone:
