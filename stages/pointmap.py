@@ -1,7 +1,8 @@
 """pointmap: per-frame 3D points of the object in the camera frame (the paper's P'_i).
 
-Reads the decoded frames and the object masks; a backend (``workers.backends.pointmap``) gives the
-points under the mask, of which at most ``max_points`` are kept (a seeded uniform subset). Output
+Reads the decoded frames, the object masks and the hand (what moves besides the camera); a backend
+(``workers.backends.pointmap``) gives the points under the mask, of which at most ``max_points`` are kept
+(a seeded uniform subset). Output
 ``points.parquet`` (``POINTS_SCHEMA``), one row per decoded frame: ``points_xyz_m`` (flattened
 (N, 3) float32, camera frame, metres up to the backend's scale), ``num_points``, ``centroid_xyz_m``,
 ``spread_m`` (RMS distance to the centroid: the paper's scale proxy sigma_i), ``confidence``, and the
@@ -19,6 +20,7 @@ from pipeline.artifact import Artifact
 from pipeline.stage import Inputs, Resources, VideoContext
 from stages.backend_stage import BackendStage, BackendStageParams
 from stages.decode import FRAMES, VIDEO, read_frames
+from stages.hands import HANDS, read_hands
 from stages.mask import MASKS, read_masks
 from workers.backends import BackendParams
 from workers.backends.pointmap import POINTMAP_BACKENDS
@@ -83,7 +85,7 @@ def read_points(inputs: Inputs) -> PointTrack:
 class Pointmap(BackendStage):
     name = "pointmap"
     version = "1"
-    inputs = (FRAMES, VIDEO, MASKS)
+    inputs = (FRAMES, VIDEO, MASKS, HANDS)
     outputs = (POINTS,)
     Params = PointmapParams
     resources = Resources(num_cpus=1.0)
@@ -92,7 +94,7 @@ class Pointmap(BackendStage):
 
     def process(self, ctx: VideoContext) -> None:
         frames = read_frames(ctx.inputs)
-        track = self.backend.reconstruct(ctx.video, frames, read_masks(ctx.inputs))
+        track = self.backend.reconstruct(ctx.video, frames, read_masks(ctx.inputs), read_hands(ctx.inputs))
         rng = video_rng(self.params.seed, ctx.video.video_id, "pointmap-subsample")
         ctx.output.write_table(POINTS, points_table(frames.frame_index, subsampled(track, self.params.max_points, rng)))
         ctx.frames = len(frames)

@@ -194,8 +194,19 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
     for blob, expected in zip(masks, truth):
         got = decode_mask(blob)
         assert (got is None and expected.sum() < 100) or np.array_equal(got, expected)
+    for each in _video_ids(corpus):  # the camera's motion, from the still scene around the object
+        estimated = pq.read_table(next((store / "pointmap" / each).glob("*/points.parquet")))
+        assert all(estimated.column("cam_pose_valid").to_pylist()), each
+        truth = GroundTruth(str(corpus / "gt" / each)).camera_poses_at(np.arange(SPEC.frames))
+        assert truth is not None
+        world_cam = Rotation.from_quat(truth[0])
+        true_turn, true_shift = world_cam[0].inv() * world_cam, world_cam[0].inv().apply(truth[1] - truth[1][0])
+        turn = Rotation.from_quat(column_array(estimated, "cam_quat_xyzw", (4,)))
+        turn_error = np.degrees((true_turn.inv() * turn).magnitude()).max()
+        shift_error = np.linalg.norm(column_array(estimated, "cam_t_xyz_m", (3,)) - true_shift, axis=1).max()
+        assert turn_error < max(0.5, 0.35 * np.degrees(true_turn.magnitude()).max()), (each, turn_error)
+        assert shift_error < max(0.005, 0.35 * np.linalg.norm(true_shift, axis=1).max()), (each, shift_error)
     points = pq.read_table(next((store / "pointmap" / video_id).glob("*/points.parquet")))
-    assert not any(points.column("cam_pose_valid").to_pylist()), "depth alone gives no camera motion"
     gt = GroundTruth(str(corpus / "gt" / video_id)).poses()
     depth_z = column_array(points, "centroid_xyz_m", (3,))[:, 2]
     visible = ~np.isnan(depth_z)

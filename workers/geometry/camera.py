@@ -21,3 +21,10 @@ def backproject(depth: np.ndarray, mask: np.ndarray, intrinsics: Intrinsics) -> 
     ys, xs = np.nonzero(mask & (depth > 0))
     z = depth[ys, xs].astype(np.float64)
     return np.stack([(xs - cx) * z / fx, (ys - cy) * z / fy, z], axis=1)
+
+
+def backproject_pixels(pixels: np.ndarray, depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """(N, 3) camera-frame points of (N, 2) sub-pixel positions with their (N,) depths."""
+    fx, fy, cx, cy = intrinsics
+    z = np.asarray(depth, dtype=np.float64)
+    return np.stack([(pixels[:, 0] - cx) * z / fx, (pixels[:, 1] - cy) * z / fy, z], axis=1)

@@ -22,7 +22,7 @@ from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
 from workers.geometry.camera import backproject
 from workers.pretrained import PretrainedParams, load_backend_model
-from workers.tracks import Frames, MaskTrack, PointTrack
+from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
 MODEL_KEY = "stages.pointmap.backend.model"
 
@@ -65,7 +65,7 @@ class Backend:
         focals = [float(p["focal_length"]) if p.get("focal_length") is not None else None for p in post]
         return depths, focals
 
-    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
+    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack, hands: HandTrack) -> PointTrack:
         images = frames.images
         depths, focals = [], []
         for begin in range(0, len(images), self.params.batch_size):

@@ -31,7 +31,7 @@ from pipeline.stage import StageError
 from workers.backends import BackendParams
 from workers.devices import DeviceParams
 from workers.pretrained import weights_identity
-from workers.tracks import Frames, MaskTrack, PointTrack
+from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
 INSTALL = {
     "vggt": "install VGGT from its repository (github.com/facebookresearch/vggt: clone, then pip install -e .)",
@@ -218,7 +218,7 @@ class Backend:
                 return from_vggt(self.model(images.to(self.device)), tuple(images.shape[-2:]))
             return from_pi3(self.model(images[None].to(self.device)))
 
-    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
+    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack, hands: HandTrack) -> PointTrack:
         import cv2
         import torch
 

@@ -28,7 +28,7 @@ from workers.datasets.gt_corpus import GroundTruth
 from workers.formats import decode_depth, resize_nearest
 from workers.geometry.camera import backproject
 from workers.seeding import video_rng
-from workers.tracks import IDENTITY_XYZW, Frames, MaskTrack, PointTrack
+from workers.tracks import IDENTITY_XYZW, Frames, HandTrack, MaskTrack, PointTrack
 
 
 class Params(BackendParams):
@@ -49,7 +49,7 @@ class Backend(rgbd.Backend):
         pngs, scale = GroundTruth.of(video, "pointmap backend 'synthetic'").depth_at(frames.source_frame_index)
         return (resize_nearest(decode_depth(png, scale), frames.width, frames.height) for png in pngs)
 
-    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack) -> PointTrack:
+    def reconstruct(self, video: VideoItem, frames: Frames, masks: MaskTrack, hands: HandTrack) -> PointTrack:
         p = self.params
         rng = video_rng(p.seed, video.video_id, "pointmap")
         low, high = p.scale_range

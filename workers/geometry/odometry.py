@@ -1,0 +1,233 @@
+"""RGB-D odometry: the camera's motion from the still scene around the object, for captures with depth.
+
+A hand-held or head-mounted RGB-D camera moves; without its motion the object's camera-frame trajectory
+carries the camera's, and the robot would replay both. This is keyframe KLT odometry:
+
+1. on a keyframe, corners (``cv2.goodFeaturesToTrack``) are picked where there is depth and away from the
+   held object and the hand (``moving_region``); their 3D points in the keyframe's camera are kept;
+2. each later frame tracks them from the previous frame by pyramidal Lucas-Kanade, kept only where
+   tracking back lands where it started and off that frame's object and hand, and lifts them with its
+   own depth (bilinear: a plane seen at a grazing angle changes depth fast from pixel to pixel);
+3. the rigid motion from the keyframe is RANSAC over three-point Kabsch fits (the moving hand and other
+   movers are its outliers), refitted on the inliers;
+4. when fewer than ``min_tracked`` inliers (or half the keyframe's corners) remain, the frame becomes the
+   next keyframe, chained to the last one; so drift grows only from keyframe to keyframe.
+
+Poses are ``T_cam0_cam`` (the project's convention for ``points.parquet``): a point p in frame k's
+camera is ``R p + t`` in frame 0's. Each fit's rotation error is predicted from its inliers' residuals
+and spread and summed along the keyframe chain; a frame that cannot be solved, or a predicted error
+beyond ``max_sigma_deg`` (a scene with few corners, re-keyed on nearly every frame), makes the whole
+clip's camera unknown rather than a guess.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from workers.geometry.camera import backproject_pixels
+
+
+@dataclass(frozen=True)
+class OdometryParams:
+    corners: int = 400
+    """Corners detected on a keyframe."""
+    min_tracked: int = 30
+    """A frame keeping fewer inliers than this (or under half of its keyframe's corners) becomes a keyframe."""
+    min_inliers: int = 12
+    """A frame solved with fewer inliers than this is not solved."""
+    inlier_m: float = 0.01
+    """RANSAC inlier distance in metres, plus ``inlier_share`` of the point's depth."""
+    inlier_share: float = 0.01
+    max_sigma_deg: float = 0.2
+    """A clip whose predicted rotation error (``CameraMotion.sigma_deg``) is larger is not solved: on the
+    synthetic selection clips the solved ones predict at most 0.1 degrees (true errors up to 0.7), the
+    ones re-keyed on nearly every frame of a scene with few corners 0.47-0.68 (true errors 6-14)."""
+    track_px: float = 1.5
+    """A corner tracked forward and back must land this close to where it started."""
+    hypotheses: int = 128
+    """Three-point hypotheses per frame."""
+
+
+@dataclass(frozen=True)
+class CameraMotion:
+    """Per frame ``T_cam0_cam``: rotations (T, 3, 3), translations (T, 3); ``solved``: every frame was solved
+    and the predicted error is within ``max_sigma_deg``."""
+
+    rotations: np.ndarray
+    translations: np.ndarray
+    solved: bool
+    keyframes: int
+    sigma_deg: float
+    """The predicted rotation error (one standard deviation) of the worst frame: each fit's from its inliers'
+    residuals and spread, summed along the chain of keyframes."""
+
+
+def kabsch_batch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid fits of (N, k, 3) sources onto (N, k, 3) targets: (N, 3, 3) rotations and (N, 3) translations."""
+    mean_s, mean_t = source.mean(axis=1), target.mean(axis=1)
+    covariance = np.einsum("nki,nkj->nij", target - mean_t[:, None], source - mean_s[:, None])
+    u, _, vt = np.linalg.svd(covariance)
+    fix = np.ones((len(source), 3))
+    fix[:, 2] = np.sign(np.linalg.det(u @ vt))
+    rotations = np.einsum("nij,nj,njk->nik", u, fix, vt)
+    return rotations, mean_t - np.einsum("nij,nj->ni", rotations, mean_s)
+
+
+def rigid_ransac(
+    source: np.ndarray, target: np.ndarray, params: OdometryParams, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The rigid motion (R, t) with ``target ~ R source + t`` that most correspondences agree with, refitted
+    on them, and the inlier flags; None when fewer than ``min_inliers`` agree."""
+    count = len(source)
+    if count < max(3, params.min_inliers):
+        return None
+    tolerance = params.inlier_m + params.inlier_share * target[:, 2]
+    picks = np.stack([rng.choice(count, 3, replace=False) for _ in range(params.hypotheses)])
+    rotations, translations = kabsch_batch(source[picks], target[picks])
+    residuals = np.linalg.norm(np.einsum("nij,kj->nki", rotations, source) + translations[:, None] - target, axis=2)
+    votes = (residuals < tolerance).sum(axis=1)
+    best = int(np.argmax(votes))
+    inliers = residuals[best] < tolerance
+    rotation, translation = rotations[best], translations[best]
+    for _ in range(2):
+        if inliers.sum() < params.min_inliers:
+            return None
+        fitted = kabsch_batch(source[inliers][None], target[inliers][None])
+        rotation, translation = fitted[0][0], fitted[1][0]
+        inliers = np.linalg.norm(source @ rotation.T + translation - target, axis=1) < tolerance
+    if inliers.sum() < params.min_inliers:
+        return None
+    return rotation, translation, inliers
+
+
+def rotation_variance(source: np.ndarray, target: np.ndarray, rotation: np.ndarray, translation: np.ndarray) -> float:
+    """The variance (rad^2) of a rigid fit's rotation: the residuals' variance over the points' count and spread."""
+    residual = target - (source @ rotation.T + translation)
+    spread = float(((source - source.mean(axis=0)) ** 2).sum(axis=1).mean())
+    return float((residual**2).sum(axis=1).mean()) / (len(source) * max(spread, 1e-12))
+
+
+def depth_at(depth: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    """(N,) depth at sub-pixel positions, bilinear between the four pixels around each (a plane seen at a
+    grazing angle changes depth by centimetres from one pixel to the next); 0 where one of them has no
+    depth or they differ by more than a tenth (the position straddles an occluding edge)."""
+    height, width = depth.shape
+    x = np.clip(pixels[:, 0], 0, width - 1.001)
+    y = np.clip(pixels[:, 1], 0, height - 1.001)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = x - x0, y - y0
+    corners = np.stack([depth[y0, x0], depth[y0, x0 + 1], depth[y0 + 1, x0], depth[y0 + 1, x0 + 1]], axis=1)
+    value = (
+        corners[:, 0] * (1 - fx) * (1 - fy)
+        + corners[:, 1] * fx * (1 - fy)
+        + corners[:, 2] * (1 - fx) * fy
+        + corners[:, 3] * fx * fy
+    )
+    usable = (corners.min(axis=1) > 0) & (corners.max(axis=1) - corners.min(axis=1) <= 0.1 * corners.min(axis=1))
+    return np.where(usable, value, 0.0)
+
+
+def _mask_at(mask: np.ndarray, pixels: np.ndarray) -> np.ndarray:
+    height, width = mask.shape
+    px = np.clip(np.round(pixels).astype(int), 0, [width - 1, height - 1])
+    return mask[px[:, 1], px[:, 0]]
+
+
+def moving_region(
+    shape: tuple[int, int], object_mask: np.ndarray | None, joints_px: np.ndarray | None, margin_px: float
+) -> np.ndarray:
+    """(H, W) bool: the object's mask and the hand's outline (the hull of its image joints), grown by ``margin_px``."""
+    import cv2
+
+    region = np.zeros(shape, np.uint8)
+    if object_mask is not None:
+        region[object_mask] = 1
+    if joints_px is not None and np.isfinite(joints_px).all():
+        cv2.fillConvexPoly(region, cv2.convexHull(np.round(joints_px).astype(np.int32)), 1)
+    radius = max(1, int(round(margin_px)))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    return cv2.dilate(region, kernel) > 0
+
+
+def rgbd_odometry(
+    images: Iterable[np.ndarray],
+    depths: Iterable[np.ndarray],
+    moving: Iterable[np.ndarray | None],
+    intrinsics: tuple[float, float, float, float],
+    params: OdometryParams = OdometryParams(),
+    seed: int = 0,
+) -> CameraMotion:
+    """The camera's motion over a clip from its (H, W, 3) uint8 frames, (H, W) depths in metres (0: none)
+    and per frame the pixels that may move (the held object and the hand: ``moving_region``), which are
+    not taken for the still scene."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    rotations: list[np.ndarray] = []
+    translations: list[np.ndarray] = []
+    solved, keyframes = True, 0
+    key_points = np.zeros((0, 3))
+    key_pose = (np.eye(3), np.zeros(3))
+    tracked = np.zeros((0, 2), np.float32)
+    previous_gray: np.ndarray | None = None
+    key_count = 0
+    key_variance = variance = worst = 0.0
+    lk = dict(winSize=(21, 21), maxLevel=3, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+
+    def new_keyframe(gray: np.ndarray, depth: np.ndarray, mask: np.ndarray | None, pose) -> None:
+        nonlocal key_points, key_pose, tracked, keyframes, key_count
+        allowed = depth > 0
+        if mask is not None:
+            allowed &= ~mask
+        spacing = max(3, round(7 * max(depth.shape) / 640))
+        found = cv2.goodFeaturesToTrack(gray, params.corners, 0.01, spacing, mask=allowed.astype(np.uint8))
+        pixels = np.zeros((0, 2), np.float32) if found is None else found.reshape(-1, 2)
+        z = depth_at(depth, pixels)
+        pixels = pixels[z > 0]
+        key_points = backproject_pixels(pixels, z[z > 0], intrinsics)
+        key_pose, tracked, keyframes, key_count = pose, pixels.astype(np.float32), keyframes + 1, len(pixels)
+
+    for image, depth, mask in zip(images, depths, moving):
+        gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+        if previous_gray is None:
+            rotations.append(np.eye(3))
+            translations.append(np.zeros(3))
+            new_keyframe(gray, depth, mask, (np.eye(3), np.zeros(3)))
+            previous_gray = gray
+            continue
+        pose = None
+        if len(tracked) >= 3:
+            moved, status, _ = cv2.calcOpticalFlowPyrLK(previous_gray, gray, tracked, None, **lk)
+            back, status_back, _ = cv2.calcOpticalFlowPyrLK(gray, previous_gray, moved, None, **lk)
+            ok = (status.ravel() == 1) & (status_back.ravel() == 1)
+            ok &= np.linalg.norm(back.reshape(-1, 2) - tracked, axis=1) < params.track_px
+            moved = moved.reshape(-1, 2)
+            z = depth_at(depth, moved)
+            ok &= z > 0
+            if mask is not None:
+                ok &= ~_mask_at(mask, moved)
+            key_points, tracked, z = key_points[ok], moved[ok].astype(np.float32), z[ok]
+            fit = rigid_ransac(backproject_pixels(tracked, z, intrinsics), key_points, params, rng)
+            if fit is not None:
+                r_key_cam, t_key_cam, inliers = fit
+                pose = (key_pose[0] @ r_key_cam, key_pose[0] @ t_key_cam + key_pose[1])
+                key_points, tracked = key_points[inliers], tracked[inliers]
+                variance = key_variance + rotation_variance(
+                    backproject_pixels(tracked, z[inliers], intrinsics), key_points, r_key_cam, t_key_cam
+                )
+                worst = max(worst, variance)
+        if pose is None:
+            solved = False
+            pose = (rotations[-1], translations[-1])
+        rotations.append(pose[0])
+        translations.append(pose[1])
+        if len(tracked) < max(params.min_tracked, key_count // 2):
+            new_keyframe(gray, depth, mask, pose)
+            key_variance = variance
+        previous_gray = gray
+    sigma_deg = float(np.degrees(np.sqrt(worst)))
+    solved &= sigma_deg <= params.max_sigma_deg
+    return CameraMotion(np.array(rotations), np.array(translations), solved, keyframes, sigma_deg)
