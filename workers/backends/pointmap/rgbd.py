@@ -4,8 +4,9 @@ back-projected under the mask. Exact and metric where depth exists.
 The camera's motion comes from the still scene around the object (``workers.geometry.odometry``: corners
 away from the object's mask and the hand, tracked and lifted with the depth): a hand-held or head-mounted
 camera's motion is then not taken for the object's. Where a frame cannot be solved (a scene without
-texture where there is depth) the poses are marked invalid and the camera is taken as still, as with
-``camera_motion: false``.
+texture where there is depth) or the predicted error is too large (``OdometryParams.max_sigma_deg``), the
+poses are marked invalid and the camera is taken as still, as with ``camera_motion: false``; the anchor
+stage's ``anchor.json`` says which (``camera_poses``).
 """
 
 from __future__ import annotations
