@@ -1,4 +1,4 @@
-"""mcap: one MCAP file per video for Foxglove (camera, object pose, hand skeleton, object points,
+"""mcap: one MCAP file per video for Foxglove (camera and its motion, object pose, hand skeleton, object points,
 alpha and joint weights, the per-frame confidence, the end effector when retargeted, and the ground-truth
 object pose when the corpus has one), on the capture's clock when the manifest gives the video's
 ``start_time``; see
@@ -27,7 +27,7 @@ MCAP = Artifact("mcap", "video.mcap")
 
 class Mcap(Stage):
     name = "mcap"
-    version = "4"
+    version = "5"
     inputs = (FRAMES, VIDEO, HANDS, POINTS, PAIRS, FINAL, ROBOT, VERDICT)
     outputs = (MCAP,)
     Params = StageParams
@@ -43,7 +43,10 @@ class Mcap(Stage):
         video = ctx.inputs.read_table(VIDEO, columns=["fx", "fy", "cx", "cy", "width", "height"]).to_pylist()[0]
         trajectory = ctx.inputs.read_table(FINAL)
         hands = ctx.inputs.read_table(HANDS)
-        points = ctx.inputs.read_table(POINTS, columns=["points_xyz_m"])
+        points = ctx.inputs.read_table(
+            POINTS, columns=["points_xyz_m", "cam_quat_xyzw", "cam_t_xyz_m", "cam_pose_valid"]
+        )
+        moving = bool(points.column("cam_pose_valid").to_numpy(zero_copy_only=False).all())
         pairs = ctx.inputs.read_table(PAIRS)
         robot = ctx.inputs.read_table(ROBOT)
         camera = ctx.inputs.read_json(VERDICT, FeasibilityVerdict).T_base_cam
@@ -60,6 +63,8 @@ class Mcap(Stage):
             alpha=pairs.column("alpha").to_numpy(),
             joint_weights=column_array(pairs, "joint_weights", (NUM_JOINTS,)),
             base_cam=(np.array(camera.quat_xyzw), np.array(camera.t_xyz_m)),
+            cam_quat_xyzw=column_array(points, "cam_quat_xyzw", (4,)) if moving else None,
+            cam_t_m=column_array(points, "cam_t_xyz_m", (3,)) if moving else None,
             eef_quat_xyzw=column_array(robot, "eef_quat_xyzw", (4,)),
             eef_t_m=column_array(robot, "eef_t_xyz_m", (3,)),
             confidence=trajectory.column("confidence").to_numpy(),

@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from workers.compose.confidence import CAUSES
+from workers.formats import column_array
 
 from conftest import PERCEPTION_STAGES, run_cli, write_config
 from helpers.mcap_check import mcap_problems
@@ -232,6 +233,7 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
         "/camera/calibration": "foxglove.CameraCalibration",
         "/tf/object": "foxglove.FrameTransform",
         "/tf/camera": "foxglove.FrameTransform",
+        "/tf/camera_motion": "foxglove.FrameTransform",
         "/tf/eef": "foxglove.FrameTransform",
         "/hand/skeleton": "foxglove.SceneUpdate",
         "/object/points": "foxglove.PointCloud",
@@ -254,6 +256,21 @@ def test_mcap_files_have_foxglove_schemas_topics_counts_and_times(finished_run, 
     video = pd.read_parquet(next((finished_run.parent / "store" / "decode" / path.stem).rglob("video.parquet"))).iloc[0]
     assert calibration.frame_id == "camera" and (calibration.width, calibration.height) == (video.width, video.height)
     assert np.allclose(list(calibration.K), [video.fx, 0, video.cx, 0, video.fy, video.cy, 0, 0, 1])
+
+    with open(path, "rb") as f:  # the camera's motion: the point map's T_cam0_cam, under the static base -> camera0
+        schema, _, last = list(make_reader(f).iter_messages(topics=["/tf/camera_motion"]))[-1]
+    transforms = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        transforms.Add(file)
+    motion = message_factory.GetMessageClass(transforms.FindMessageTypeByName(schema.name)).FromString(last.data)
+    points = pq.read_table(next((finished_run.parent / "store" / "pointmap" / path.stem).rglob("points.parquet")))
+    assert all(points.column("cam_pose_valid").to_pylist()), "the synthetic corpus's camera moves"
+    expected_t = column_array(points, "cam_t_xyz_m", (3,))[-1]
+    expected_q = column_array(points, "cam_quat_xyzw", (4,))[-1]
+    assert (motion.parent_frame_id, motion.child_frame_id) == ("camera0", "camera")
+    got_q = [motion.rotation.x, motion.rotation.y, motion.rotation.z, motion.rotation.w]
+    assert np.allclose([motion.translation.x, motion.translation.y, motion.translation.z], expected_t)
+    assert np.allclose(got_q, expected_q) and np.linalg.norm(expected_t) > 0.01
 
 
 def test_mcap_runs_on_the_capture_clock_of_the_manifests_start_time(finished_run, synth_corpus, tmp_path):

@@ -7,8 +7,11 @@ frame's video timestamp; without a start time they count from 0, the Unix epoch)
   frame ``camera``, once per frame (Foxglove's image panel pairs it with the image to overlay the
   3D topics on it)
 - ``/tf/object``      FrameTransform ``camera`` -> ``object`` (T_cam_obj)
-- ``/tf/camera``      FrameTransform ``base`` -> ``camera`` (T_base_cam), when retargeted: static,
-  logged once at the first frame
+- ``/tf/camera``      FrameTransform ``base`` -> ``camera0`` (T_base_cam of the first frame's camera), when
+  retargeted: static, logged once at the first frame
+- ``/tf/camera_motion`` FrameTransform ``camera0`` -> ``camera`` (T_cam0_cam, the point map's camera motion;
+  the identity where the camera is taken as still), so the object and the end effector meet in ``base``
+  however the camera moves
 - ``/tf/eef``         FrameTransform ``base`` -> ``eef`` (T_base_eef), when retargeted
 - ``/hand/skeleton``  SceneUpdate with the 21-joint skeleton as a line list, frame ``camera``
 - ``/object/points``  PointCloud (float32 x, y, z), frame ``camera``
@@ -67,7 +70,9 @@ class VideoStreams:
     image_size: tuple[int, int]  # width, height of the stored frames
     alpha: np.ndarray  # (T-1,)
     joint_weights: np.ndarray  # (T-1, 21)
-    base_cam: tuple[np.ndarray, np.ndarray] | None = None  # (quat_xyzw, t) T_base_cam
+    base_cam: tuple[np.ndarray, np.ndarray] | None = None  # (quat_xyzw, t) T_base_cam of the first frame
+    cam_quat_xyzw: np.ndarray | None = None  # (T, 4) T_cam0_cam (None: a still camera)
+    cam_t_m: np.ndarray | None = None  # (T, 3)
     eef_quat_xyzw: np.ndarray | None = None  # (T, 4) T_base_eef
     eef_t_m: np.ndarray | None = None
     confidence: np.ndarray | None = None  # (T,) 0..1
@@ -109,6 +114,9 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
         fx, fy, cx, cy = (float(v) for v in s.intrinsics)
         width, height = s.image_size
         tf_object = ch.FrameTransformChannel("/tf/object", context=context)
+        tf_motion = ch.FrameTransformChannel("/tf/camera_motion", context=context)
+        still = np.tile([0.0, 0.0, 0.0, 1.0], (len(s.timestamps_s), 1)), np.zeros((len(s.timestamps_s), 3))
+        motion = (s.cam_quat_xyzw, s.cam_t_m) if s.cam_quat_xyzw is not None and s.cam_t_m is not None else still
         skeleton = ch.SceneUpdateChannel("/hand/skeleton", context=context)
         cloud = ch.PointCloudChannel("/object/points", context=context)
         fusion = foxglove.Channel("/compose/fusion", schema=FUSION_SCHEMA, context=context)
@@ -146,11 +154,12 @@ def write_video_mcap(path: str, s: VideoStreams) -> None:
                 log_time=ns,
             )
             tf_object.log(transform(t, "camera", "object", s.object_quat_xyzw[k], s.object_t_m[k]), log_time=ns)
+            tf_motion.log(transform(t, "camera0", "camera", motion[0][k], motion[1][k]), log_time=ns)
             if truth and s.gt_valid[k]:
                 tf_truth.log(transform(t, "camera", "object_gt", s.gt_quat_xyzw[k], s.gt_t_m[k]), log_time=ns)
             if retargeted:
                 if k == 0:
-                    tf_camera.log(transform(t, "base", "camera", s.base_cam[0], s.base_cam[1]), log_time=ns)
+                    tf_camera.log(transform(t, "base", "camera0", s.base_cam[0], s.base_cam[1]), log_time=ns)
                 tf_eef.log(transform(t, "base", "eef", s.eef_quat_xyzw[k], s.eef_t_m[k]), log_time=ns)
             joints = s.joints_cam_m[k]
             lines = []
