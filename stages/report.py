@@ -19,11 +19,11 @@ from pydantic import Field
 from pipeline.artifact import Artifact
 from pipeline.corpus import VideoItem
 from pipeline.stage import PublishContext, PublishError, Resources, Stage, StageParams, VideoContext
-from stages.anchor import FINAL
+from stages.anchor import ANCHOR_INFO, FINAL
 from stages.compose import PAIRS
 from stages.decode import FRAMES, VIDEO, read_frames
 from stages.feasibility import VERDICT
-from workers.formats import FeasibilityVerdict, VideoReport, column_array
+from workers.formats import AnchorInfo, FeasibilityVerdict, VideoReport, column_array
 from workers.geometry.hand import NUM_JOINTS
 
 if TYPE_CHECKING:
@@ -54,8 +54,8 @@ def ground_truth_of(video: VideoItem) -> GTPoses | None:
 
 class Report(Stage):
     name = "report"
-    version = "3"
-    inputs = (FRAMES, VIDEO, PAIRS, FINAL, VERDICT)
+    version = "4"
+    inputs = (FRAMES, VIDEO, PAIRS, FINAL, ANCHOR_INFO, VERDICT)
     outputs = (TRAJECTORY_PNG, ALPHA_PNG, WEIGHTS_PNG, VIDEO_REPORT)
     Params = ReportParams
     resources = Resources(num_cpus=0.5)
@@ -130,6 +130,7 @@ class Report(Stage):
                 confident_share=round(share, 4),
                 longest_confident_frames=longest,
                 doubtful_cue=next(iter(doubtful), None),
+                camera_moving=ctx.inputs.read_json(ANCHOR_INFO, AnchorInfo).camera_poses,
                 **errors,
             ),
         )

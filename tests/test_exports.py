@@ -303,6 +303,7 @@ def test_the_report_scores_a_video_as_compose_eval_scores_the_full_pipeline(fini
     full = {r["video_id"]: r for r in json.loads(scores.read_text())["videos"] if r["variant"] == "full"}
     reports = [json.loads(p.read_text()) for p in (finished_run.parent / "store" / "report").rglob("report.json")]
     assert sorted(r["video_id"] for r in reports) == sorted(full)
+    assert all(r["camera_moving"] for r in reports), "the point map's camera motion is taken out and said so"
     for report in reports:
         assert report["ARE_deg"] == pytest.approx(full[report["video_id"]]["are_deg"], abs=1e-9)
         assert report["ATE_m"] == pytest.approx(full[report["video_id"]]["ate"], abs=1e-12)
@@ -315,7 +316,7 @@ def test_html_report_loads_every_image_in_headless_chromium(finished_run, tmp_pa
     out = tmp_path / "report"
     run_cli("export", "report", str(finished_run), "--out", str(out), check=True)
     page = (out / "index.html").read_text()
-    assert page.count("<img ") == 6 and "Status and timings" in page
+    assert page.count("<img ") == 6 and "Status and timings" in page and "camera motion taken out" in page
     assert re.search(r"<td class=l>\d (passed|retimed|not feasible)", page)  # the robot verdicts, not "done"
     probe = out / "probe.html"
     probe.write_text(

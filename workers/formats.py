@@ -308,6 +308,9 @@ class VideoReport(SideFile):
     longest_confident_frames: int | None = None
     doubtful_cue: str | None = None
     """What drives the error of most of the other frames."""
+    camera_moving: bool | None = None
+    """Whether the camera's motion was known and taken out of the world trajectory (the anchor's
+    ``camera_poses``); false: the camera was taken as still."""
 
 
 class RobotViewInfo(SideFile):

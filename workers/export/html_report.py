@@ -100,8 +100,9 @@ def write_report(
             if info.confident_share is not None
             else ""
         )
+        camera = {True: "; camera motion taken out", False: "; camera taken as still", None: ""}[info.camera_moving]
         sections.append(
-            f"<section id='{_e(video_id)}'><h2>{_e(video_id)}</h2><p>{info.frames} frames; robot: {verdict}"
+            f"<section id='{_e(video_id)}'><h2>{_e(video_id)}</h2><p>{info.frames} frames{camera}; robot: {verdict}"
             f"{'; ' + _e(errors) + ' against ground truth' if errors else ''}; mean alpha {info.mean_alpha or 0:.2f}"
             f"{confidence}</p>"
             f"{'<ul>' + reasons + '</ul>' if reasons else ''}"
