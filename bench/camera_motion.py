@@ -19,7 +19,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-import yaml
+from recompute import run_recomputing
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,20 +27,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_pointmap(corpus: Path, store: Path, hands: str, mask: str) -> float:
     """decode, hands, mask and the ``rgbd`` pointmap (recomputed) on ``corpus``; the pointmap's seconds."""
-    from pipeline.config import load_config
-    from pipeline.executor import InProcessExecutor
-
-    store.mkdir(parents=True, exist_ok=True)
-    config = store / "run.yaml"
     stages = {
         "decode": {"long_side": 640},
         "hands": {"backend": {"name": hands}},
         "mask": {"backend": {"name": mask}},
         "pointmap": {"backend": {"name": "rgbd"}},
     }
-    config.write_text(yaml.safe_dump({"store": str(store), "corpus": str(corpus / "manifest.csv"), "stages": stages}))
-    summary = InProcessExecutor(load_config(str(config)), force={"pointmap"}, progress=False).run()
-    return summary.stages["pointmap"].seconds
+    return run_recomputing(corpus, store, stages, "pointmap")
 
 
 def clip_errors(config: Path) -> list[dict]:

@@ -20,7 +20,7 @@ import statistics
 from pathlib import Path
 
 import numpy as np
-import yaml
+from recompute import run_recomputing
 
 ROOT = Path(__file__).resolve().parents[1]
 HIDDEN_VISIBLE_FRACTION = 0.15
@@ -29,19 +29,12 @@ HIDDEN_VISIBLE_FRACTION = 0.15
 def run_masks(corpus: Path, backend: str, store: Path, long_side: int = 640, hands: str = "synthetic") -> float:
     """Run decode (frames scaled to ``long_side``), hands and mask (always recomputed) on ``corpus``;
     returns the mask stage's seconds, summed over videos."""
-    from pipeline.config import load_config
-    from pipeline.executor import InProcessExecutor
-
-    store.mkdir(parents=True, exist_ok=True)
-    config = store / "run.yaml"
     stages = {
         "decode": {"long_side": long_side},
         "hands": {"backend": {"name": hands}},
         "mask": {"backend": {"name": backend}},
     }
-    config.write_text(yaml.safe_dump({"store": str(store), "corpus": str(corpus / "manifest.csv"), "stages": stages}))
-    summary = InProcessExecutor(load_config(str(config)), force={"mask"}, progress=False).run()
-    return summary.stages["mask"].seconds
+    return run_recomputing(corpus, store, stages, "mask")
 
 
 def clip_scores(config: Path) -> list[dict]:
