@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.geometry.alignment import umeyama
 from workers.geometry.camera import backproject_pixels
 
 
@@ -43,8 +44,8 @@ class OdometryParams:
     inlier_share: float = 0.01
     max_sigma_deg: float = 0.2
     """A clip whose predicted rotation error (``CameraMotion.sigma_deg``) is larger is not solved: on the
-    synthetic selection clips the solved ones predict at most 0.1 degrees (true errors up to 0.7), the
-    ones re-keyed on nearly every frame of a scene with few corners 0.47-0.68 (true errors 6-14)."""
+    synthetic selection clips the solved ones predict at most 0.1 degrees (true errors up to 0.7), those
+    re-keyed on nearly every frame of a scene with few corners 0.47-0.68 (true errors 6-14)."""
     track_px: float = 1.5
     """A corner tracked forward and back must land this close to where it started."""
     hypotheses: int = 128
@@ -66,7 +67,8 @@ class CameraMotion:
 
 
 def kabsch_batch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rigid fits of (N, k, 3) sources onto (N, k, 3) targets: (N, 3, 3) rotations and (N, 3) translations."""
+    """Rigid fits of (N, k, 3) sources onto (N, k, 3) targets, all at once (``umeyama`` without scale, for
+    RANSAC's hypotheses): (N, 3, 3) rotations and (N, 3) translations."""
     mean_s, mean_t = source.mean(axis=1), target.mean(axis=1)
     covariance = np.einsum("nki,nkj->nij", target - mean_t[:, None], source - mean_s[:, None])
     u, _, vt = np.linalg.svd(covariance)
@@ -91,12 +93,10 @@ def rigid_ransac(
     votes = (residuals < tolerance).sum(axis=1)
     best = int(np.argmax(votes))
     inliers = residuals[best] < tolerance
-    rotation, translation = rotations[best], translations[best]
     for _ in range(2):
         if inliers.sum() < params.min_inliers:
             return None
-        fitted = kabsch_batch(source[inliers][None], target[inliers][None])
-        rotation, translation = fitted[0][0], fitted[1][0]
+        _, rotation, translation = umeyama(source[inliers], target[inliers], with_scale=False)
         inliers = np.linalg.norm(source @ rotation.T + translation - target, axis=1) < tolerance
     if inliers.sum() < params.min_inliers:
         return None
@@ -209,15 +209,14 @@ def rgbd_odometry(
             ok &= z > 0
             if mask is not None:
                 ok &= ~_mask_at(mask, moved)
-            key_points, tracked, z = key_points[ok], moved[ok].astype(np.float32), z[ok]
-            fit = rigid_ransac(backproject_pixels(tracked, z, intrinsics), key_points, params, rng)
+            key_points, tracked = key_points[ok], moved[ok].astype(np.float32)
+            points = backproject_pixels(tracked, z[ok], intrinsics)
+            fit = rigid_ransac(points, key_points, params, rng)
             if fit is not None:
                 r_key_cam, t_key_cam, inliers = fit
                 pose = (key_pose[0] @ r_key_cam, key_pose[0] @ t_key_cam + key_pose[1])
                 key_points, tracked = key_points[inliers], tracked[inliers]
-                variance = key_variance + rotation_variance(
-                    backproject_pixels(tracked, z[inliers], intrinsics), key_points, r_key_cam, t_key_cam
-                )
+                variance = key_variance + rotation_variance(points[inliers], key_points, r_key_cam, t_key_cam)
                 worst = max(worst, variance)
         if pose is None:
             solved = False
