@@ -36,7 +36,7 @@ from pydantic import Field
 from pipeline.artifact import Artifact
 from pipeline.stage import Resources, Stage, StageParams, VideoContext
 from stages.compose import CHECKPOINT_KEY, INFO, NETWORK_INPUTS, PAIRS, TRAJECTORY, read_video_inputs
-from stages.pointmap import POINTS
+from stages.pointmap import read_camera_motion
 from workers.compose.confidence import ConfidenceParams
 from workers.compose.object_cue import ObjectCueParams
 from workers.devices import Device
@@ -177,15 +177,10 @@ class Anchor(Stage):
             FINAL, with_confidence(final, confidence.sigma_deg, confidence.confidence, confidence.cause)
         )
 
-        points = ctx.inputs.read_table(POINTS, columns=["cam_quat_xyzw", "cam_t_xyz_m", "cam_pose_valid"])
-        cam_valid = points.column("cam_pose_valid").to_numpy(zero_copy_only=False)
-        moving = bool(cam_valid.all())
-        r_world_cam = (
-            quat_to_matrix(column_array(points, "cam_quat_xyzw", (4,)))
-            if moving
-            else np.tile(np.eye(3), (len(table), 1, 1))
-        )
-        t_world_cam = column_array(points, "cam_t_xyz_m", (3,)) if moving else np.zeros((len(table), 3))
+        camera = read_camera_motion(ctx.inputs)
+        moving = camera is not None
+        r_world_cam = quat_to_matrix(camera[0]) if camera is not None else np.tile(np.eye(3), (len(table), 1, 1))
+        t_world_cam = camera[1] if camera is not None else np.zeros((len(table), 3))
         r_final = quat_to_matrix(q_final)
         world_r = r_world_cam @ r_final
         world_t = np.einsum("tij,tj->ti", r_world_cam, t_final) + t_world_cam

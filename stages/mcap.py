@@ -18,7 +18,7 @@ from stages.compose import PAIRS
 from stages.decode import FRAMES, VIDEO
 from stages.feasibility import ROBOT, VERDICT
 from stages.hands import HANDS
-from stages.pointmap import POINTS
+from stages.pointmap import POINTS, read_camera_motion
 from workers.formats import FeasibilityVerdict, column_array
 from workers.geometry.hand import NUM_JOINTS
 
@@ -43,10 +43,8 @@ class Mcap(Stage):
         video = ctx.inputs.read_table(VIDEO, columns=["fx", "fy", "cx", "cy", "width", "height"]).to_pylist()[0]
         trajectory = ctx.inputs.read_table(FINAL)
         hands = ctx.inputs.read_table(HANDS)
-        points = ctx.inputs.read_table(
-            POINTS, columns=["points_xyz_m", "cam_quat_xyzw", "cam_t_xyz_m", "cam_pose_valid"]
-        )
-        moving = bool(points.column("cam_pose_valid").to_numpy(zero_copy_only=False).all())
+        points = ctx.inputs.read_table(POINTS, columns=["points_xyz_m"])
+        cam_quat_xyzw, cam_t_m = read_camera_motion(ctx.inputs) or (None, None)
         pairs = ctx.inputs.read_table(PAIRS)
         robot = ctx.inputs.read_table(ROBOT)
         camera = ctx.inputs.read_json(VERDICT, FeasibilityVerdict).T_base_cam
@@ -63,8 +61,8 @@ class Mcap(Stage):
             alpha=pairs.column("alpha").to_numpy(),
             joint_weights=column_array(pairs, "joint_weights", (NUM_JOINTS,)),
             base_cam=(np.array(camera.quat_xyzw), np.array(camera.t_xyz_m)),
-            cam_quat_xyzw=column_array(points, "cam_quat_xyzw", (4,)) if moving else None,
-            cam_t_m=column_array(points, "cam_t_xyz_m", (3,)) if moving else None,
+            cam_quat_xyzw=cam_quat_xyzw,
+            cam_t_m=cam_t_m,
             eef_quat_xyzw=column_array(robot, "eef_quat_xyzw", (4,)),
             eef_t_m=column_array(robot, "eef_t_xyz_m", (3,)),
             confidence=trajectory.column("confidence").to_numpy(),

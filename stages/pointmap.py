@@ -82,6 +82,15 @@ def read_points(inputs: Inputs) -> PointTrack:
     )
 
 
+def read_camera_motion(inputs: Inputs) -> tuple[np.ndarray, np.ndarray] | None:
+    """The camera's motion ``T_cam0_cam`` per frame ((T, 4) xyzw quaternions, (T, 3) translations) when the
+    point map knows it for every frame; None: the camera is taken as still."""
+    table = inputs.read_table(POINTS, columns=["cam_quat_xyzw", "cam_t_xyz_m", "cam_pose_valid"])
+    if not table.column("cam_pose_valid").to_numpy(zero_copy_only=False).all():
+        return None
+    return column_array(table, "cam_quat_xyzw", (4,)), column_array(table, "cam_t_xyz_m", (3,))
+
+
 class Pointmap(BackendStage):
     name = "pointmap"
     version = "1"
