@@ -26,13 +26,20 @@ ROOT = Path(__file__).resolve().parents[1]
 HIDDEN_VISIBLE_FRACTION = 0.15
 
 
-def run_masks(corpus: Path, backend: str, store: Path, long_side: int = 640, hands: str = "synthetic") -> float:
-    """Run decode (frames scaled to ``long_side``), hands and mask (always recomputed) on ``corpus``;
-    returns the mask stage's seconds, summed over videos."""
+def run_masks(
+    corpus: Path,
+    backend: str,
+    store: Path,
+    long_side: int = 640,
+    hands: str = "synthetic",
+    params: dict | None = None,
+) -> float:
+    """Run decode (frames scaled to ``long_side``), hands and mask (always recomputed, the backend's
+    ``params`` set) on ``corpus``; returns the mask stage's seconds, summed over videos."""
     stages = {
         "decode": {"long_side": long_side},
         "hands": {"backend": {"name": hands}},
-        "mask": {"backend": {"name": backend}},
+        "mask": {"backend": {"name": backend, **(params or {})}},
     }
     return run_recomputing(corpus, store, stages, "mask")
 

@@ -3,8 +3,9 @@
     python bench/mask_speed.py [--frames 24]
 
 Renders one synthetic 1280x720 clip (cached under ``bench/results/corpora``), runs decode and the
-``synthetic`` hands once, then each mask backend with every library held to one thread, and prints
-seconds per frame of the mask stage (the stage's own timer) and the ratio between the two.
+``synthetic`` hands once, then each mask backend (``rgbd`` also without ``still_parts``, the camera's
+motion and the still-part test) with every library held to one thread, and prints seconds per frame of
+the mask stage (the stage's own timer) and the ratios.
 """
 
 from __future__ import annotations
@@ -34,11 +35,13 @@ def main() -> None:
     if not (corpus / "manifest.csv").exists():
         write_corpus(str(corpus), SynthSpec(videos=1, seed=7, frames=args.frames, width=1280, height=720))
     seconds = {}
-    for backend in ("rgbd", "classical"):
-        total = run_masks(corpus, backend, HERE / "results" / "mask_speed" / backend, long_side=1280)
-        seconds[backend] = total / args.frames
-        print(f"{backend:10s} {seconds[backend]:.3f} s a frame at 1280x720, one thread")
+    variants = {"rgbd": ("rgbd", {}), "rgbd_no_still": ("rgbd", {"still_parts": False}), "classical": ("classical", {})}
+    for name, (backend, params) in variants.items():
+        store = HERE / "results" / "mask_speed" / name
+        seconds[name] = run_masks(corpus, backend, store, long_side=1280, params=params) / args.frames
+        print(f"{name:14s} {seconds[name]:.3f} s a frame at 1280x720, one thread")
     print(f"rgbd / classical: {seconds['rgbd'] / seconds['classical']:.2f}")
+    print(f"still_parts' share of rgbd: {1 - seconds['rgbd_no_still'] / seconds['rgbd']:.2f}")
 
 
 if __name__ == "__main__":

@@ -6,9 +6,18 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from workers.backends.mask.rgbd import Backend, BoxedMask, HandColours, Params, absorb_breaks, colour_bins
+from workers.backends.mask.rgbd import (
+    Backend,
+    BoxedMask,
+    FrameRegions,
+    HandColours,
+    Params,
+    absorb_breaks,
+    colour_bins,
+)
 from workers.formats import decode_depth, decode_labels, decode_mask, encode_depth
 from workers.geometry.camera import project
+from workers.geometry.odometry import CameraMotion
 from workers.tracks import HandTrack
 
 from conftest import run_cli, write_config
@@ -101,6 +110,69 @@ def test_depth_beyond_the_unit_range_or_not_finite_is_no_depth():
     back = decode_depth(encode_depth(depth, 1e-4), 1e-4)
     assert back[0, 0] == pytest.approx(0.5, abs=1e-4)
     assert (back[0, 1:] == 0).all(), back
+
+
+def _turning_scene(frames: int, camera_step_m: float, spin_rad: float) -> tuple[list, list]:
+    """A camera sliding sideways past a wall at 1 m and two textured objects facing it at 0.6 m: a disc
+    turning about its axis by ``spin_rad`` a frame (label 1: its depth never changes, only its texture
+    moves) and a still square beside it (label 2); per frame the regions and the (depth, CIELAB) pair
+    that ``mark_still`` compares."""
+    import cv2
+
+    ys, xs = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]]
+    per_frame, grids = [], []
+    for k in range(frames):
+        x_m = (xs - INTRINSICS[2]) / INTRINSICS[0] * 0.6 + camera_step_m * k  # world x on the objects' plane
+        y_m = (ys - INTRINSICS[3]) / INTRINSICS[1] * 0.6
+        radius = np.hypot(x_m, y_m)
+        labels = np.zeros(SHAPE, np.int32)
+        labels[radius < 0.03] = 1
+        labels[(np.abs(x_m + 0.1) < 0.03) & (np.abs(y_m) < 0.03)] = 2
+        sector = np.floor((np.arctan2(y_m, x_m) - spin_rad * k) / (np.pi / 8)) + np.floor(radius / 0.006)
+        square = np.floor(x_m / 0.006) + np.floor(y_m / 0.006)
+        checker = np.where(labels == 1, sector, square) % 2
+        rgb = np.where((labels > 0)[..., None], np.where(checker[..., None] == 1, OBJECT, SKIN), TABLE).astype(np.uint8)
+        depth = np.where(labels > 0, 0.6, 1.0).astype(np.float32)
+        per_frame.append(
+            FrameRegions(labels, np.array([False, True, True]), np.ones(3, bool), np.bincount(labels.ravel()))
+        )
+        grids.append((depth, cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)))
+    return per_frame, grids
+
+
+def _motion(frames: int, step_m: float) -> CameraMotion:
+    translations = np.zeros((frames, 3))
+    translations[:, 0] = step_m * np.arange(frames)
+    return CameraMotion(np.tile(np.eye(3), (frames, 1, 1)), translations, True, 1, 0.0)
+
+
+def test_a_still_second_object_leaves_the_mask_once_the_cameras_motion_is_taken_out():
+    """A finger passing a second object joins it to the mask; with the camera's motion known, the part that
+    stayed put in the world while the other moved is dropped, and the object alone is kept. The object
+    turns in place, so only its texture says that it moved."""
+    frames = 48
+    per_frame, grids = _turning_scene(frames, camera_step_m=0.002, spin_rad=0.15)
+    backend = Backend(Params())
+    backend.mark_still(per_frame, grids, _motion(frames, 0.002), 1, INTRINSICS)
+    for k in (0, 24, 47):
+        regions = per_frame[k]
+        both = regions.labels > 0
+        assert (backend.without_still_parts(regions, both) == (regions.labels == 1)).all(), f"frame {k}"
+        assert backend.only_still(regions, regions.labels == 2) and not backend.only_still(regions, both)
+    per_frame, grids = _turning_scene(frames, camera_step_m=0.002, spin_rad=0.15)
+    backend.mark_still(per_frame, grids, _motion(frames, 0.0), 1, INTRINSICS)  # the camera taken as still
+    regions = per_frame[24]
+    assert (backend.without_still_parts(regions, regions.labels > 0) == (regions.labels > 0)).all()
+
+
+def test_an_object_at_rest_with_nothing_moving_beside_it_keeps_its_mask():
+    frames = 48
+    per_frame, grids = _turning_scene(frames, camera_step_m=0.002, spin_rad=0.0)
+    backend = Backend(Params())
+    backend.mark_still(per_frame, grids, _motion(frames, 0.002), 1, INTRINSICS)
+    regions = per_frame[24]
+    assert regions.still is not None and regions.still[1:].all()
+    assert (backend.without_still_parts(regions, regions.labels > 0) == (regions.labels > 0)).all()
 
 
 @pytest.mark.slow

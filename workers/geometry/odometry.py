@@ -30,6 +30,10 @@ import numpy as np
 from workers.geometry.alignment import umeyama
 from workers.geometry.camera import backproject_pixels
 
+MOVING_MARGIN_PX = 15.0
+"""The object's mask and the hand's outline are grown by this (at 640 pixels across) before the rest is
+taken for the still scene."""
+
 
 @dataclass(frozen=True)
 class OdometryParams:
@@ -230,3 +234,48 @@ def rgbd_odometry(
     sigma_deg = float(np.degrees(np.sqrt(worst)))
     solved &= sigma_deg <= params.max_sigma_deg
     return CameraMotion(np.array(rotations), np.array(translations), solved, keyframes, sigma_deg)
+
+
+def depth_agreement(
+    points: np.ndarray,
+    rotation: np.ndarray,
+    translation: np.ndarray,
+    other_depth: np.ndarray,
+    intrinsics: tuple[float, float, float, float],
+    tolerance_m: float,
+    colours: np.ndarray | None = None,
+    other_colours: np.ndarray | None = None,
+    colour_tolerance: float = 0.0,
+) -> np.ndarray:
+    """(N,) int8 for (N, 3) points of one frame's camera, seen from another frame's camera (``R p + t``) on that
+    frame's depth: 1 where the depth there agrees (within ``tolerance_m`` plus 1 % of the depth: the point
+    stayed put), -1 where it sees farther (the point was not there: it moved), 0 where it cannot tell (out
+    of view, no depth, or something nearer in front). With the points' (N, C) ``colours`` and the other
+    frame's (H, W, C) ``other_colours``, agreeing depth also needs a colour within ``colour_tolerance``
+    (largest channel difference): a surface sliding along itself keeps its depth but not its texture."""
+    moved = points @ rotation.T + translation
+    fx, fy, cx, cy = intrinsics
+    height, width = other_depth.shape
+    z = moved[:, 2]
+    ahead = z > 1e-6
+    u = np.full(len(z), -1, np.int64)
+    v = np.full(len(z), -1, np.int64)
+    u[ahead] = np.round(fx * moved[ahead, 0] / z[ahead] + cx).astype(np.int64)
+    v[ahead] = np.round(fy * moved[ahead, 1] / z[ahead] + cy).astype(np.int64)
+    inside = ahead & (u >= 0) & (u < width) & (v >= 0) & (v < height)
+    seen = np.zeros(len(z))
+    seen[inside] = other_depth[v[inside], u[inside]]
+    gap = seen - z
+    limit = tolerance_m + 0.01 * z
+    verdict = np.zeros(len(z), np.int8)
+    known = inside & (seen > 0)
+    agrees = known & (np.abs(gap) <= limit)
+    moved_away = known & (gap > limit)
+    if colours is not None and other_colours is not None:
+        seen_colour = other_colours[v[agrees], u[agrees]].astype(np.int16)
+        differs = np.abs(seen_colour - colours[agrees].astype(np.int16)).max(axis=1) > colour_tolerance
+        moved_away[np.flatnonzero(agrees)[differs]] = True
+        agrees[np.flatnonzero(agrees)[differs]] = False
+    verdict[agrees] = 1
+    verdict[moved_away] = -1
+    return verdict

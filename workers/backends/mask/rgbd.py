@@ -13,7 +13,13 @@ Per frame, on the capture's depth (the manifest's ``depth_uri``):
 4. frames where no region touches the hand (before the grasp, after the release, a hand not found)
    keep the regions that the neighbouring frame's mask covers, carried forwards and backwards from
    the frames in contact; where nothing is covered the frame has no mask (an object-absent state,
-   not a guess).
+   not a guess);
+5. with ``still_parts``, the camera's motion comes from the scene away from the hand
+   (``workers.geometry.odometry``; the object is one of RANSAC's outliers), and each region's points
+   are checked against the depth and colour of views up to ``still_gaps`` frames away: a region that
+   stayed put in the world is dropped from a mask where another of its regions moved (a second object
+   a finger passes), and the track does not move onto a thing the hand touches that never moved.
+   Where the camera's motion cannot be solved, nothing is dropped.
 
 The per-frame score is the mask's agreement with its neighbours (the larger IoU with the previous
 or next frame's mask), times 1 in contact with the hand and ``carried_weight`` where it was only
@@ -26,6 +32,7 @@ of synthetic clips) and ``bench/mask_speed.py``.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Literal
 
@@ -37,6 +44,13 @@ from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.backends.captured_depth import captured_depths
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
+from workers.geometry.odometry import (
+    MOVING_MARGIN_PX,
+    CameraMotion,
+    depth_agreement,
+    moving_region,
+    rgbd_odometry,
+)
 from workers.tracks import Frames, HandTrack, MaskTrack
 
 RANSAC_TRIES = 60
@@ -53,6 +67,18 @@ FINGER_BONES = [bone for bone in HAND_BONES if 0 not in bone]
 PALM_BONES = [bone for bone in HAND_BONES if 0 in bone] + KNUCKLE_LINE + [(0, 21), (0, 22), (0, 23)]
 """The palm's outline, and three segments from the wrist to points between the knuckles (joints 21-23,
 ``with_palm_points``) that fill it."""
+STILL_GRID_PX = 160
+"""``still_parts`` compares depths on a grid of about this many samples across the frame."""
+STILL_SHARE = 0.85
+"""A region whose compared points agree with the other views' depth at least this often stayed put."""
+MOVING_SHARE = 0.5
+"""A region whose compared points agree this often or less moved."""
+STILL_COLOUR = 12
+"""Largest CIELAB channel difference (0-255 units) of a point that stayed put."""
+ODOMETRY_WIDTH_PX = 640
+"""``still_parts`` tracks the camera on frames about this wide (every second pixel of 1280-px frames)."""
+MIN_VERDICTS = 30
+"""A region is judged still or moving on at least this many compared points."""
 
 
 class Params(BackendParams):
@@ -100,6 +126,20 @@ class Params(BackendParams):
     min_keep: float = Field(0.3, gt=0, le=1, description="a carried mask under this share of the last one is lost")
     carry_gap: int = Field(3, ge=0, description="frames without a mask over which the last mask is still carried")
     carried_weight: float = Field(0.7, ge=0, le=1, description="score factor of a mask carried without contact")
+    still_parts: bool = Field(
+        True,
+        description="drop the parts of the mask that stay put in the world (the camera's motion from the still "
+        "scene taken out) while another part moves: a second object a finger passes",
+    )
+    still_gaps: list[int] = Field(
+        [3, 6, 12, 24],
+        min_length=1,
+        description="still_parts compares each frame with the frames this many before and after: a part is still "
+        "when every one that sees it agrees and the farthest is the largest gap away, moving when one disagrees",
+    )
+    still_m: float = Field(
+        0.008, gt=0, description="a point whose depth agrees this well (plus 1 % of depth) in the other view stayed put"
+    )
 
 
 @dataclass
@@ -110,6 +150,8 @@ class FrameRegions:
     held: np.ndarray  # (L + 1,) bool: touches a finger, lies near the grasp and is not a rest of the hand
     touching: np.ndarray  # (L + 1,) bool: touches a finger
     sizes: np.ndarray  # (L + 1,)
+    still: np.ndarray | None = None  # (L + 1,) bool: stayed put in the world (``still_parts``)
+    moving: np.ndarray | None = None  # (L + 1,) bool: moved in the world
 
     def held_mask(self) -> np.ndarray | None:
         return self.held[self.labels] if self.held.any() else None
@@ -437,6 +479,91 @@ class Backend:
         sizes[0] = 0
         return FrameRegions(labels.astype(np.int32), held, touching, sizes)
 
+    def mark_still(
+        self,
+        per_frame: list[FrameRegions],
+        grids: list[tuple[np.ndarray, np.ndarray]],
+        motion: CameraMotion,
+        stride: int,
+        intrinsics: tuple[float, float, float, float],
+    ) -> None:
+        """Set each frame's regions ``still`` and ``moving``: their points (on every ``stride``-th pixel) are
+        carried by the camera's motion into the cameras ``still_gaps`` frames before and after and checked
+        against the depth and colour seen there (``depth_agreement``; ``grids`` holds each frame's depth and
+        CIELAB colour on those pixels). A region is still where it agrees with every view that can judge it
+        (the object held still for a while moved before or after) and the farthest of them is the largest
+        gap away (a face that came into view only when the object came to rest is not judged by the views
+        before), moving where one view says it moved."""
+        p = self.params
+        fx, fy, cx, cy = intrinsics
+        coarse = (fx / stride, fy / stride, cx / stride, cy / stride)
+        for k, regions in enumerate(per_frame):
+            labels = regions.labels[::stride, ::stride]
+            depth, lab = grids[k]
+            interior = (labels > 0) & (depth > 0)  # away from edges, where a pixel's registration error flips it
+            interior[1:-1, 1:-1] &= (
+                (labels[1:-1, 1:-1] == labels[:-2, 1:-1])
+                & (labels[1:-1, 1:-1] == labels[2:, 1:-1])
+                & (labels[1:-1, 1:-1] == labels[1:-1, :-2])
+                & (labels[1:-1, 1:-1] == labels[1:-1, 2:])
+            )
+            rows, cols = np.nonzero(interior)
+            count = len(regions.sizes)
+            still = np.ones(count, bool)
+            farthest = np.zeros(count)  # the farthest view (in frames) that judged each region
+            moving = np.zeros(count, bool)
+            if len(rows):
+                z = depth[rows, cols].astype(np.float64)
+                points = np.stack([(cols * stride - cx) * z / fx, (rows * stride - cy) * z / fy, z], axis=1)
+                point_labels = labels[rows, cols]
+                colours = lab[rows, cols]
+                for j in sorted({k + sign * gap for gap in p.still_gaps for sign in (-1, 1)}):
+                    if not 0 <= j < len(per_frame):
+                        continue
+                    r_j = motion.rotations[j].T
+                    rotation = r_j @ motion.rotations[k]
+                    translation = r_j @ (motion.translations[k] - motion.translations[j])
+                    verdict = depth_agreement(
+                        points,
+                        rotation,
+                        translation,
+                        grids[j][0],
+                        coarse,
+                        p.still_m,
+                        colours,
+                        grids[j][1],
+                        STILL_COLOUR,
+                    )
+                    agree = np.bincount(point_labels, weights=verdict == 1, minlength=count)
+                    decided = np.bincount(point_labels, weights=verdict != 0, minlength=count)
+                    share = agree / np.maximum(decided, 1)
+                    enough = decided >= MIN_VERDICTS
+                    moving |= enough & (share <= MOVING_SHARE)
+                    still &= ~enough | (share >= STILL_SHARE)
+                    farthest = np.where(enough, np.maximum(farthest, abs(j - k)), farthest)
+            regions.still = still & (farthest >= max(p.still_gaps)) & ~moving
+            regions.moving = moving
+
+    @staticmethod
+    def without_still_parts(regions: FrameRegions, mask: np.ndarray) -> np.ndarray:
+        """The mask less its regions that stayed put, where another of its regions moved."""
+        if regions.still is None or regions.moving is None:
+            return mask
+        labels = np.unique(regions.labels[mask])
+        labels = labels[labels > 0]
+        drop = labels[regions.still[labels]]
+        if not len(drop) or not regions.moving[labels].any():
+            return mask
+        return mask & ~np.isin(regions.labels, drop)
+
+    @staticmethod
+    def only_still(regions: FrameRegions, mask: np.ndarray) -> bool:
+        """Whether the mask is, but for a few pixels, regions that stayed put (``still_parts``): a thing the hand
+        touches in passing (the few pixels are splinters too small to judge)."""
+        if regions.still is None:
+            return False
+        return int(regions.still[regions.labels[mask]].sum()) >= STILL_SHARE * int(mask.sum())
+
     def carried(self, regions: FrameRegions, previous: np.ndarray) -> np.ndarray | None:
         """The regions that the neighbouring frame's mask covers (by ``carry_overlap`` of their pixels, or
         that hold that share of the mask), cut to that mask grown by ``carry_px`` (the image motion allowed
@@ -487,7 +614,7 @@ class Backend:
             (k for k in range(count) if held[k] is not None),
             key=lambda k: sum(agreement(k, j) for j in range(k - p.start_window, k + p.start_window + 1) if j != k),
         )
-        masks[start], in_contact[start] = held[start], True
+        masks[start], in_contact[start] = self.without_still_parts(per_frame[start], held[start]), True
         for step in (1, -1):
             last, gap = masks[start], 0
             for k in range(start + step, count if step == 1 else -1, step):
@@ -498,13 +625,41 @@ class Backend:
                     carried_labels = np.unique(regions.labels[carried]) if carried is not None else np.zeros(0, int)
                     if carried is None or regions.held[carried_labels].any():
                         mask, contact = hand if carried is None else hand | carried, True
-                    elif not regions.touching[carried_labels].any() and hand.sum() >= 0.5 * carried.sum():
+                    elif (
+                        not regions.touching[carried_labels].any()
+                        and hand.sum() >= 0.5 * carried.sum()
+                        and not self.only_still(regions, hand)
+                    ):
                         mask, contact = hand, True
+                if mask is not None:
+                    mask = self.without_still_parts(regions, mask)
                 masks[k], in_contact[k] = mask, contact
                 last, gap = (mask, 0) if mask is not None else (last, gap + 1)
         return masks, in_contact
 
+    @staticmethod
+    def camera_motion(frames: Frames, hands: HandTrack, depths: Iterator[np.ndarray]) -> CameraMotion:
+        """The camera's motion from the scene away from the hand (the held object is one of RANSAC's
+        outliers), on every ``scale``-th pixel of frames wider than ``ODOMETRY_WIDTH_PX``."""
+        scale = max(1, round(frames.width / ODOMETRY_WIDTH_PX))
+        shape = (len(range(0, frames.height, scale)), len(range(0, frames.width, scale)))
+        margin = MOVING_MARGIN_PX * shape[1] / 640
+
+        def hand_outline(k: int) -> np.ndarray:
+            joints_px = hands.joints_px_at(k)
+            return moving_region(shape, None, None if joints_px is None else joints_px / scale, margin)
+
+        fx, fy, cx, cy = frames.intrinsics
+        return rgbd_odometry(
+            (np.ascontiguousarray(image[::scale, ::scale]) for image in frames.images),
+            (depth[::scale, ::scale] for depth in depths),
+            (hand_outline(k) for k in range(len(frames))),
+            (fx / scale, fy / scale, cx / scale, cy / scale),
+        )
+
     def segment(self, video: VideoItem, frames: Frames, hands: HandTrack) -> MaskTrack:
+        import cv2
+
         from workers.seeding import video_rng
 
         p = self.params
@@ -512,12 +667,26 @@ class Backend:
         hands = hands.bridged(p.hand_gap)
         colours = self.colours(video, frames, hands) if p.skin_colour else None
         images = frames.images
-        per_frame = [
-            self.regions(depth, images[k], frames.intrinsics, self.joints(hands, k), colours, rng)
-            for k, depth in enumerate(
-                progress.track(captured_depths(video, frames, "stages.mask.backend"), len(frames))
-            )
-        ]
+        per_frame: list[FrameRegions] = []
+        grids: list[tuple[np.ndarray, np.ndarray]] = []
+        stride = max(1, round(frames.width / STILL_GRID_PX))
+
+        def depths_with_regions() -> Iterator[np.ndarray]:
+            depths = captured_depths(video, frames, "stages.mask.backend")
+            for k, depth in enumerate(progress.track(depths, len(frames))):
+                per_frame.append(self.regions(depth, images[k], frames.intrinsics, self.joints(hands, k), colours, rng))
+                if p.still_parts:
+                    coarse = np.ascontiguousarray(images[k][::stride, ::stride])
+                    grids.append((depth[::stride, ::stride].copy(), cv2.cvtColor(coarse, cv2.COLOR_RGB2LAB)))
+                yield depth
+
+        if p.still_parts:  # the camera's motion from the scene away from the hand (the object is RANSAC's outlier)
+            motion = self.camera_motion(frames, hands, depths_with_regions())
+            if motion.solved:
+                self.mark_still(per_frame, grids, motion, stride, frames.intrinsics)
+        else:
+            for _ in depths_with_regions():
+                pass
         masks, in_contact = self.track(per_frame)
         count = len(masks)
         boxed = [None if mask is None else BoxedMask(mask) for mask in masks]

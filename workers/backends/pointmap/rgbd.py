@@ -22,12 +22,8 @@ from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.backends.captured_depth import captured_depths
 from workers.geometry.camera import backproject
-from workers.geometry.odometry import moving_region, rgbd_odometry
+from workers.geometry.odometry import MOVING_MARGIN_PX, moving_region, rgbd_odometry
 from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
-
-MOVING_MARGIN_PX = 15.0
-"""The object's mask and the hand's outline are grown by this (at 640 pixels across) before the rest is
-taken for the still scene."""
 
 
 class Params(BackendParams):
