@@ -7,7 +7,9 @@ Reads the decoded frames, the object masks and the hand (what moves besides the 
 (N, 3) float32, camera frame, metres up to the backend's scale), ``num_points``, ``centroid_xyz_m``,
 ``spread_m`` (RMS distance to the centroid: the paper's scale proxy sigma_i), ``confidence``, and the
 camera pose ``T_cam0_cam`` (``cam_quat_xyzw``, ``cam_t_xyz_m``, relative to the first frame's camera)
-with ``cam_pose_valid`` when the backend estimates camera motion.
+with ``cam_pose_valid`` when the backend estimates camera motion. The run's summary says per video
+whether the camera was tracked or taken as still (a backend without camera motion, or a clip whose
+motion it could not solve), so a fallback to a still camera is not silent.
 """
 
 from __future__ import annotations
@@ -107,3 +109,4 @@ class Pointmap(BackendStage):
         rng = video_rng(self.params.seed, ctx.video.video_id, "pointmap-subsample")
         ctx.output.write_table(POINTS, points_table(frames.frame_index, subsampled(track, self.params.max_points, rng)))
         ctx.frames = len(frames)
+        ctx.verdict = "camera tracked" if track.cam_pose_valid.all() else "camera taken as still"

@@ -181,7 +181,11 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
         "hands": {"backend": {"name": "provided"}},
     }
     config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
-    run_cli("run", str(config), "--no-progress", check=True)
+    result = run_cli("run", str(config), "--no-progress", check=True)
+    assert f"pointmap: {len(_video_ids(corpus))} camera tracked" in result.stdout, result.stdout
+    still = {**stages, "pointmap": {"backend": {"name": "rgbd", "camera_motion": False}}}
+    result = run_cli("run", str(write_config(tmp_path / "still.yaml", corpus / "manifest.csv", still)), check=True)
+    assert f"pointmap: {len(_video_ids(corpus))} camera taken as still" in result.stdout, result.stdout
     store = tmp_path / "store"
     video_id = _video_ids(corpus)[0]
     from workers.formats import decode_mask
