@@ -183,9 +183,6 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
     config = write_config(tmp_path / "run.yaml", corpus / "manifest.csv", stages)
     result = run_cli("run", str(config), "--no-progress", check=True)
     assert f"pointmap: {len(_video_ids(corpus))} camera tracked" in result.stdout, result.stdout
-    still = {**stages, "pointmap": {"backend": {"name": "rgbd", "camera_motion": False}}}
-    result = run_cli("run", str(write_config(tmp_path / "still.yaml", corpus / "manifest.csv", still)), check=True)
-    assert f"pointmap: {len(_video_ids(corpus))} camera taken as still" in result.stdout, result.stdout
     store = tmp_path / "store"
     video_id = _video_ids(corpus)[0]
     from workers.formats import decode_mask
@@ -219,6 +216,10 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
     joints = column_array(hands, "joints_cam_m", (21, 3))
     expected = column_array(pq.read_table(corpus / "gt" / video_id / "hand_joints.parquet"), "joints_cam_m", (21, 3))
     assert np.allclose(joints, expected)
+    still = {**stages, "pointmap": {"backend": {"name": "rgbd", "camera_motion": False}}}  # another store
+    config = write_config(tmp_path / "still.yaml", corpus / "manifest.csv", still, store=tmp_path / "still_store")
+    result = run_cli("run", str(config), check=True)
+    assert f"pointmap: {len(_video_ids(corpus))} camera taken as still" in result.stdout, result.stdout
 
 
 def test_rgbd_without_depth_says_what_to_do(corpus, tmp_path):

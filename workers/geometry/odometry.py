@@ -69,6 +69,11 @@ class CameraMotion:
     """The predicted rotation error (one standard deviation) of the worst frame: each fit's from its inliers'
     residuals and spread, summed along the chain of keyframes."""
 
+    def between(self, k: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+        """(R, t) taking a point in frame k's camera into frame j's: ``T_cam_j_cam0 T_cam0_cam_k``."""
+        r_j = self.rotations[j].T
+        return r_j @ self.rotations[k], r_j @ (self.translations[k] - self.translations[j])
+
 
 def kabsch_batch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Rigid fits of (N, k, 3) sources onto (N, k, 3) targets, all at once (``umeyama`` without scale, for
@@ -272,10 +277,10 @@ def depth_agreement(
     agrees = known & (np.abs(gap) <= limit)
     moved_away = known & (gap > limit)
     if colours is not None and other_colours is not None:
-        seen_colour = other_colours[v[agrees], u[agrees]].astype(np.int16)
-        differs = np.abs(seen_colour - colours[agrees].astype(np.int16)).max(axis=1) > colour_tolerance
-        moved_away[np.flatnonzero(agrees)[differs]] = True
-        agrees[np.flatnonzero(agrees)[differs]] = False
+        candidates = np.flatnonzero(agrees)
+        seen_colour = other_colours[v[candidates], u[candidates]].astype(np.int16)
+        differs = candidates[np.abs(seen_colour - colours[candidates].astype(np.int16)).max(axis=1) > colour_tolerance]
+        agrees[differs], moved_away[differs] = False, True
     verdict[agrees] = 1
     verdict[moved_away] = -1
     return verdict

@@ -358,6 +358,20 @@ def absorb_breaks(labels: np.ndarray, depth: np.ndarray, on_break: np.ndarray, j
         labels[ty[take], tx[take]] = source[take]
 
 
+def interior(labels: np.ndarray) -> np.ndarray:
+    """(H, W) bool: labelled pixels whose four neighbours have their label (off a region's edge, where a
+    pixel of registration error lands on the next surface); on the frame's border, every labelled pixel."""
+    inside = labels > 0
+    centre = labels[1:-1, 1:-1]
+    inside[1:-1, 1:-1] &= (
+        (centre == labels[:-2, 1:-1])
+        & (centre == labels[2:, 1:-1])
+        & (centre == labels[1:-1, :-2])
+        & (centre == labels[1:-1, 2:])
+    )
+    return inside
+
+
 def mask_box(mask: np.ndarray) -> tuple[slice, slice] | None:
     """The (rows, columns) slices of the box around a mask's pixels (None for an empty mask)."""
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
@@ -500,14 +514,7 @@ class Backend:
         for k, regions in enumerate(per_frame):
             labels = regions.labels[::stride, ::stride]
             depth, lab = grids[k]
-            interior = (labels > 0) & (depth > 0)  # away from edges, where a pixel's registration error flips it
-            interior[1:-1, 1:-1] &= (
-                (labels[1:-1, 1:-1] == labels[:-2, 1:-1])
-                & (labels[1:-1, 1:-1] == labels[2:, 1:-1])
-                & (labels[1:-1, 1:-1] == labels[1:-1, :-2])
-                & (labels[1:-1, 1:-1] == labels[1:-1, 2:])
-            )
-            rows, cols = np.nonzero(interior)
+            rows, cols = np.nonzero(interior(labels) & (depth > 0))
             count = len(regions.sizes)
             still = np.ones(count, bool)
             farthest = np.zeros(count)  # the farthest view (in frames) that judged each region
@@ -520,19 +527,10 @@ class Backend:
                 for j in sorted({k + sign * gap for gap in p.still_gaps for sign in (-1, 1)}):
                     if not 0 <= j < len(per_frame):
                         continue
-                    r_j = motion.rotations[j].T
-                    rotation = r_j @ motion.rotations[k]
-                    translation = r_j @ (motion.translations[k] - motion.translations[j])
+                    rotation, translation = motion.between(k, j)
+                    depth_j, lab_j = grids[j]
                     verdict = depth_agreement(
-                        points,
-                        rotation,
-                        translation,
-                        grids[j][0],
-                        coarse,
-                        p.still_m,
-                        colours,
-                        grids[j][1],
-                        STILL_COLOUR,
+                        points, rotation, translation, depth_j, coarse, p.still_m, colours, lab_j, STILL_COLOUR
                     )
                     agree = np.bincount(point_labels, weights=verdict == 1, minlength=count)
                     decided = np.bincount(point_labels, weights=verdict != 0, minlength=count)
