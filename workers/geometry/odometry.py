@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workers.geometry.alignment import umeyama
-from workers.geometry.camera import backproject_pixels
+from workers.geometry.camera import backproject_pixels, project
 
 MOVING_MARGIN_PX = 15.0
 """The object's mask and the hand's outline are grown by this (at 640 pixels across) before the rest is
@@ -259,14 +259,13 @@ def depth_agreement(
     frame's (H, W, C) ``other_colours``, agreeing depth also needs a colour within ``colour_tolerance``
     (largest channel difference): a surface sliding along itself keeps its depth but not its texture."""
     moved = points @ rotation.T + translation
-    fx, fy, cx, cy = intrinsics
     height, width = other_depth.shape
     z = moved[:, 2]
     ahead = z > 1e-6
+    pixels = np.round(project(moved[ahead], intrinsics)).astype(np.int64)
     u = np.full(len(z), -1, np.int64)
     v = np.full(len(z), -1, np.int64)
-    u[ahead] = np.round(fx * moved[ahead, 0] / z[ahead] + cx).astype(np.int64)
-    v[ahead] = np.round(fy * moved[ahead, 1] / z[ahead] + cy).astype(np.int64)
+    u[ahead], v[ahead] = pixels[:, 0], pixels[:, 1]
     inside = ahead & (u >= 0) & (u < width) & (v >= 0) & (v < height)
     seen = np.zeros(len(z))
     seen[inside] = other_depth[v[inside], u[inside]]

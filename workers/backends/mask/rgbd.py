@@ -43,6 +43,7 @@ from pipeline import progress
 from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.backends.captured_depth import captured_depths
+from workers.geometry.camera import backproject_pixels
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
 from workers.geometry.odometry import (
     MOVING_MARGIN_PX,
@@ -521,7 +522,7 @@ class Backend:
             moving = np.zeros(count, bool)
             if len(rows):
                 z = depth[rows, cols].astype(np.float64)
-                points = np.stack([(cols * stride - cx) * z / fx, (rows * stride - cy) * z / fy, z], axis=1)
+                points = backproject_pixels(np.stack([cols, rows], axis=1) * stride, z, intrinsics)
                 point_labels = labels[rows, cols]
                 colours = lab[rows, cols]
                 for j in sorted({k + sign * gap for gap in p.still_gaps for sign in (-1, 1)}):
