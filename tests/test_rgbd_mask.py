@@ -14,6 +14,8 @@ from workers.backends.mask.rgbd import (
     Params,
     absorb_breaks,
     colour_bins,
+    mask_scores,
+    without_creep,
 )
 from workers.formats import decode_depth, decode_labels, decode_mask, encode_depth
 from workers.geometry.camera import project
@@ -173,6 +175,26 @@ def test_an_object_at_rest_with_nothing_moving_beside_it_keeps_its_mask():
     regions = per_frame[24]
     assert regions.still is not None and regions.still[1:].all()
     assert (backend.without_still_parts(regions, regions.labels > 0) == (regions.labels > 0)).all()
+
+
+def test_a_carried_mask_that_creeps_beyond_what_the_hand_held_is_dropped():
+    """Three frames in contact hold a 10-pixel square; carried on without contact, one track keeps that size
+    and one grows a pixel a frame (each frame agrees closely with the last) to seven times the held area:
+    the creeping masks beyond three times it are dropped, the rest keep their masks and scores."""
+    square = np.zeros((64, 64), bool)
+    square[:10, :10] = True
+    sides = list(range(10, 28))
+    creeping = [square] * 3 + [np.pad(np.ones((s, s), bool), ((0, 64 - s), (0, 64 - s))) for s in sides]
+    steady = [square] * len(creeping)
+    in_contact = np.arange(len(creeping)) < 3
+    assert without_creep(steady, in_contact, 3.0) == steady
+    kept = without_creep(creeping, in_contact, 3.0)
+    dropped = [k for k, mask in enumerate(kept) if mask is None]
+    assert dropped == [3 + i for i, s in enumerate(sides) if s * s > 300]
+    assert mask_scores(creeping, in_contact, 0.7)[-1] >= 0.5  # without the rule: a confident mask
+    scores = mask_scores(kept, in_contact, 0.7)
+    assert np.allclose(scores[:3], 1.0) and (scores[dropped] == 0).all() and scores[3] == 0.7
+    assert without_creep(creeping, in_contact, 0.0) == creeping
 
 
 @pytest.mark.slow

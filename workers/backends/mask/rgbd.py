@@ -24,6 +24,8 @@ Per frame, on the capture's depth (the manifest's ``depth_uri``):
 The per-frame score is the mask's agreement with its neighbours (the larger IoU with the previous
 or next frame's mask), times 1 in contact with the hand and ``carried_weight`` where it was only
 carried: a frame whose object is hidden or lost scores low instead of being a confident wrong mask.
+A mask carried to over ``carried_growth`` times what the hand last held is dropped (``without_creep``):
+it has crept onto something else, such as a still thing beside an object rolled out of sight.
 
 Needs depth aligned with the RGB frames (registered RGB-D); the ``classical`` backend is the RGB-only
 fallback. Figures: ``bench/mask_quality.py`` (IoU per object family, against the true visible masks
@@ -127,6 +129,12 @@ class Params(BackendParams):
     min_keep: float = Field(0.3, gt=0, le=1, description="a carried mask under this share of the last one is lost")
     carry_gap: int = Field(3, ge=0, description="frames without a mask over which the last mask is still carried")
     carried_weight: float = Field(0.7, ge=0, le=1, description="score factor of a mask carried without contact")
+    carried_growth: float = Field(
+        5.0,
+        ge=0,
+        description="a mask carried without contact to over this many times the mask of the nearest frame in "
+        "contact is dropped (0: never): it has crept onto something the hand never held",
+    )
     still_parts: bool = Field(
         True,
         description="drop the parts of the mask that stay put in the world (the camera's motion from the still "
@@ -141,6 +149,40 @@ class Params(BackendParams):
     still_m: float = Field(
         0.008, gt=0, description="a point whose depth agrees this well (plus 1 % of depth) in the other view stayed put"
     )
+
+
+def without_creep(masks: list[np.ndarray | None], in_contact: np.ndarray, growth: float) -> list[np.ndarray | None]:
+    """The masks with those carried without contact to over ``growth`` times the area of the nearest frame
+    in contact removed (0: none removed): a carried mask that grew well beyond what the hand held has crept
+    onto something else (a still thing beside an object rolled out of view), and the object is not seen."""
+    touched = np.flatnonzero(in_contact)
+    if growth <= 0 or not len(touched):
+        return masks
+    areas = [0 if mask is None else int(mask.sum()) for mask in masks]
+    kept: list[np.ndarray | None] = []
+    for k, mask in enumerate(masks):
+        held_area = areas[touched[np.argmin(np.abs(touched - k))]]
+        kept.append(None if mask is not None and not in_contact[k] and areas[k] > growth * held_area else mask)
+    return kept
+
+
+def mask_scores(masks: list[np.ndarray | None], in_contact: np.ndarray, carried_weight: float) -> np.ndarray:
+    """Per frame the mask's agreement with its neighbours (the larger IoU with the previous or next frame's
+    mask), times ``carried_weight`` where it was only carried; 0 without a mask."""
+    count = len(masks)
+    boxed = [None if mask is None else BoxedMask(mask) for mask in masks]
+    scores = np.zeros(count)
+    for k, mask in enumerate(boxed):
+        if mask is None:
+            continue
+        agreement = [
+            mask.iou(other)
+            for other in (boxed[k - 1] if k else None, boxed[k + 1] if k + 1 < count else None)
+            if other is not None
+        ]
+        weight = 1.0 if in_contact[k] else carried_weight
+        scores[k] = weight * (max(agreement) if agreement else 0.5)
+    return scores
 
 
 @dataclass
@@ -687,17 +729,6 @@ class Backend:
             for _ in depths_with_regions():
                 pass
         masks, in_contact = self.track(per_frame)
-        count = len(masks)
-        boxed = [None if mask is None else BoxedMask(mask) for mask in masks]
-        scores = np.zeros(count)
-        for k, mask in enumerate(boxed):
-            if mask is None:
-                continue
-            agreement = [
-                mask.iou(other)
-                for other in (boxed[k - 1] if k else None, boxed[k + 1] if k + 1 < count else None)
-                if other is not None
-            ]
-            weight = 1.0 if in_contact[k] else p.carried_weight
-            scores[k] = weight * (max(agreement) if agreement else 0.5)
+        masks = without_creep(masks, in_contact, p.carried_growth)
+        scores = mask_scores(masks, in_contact, p.carried_weight)
         return MaskTrack(masks, scores)
