@@ -184,17 +184,23 @@ def test_a_carried_mask_that_creeps_beyond_what_the_hand_held_is_dropped():
     square = np.zeros((64, 64), bool)
     square[:10, :10] = True
     sides = list(range(10, 28))
-    creeping = [square] * 3 + [np.pad(np.ones((s, s), bool), ((0, 64 - s), (0, 64 - s))) for s in sides]
-    steady = [square] * len(creeping)
+    creeping = [BoxedMask(square)] * 3 + [
+        BoxedMask(np.pad(np.ones((s, s), bool), ((0, 64 - s), (0, 64 - s)))) for s in sides
+    ]
+    steady = [BoxedMask(square)] * len(creeping)
     in_contact = np.arange(len(creeping)) < 3
-    assert without_creep(steady, in_contact, 3.0) == steady
+
+    def dropped(masks: list[BoxedMask | None]) -> list[int]:
+        return [k for k, mask in enumerate(masks) if mask is None]
+
+    assert dropped(without_creep(steady, in_contact, 3.0)) == []
     kept = without_creep(creeping, in_contact, 3.0)
-    dropped = [k for k, mask in enumerate(kept) if mask is None]
-    assert dropped == [3 + i for i, s in enumerate(sides) if s * s > 300]
+    assert dropped(kept) == [3 + i for i, s in enumerate(sides) if s * s > 300]
+    assert all(a is b for a, b in zip(kept, creeping) if a is not None)
     assert mask_scores(creeping, in_contact, 0.7)[-1] >= 0.5  # without the rule: a confident mask
     scores = mask_scores(kept, in_contact, 0.7)
-    assert np.allclose(scores[:3], 1.0) and (scores[dropped] == 0).all() and scores[3] == 0.7
-    assert without_creep(creeping, in_contact, 0.0) == creeping
+    assert np.allclose(scores[:3], 1.0) and (scores[dropped(kept)] == 0).all() and scores[3] == 0.7
+    assert dropped(without_creep(creeping, in_contact, 0.0)) == []
 
 
 @pytest.mark.slow

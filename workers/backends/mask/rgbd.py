@@ -151,33 +151,32 @@ class Params(BackendParams):
     )
 
 
-def without_creep(masks: list[np.ndarray | None], in_contact: np.ndarray, growth: float) -> list[np.ndarray | None]:
+def without_creep(masks: list[BoxedMask | None], in_contact: np.ndarray, growth: float) -> list[BoxedMask | None]:
     """The masks with those carried without contact to over ``growth`` times the area of the nearest frame
     in contact removed (0: none removed): a carried mask that grew well beyond what the hand held has crept
     onto something else (a still thing beside an object rolled out of view), and the object is not seen."""
     touched = np.flatnonzero(in_contact)
     if growth <= 0 or not len(touched):
         return masks
-    areas = [0 if mask is None else int(mask.sum()) for mask in masks]
-    kept: list[np.ndarray | None] = []
+    kept: list[BoxedMask | None] = []
     for k, mask in enumerate(masks):
-        held_area = areas[touched[np.argmin(np.abs(touched - k))]]
-        kept.append(None if mask is not None and not in_contact[k] and areas[k] > growth * held_area else mask)
+        held = masks[touched[np.argmin(np.abs(touched - k))]]
+        crept = mask is not None and held is not None and not in_contact[k] and mask.area > growth * held.area
+        kept.append(None if crept else mask)
     return kept
 
 
-def mask_scores(masks: list[np.ndarray | None], in_contact: np.ndarray, carried_weight: float) -> np.ndarray:
+def mask_scores(masks: list[BoxedMask | None], in_contact: np.ndarray, carried_weight: float) -> np.ndarray:
     """Per frame the mask's agreement with its neighbours (the larger IoU with the previous or next frame's
     mask), times ``carried_weight`` where it was only carried; 0 without a mask."""
     count = len(masks)
-    boxed = [None if mask is None else BoxedMask(mask) for mask in masks]
     scores = np.zeros(count)
-    for k, mask in enumerate(boxed):
+    for k, mask in enumerate(masks):
         if mask is None:
             continue
         agreement = [
             mask.iou(other)
-            for other in (boxed[k - 1] if k else None, boxed[k + 1] if k + 1 < count else None)
+            for other in (masks[k - 1] if k else None, masks[k + 1] if k + 1 < count else None)
             if other is not None
         ]
         weight = 1.0 if in_contact[k] else carried_weight
@@ -729,6 +728,7 @@ class Backend:
             for _ in depths_with_regions():
                 pass
         masks, in_contact = self.track(per_frame)
-        masks = without_creep(masks, in_contact, p.carried_growth)
-        scores = mask_scores(masks, in_contact, p.carried_weight)
-        return MaskTrack(masks, scores)
+        boxed = without_creep([None if m is None else BoxedMask(m) for m in masks], in_contact, p.carried_growth)
+        return MaskTrack(
+            [None if b is None else b.mask for b in boxed], mask_scores(boxed, in_contact, p.carried_weight)
+        )
