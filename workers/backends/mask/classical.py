@@ -9,6 +9,11 @@ anchors the video; the mask is then propagated both ways with dense optical flow
 each warped mask re-fitted by GrabCut to the new frame. A propagated mask that collapses is
 re-seeded from the hand.
 
+The score says how far the hand confirms the mask: the mean IoU of the mask with the seeds of the
+frames within ``support_window`` (0 where no hand is near in time). A mask carried by optical flow onto
+a still patch of background agrees with itself from frame to frame, so its overlap with the previous
+mask would reward it; the seeds the hand finds around it do not.
+
 How good it is: on the synthetic corpus the tests measure a mean IoU against the true visible
 object mask (see the README for the figure); it fails when the hand holds the object from behind
 (the disc misses it), on objects coloured like skin or the background, and before the hand reaches
@@ -41,6 +46,12 @@ class Params(BackendParams):
     min_keep: float = Field(
         0.3, ge=0, le=1, description="a propagated mask smaller than this share of the previous one is re-seeded"
     )
+    support_window: int = Field(
+        4, ge=0, description="a mask scores by its agreement with the seeds of this many frames each way"
+    )
+
+
+SUPPORT_STRIDE = 4  # masks and seeds are compared on every 4th pixel each way: the agreement of whole regions
 
 
 def seed_labels(
@@ -148,6 +159,18 @@ def warp(mask: np.ndarray, previous_gray: np.ndarray, gray: np.ndarray) -> np.nd
     return carried > 0.5
 
 
+def coarse_iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = int((a | b).sum())
+    return float((a & b).sum() / union) if union else 0.0
+
+
+def hand_support(coarse_mask: np.ndarray, k: int, coarse_seeds: dict[int, np.ndarray], window: int) -> float:
+    """The mean IoU of frame ``k``'s mask with the seeds within ``window`` frames of it (0 without any):
+    how far what the hand finds around this frame confirms the mask."""
+    near = [coarse_iou(coarse_mask, coarse_seeds[j]) for j in range(k - window, k + window + 1) if j in coarse_seeds]
+    return float(np.mean(near)) if near else 0.0
+
+
 class Backend:
     def __init__(self, params: Params):
         self.params = params
@@ -177,11 +200,10 @@ class Backend:
                 seeds[k] = self.seed(images[k], j)
             progress.advance(k + 1, 2 * count)
         masks: list[np.ndarray | None] = [None] * len(images)
-        scores = [0.0] * len(images)
         if not seeds:
-            return MaskTrack(masks, np.array(scores))
+            return MaskTrack(masks, np.zeros(count))
         anchor = max(seeds, key=lambda k: seeds[k][1])
-        masks[anchor], scores[anchor] = seeds[anchor][0], max(0.0, seeds[anchor][1])
+        masks[anchor] = seeds[anchor][0]
         propagated = 1
         for order in (range(anchor + 1, len(images)), range(anchor - 1, -1, -1)):
             previous = anchor
@@ -191,14 +213,18 @@ class Backend:
                 prior = masks[previous]
                 if prior is None:
                     if k in seeds and seeds[k][1] > 0:
-                        masks[k], scores[k] = seeds[k][0], seeds[k][1]
+                        masks[k] = seeds[k][0]
                     previous = k
                     continue
                 mask = refit(images[k], warp(prior, grays[previous], grays[k]), joints[k], 2)
                 if mask.sum() < self.params.min_keep * prior.sum() and k in seeds and seeds[k][1] > 0:
                     mask = seeds[k][0]
                 masks[k] = mask if mask.any() else None
-                union = (mask | prior).sum()
-                scores[k] = float((mask & prior).sum() / union) if union else 0.0
                 previous = k
+        coarse = {k: mask[::SUPPORT_STRIDE, ::SUPPORT_STRIDE] for k, (mask, _) in seeds.items() if mask.any()}
+        window = self.params.support_window
+        scores = [
+            0.0 if mask is None else hand_support(mask[::SUPPORT_STRIDE, ::SUPPORT_STRIDE], k, coarse, window)
+            for k, mask in enumerate(masks)
+        ]
         return MaskTrack(masks, np.array(scores))
