@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from workers.backends.mask.boxed import BoxedMask
 from workers.backends.mask.classical import hand_support
 
 
-def _square(x: int, y: int, size: int = 12, shape: tuple[int, int] = (30, 40)) -> np.ndarray:
+def _square(x: int, y: int, size: int = 12, shape: tuple[int, int] = (30, 40)) -> BoxedMask:
     mask = np.zeros(shape, bool)
     mask[y : y + size, x : x + size] = True
-    return mask
+    return BoxedMask(mask)
 
 
 def test_a_mask_the_hands_seeds_do_not_find_scores_zero_however_steady_it_is():
@@ -20,5 +21,5 @@ def test_a_mask_the_hands_seeds_do_not_find_scores_zero_however_steady_it_is():
     assert hand_support(background_patch, 4, seeds, window=4) == 0.0
     assert hand_support(seeds[4], 4, seeds, window=4) > 0.5
     assert hand_support(seeds[4], 20, seeds, window=4) == 0.0, "no hand near in time: nothing confirms it"
-    half = seeds[4] & (np.arange(40) < 8)[None, :]  # half the object: confirmed in part
+    half = BoxedMask(seeds[4].mask & (np.arange(40) < 8)[None, :])  # half the object: confirmed in part
     assert 0.0 < hand_support(half, 4, seeds, window=4) < hand_support(seeds[4], 4, seeds, window=4)

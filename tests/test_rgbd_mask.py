@@ -6,9 +6,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from workers.backends.mask.boxed import BoxedMask
 from workers.backends.mask.rgbd import (
     Backend,
-    BoxedMask,
     FrameRegions,
     HandColours,
     Params,

@@ -31,6 +31,7 @@ from pydantic import Field
 from pipeline import progress
 from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
+from workers.backends.mask.boxed import BoxedMask
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE, grasp_centre, hand_scale
 from workers.tracks import Frames, HandTrack, MaskTrack
 
@@ -159,15 +160,14 @@ def warp(mask: np.ndarray, previous_gray: np.ndarray, gray: np.ndarray) -> np.nd
     return carried > 0.5
 
 
-def coarse_iou(a: np.ndarray, b: np.ndarray) -> float:
-    union = int((a | b).sum())
-    return float((a & b).sum() / union) if union else 0.0
+def coarse(mask: np.ndarray) -> BoxedMask:
+    return BoxedMask(mask[::SUPPORT_STRIDE, ::SUPPORT_STRIDE])
 
 
-def hand_support(coarse_mask: np.ndarray, k: int, coarse_seeds: dict[int, np.ndarray], window: int) -> float:
+def hand_support(mask: BoxedMask, k: int, seeds: dict[int, BoxedMask], window: int) -> float:
     """The mean IoU of frame ``k``'s mask with the seeds within ``window`` frames of it (0 without any):
     how far what the hand finds around this frame confirms the mask."""
-    near = [coarse_iou(coarse_mask, coarse_seeds[j]) for j in range(k - window, k + window + 1) if j in coarse_seeds]
+    near = [mask.iou(seeds[j]) for j in range(k - window, k + window + 1) if j in seeds]
     return float(np.mean(near)) if near else 0.0
 
 
@@ -221,10 +221,7 @@ class Backend:
                     mask = seeds[k][0]
                 masks[k] = mask if mask.any() else None
                 previous = k
-        coarse = {k: mask[::SUPPORT_STRIDE, ::SUPPORT_STRIDE] for k, (mask, _) in seeds.items() if mask.any()}
+        found = {k: coarse(mask) for k, (mask, _) in seeds.items() if mask.any()}
         window = self.params.support_window
-        scores = [
-            0.0 if mask is None else hand_support(mask[::SUPPORT_STRIDE, ::SUPPORT_STRIDE], k, coarse, window)
-            for k, mask in enumerate(masks)
-        ]
+        scores = [0.0 if mask is None else hand_support(coarse(mask), k, found, window) for k, mask in enumerate(masks)]
         return MaskTrack(masks, np.array(scores))

@@ -45,6 +45,7 @@ from pipeline import progress
 from pipeline.corpus import VideoItem
 from workers.backends import BackendParams
 from workers.backends.captured_depth import captured_depths
+from workers.backends.mask.boxed import BoxedMask, mask_box
 from workers.geometry.camera import backproject_pixels
 from workers.geometry.hand import HAND_BONES, KNUCKLE_LINE
 from workers.geometry.odometry import (
@@ -412,33 +413,6 @@ def interior(labels: np.ndarray) -> np.ndarray:
         & (centre == labels[1:-1, 2:])
     )
     return inside
-
-
-def mask_box(mask: np.ndarray) -> tuple[slice, slice] | None:
-    """The (rows, columns) slices of the box around a mask's pixels (None for an empty mask)."""
-    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-    if not len(rows):
-        return None
-    return slice(int(rows[0]), int(rows[-1]) + 1), slice(int(cols[0]), int(cols[-1]) + 1)
-
-
-class BoxedMask:
-    """A mask with its box and area, so that the overlap of two is counted inside their boxes' intersection."""
-
-    def __init__(self, mask: np.ndarray):
-        self.mask, self.box, self.area = mask, mask_box(mask), int(mask.sum())
-
-    def iou(self, other: BoxedMask) -> float:
-        if self.box is None or other.box is None:
-            return 0.0
-        rows = slice(max(self.box[0].start, other.box[0].start), min(self.box[0].stop, other.box[0].stop))
-        cols = slice(max(self.box[1].start, other.box[1].start), min(self.box[1].stop, other.box[1].stop))
-        both = (
-            int((self.mask[rows, cols] & other.mask[rows, cols]).sum())
-            if rows.stop > rows.start and cols.stop > cols.start
-            else 0
-        )
-        return both / max(1, self.area + other.area - both)
 
 
 class Backend:
