@@ -98,3 +98,24 @@ def test_depth_between_pixels_is_interpolated_and_refused_across_an_occluding_ed
     edge = np.array([[1.0, 2.0], [1.0, 2.0]])
     hole = np.array([[1.0, 0.0], [1.0, 1.0]])
     assert depth_at(edge, np.array([[0.5, 0.5]]))[0] == 0 and depth_at(hole, np.array([[0.5, 0.5]]))[0] == 0
+
+
+def test_the_moving_region_grown_inside_its_box_is_the_whole_frame_dilation():
+    """``moving_region`` dilates only the box its pixels can reach; that is what dilating the frame gives."""
+    import cv2
+
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        shape = (int(rng.integers(30, 120)), int(rng.integers(30, 160)))
+        mover = np.zeros(shape, bool)
+        if rng.random() < 0.5:
+            y, x = int(rng.integers(0, shape[0])), int(rng.integers(0, shape[1]))
+            mover[y : y + 8, x : x + 12] = True
+        joints = None if rng.random() < 0.3 else rng.uniform(-10, max(shape) + 10, size=(21, 2))
+        margin = float(rng.uniform(0.5, 25))
+        region = mover.astype(np.uint8)
+        if joints is not None:
+            cv2.fillConvexPoly(region, cv2.convexHull(np.round(joints).astype(np.int32)), 1)
+        radius = max(1, round(margin))
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+        assert (moving_region(shape, mover, joints, margin) == (cv2.dilate(region, kernel) > 0)).all()

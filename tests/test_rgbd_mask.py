@@ -8,11 +8,13 @@ import pytest
 
 from workers.backends.mask.boxed import BoxedMask
 from workers.backends.mask.rgbd import (
+    FINGER_BONES,
     Backend,
     FrameRegions,
     HandColours,
     Params,
     absorb_breaks,
+    bone_distances,
     colour_bins,
     mask_scores,
     without_creep,
@@ -259,3 +261,25 @@ def test_overlaps_counted_inside_the_boxes_and_breaks_absorbed_at_their_pixels_m
         expected[target][take] = expected[source][take]
     absorb_breaks(labels, depth, on_break, 0.01)
     assert (labels == expected).all() and (labels != 0).sum() > before, "some break pixels were absorbed"
+
+
+def test_bone_distances_are_each_points_distance_to_the_nearest_bone_segment_within_reach():
+    """The planar arithmetic of ``bone_distances`` against the distance to each segment, point by point."""
+    rng = np.random.default_rng(8)
+    points = (rng.normal(size=(3, 30, 40)) * 0.04 + np.array([0.0, 0.0, 0.5])[:, None, None]).astype(np.float32)
+    joints = rng.normal(size=(24, 3)) * 0.03 + [0.0, 0.0, 0.5]
+    joints_px = rng.uniform(0, 40, size=(24, 2))
+    reach = 6.0
+    expected = np.full((30, 40), np.inf)
+    for a, b in FINGER_BONES:
+        low = np.maximum(np.floor(np.minimum(joints_px[a], joints_px[b]) - reach), 0)
+        high = np.ceil(np.maximum(joints_px[a], joints_px[b]) + reach) + 1
+        for y in range(30):
+            for x in range(40):
+                if low[0] <= x < high[0] and low[1] <= y < high[1]:
+                    axis, offset = joints[b] - joints[a], points[:, y, x] - joints[a]
+                    t = np.clip(offset @ axis / (axis @ axis), 0, 1)
+                    expected[y, x] = min(expected[y, x], np.linalg.norm(offset - t * axis))
+    found = bone_distances(points, joints, joints_px, FINGER_BONES, reach)
+    assert np.isfinite(found).sum() == np.isfinite(expected).sum() > 300
+    assert found == pytest.approx(expected, abs=1e-6)

@@ -197,16 +197,17 @@ class FrameRegions:
     moving: np.ndarray | None = None  # (L + 1,) bool: moved in the world
 
     def held_mask(self) -> np.ndarray | None:
-        return self.held[self.labels] if self.held.any() else None
+        return np.take(self.held, self.labels) if self.held.any() else None  # take: a fast gather
 
 
 def points_of(depth: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
-    """(H, W, 3) camera-frame points of every pixel (depth 0 gives the origin)."""
+    """(3, H, W) camera-frame points of every pixel (depth 0 gives the origin), as x, y and z planes: the
+    whole-frame tests read one coordinate at a time."""
     fx, fy, cx, cy = intrinsics
     height, width = depth.shape
     xs = (np.arange(width, dtype=np.float32) - np.float32(cx)) / np.float32(fx)
     ys = (np.arange(height, dtype=np.float32) - np.float32(cy)) / np.float32(fy)
-    return np.stack([xs[None, :] * depth, ys[:, None] * depth, depth], axis=-1)
+    return np.stack([xs[None, :] * depth, ys[:, None] * depth, depth])
 
 
 def support_plane(
@@ -218,7 +219,7 @@ def support_plane(
     flat = flat[valid.ravel()[flat]][:3000]
     if len(flat) < 50:
         return np.zeros(valid.shape, bool)
-    sample = points.reshape(-1, 3)[flat]
+    sample = np.ascontiguousarray(points.reshape(3, -1)[:, flat].T)
     a, b, c = sample[rng.integers(0, len(sample), size=(RANSAC_TRIES, 3))].transpose(1, 0, 2)  # 60 point triples
     normals = np.cross(b - a, c - a)
     norms = np.linalg.norm(normals, axis=1)
@@ -234,8 +235,8 @@ def support_plane(
     centre = inliers.mean(axis=0)
     normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1].astype(np.float32)
     offset = np.float32(normal @ centre)
-    distance = np.abs(points[..., 0] * normal[0] + points[..., 1] * normal[1] + points[..., 2] * normal[2] - offset)
-    return valid & (distance < tolerance + 0.01 * points[..., 2])
+    distance = np.abs(points[0] * normal[0] + points[1] * normal[1] + points[2] * normal[2] - offset)
+    return valid & (distance < tolerance + 0.01 * points[2])
 
 
 def joints_on_depth(joints_cam: np.ndarray, joints_px: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -263,10 +264,10 @@ def with_palm_points(joints: np.ndarray) -> np.ndarray:
 def bone_distances(
     points: np.ndarray, joints: np.ndarray, joints_px: np.ndarray, bones: list[tuple[int, int]], reach_px: float
 ) -> np.ndarray:
-    """(h, w) distance of each point of an (h, w, 3) patch (pixel coordinates relative to the patch) to the
+    """(h, w) distance of each point of a (3, h, w) patch (pixel coordinates relative to the patch) to the
     nearest of the bones' axes (segments between joints); each bone is measured only within ``reach_px``
-    of its image segment, inf elsewhere."""
-    height, width = points.shape[:2]
+    of its image segment, inf elsewhere (squared distances until the end: one square root per pixel)."""
+    height, width = points.shape[1:]
     best = np.full((height, width), np.inf, np.float32)
     for a, b in bones:
         low = np.maximum(np.floor(np.minimum(joints_px[a], joints_px[b]) - reach_px), 0).astype(int)
@@ -274,27 +275,31 @@ def bone_distances(
         if (high <= low).any():
             continue
         window = (slice(low[1], high[1]), slice(low[0], high[0]))
-        patch = points[window]
         start, axis = joints[a].astype(np.float32), (joints[b] - joints[a]).astype(np.float32)
-        offset = patch - start
-        t = np.clip((offset @ axis) / max(float(axis @ axis), 1e-12), 0.0, 1.0)
-        gap = offset - t[..., None] * axis
-        np.minimum(best[window], np.sqrt(np.einsum("ijk,ijk->ij", gap, gap)), out=best[window])
-    return best
+        offset = [plane[window] - origin for plane, origin in zip(points, start)]
+        t = offset[0] * axis[0] + offset[1] * axis[1] + offset[2] * axis[2]
+        t /= max(float(axis @ axis), 1e-12)
+        np.clip(t, 0.0, 1.0, out=t)
+        squared = np.zeros_like(t)
+        for along, direction in zip(offset, axis):
+            np.subtract(along, t * direction, out=along)
+            np.multiply(along, along, out=along)
+            squared += along
+        np.minimum(best[window], squared, out=best[window])
+    return np.sqrt(best)
 
 
 def depth_breaks(depth: np.ndarray, jump: float) -> np.ndarray:
     """(H, W) bool: pixels on the far side of a depth discontinuity with a 4-neighbour (or without depth)."""
     breaks = depth <= 0
-    limit = jump + 0.02 * depth
+    limit = 0.02 * depth
+    limit += jump
     right = depth[:, 1:] - depth[:, :-1]
-    far_right = right > limit[:, :-1]
-    far_left = -right > limit[:, 1:]
-    breaks[:, 1:] |= far_right
-    breaks[:, :-1] |= far_left
+    breaks[:, 1:] |= right > limit[:, :-1]
+    breaks[:, :-1] |= np.negative(right, out=right) > limit[:, 1:]
     down = depth[1:, :] - depth[:-1, :]
     breaks[1:, :] |= down > limit[:-1, :]
-    breaks[:-1, :] |= -down > limit[1:, :]
+    breaks[:-1, :] |= np.negative(down, out=down) > limit[1:, :]
     return breaks
 
 
@@ -313,7 +318,7 @@ class HandZone:
 def hand_zone(
     points: np.ndarray, valid: np.ndarray, joints_cam: np.ndarray, joints_px: np.ndarray, reach_m: float, fx: float
 ) -> HandZone:
-    joints = with_palm_points(joints_on_depth(joints_cam, joints_px, points[..., 2]))
+    joints = with_palm_points(joints_on_depth(joints_cam, joints_px, points[2]))
     grasp = 0.5 * (joints[[4, 8, 12, 16, 20]].mean(axis=0) + joints[[5, 9, 13, 17]].mean(axis=0))
     reach = fx * reach_m / max(float(joints[:, 2].min()), 0.05)
     height, width = valid.shape
@@ -323,7 +328,7 @@ def hand_zone(
     inside = valid[box]
     stride = max(1, int(fx * DISTANCE_STEP_M / max(float(np.median(joints[:, 2])), 0.05)))
     patch_px = (with_palm_points(joints_px) - low) / stride
-    patch = points[box][::stride, ::stride]
+    patch = points[:, box[0], box[1]][:, ::stride, ::stride]
 
     def full(distances: np.ndarray) -> np.ndarray:
         grown = np.repeat(np.repeat(distances, stride, axis=0), stride, axis=1)
@@ -464,6 +469,7 @@ class Backend:
         rng: np.random.Generator,
     ) -> FrameRegions:
         import cv2
+        from scipy.ndimage import find_objects
 
         p = self.params
         points = points_of(depth, intrinsics)
@@ -503,11 +509,15 @@ class Backend:
             touching = contacts >= p.min_contact_px
             touching[0] = False
             not_hand = in_shell <= p.max_shell_share * sizes if colours is None else np.ones(count, bool)
-            for label in np.flatnonzero(touching & not_hand):
-                if np.linalg.norm(np.median(points[labels == label], axis=0) - grasp) <= p.max_object_m:
+            candidates = np.flatnonzero(touching & not_hand)
+            boxes = find_objects(labels, max_label=int(candidates.max())) if len(candidates) else []
+            for label in candidates:
+                box = boxes[label - 1]  # a region's pixels lie in its box: compare labels there, not in the frame
+                region = points[:, box[0], box[1]][:, labels[box] == label]
+                if np.linalg.norm(np.median(region, axis=1) - grasp) <= p.max_object_m:
                     held[label] = True
         sizes[0] = 0
-        return FrameRegions(labels.astype(np.int32), held, touching, sizes)
+        return FrameRegions(labels.astype(np.int32, copy=False), held, touching, sizes)
 
     def mark_still(
         self,
