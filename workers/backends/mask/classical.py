@@ -52,6 +52,9 @@ class Params(BackendParams):
     )
 
 
+GRABCUT_SEED = 0
+"""GrabCut starts its colour models by k-means from OpenCV's global random state; seeded before every fit, a
+frame's mask does not depend on what was segmented before it in the process (a resumed run, Ray's scheduling)."""
 SUPPORT_STRIDE = 4  # masks and seeds are compared on every 4th pixel each way: the agreement of whole regions
 
 
@@ -95,6 +98,7 @@ def grabcut(rgb: np.ndarray, labels: np.ndarray, iterations: int) -> np.ndarray:
         return np.zeros(labels.shape, bool)
     labels = labels.copy()
     background, foreground = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+    cv2.setRNGSeed(GRABCUT_SEED)
     try:
         cv2.grabCut(
             cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR),
