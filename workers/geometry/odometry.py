@@ -156,14 +156,14 @@ def moving_region(
         region[object_mask] = 1
     if joints_px is not None and np.isfinite(joints_px).all():
         cv2.fillConvexPoly(region, cv2.convexHull(np.round(joints_px).astype(np.int32)), 1)
+    grown = np.zeros(shape, bool)
     x, y, width, height = cv2.boundingRect(region)
+    if not width:
+        return grown
     radius = max(1, int(round(margin_px)))
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
     rows = slice(max(0, y - radius), y + height + radius)  # nothing beyond the box grown by the radius is reached
     cols = slice(max(0, x - radius), x + width + radius)
-    grown = np.zeros(shape, bool)
-    if not width:
-        return grown
     grown[rows, cols] = cv2.dilate(region[rows, cols], kernel) > 0
     return grown
 
