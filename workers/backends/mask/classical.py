@@ -23,7 +23,7 @@ real footage.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -50,6 +50,11 @@ class Params(BackendParams):
     support_window: int = Field(
         4, ge=0, description="a mask scores by its agreement with the seeds of this many frames each way"
     )
+
+    def identity(self) -> dict[str, Any]:
+        """Output changes that no parameter shows, for the cache key: 2 since GrabCut is seeded (``GRABCUT_SEED``),
+        after the score from the hand's seeds."""
+        return {"version": 2}
 
 
 GRABCUT_SEED = 0
