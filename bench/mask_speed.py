@@ -5,13 +5,17 @@
 Renders one synthetic 1280x720 clip (cached under ``bench/results/corpora``), runs decode and the
 ``synthetic`` hands once, then each mask backend (``rgbd`` also without ``still_parts``, the camera's
 motion and the still-part test) with every library held to one thread, and prints seconds per frame of
-the mask stage (the stage's own timer) and the ratios.
+the mask stage (the stage's own timer) and the ratios. Each backend first segments a 2-frame clip
+untimed, so the imports and first calls of the process are not charged to whichever backend runs
+first; then ``--rounds`` rounds run every backend in turn, and the median round is reported with the
+range (single runs on this shared machine spread by up to 1.5x).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 
 for variable in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[variable] = "1"
@@ -29,17 +33,28 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=24)
+    parser.add_argument("--rounds", type=int, default=3, help="timed rounds of every backend (default 3)")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    corpus = HERE / "results" / "corpora" / f"1280x720_f{args.frames}_n1"
-    if not (corpus / "manifest.csv").exists():
-        write_corpus(str(corpus), SynthSpec(videos=1, seed=7, frames=args.frames, width=1280, height=720))
-    seconds = {}
+    corpora = HERE / "results" / "corpora"
+    warmup, corpus = corpora / "1280x720_f2_n1", corpora / f"1280x720_f{args.frames}_n1"
+    for path, frames in ((warmup, 2), (corpus, args.frames)):
+        if not (path / "manifest.csv").exists():
+            write_corpus(str(path), SynthSpec(videos=1, seed=7, frames=frames, width=1280, height=720))
     variants = {"rgbd": ("rgbd", {}), "rgbd_no_still": ("rgbd", {"still_parts": False}), "classical": ("classical", {})}
+    rounds: dict[str, list[float]] = {name: [] for name in variants}
     for name, (backend, params) in variants.items():
-        store = HERE / "results" / "mask_speed" / name
-        seconds[name] = run_masks(corpus, backend, store, long_side=1280, params=params) / args.frames
-        print(f"{name:14s} {seconds[name]:.3f} s a frame at 1280x720, one thread")
+        run_masks(warmup, backend, HERE / "results" / "mask_speed" / "warmup" / name, long_side=1280, params=params)
+    for _ in range(args.rounds):
+        for name, (backend, params) in variants.items():
+            store = HERE / "results" / "mask_speed" / name
+            rounds[name].append(run_masks(corpus, backend, store, long_side=1280, params=params) / args.frames)
+    seconds = {name: statistics.median(values) for name, values in rounds.items()}
+    for name, values in rounds.items():
+        print(
+            f"{name:14s} {seconds[name]:.3f} s a frame at 1280x720, one thread "
+            f"(median of {len(values)} rounds, {min(values):.3f}-{max(values):.3f})"
+        )
     print(f"rgbd / classical: {seconds['rgbd'] / seconds['classical']:.2f}")
     print(f"still_parts' share of rgbd: {1 - seconds['rgbd_no_still'] / seconds['rgbd']:.2f}")
 
