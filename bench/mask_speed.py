@@ -4,11 +4,11 @@
 
 Renders one synthetic 1280x720 clip (cached under ``bench/results/corpora``), runs decode and the
 ``synthetic`` hands once, then each mask backend (``rgbd`` also without ``still_parts``, the camera's
-motion and the still-part test) with every library held to one thread, and prints seconds per frame of
-the mask stage (the stage's own timer) and the ratios. Each backend first segments a 2-frame clip
-untimed, so the imports and first calls of the process are not charged to whichever backend runs
-first; then ``--rounds`` rounds run every backend in turn, and the median round is reported with the
-range (single runs on this shared machine spread by up to 1.5x).
+motion and the still-part test, and without ``rim_share``, the hand's rim test) with every library held
+to one thread, and prints seconds per frame of the mask stage (the stage's own timer) and the ratios.
+Each backend first segments a 2-frame clip untimed, so the imports and first calls of the process are
+not charged to whichever backend runs first; then ``--rounds`` rounds run every backend in turn, and the
+median round is reported with the range (single runs on this shared machine spread by up to 1.5x).
 """
 
 from __future__ import annotations
@@ -41,7 +41,12 @@ def main() -> None:
     for path, frames in ((warmup, 2), (corpus, args.frames)):
         if not (path / "manifest.csv").exists():
             write_corpus(str(path), SynthSpec(videos=1, seed=7, frames=frames, width=1280, height=720))
-    variants = {"rgbd": ("rgbd", {}), "rgbd_no_still": ("rgbd", {"still_parts": False}), "classical": ("classical", {})}
+    variants = {
+        "rgbd": ("rgbd", {}),
+        "rgbd_no_still": ("rgbd", {"still_parts": False}),
+        "rgbd_no_rim": ("rgbd", {"rim_share": 0.0}),
+        "classical": ("classical", {}),
+    }
     rounds: dict[str, list[float]] = {name: [] for name in variants}
     for name, (backend, params) in variants.items():
         run_masks(warmup, backend, HERE / "results" / "mask_speed" / "warmup" / name, long_side=1280, params=params)
@@ -57,6 +62,7 @@ def main() -> None:
         )
     print(f"rgbd / classical: {seconds['rgbd'] / seconds['classical']:.2f}")
     print(f"still_parts' share of rgbd: {1 - seconds['rgbd_no_still'] / seconds['rgbd']:.2f}")
+    print(f"rim_share's share of rgbd: {1 - seconds['rgbd_no_rim'] / seconds['rgbd']:.2f}")
 
 
 if __name__ == "__main__":

@@ -4,10 +4,12 @@ Per frame, on the capture's depth (the manifest's ``depth_uri``):
 1. the support plane (the table) is found by RANSAC on a sample of the frame's points and removed;
    one plane per frame, so a moving camera needs nothing else;
 2. the hand is removed in 3D: a pixel is hand where its point lies within ``bone_radius_m`` of one of
-   the hand's bone axes (the hands stage's camera-frame joints, shifted to the depth when they sit
-   off it by more than a few centimetres). A finger *behind* the object removes nothing of it, unlike
-   a 2D drawing of the skeleton;
-3. what is left falls apart at depth discontinuities into 3D-connected regions; the held object is
+   the hand's bone axes (with ``skin_colour``: within ``shell_m`` and of the skin's colour; the hands
+   stage's camera-frame joints, shifted to the depth when they sit off it by more than a few
+   centimetres). A finger *behind* the object removes nothing of it, unlike a 2D drawing of the skeleton;
+3. what is left falls apart at depth discontinuities into 3D-connected regions, less the hand's rim
+   (pixels blending the skin with what lies behind, which escape the skin test: regions lying almost
+   wholly within a few pixels of the removed hand and at its depth, ``rim_share``); the held object is
    the union of the regions that touch a finger (points within ``contact_m`` of a finger's axis),
    nearer than ``max_object_m`` to the grasp;
 4. frames where no region touches the hand (before the grasp, after the release, a hand not found)
@@ -83,6 +85,12 @@ ODOMETRY_WIDTH_PX = 640
 """``still_parts`` tracks the camera on frames about this wide (every second pixel of 1280-px frames)."""
 MIN_VERDICTS = 30
 """A region is judged still or moving on at least this many compared points."""
+COLOUR_BINS = 8 * 32 * 32
+"""The skin and object colour histograms' bins (``colour_bins``)."""
+RIM_PX = 2
+"""``rim_share`` looks this many pixels (of 640-px frames) round the removed hand for its rim."""
+RIM_DEPTH_M = 0.01
+"""A pixel of the hand's rim lies within this depth of the removed hand pixels next to it."""
 
 
 class Params(BackendParams):
@@ -106,6 +114,13 @@ class Params(BackendParams):
     )
     skin_core_m: float = Field(0.006, gt=0, description="the skin colour is learnt from pixels this close to the axes")
     shell_m: float = Field(0.03, gt=0, description="how far from the hand's axes a skin-coloured pixel is still hand")
+    rim_share: float = Field(
+        0.9,
+        ge=0,
+        le=1,
+        description="a region lying this share or more within a few pixels of the removed hand, at the hand's "
+        "depth, is the hand's rim (pixels of blended colour) and is dropped (0: none dropped)",
+    )
     carry_px: float = Field(
         8.0, gt=0, description="image motion allowed between frames for a carried mask (640-px frames)"
     )
@@ -344,18 +359,19 @@ def hand_zone(
 
 
 def colour_bins(rgb: np.ndarray) -> np.ndarray:
-    """(...,) int: each pixel's bin of a coarse CIELAB histogram (8 lightness x 16 x 16 chroma bins)."""
+    """(...,) int: each pixel's bin of a coarse CIELAB histogram (8 lightness x 32 x 32 chroma bins, each 8 units
+    of the 0-255 chroma scale wide; at 16 units the shaded side of a khaki hand and of a green box shared bins)."""
     import cv2
 
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB) if rgb.ndim == 3 else rgb
-    return (lab[..., 0] >> 5).astype(np.int32) * 256 + (lab[..., 1] >> 4).astype(np.int32) * 16 + (lab[..., 2] >> 4)
+    return (lab[..., 0] >> 5).astype(np.int32) * 1024 + (lab[..., 1] >> 3).astype(np.int32) * 32 + (lab[..., 2] >> 3)
 
 
 @dataclass(frozen=True)
 class ColourHistogram:
     """A smoothed, normalised colour histogram (``colour_bins``): how likely each colour is under a model."""
 
-    density: np.ndarray  # (2048,)
+    density: np.ndarray  # (COLOUR_BINS,)
 
     @classmethod
     def fit(cls, bins: np.ndarray, min_samples: int = 50) -> ColourHistogram | None:
@@ -363,7 +379,7 @@ class ColourHistogram:
 
         if len(bins) < min_samples:
             return None
-        counts = np.bincount(bins, minlength=2048).astype(np.float64).reshape(8, 16, 16)
+        counts = np.bincount(bins, minlength=COLOUR_BINS).astype(np.float64).reshape(8, 32, 32)
         smooth = gaussian_filter(counts, sigma=(0.7, 1.0, 1.0), mode="nearest") + 1e-3
         return cls((smooth / smooth.sum()).ravel())
 
@@ -385,7 +401,7 @@ class HandColours:
     def is_skin(self, bins: np.ndarray) -> np.ndarray:
         skin = self.skin.density[bins]
         if self.object is None:
-            return skin > 1.0 / 2048
+            return skin > 1.0 / len(self.skin.density)
         return skin > self.object.density[bins]
 
 
@@ -404,6 +420,37 @@ def absorb_breaks(labels: np.ndarray, depth: np.ndarray, on_break: np.ndarray, j
         source = labels[sy, sx]
         take = (labels[ty, tx] == 0) & (source > 0) & (np.abs(depth[sy, sx] - depth[ty, tx]) <= limit[inside])
         labels[ty[take], tx[take]] = source[take]
+
+
+def drop_hand_rim(
+    labels: np.ndarray,
+    count: int,
+    depth: np.ndarray,
+    box: tuple[slice, slice],
+    hand: np.ndarray,
+    share: float,
+    radius: int,
+) -> None:
+    """Unlabel the regions near the hand (in place) of which ``share`` or more of the pixels lie within
+    ``radius`` pixels of a removed hand pixel (``hand``, over ``box``) at about their own depth: the hand's
+    rim, whose pixels blend the skin with what lies behind and escape the skin test, split off the
+    background by the depth edge. An object's face behind the fingers lies deeper than they do; one
+    touching the hand meets it along a line, not over its whole area."""
+    import cv2
+
+    window = depth[box]
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+    nearest_low = cv2.erode(np.where(hand, window, np.float32(np.inf)).astype(np.float32), kernel)
+    nearest_high = cv2.dilate(np.where(hand, window, np.float32(-np.inf)).astype(np.float32), kernel)
+    rim = (window >= nearest_low - RIM_DEPTH_M) & (window <= nearest_high + RIM_DEPTH_M)
+    local = labels[box]
+    on_rim = np.bincount(local[rim], minlength=count)
+    total = np.bincount(local.ravel(), minlength=count)
+    rest = (on_rim >= share * np.maximum(total, 1)) & (on_rim > 0)
+    rest[0] = False
+    if rest.any():
+        rest &= total == np.bincount(labels.ravel(), minlength=count)  # one reaching out of the box is more than a rim
+        local[rest[local]] = 0
 
 
 def interior(labels: np.ndarray) -> np.ndarray:
@@ -478,6 +525,7 @@ class Backend:
         near_finger = np.zeros(depth.shape, bool)
         near_hand = np.zeros(depth.shape, bool)
         grasp = None
+        removed_hand: tuple[tuple[slice, slice], np.ndarray] | None = None  # the hand's box and its pixels there
         if joints is not None:
             zone = hand_zone(points, free, *joints, max(p.shell_m, p.contact_m), intrinsics[0])
             grasp = zone.grasp
@@ -493,6 +541,7 @@ class Backend:
             shell = np.zeros(zone.inside.shape, bool)
             shell[zone.inside] = (nearest < p.shell_m) & ~is_hand
             free[zone.box] &= ~hand
+            removed_hand = (zone.box, hand)
             near_finger[zone.box] = touching
             near_hand[zone.box] = shell
         elif colours is not None:  # no hand to measure from: its skin-coloured pixels are not the object
@@ -500,6 +549,9 @@ class Backend:
         on_break = free & depth_breaks(depth, p.edge_jump_m)
         count, labels = cv2.connectedComponents((free & ~on_break).astype(np.uint8), connectivity=4)
         absorb_breaks(labels, depth, on_break, p.edge_jump_m)
+        if removed_hand is not None and p.rim_share > 0:
+            radius = max(1, round(RIM_PX * depth.shape[1] / 640))
+            drop_hand_rim(labels, count, depth, *removed_hand, p.rim_share, radius)
         sizes = np.bincount(labels.ravel(), minlength=count)
         held = np.zeros(count, bool)
         touching = np.zeros(count, bool)
