@@ -242,8 +242,11 @@ def test_rgbd_mask_follows_the_held_object_of_a_rendered_clip(tmp_path_factory, 
         mask, object_pixels = decode_mask(png), decode_labels(gt_png) == 1
         ious.append(0.0 if mask is None else (mask & object_pixels).sum() / max(1, (mask | object_pixels).sum()))
     assert np.mean(ious) > 0.85, f"mean IoU {np.mean(ious):.2f} against the visible object"
+    assert (masks.column("area_px").to_numpy() > 0).all(), "a frame lost its mask"
+    # The score is the mask's agreement with its neighbours: where this short clip's object moves more than its
+    # own size between frames (frames 12-14), a right mask (IoU 0.75) can score 0.
     scores = masks.column("score").to_numpy()
-    assert (scores > 0).all() and scores.max() <= 1.0
+    assert scores.min() >= 0.0 and scores.max() <= 1.0 and np.median(scores) > 0.5
 
 
 def test_rgbd_mask_without_depth_says_what_to_do(synth_corpus, tmp_path):

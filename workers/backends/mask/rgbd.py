@@ -85,7 +85,7 @@ ODOMETRY_WIDTH_PX = 640
 """``still_parts`` tracks the camera on frames about this wide (every second pixel of 1280-px frames)."""
 MIN_VERDICTS = 30
 """A region is judged still or moving on at least this many compared points."""
-COLOUR_BINS = 8 * 32 * 32
+COLOUR_BINS = 8 * 16 * 16
 """The skin and object colour histograms' bins (``colour_bins``)."""
 RIM_PX = 2
 """``rim_share`` looks this many pixels (of 640-px frames) round the removed hand for its rim."""
@@ -359,12 +359,11 @@ def hand_zone(
 
 
 def colour_bins(rgb: np.ndarray) -> np.ndarray:
-    """(...,) int: each pixel's bin of a coarse CIELAB histogram (8 lightness x 32 x 32 chroma bins, each 8 units
-    of the 0-255 chroma scale wide; at 16 units the shaded side of a khaki hand and of a green box shared bins)."""
+    """(...,) int: each pixel's bin of a coarse CIELAB histogram (8 lightness x 16 x 16 chroma bins)."""
     import cv2
 
     lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB) if rgb.ndim == 3 else rgb
-    return (lab[..., 0] >> 5).astype(np.int32) * 1024 + (lab[..., 1] >> 3).astype(np.int32) * 32 + (lab[..., 2] >> 3)
+    return (lab[..., 0] >> 5).astype(np.int32) * 256 + (lab[..., 1] >> 4).astype(np.int32) * 16 + (lab[..., 2] >> 4)
 
 
 @dataclass(frozen=True)
@@ -379,7 +378,7 @@ class ColourHistogram:
 
         if len(bins) < min_samples:
             return None
-        counts = np.bincount(bins, minlength=COLOUR_BINS).astype(np.float64).reshape(8, 32, 32)
+        counts = np.bincount(bins, minlength=COLOUR_BINS).astype(np.float64).reshape(8, 16, 16)
         smooth = gaussian_filter(counts, sigma=(0.7, 1.0, 1.0), mode="nearest") + 1e-3
         return cls((smooth / smooth.sum()).ravel())
 
