@@ -180,10 +180,15 @@ def start_a_driver_that_finishes_two_videos_of_three(small_corpus, tmp_path, **p
     compose = os.path.join(os.path.dirname(sys.executable), "compose")
     driver = subprocess.Popen([compose, "run", str(config), "--no-progress"], env=env, start_new_session=True, **popen)
     store = tmp_path / "store" / "tally"
-    deadline = time.time() + 120
-    while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2:
+    deadline = time.time() + 240  # a Ray instance of its own, started beside the session's on a loaded 2-core machine
+    while time.time() < deadline and len(list(store.rglob("_COMPLETE.json"))) < 2 and driver.poll() is None:
         time.sleep(0.5)
-    assert len(list(store.rglob("_COMPLETE.json"))) == 2
+    finished = len(list(store.rglob("_COMPLETE.json")))
+    if finished != 2:
+        if driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+        out, err = driver.communicate(timeout=60)
+        raise AssertionError(f"the driver finished {finished} of 2 videos (exit {driver.returncode}):\n{out}\n{err}")
     return config, driver
 
 
