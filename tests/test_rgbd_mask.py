@@ -16,7 +16,7 @@ from workers.backends.mask.rgbd import (
     absorb_breaks,
     bone_distances,
     colour_bins,
-    drop_hand_rim,
+    hand_rim,
     mask_scores,
     without_creep,
 )
@@ -98,7 +98,7 @@ def test_fingers_in_front_are_cut_out_and_fingers_behind_remove_nothing():
     assert behind is not None and (behind & whole).sum() > 0.95 * whole.sum(), "a finger behind carved the object"
 
 
-def test_the_hands_rim_is_dropped_and_an_object_between_or_beside_the_fingers_is_not():
+def test_the_hands_rim_is_found_and_an_object_between_or_beside_the_fingers_is_not():
     """Two fingers (removed hand pixels) at 0.50 m; a 1-pixel rim along the top one at its depth (blended
     colour that escaped the skin test); a 4-pixel sliver of the object between the fingers, 3 cm deeper; the
     object's face beside the lower finger, at the finger's depth over a long edge but 40 pixels wide."""
@@ -114,9 +114,8 @@ def test_the_hands_rim_is_dropped_and_an_object_between_or_beside_the_fingers_is
     depth[22:60, 10:70] = 0.5
     depth[9, 10:70] = 0.505
     box = (slice(0, 60), slice(0, 80))
-    drop_hand_rim(labels, 4, depth, box, hand, share=0.9, radius=2)
-    assert not (labels == 1).any(), "the rim stayed a region"
-    assert (labels == 2).sum() == 4 * 60 and (labels == 3).sum() == 38 * 60
+    rim = hand_rim(labels, np.bincount(labels.ravel(), minlength=4), depth, box, hand, share=0.9, radius=2)
+    assert rim.tolist() == [False, True, False, False], "only the rim is the hand's"
 
 
 def test_a_short_hand_gap_is_bridged_and_a_long_one_is_not():

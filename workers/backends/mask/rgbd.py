@@ -421,35 +421,33 @@ def absorb_breaks(labels: np.ndarray, depth: np.ndarray, on_break: np.ndarray, j
         labels[ty[take], tx[take]] = source[take]
 
 
-def drop_hand_rim(
+def hand_rim(
     labels: np.ndarray,
-    count: int,
+    sizes: np.ndarray,
     depth: np.ndarray,
     box: tuple[slice, slice],
     hand: np.ndarray,
     share: float,
     radius: int,
-) -> None:
-    """Unlabel the regions near the hand (in place) of which ``share`` or more of the pixels lie within
-    ``radius`` pixels of a removed hand pixel (``hand``, over ``box``) at about their own depth: the hand's
-    rim, whose pixels blend the skin with what lies behind and escape the skin test, split off the
-    background by the depth edge. An object's face behind the fingers lies deeper than they do; one
-    touching the hand meets it along a line, not over its whole area."""
+) -> np.ndarray:
+    """(L + 1,) bool: the regions (``sizes``: their pixel counts in the frame) lying inside ``box`` of which
+    ``share`` or more of the pixels lie within ``radius`` pixels of a removed hand pixel (``hand``, over
+    ``box``) at about their own depth: the hand's rim, whose pixels blend the skin with what lies behind and
+    escape the skin test, split off the background by the depth edge. An object's face behind the fingers
+    lies deeper than they do; one touching the hand meets it along a line, not over its whole area."""
     import cv2
 
     window = depth[box]
     kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
     nearest_low = cv2.erode(np.where(hand, window, np.float32(np.inf)).astype(np.float32), kernel)
     nearest_high = cv2.dilate(np.where(hand, window, np.float32(-np.inf)).astype(np.float32), kernel)
-    rim = (window >= nearest_low - RIM_DEPTH_M) & (window <= nearest_high + RIM_DEPTH_M)
+    near = (window >= nearest_low - RIM_DEPTH_M) & (window <= nearest_high + RIM_DEPTH_M)
     local = labels[box]
-    on_rim = np.bincount(local[rim], minlength=count)
-    total = np.bincount(local.ravel(), minlength=count)
-    rest = (on_rim >= share * np.maximum(total, 1)) & (on_rim > 0)
-    rest[0] = False
-    if rest.any():
-        rest &= total == np.bincount(labels.ravel(), minlength=count)  # one reaching out of the box is more than a rim
-        local[rest[local]] = 0
+    on_rim = np.bincount(local[near], minlength=len(sizes))
+    inside = np.bincount(local.ravel(), minlength=len(sizes))
+    rim = (on_rim >= share * np.maximum(inside, 1)) & (inside == sizes)  # one reaching out of the box is more
+    rim[0] = False
+    return rim
 
 
 def interior(labels: np.ndarray) -> np.ndarray:
@@ -548,10 +546,15 @@ class Backend:
         on_break = free & depth_breaks(depth, p.edge_jump_m)
         count, labels = cv2.connectedComponents((free & ~on_break).astype(np.uint8), connectivity=4)
         absorb_breaks(labels, depth, on_break, p.edge_jump_m)
-        if removed_hand is not None and p.rim_share > 0:
-            radius = max(1, round(RIM_PX * depth.shape[1] / 640))
-            drop_hand_rim(labels, count, depth, *removed_hand, p.rim_share, radius)
         sizes = np.bincount(labels.ravel(), minlength=count)
+        if removed_hand is not None and p.rim_share > 0:
+            hand_box, hand_pixels = removed_hand
+            radius = max(1, round(RIM_PX * depth.shape[1] / 640))
+            rim = hand_rim(labels, sizes, depth, hand_box, hand_pixels, p.rim_share, radius)
+            if rim.any():  # the rim's regions lie inside the hand's box
+                local = labels[hand_box]
+                local[rim[local]] = 0
+                sizes[rim] = 0
         held = np.zeros(count, bool)
         touching = np.zeros(count, bool)
         if grasp is not None and near_finger.any():
