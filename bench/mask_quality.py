@@ -14,7 +14,7 @@ Writes ``--out`` (JSON) and prints a table.
 The corpora of docs/backends.md, 640x480 (``compose synth --out data/masks/NAME --size 640x480 --seed S
 --videos N``, with ``--variety diverse`` for the diverse ones). Selection, where every choice is made:
 ``selection`` (seed 7, 8 classic clips), ``selection_diverse`` (seed 7, 12), ``selection_diverse_8``
-(seed 8, 12), ``selection_diverse_10`` (seed 10, 12), ``selection_diverse_12`` (seed 12, 12). Test,
+(seed 8, 12), ``selection_diverse_10``, ``_12``, ``_14`` and ``_16`` (seeds 10 to 16, 12 each). Test,
 looked at only to report: ``test_9`` and ``test_11`` (8 classic clips each), ``diverse_9``,
 ``diverse_11`` and ``diverse_13`` (12 each).
 """

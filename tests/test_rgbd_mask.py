@@ -118,6 +118,29 @@ def test_the_hands_rim_is_found_and_an_object_between_or_beside_the_fingers_is_n
     assert rim.tolist() == [False, True, False, False], "only the rim is the hand's"
 
 
+def test_the_track_starts_on_the_moving_held_object_not_on_a_still_thing_the_hand_brushed():
+    """On its way the hand brushes a still box (held in frames 0-5, judged still), then holds a small ball that
+    moves (frames 6-11). The box's masks agree perfectly from frame to frame, the moving ball's less, but a thing
+    that stayed put is not where the track starts: every frame's mask is the ball."""
+    count, shape = 12, (40, 70)
+    per_frame = []
+    for k in range(count):
+        labels = np.zeros(shape, np.int32)
+        labels[5:25, 5:25] = 1
+        labels[10:16, 35 + k // 2 : 41 + k // 2] = 2
+        held = np.array([False, k < 6, k >= 6])
+        sizes = np.bincount(labels.ravel(), minlength=3)
+        per_frame.append(
+            FrameRegions(
+                labels, held, held.copy(), sizes, np.array([False, True, False]), np.array([False, False, True])
+            )
+        )
+    masks, _ = Backend(Params()).track(per_frame)
+    for k, mask in enumerate(masks):
+        assert mask is not None and mask.any(), f"frame {k} lost the ball"
+        assert not (mask & (per_frame[k].labels != 2)).any(), f"frame {k}'s mask left the ball"
+
+
 def test_a_short_hand_gap_is_bridged_and_a_long_one_is_not():
     frames = 8
     detected = np.array([1, 0, 1, 0, 0, 0, 1, 1], bool)

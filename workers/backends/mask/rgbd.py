@@ -38,7 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -165,6 +165,11 @@ class Params(BackendParams):
     still_m: float = Field(
         0.008, gt=0, description="a point whose depth agrees this well (plus 1 % of depth) in the other view stayed put"
     )
+
+    def identity(self) -> dict[str, Any]:
+        """Output changes that no parameter shows, for the cache key: 2 since the track's start leaves out the
+        regions that stayed put."""
+        return {"version": 2}
 
 
 def without_creep(masks: list[BoxedMask | None], in_contact: np.ndarray, growth: float) -> list[BoxedMask | None]:
@@ -450,6 +455,14 @@ def hand_rim(
     return rim
 
 
+def moving_part(regions: FrameRegions, mask: np.ndarray | None) -> np.ndarray | None:
+    """``mask`` without its regions that stayed put (``FrameRegions.still``), or None when nothing is left."""
+    if mask is None or regions.still is None:
+        return mask
+    moving = mask & ~regions.still[regions.labels]
+    return moving if moving.any() else None
+
+
 def interior(labels: np.ndarray) -> np.ndarray:
     """(H, W) bool: labelled pixels whose four neighbours have their label (off a region's edge, where a
     pixel of registration error lands on the next surface); on the frame's border, every labelled pixel."""
@@ -671,9 +684,10 @@ class Backend:
         """The object's mask per frame, and whether it touched the hand there.
 
         Starts at the frame whose held regions agree most with those of the ``start_window`` frames each
-        way (an object the hand only brushes past agrees briefly) and walks both ways: each frame keeps what
-        the previous mask carries (lost when under ``min_keep`` of it), joined with the held regions where
-        they share a region; the hand re-seeds the track only where nothing is carried.
+        way (an object the hand only brushes past agrees briefly), the regions that stayed put left out (a
+        still thing brushed on the way agrees perfectly, and the held object moves), and walks both ways:
+        each frame keeps what the previous mask carries (lost when under ``min_keep`` of it), joined with the
+        held regions where they share a region; the hand re-seeds the track only where nothing is carried.
         A mask lost for longer than ``carry_gap`` frames is not carried over the gap."""
         p = self.params
         count = len(per_frame)
@@ -682,14 +696,17 @@ class Backend:
         in_contact = np.zeros(count, bool)
         if not any(h is not None for h in held):
             return masks, in_contact
-        boxed = [None if h is None else BoxedMask(h) for h in held]
+        moved = [moving_part(regions, h) for regions, h in zip(per_frame, held)]  # a still thing is not the start
+        if not any(m is not None for m in moved):
+            moved = held
+        boxed = [None if h is None else BoxedMask(h) for h in moved]
 
         def agreement(k: int, j: int) -> float:
             a, b = boxed[k], boxed[j] if 0 <= j < count else None
             return 0.0 if a is None or b is None else a.iou(b)
 
         start = max(
-            (k for k in range(count) if held[k] is not None),
+            (k for k in range(count) if moved[k] is not None),
             key=lambda k: sum(agreement(k, j) for j in range(k - p.start_window, k + p.start_window + 1) if j != k),
         )
         masks[start], in_contact[start] = self.without_still_parts(per_frame[start], held[start]), True
