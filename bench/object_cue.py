@@ -65,12 +65,6 @@ def clip_rows(config_path: str, variants: dict[str, dict]) -> list[dict]:
     return rows
 
 
-def bootstrap(values: np.ndarray, draws: int = 4000, seed: int = 0) -> tuple[float, float]:
-    rng = np.random.default_rng(seed)
-    means = values[rng.integers(0, len(values), (draws, len(values)))].mean(axis=1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("config", nargs="+", help="run configs that finished pointmap on corpora with ground truth")
@@ -79,6 +73,8 @@ def main() -> None:
     )
     parser.add_argument("--out", help="write the per-clip rows as JSON here")
     args = parser.parse_args()
+    from workers.evaluation.report import paired_interval
+
     variants = {name: json.loads(fields) for name, fields in (args.variant or [("shipped", "{}")])}
     rows = [row for config in args.config for row in clip_rows(config, variants)]
     if not rows:
@@ -93,7 +89,7 @@ def main() -> None:
         line = f"{name:12s} gain {gain.mean():.2f}  pair error {error.mean():.2f} deg  object-only ARE {are.mean():.2f}"
         if name != first:
             difference = are - np.array([r[first]["are_deg"] for r in rows])
-            low, high = bootstrap(difference)
+            low, high = paired_interval(difference)
             line += f"  ({difference.mean():+.2f} [{low:+.2f}, {high:+.2f}], better on {(difference < 0).sum()})"
         print(line)
 
