@@ -30,6 +30,7 @@ def clip_rows(config_path: str, variants: dict[str, dict]) -> list[dict]:
     from stages.pointmap import POINTS, read_points
     from workers.compose.object_cue import ObjectCueParams, object_rotations
     from workers.datasets.gt_corpus import GroundTruth
+    from workers.evaluation.metrics import are_deg
     from workers.geometry.rotations import quat_to_matrix
     from workers.prompts import object_phrase
 
@@ -54,11 +55,10 @@ def clip_rows(config_path: str, variants: dict[str, dict]) -> list[dict]:
             chained = [r_gt[0]]
             for step, ok in zip(cues.rotations, cues.ok):
                 chained.append((step if ok else np.eye(3)) @ chained[-1])
-            error = Rotation.from_matrix(np.swapaxes(r_gt, -1, -2) @ np.stack(chained)).magnitude()
             row[name] = {
                 "gain": float(along / max(turn[used].sum(), 1e-12)),
                 "pair_error_deg": float(np.degrees(np.median(np.linalg.norm(icp[used] - true[used], axis=1)))),
-                "are_deg": float(np.degrees(error[truth.valid].mean())),
+                "are_deg": are_deg(r_gt[truth.valid], np.stack(chained)[truth.valid]),
             }
         rows.append(row)
         print(video.video_id, row["family"], {k: round(row[k]["are_deg"], 2) for k in variants}, flush=True)
