@@ -219,6 +219,11 @@ class FrameRegions:
     def held_mask(self) -> np.ndarray | None:
         return np.take(self.held, self.labels) if self.held.any() else None  # take: a fast gather
 
+    def moving_held_mask(self) -> np.ndarray | None:
+        """The held regions less those that stayed put (all of them without the still test), or None."""
+        held = self.held if self.still is None else self.held & ~self.still
+        return np.take(held, self.labels) if held.any() else None
+
 
 def points_of(depth: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
     """(3, H, W) camera-frame points of every pixel (depth 0 gives the origin), as x, y and z planes: the
@@ -455,14 +460,6 @@ def hand_rim(
     return rim
 
 
-def moving_part(regions: FrameRegions, mask: np.ndarray | None) -> np.ndarray | None:
-    """``mask`` without its regions that stayed put (``FrameRegions.still``), or None when nothing is left."""
-    if mask is None or regions.still is None:
-        return mask
-    moving = mask & ~regions.still[regions.labels]
-    return moving if moving.any() else None
-
-
 def interior(labels: np.ndarray) -> np.ndarray:
     """(H, W) bool: labelled pixels whose four neighbours have their label (off a region's edge, where a
     pixel of registration error lands on the next surface); on the frame's border, every labelled pixel."""
@@ -696,7 +693,7 @@ class Backend:
         in_contact = np.zeros(count, bool)
         if not any(h is not None for h in held):
             return masks, in_contact
-        moved = [moving_part(regions, h) for regions, h in zip(per_frame, held)]  # a still thing is not the start
+        moved = [regions.moving_held_mask() for regions in per_frame]  # a still thing brushed is not the start
         if not any(m is not None for m in moved):
             moved = held
         boxed = [None if h is None else BoxedMask(h) for h in moved]
