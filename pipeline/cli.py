@@ -69,6 +69,7 @@ def run(
     from pipeline.corpus import CorpusError, parse_shard
     from pipeline.graph import GraphError
     from pipeline.launch import DriverLost, InvalidRun, make_executor, run_supervised, uses_ray
+    from pipeline.ray_executor import RayStartError
     from pipeline.status import collect_status
 
     setup_logging(verbose, log_file)
@@ -96,6 +97,12 @@ def run(
         die(str(exc))
     except StoreError as exc:
         die(f"{exc}; work that finished before stays finished", code=1)
+    except RayStartError as exc:
+        die(
+            f"{exc}. Nothing ran and the store is as it was; run `compose run {config}` again once the machine "
+            "is less busy (`ray status` shows a cluster's state, `ray stop` ends Ray processes left behind).",
+            code=1,
+        )
     except DriverLost as lost:
         typer.echo(
             f"error: the Ray driver ended abruptly (exit code {lost.exit_code}): Ray ends its driver when the "

@@ -31,6 +31,10 @@ from pipeline.stage import Stage, StageSpec
 log = logging.getLogger("compose")
 
 
+class RayStartError(RuntimeError):
+    """Ray could not be started (a local instance) or reached (a cluster's address): nothing of the run ran."""
+
+
 def uses_actor(spec: StageSpec, options: StageOptions) -> bool:
     gpus = options.num_gpus if options.num_gpus is not None else spec.resources.num_gpus
     return spec.cls.setup is not Stage.setup or gpus > 0
@@ -146,15 +150,19 @@ class RayExecutor(Executor):
 
         if ray.is_initialized():
             return
-        if self.address:
-            ray.init(address=self.address, logging_level=logging.WARNING)
-        else:
-            ray.init(
-                address="local",
-                num_cpus=self.plan.config.run.executor.num_cpus,
-                include_dashboard=False,
-                logging_level=logging.WARNING,
-            )
+        try:
+            if self.address:
+                ray.init(address=self.address, logging_level=logging.WARNING)
+            else:
+                ray.init(
+                    address="local",
+                    num_cpus=self.plan.config.run.executor.num_cpus,
+                    include_dashboard=False,
+                    logging_level=logging.WARNING,
+                )
+        except Exception as exc:  # Ray raises a bare Exception when its node does not come up in time
+            where = f"reach the Ray cluster at {self.address}" if self.address else "start a local Ray instance"
+            raise RayStartError(f"could not {where}: {type(exc).__name__}: {exc}") from exc
 
     def operators(self, cluster_cpus: float, videos: int | None = None) -> list[Operator]:
         """The Ray Data operators: consecutive stages with default scheduling and the same needs

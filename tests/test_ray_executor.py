@@ -192,6 +192,26 @@ def start_a_driver_that_finishes_two_videos_of_three(small_corpus, tmp_path, **p
     return config, driver
 
 
+def wait_for_the_session_to_end(driver: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Until no process of the driver's session (its Ray instance: workers, raylet, GCS) runs any more: a user who
+    reads the error and types the command again gives it those seconds too."""
+    import psutil
+
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        running = []
+        for process in psutil.process_iter():
+            try:
+                if os.getsid(process.pid) == driver.pid and process.status() != psutil.STATUS_ZOMBIE:
+                    running.append(process.pid)
+            except (OSError, psutil.Error):  # gone meanwhile
+                pass
+        if not running:
+            return
+        time.sleep(0.5)
+    raise AssertionError(f"processes {running} of the ended driver's session still run after {timeout:.0f} s")
+
+
 def assert_the_rerun_computes_only_the_unfinished_video(config: Path, calls_dir: Path) -> None:
     (calls_dir / "calls.log").unlink()
     resumed = run_cli("run", str(config), "--no-progress", check=True)
@@ -207,6 +227,7 @@ def test_killed_driver_resumes_without_recomputing(small_corpus, calls_dir, tmp_
     )
     os.killpg(driver.pid, signal.SIGKILL)
     driver.wait()
+    wait_for_the_session_to_end(driver)
     assert_the_rerun_computes_only_the_unfinished_video(config, calls_dir)
 
 
@@ -229,4 +250,23 @@ def test_a_driver_that_ray_ends_says_so_and_what_finished_and_the_rerun_resumes(
     assert f"run `compose run {config}` again to resume" in err
     tally = next(line for line in out.splitlines() if line.startswith("tally "))
     assert tally.split()[1:] == ["2", "0", "1"], out  # done, failed, pending
+    wait_for_the_session_to_end(driver)
     assert_the_rerun_computes_only_the_unfinished_video(config, calls_dir)
+
+
+def test_a_local_ray_instance_that_cannot_start_is_tried_again_then_reported_and_the_store_is_untouched(
+    small_corpus, calls_dir, tmp_path
+):
+    """Ray's temporary directory a file: every start of a local instance fails at once, in a fresh driver each time."""
+    config = write_config(
+        tmp_path / "run.yaml", small_corpus, TALLY_STAGES, plugins=["helpers.plugin_stages"], executor={"kind": "ray"}
+    )
+    (tmp_path / "not_a_dir").write_text("")
+    result = run_cli("run", str(config), "--no-progress", env={"RAY_TMPDIR": str(tmp_path / "not_a_dir")})
+    assert result.returncode == 1, result.stderr
+    assert "starting it again (try 2 of 3)" in result.stderr and "(try 3 of 3)" in result.stderr
+    assert "error: could not start a local Ray instance: NotADirectoryError" in result.stderr
+    assert "(3 tries). Nothing ran and the store is as it was" in result.stderr
+    assert f"run `compose run {config}` again" in result.stderr
+    assert not (calls_dir / "calls.log").exists()
+    assert not list((tmp_path / "store").rglob("_COMPLETE.json"))
