@@ -41,7 +41,15 @@ def ray_session():
     import ray
 
     os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(TESTS_DIR), os.environ.get("PYTHONPATH")]))
-    ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING")
+    for attempt in range(3):  # as `compose run` does: Ray's fixed 30 s node wait can pass on a busy 2-core machine
+        try:
+            ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level="WARNING")
+            break
+        except Exception:
+            ray.shutdown()
+            if attempt == 2:
+                raise
+            time.sleep(2.0 * (attempt + 1))
     yield ray
     ray.shutdown()
 
