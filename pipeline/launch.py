@@ -36,7 +36,7 @@ def make_executor(config: LoadedConfig, address: str | None = None, **options: A
     if uses_ray(config, address):
         from pipeline.ray_executor import RayExecutor
 
-        return RayExecutor(config, address=None if address == "local" else address, **options)
+        return RayExecutor(config, address=address, **options)
     return InProcessExecutor(config, **options)
 
 
@@ -92,7 +92,7 @@ def run_supervised(
     tries (each in a fresh child, whose end takes the half-started instance with it)."""
     from pipeline.ray_executor import RayStartError
 
-    local = address in (None, "local") and not config.run.executor.address
+    local = address == "local" or (address is None and not config.run.executor.address)
     tries = LOCAL_RAY_STARTS if local else 1
     for attempt in range(1, tries + 1):
         kind, value = _drive_once(config, address, logs, options)

@@ -138,7 +138,8 @@ class RayExecutor(Executor):
 
     def __init__(self, config: LoadedConfig, address: str | None = None, **kwargs: Any):
         super().__init__(config, **kwargs)
-        self.address = address if address is not None else config.run.executor.address
+        chosen = address if address is not None else config.run.executor.address
+        self.address = None if chosen == "local" else chosen  # "local": a new local instance, whatever the config says
         self.options = config.run.executor.stages
         self._progress_actor: Any = None
         unknown = sorted(set(self.options) - {s.name for s in self.plan.graph.order})

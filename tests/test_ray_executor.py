@@ -278,3 +278,20 @@ def test_a_local_ray_instance_that_cannot_start_is_tried_again_then_reported_and
     assert f"run `compose run {config}` again" in result.stderr
     assert not (calls_dir / "calls.log").exists()
     assert not list((tmp_path / "store").rglob("_COMPLETE.json"))
+
+
+def test_address_local_starts_a_local_instance_even_where_the_config_names_a_cluster(small_corpus, calls_dir, tmp_path):
+    """``--address local`` is the user's word over the config's ``executor.address`` (here a cluster that is not
+    there: joining it would fail)."""
+    config = write_config(
+        tmp_path / "run.yaml",
+        small_corpus,
+        TALLY_STAGES,
+        plugins=["helpers.plugin_stages"],
+        executor={"kind": "ray", "num_cpus": 2, "address": "ray://127.0.0.1:1"},
+    )
+    assert RayExecutor(load_config(str(config)), address="local").address is None
+    assert RayExecutor(load_config(str(config))).address == "ray://127.0.0.1:1"
+    result = run_cli("run", str(config), "--address", "local", "--no-progress", check=True)
+    assert "3 videos" in result.stdout
+    assert sorted(v for s, v in read_calls(calls_dir) if s == "tally") == ["clip0", "clip1", "clip2"]
