@@ -98,11 +98,7 @@ def run(
     except StoreError as exc:
         die(f"{exc}; work that finished before stays finished", code=1)
     except RayStartError as exc:
-        die(
-            f"{exc}. Nothing ran and the store is as it was; run `compose run {config}` again once the machine "
-            "is less busy (`ray status` shows a cluster's state, `ray stop` ends Ray processes left behind).",
-            code=1,
-        )
+        die(f"{exc}. Nothing ran and the store is as it was; {exc.advice}, then run `compose run {config}` again.", 1)
     except DriverLost as lost:
         typer.echo(
             f"error: the Ray driver ended abruptly (exit code {lost.exit_code}): Ray ends its driver when the "

@@ -90,10 +90,10 @@ def run_supervised(
     one, ``StoreError`` when the store failed, ``InvalidRun`` when the corpus or the stage graph is invalid,
     ``RayStartError`` when Ray could not be reached, or a local instance not started in ``LOCAL_RAY_STARTS``
     tries (each in a fresh child, whose end takes the half-started instance with it)."""
-    from pipeline.ray_executor import RayStartError
+    from pipeline.ray_executor import RayStartError, cluster_address
 
-    local = address == "local" or (address is None and not config.run.executor.address)
-    tries = LOCAL_RAY_STARTS if local else 1
+    cluster = cluster_address(config, address)
+    tries = 1 if cluster else LOCAL_RAY_STARTS
     for attempt in range(1, tries + 1):
         kind, value = _drive_once(config, address, logs, options)
         if kind != "ray_start_error":
@@ -102,7 +102,10 @@ def run_supervised(
             log.warning("%s; starting it again (try %d of %d)", value, attempt + 1, tries)
             time.sleep(2.0 * attempt)  # an instance still shutting down gets time to finish
     if kind == "ray_start_error":
-        raise RayStartError(f"{value} ({tries} tries)" if tries > 1 else value)
+        if cluster:
+            raise RayStartError(value, f"check that the cluster at {cluster} is up and that this is its address")
+        busy = "wait until the machine is less busy (`ray stop` ends Ray processes left behind)"
+        raise RayStartError(f"{value} ({tries} tries)", busy)
     if kind == "store_error":
         raise StoreError(value)
     if kind == "invalid":

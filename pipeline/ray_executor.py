@@ -32,7 +32,19 @@ log = logging.getLogger("compose")
 
 
 class RayStartError(RuntimeError):
-    """Ray could not be started (a local instance) or reached (a cluster's address): nothing of the run ran."""
+    """Ray could not be started (a local instance) or reached (a cluster's address): nothing of the run ran.
+    ``advice`` says what to look at before running again."""
+
+    def __init__(self, message: str, advice: str = ""):
+        super().__init__(message)
+        self.advice = advice
+
+
+def cluster_address(config: LoadedConfig, address: str | None) -> str | None:
+    """The Ray cluster a run joins: ``address`` (from the command line) over the config's ``executor.address``;
+    None, or "local" given on either, for a new local instance."""
+    chosen = address if address is not None else config.run.executor.address
+    return None if chosen == "local" else chosen
 
 
 def uses_actor(spec: StageSpec, options: StageOptions) -> bool:
@@ -138,8 +150,7 @@ class RayExecutor(Executor):
 
     def __init__(self, config: LoadedConfig, address: str | None = None, **kwargs: Any):
         super().__init__(config, **kwargs)
-        chosen = address if address is not None else config.run.executor.address
-        self.address = None if chosen == "local" else chosen  # "local": a new local instance, whatever the config says
+        self.address = cluster_address(config, address)
         self.options = config.run.executor.stages
         self._progress_actor: Any = None
         unknown = sorted(set(self.options) - {s.name for s in self.plan.graph.order})

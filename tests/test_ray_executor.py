@@ -274,15 +274,17 @@ def test_a_local_ray_instance_that_cannot_start_is_tried_again_then_reported_and
     assert result.returncode == 1, result.stderr
     assert "starting it again (try 2 of 3)" in result.stderr and "(try 3 of 3)" in result.stderr
     assert "error: could not start a local Ray instance: NotADirectoryError" in result.stderr
-    assert "(3 tries). Nothing ran and the store is as it was" in result.stderr
+    assert "(3 tries). Nothing ran and the store is as it was; wait until the machine is less busy" in result.stderr
     assert f"run `compose run {config}` again" in result.stderr
     assert not (calls_dir / "calls.log").exists()
     assert not list((tmp_path / "store").rglob("_COMPLETE.json"))
 
 
-def test_address_local_starts_a_local_instance_even_where_the_config_names_a_cluster(small_corpus, calls_dir, tmp_path):
-    """``--address local`` is the user's word over the config's ``executor.address`` (here a cluster that is not
-    there: joining it would fail)."""
+def test_a_cluster_that_cannot_be_reached_is_reported_and_address_local_runs_here_instead(
+    small_corpus, calls_dir, tmp_path
+):
+    """The config names a cluster where nothing listens: the run says it could not reach it (one try: a cluster
+    is not started here) and computes nothing; ``--address local`` is the user's word over the config."""
     config = write_config(
         tmp_path / "run.yaml",
         small_corpus,
@@ -290,8 +292,13 @@ def test_address_local_starts_a_local_instance_even_where_the_config_names_a_clu
         plugins=["helpers.plugin_stages"],
         executor={"kind": "ray", "num_cpus": 2, "address": "ray://127.0.0.1:1"},
     )
-    assert RayExecutor(load_config(str(config)), address="local").address is None
-    assert RayExecutor(load_config(str(config))).address == "ray://127.0.0.1:1"
+    unreachable = run_cli("run", str(config), "--no-progress", env={"RAY_CLIENT_INITIAL_CONNECTION_TIMEOUT_S": "1"})
+    assert unreachable.returncode == 1, unreachable.stderr
+    assert "error: could not reach the Ray cluster at ray://127.0.0.1:1: ConnectionError" in unreachable.stderr
+    assert "starting it again" not in unreachable.stderr and "tries)" not in unreachable.stderr
+    assert "check that the cluster at ray://127.0.0.1:1 is up" in unreachable.stderr
+    assert not (calls_dir / "calls.log").exists()
+    assert not list((tmp_path / "store").rglob("_COMPLETE.json"))
     result = run_cli("run", str(config), "--address", "local", "--no-progress", check=True)
     assert "3 videos" in result.stdout
     assert sorted(v for s, v in read_calls(calls_dir) if s == "tally") == ["clip0", "clip1", "clip2"]
