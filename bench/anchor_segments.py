@@ -7,7 +7,8 @@ selection corpora only; docs/method.md).
 
 The run must have finished compose (the anchor stage need not have run). Rows: run (the config's name:
 video ids repeat across corpora), video, family, start, end, chained_deg, direct_deg (errors of the
-segment's rotation), direct_icp_deg and direct_hand_deg (the errors of each direct cue alone),
+segment's rotation), direct_icp_deg and direct_hand_deg (the errors of each direct cue alone; the first is the
+object cue's, flow or ICP),
 proposed_deg, icp_proposed_deg and hand_proposed_deg (the correction the fused direct estimate and each
 cue ask for), the part of each error about the blind axis, and the gate's evidence.
 """

@@ -81,7 +81,10 @@ def main() -> None:
 
         def evidence():
             return pair_evidence(
-                inputs, frame_evidence(inputs), pairs, object_rotations(inputs.points, pairs, ObjectCueParams())
+                inputs,
+                frame_evidence(inputs),
+                pairs,
+                object_rotations(inputs.points, pairs, ObjectCueParams(), grey=inputs.grey),
             )
 
         features = evidence() if model.config.evidence_features else None
@@ -112,7 +115,8 @@ def main() -> None:
                         frame_tokens=tokens[torch.from_numpy(chunk)],
                     )
 
-        icp_s = best(lambda: object_rotations(inputs.points, pairs, ObjectCueParams()))
+        icp_s = best(lambda: object_rotations(inputs.points, pairs, ObjectCueParams(method="icp")))
+        cue_s = best(lambda: object_rotations(inputs.points, pairs, ObjectCueParams(), grey=inputs.grey))
         evidence_s = best(evidence) if features is not None else 0.0
         encode_s = best(encode_once)
         per_window_s = best(network_per_window)
@@ -121,12 +125,13 @@ def main() -> None:
 
     rows = {
         "input gathering (crops, masks, joints)": gather_s,
-        "ICP of consecutive frames (object-only baseline)": icp_s,
-        "evidence features (includes its own ICP pass)": evidence_s,
+        "ICP of consecutive frames (the paper's object cue)": icp_s,
+        "object cue of consecutive frames (flow, ICP where flow fails)": cue_s,
+        "evidence features (includes its own object-cue pass)": evidence_s,
         "frame encoding, once per frame": encode_s,
         "network, each frame encoded once (encoding and heads)": once_s,
         "network with each frame encoded per window (before encode-once)": per_window_s,
-        "whole compose inference (ICP, evidence, encode once, heads, fusion)": total_s,
+        "whole compose inference (object cue, evidence, encode once, heads, fusion)": total_s,
     }
     print(
         f"ComPose inference on CPU ({args.threads} threads), {count} frames at 320x240, preset {model.config.preset}\n"
@@ -136,7 +141,7 @@ def main() -> None:
         print(f"| {name} | {1000 * seconds / count:.2f} |")
     print(
         f"\nencoding once makes the network {per_window_s / once_s:.2f}x faster; "
-        f"compose costs {total_s / icp_s:.2f}x the object-only ICP"
+        f"compose costs {total_s / cue_s:.2f}x its object cue"
     )
     os.makedirs("bench/results", exist_ok=True)
     with open("bench/results/compose_inference.json", "w") as f:

@@ -1,13 +1,13 @@
-"""How far the object cue (ICP between consecutive frames' clouds) follows the true rotation, per clip.
+"""How far the object cue (flow or ICP between consecutive frames) follows the true rotation, per clip.
 
     python bench/object_cue.py configs/protocol/selection.yaml configs/protocol/selection_diverse.yaml \\
-        --variant base '{}' --variant it100 '{"max_iterations": 100}'
+        --variant icp '{"method": "icp"}' --variant flow '{}'
 
 The runs must have finished the pointmap stage on a corpus with ground truth. Each ``--variant NAME JSON``
-sets fields of ``ObjectCueParams`` (the compose stage's ``object_cue``) and recomputes ICP for every
+sets fields of ``ObjectCueParams`` (the compose stage's ``object_cue``) and recomputes the cue for every
 consecutive pair. Per clip: ``gain``, ICP's turn along the true turn's axis over the true turn, summed over
 the pairs (1: it follows the object; below 1: it under-turns, and the shortfall accumulates as drift);
-the median per-pair error; and the object-only ARE (ICP's rotations chained from the true first one, the
+the median per-pair error; and the object-only ARE (the cue's rotations chained from the true first one, the
 rotation held where a pair has no cue). Each variant is compared with the first one per clip (mean
 difference and bootstrap 95 % interval over clips). This is what an object-cue change does before any
 network sees it; docs/method.md gives the figures.
@@ -28,7 +28,7 @@ def clip_rows(config_path: str, variants: dict[str, dict]) -> list[dict]:
     from pipeline.plan import Plan
     from stages.decode import FRAMES, VIDEO, read_frames
     from stages.pointmap import POINTS, read_points
-    from workers.compose.object_cue import ObjectCueParams, object_rotations
+    from workers.compose.object_cue import GreyFrames, ObjectCueParams, object_rotations
     from workers.datasets.gt_corpus import GroundTruth
     from workers.evaluation.metrics import are_deg
     from workers.geometry.rotations import quat_to_matrix
@@ -41,23 +41,25 @@ def clip_rows(config_path: str, variants: dict[str, dict]) -> list[dict]:
         if reader is None or video.gt_uri is None:
             continue
         track = read_points(reader)
-        truth = GroundTruth(video.gt_uri, video.video_id).poses_at(read_frames(reader).source_frame_index)
+        frames = read_frames(reader)
+        grey = GreyFrames(frames.image, frames.intrinsics)
+        truth = GroundTruth(video.gt_uri, video.video_id).poses_at(frames.source_frame_index)
         r_gt = quat_to_matrix(truth.quat_xyzw)
         true = Rotation.from_matrix(r_gt[1:] @ np.swapaxes(r_gt[:-1], -1, -2)).as_rotvec()
         turn = np.linalg.norm(true, axis=1)
         pairs = [(i, i + 1) for i in range(len(r_gt) - 1)]
         row = {"config": config_path, "video": video.video_id, "family": object_phrase(video.prompt) or "unknown"}
         for name, fields in variants.items():
-            cues = object_rotations(track.points, pairs, ObjectCueParams(**fields))
-            icp = Rotation.from_matrix(cues.rotations).as_rotvec()
+            cues = object_rotations(track.points, pairs, ObjectCueParams(**fields), grey=grey)
+            turns = Rotation.from_matrix(cues.rotations).as_rotvec()
             used = cues.ok & (turn > 1e-3) & truth.valid[:-1] & truth.valid[1:]
-            along = (icp[used] * (true[used] / turn[used, None])).sum()
+            along = (turns[used] * (true[used] / turn[used, None])).sum()
             chained = [r_gt[0]]
             for step, ok in zip(cues.rotations, cues.ok):
                 chained.append((step if ok else np.eye(3)) @ chained[-1])
             row[name] = {
                 "gain": float(along / max(turn[used].sum(), 1e-12)),
-                "pair_error_deg": float(np.degrees(np.median(np.linalg.norm(icp[used] - true[used], axis=1)))),
+                "pair_error_deg": float(np.degrees(np.median(np.linalg.norm(turns[used] - true[used], axis=1)))),
                 "are_deg": are_deg(r_gt[truth.valid], np.stack(chained)[truth.valid]),
             }
         rows.append(row)

@@ -1,11 +1,12 @@
-"""compose: the ComPose object trajectory of each video (object ICP + weighted-Procrustes hand
-rotation fused by the learned alpha; centroid translation plus the learned residual).
+"""compose: the ComPose object trajectory of each video (the object cue, optical flow lifted by the point map
+or ICP, and the weighted-Procrustes hand rotation fused by the learned alpha; centroid translation plus the
+learned residual).
 
 Outputs, one row per decoded frame or consecutive frame pair:
 - ``trajectory.parquet`` (``TRAJECTORY_SCHEMA``): ``T_cam_obj`` per frame, rotations chained from
   ``R_0 = I`` (no object template: the object frame is the first frame's camera-aligned one);
-- ``pairs.parquet`` (``PAIRS_SCHEMA``): per pair i -> i+1, R_obj, R_hand, alpha, the fused rotation
-  and the 21 joint weights, from which the eval rebuilds the alpha = 0 / 1 / 0.5 variants;
+- ``pairs.parquet`` (``PAIRS_SCHEMA``): per pair i -> i+1, R_obj (and whether flow gave it), R_hand, alpha,
+  the fused rotation and the 21 joint weights, from which the eval rebuilds the alpha = 0 / 1 / 0.5 variants;
 - ``translation.parquet`` (``TRANSLATION_SCHEMA``): per frame the point-cloud centroid, the learned
   residual and whether the frame had object points;
 - ``compose.json`` (``ComposeInfo``): the checkpoint used (directory and weights digest), so later
@@ -17,6 +18,7 @@ The checkpoint is a local directory written by ``compose train`` or a hub id; th
 from __future__ import annotations
 
 import hashlib
+import logging
 import os
 from typing import Any
 
@@ -106,7 +108,7 @@ def read_video_inputs(
 
 class Compose(Stage):
     name = "compose"
-    version = "4"
+    version = "5"
     inputs = NETWORK_INPUTS
     outputs = (TRAJECTORY, PAIRS, TRANSLATION, INFO)
     Params = ComposeParams
@@ -126,6 +128,7 @@ class Compose(Stage):
             CheckpointError,
             load_model,
             resolve_checkpoint,
+            trained_object_cue,
             trained_with_filled_turns,
         )
         from workers.devices import torch_device
@@ -137,6 +140,16 @@ class Compose(Stage):
         except CheckpointError as exc:
             raise StageError("no_checkpoint", str(exc)) from exc
         self.fill_blind_turns = trained_with_filled_turns(self.checkpoint_dir)  # the cue the network learnt on
+        trained = trained_object_cue(self.checkpoint_dir)
+        if trained != self.params.object_cue.method:
+            logging.getLogger(__name__).warning(
+                "compose: the checkpoint %s was trained on the %s object cue but object_cue.method is %s: its alpha "
+                "was learnt on the other cue's errors (set object_cue.method: %s to match it)",
+                self.checkpoint_dir,
+                trained,
+                self.params.object_cue.method,
+                trained,
+            )
 
     def process(self, ctx: VideoContext) -> None:
         from workers.compose.inference import predict_video
@@ -182,6 +195,7 @@ class Compose(Stage):
                     pa.array(pred.alpha, pa.float64()),
                     fixed_list(matrix_to_quat(pred.r_fused), QUAT),
                     pa.array(pred.obj_ok),
+                    pa.array(pred.obj_from_flow),
                     pa.array(pred.hand_ok),
                     fixed_list(pred.weights, pa.list_(pa.float64(), NUM_JOINTS)),
                 ],

@@ -153,6 +153,7 @@ def test_losses_vanish_on_exact_consistent_predictions_and_not_otherwise():
 def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_missing():
     from workers.compose.inference import scene_points
     from workers.compose.inputs import VideoInputs, object_clouds
+    from workers.compose.object_cue import GreyFrames
 
     rng = np.random.default_rng(0)
     centroid = np.array([[0.1, 0.0, 0.6], [0.0, 0.1, 0.5], [np.nan, np.nan, np.nan]])
@@ -185,6 +186,7 @@ def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_mi
         intrinsics=(100.0, 100.0, 4.0, 4.0),
         width=8,
         height=8,
+        grey=GreyFrames(lambda k: np.zeros((8, 8, 3), np.uint8), (100.0, 100.0, 4.0, 4.0)),
     )
     scene = scene_points(inputs, np.array([[0, 1, 2]]))[0]
     assert scene.shape == (3, 64 + 21, 5) and scene.dtype == np.float32

@@ -80,6 +80,7 @@ def write_prediction(folder, video_id, seed, hand_missing=()):
             pa.array(np.full(FRAMES - 1, 0.2)),
             fixed_list(q_obj, QUAT),
             pa.array(np.ones(FRAMES - 1, bool)),
+            pa.array(np.ones(FRAMES - 1, bool)),
             pa.array(hand_valid),
             fixed_list(np.full((FRAMES - 1, NUM_JOINTS), 1 / NUM_JOINTS), PAIRS_SCHEMA.field("joint_weights").type),
         ],

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 from workers.compose.blind_turns import filled_object_rotations
 from workers.compose.evidence import FEATURES, frame_evidence, pair_evidence, rotation_observability
 from workers.compose.inputs import VideoInputs
-from workers.compose.object_cue import ObjectCueParams, object_rotations
+from workers.compose.object_cue import GreyFrames, ObjectCueParams, object_rotations
 
 INTRINSICS = (300.0, 300.0, 160.0, 120.0)
 
@@ -64,11 +64,12 @@ def video(clouds: list[np.ndarray], wrists: list[np.ndarray], hand_seen=None) ->
         intrinsics=INTRINSICS,
         width=320,
         height=240,
+        grey=GreyFrames(lambda k: np.zeros((240, 320, 3), np.uint8), INTRINSICS),
     )
 
 
 def features(inputs: VideoInputs, pairs):
-    cues = object_rotations(inputs.points, pairs, ObjectCueParams())
+    cues = object_rotations(inputs.points, pairs, ObjectCueParams(method="icp"))
     return dict(zip(FEATURES, pair_evidence(inputs, frame_evidence(inputs), pairs, cues).T))
 
 
@@ -133,7 +134,7 @@ def turned_pair(cloud: np.ndarray, object_turn: np.ndarray, hand_turn: np.ndarra
 
 def filled(inputs: VideoInputs) -> tuple[np.ndarray, np.ndarray]:
     """(ICP's rotation, the filled object cue) for the pair (0, 1)."""
-    cues = object_rotations(inputs.points, [(0, 1)], ObjectCueParams())
+    cues = object_rotations(inputs.points, [(0, 1)], ObjectCueParams(method="icp"))
     rotations = filled_object_rotations(inputs, frame_evidence(inputs, turns=True), [(0, 1)], cues)
     return cues.rotations[0], rotations[0]
 
@@ -164,7 +165,7 @@ def test_without_the_hand_or_with_the_fill_off_the_object_cue_is_icps():
     rng = np.random.default_rng(4)
     spin = Rotation.from_euler("y", 15, degrees=True).as_matrix()
     inputs = turned_pair(can(3000, rng)[:, [0, 2, 1]], spin, spin, rng)
-    cues = object_rotations(inputs.points, [(0, 1)], ObjectCueParams())
+    cues = object_rotations(inputs.points, [(0, 1)], ObjectCueParams(method="icp"))
     off = filled_object_rotations(inputs, frame_evidence(inputs, turns=True), [(0, 1)], cues, enabled=False)
     assert np.allclose(off, cues.rotations)
     no_hand = replace(inputs, hand_ok=np.array([True, False]))

@@ -23,10 +23,11 @@ Per video, one row per decoded frame unless said otherwise:
 - ``ANCHOR_TRAJECTORY_SCHEMA`` (anchor): the same, with the per-frame confidence: ``rotation_sigma_deg``
   (the predicted absolute rotation error), ``confidence`` (0..1) and ``confidence_cue`` (what drives the
   error: ``workers.compose.confidence.CAUSES``);
-- ``PAIRS_SCHEMA`` (compose, per consecutive pair i -> j): the two rotation cues ``q_obj_xyzw`` (ICP)
-  and ``q_hand_xyzw`` (weighted Procrustes), ``q_obj_filled_xyzw`` (ICP with the hand's turn about the
-  axes the cloud does not show: what is fused), ``alpha`` (weight of the hand cue), ``q_fused_xyzw``,
-  ``obj_valid`` (False when ICP had too few points), ``hand_valid`` (False when either frame has no hand),
+- ``PAIRS_SCHEMA`` (compose, per consecutive pair i -> j): the two rotation cues ``q_obj_xyzw`` (the
+  object cue: flow or ICP) and ``q_hand_xyzw`` (weighted Procrustes), ``q_obj_filled_xyzw`` (the object cue
+  with the hand's turn about the axes the cloud does not show: what is fused), ``alpha`` (weight of the hand
+  cue), ``q_fused_xyzw``, ``obj_valid`` (False when the clouds had too few points), ``obj_from_flow``
+  (the object cue is the flow cue's, not ICP's), ``hand_valid`` (False when either frame has no hand),
   ``joint_weights`` (21); relative rotations act in
   the camera frame, ``R_j = R_ij @ R_i``;
 - ``TRANSLATION_SCHEMA`` (compose): ``centroid_xyz_m``, the learned residual ``delta_xyz_m``, ``observed``;
@@ -144,6 +145,7 @@ PAIRS_SCHEMA = pa.schema(
         ("alpha", pa.float64()),
         ("q_fused_xyzw", QUAT),
         ("obj_valid", pa.bool_()),
+        ("obj_from_flow", pa.bool_()),
         ("hand_valid", pa.bool_()),
         ("joint_weights", pa.list_(pa.float64(), NUM_JOINTS)),
     ]

@@ -83,6 +83,13 @@ def trained_with_filled_turns(directory: str) -> bool:
     return bool((train.get("model") or {}).get("fill_blind_turns", False))
 
 
+def trained_object_cue(directory: str) -> str:
+    """The object-cue method (``ObjectCueParams.method``) the checkpoint was trained on; checkpoints from
+    before the flow cue were trained on ICP's."""
+    train = read_checkpoint_config(directory).get("train") or {}
+    return str((train.get("object_cue") or {}).get("method", "icp"))
+
+
 def load_model(name: str, config_key: str, device: str = "cpu", backbone_id: str | None = None) -> ComPoseNet:
     """Build the network a checkpoint describes and load its weights (strictly: every tensor must match)."""
     from safetensors.torch import load_file

@@ -7,8 +7,10 @@ maps are metric only up to a per-video scale; image distances are divided by the
 image), so it means the same at any resolution and scale. Per pair (i, j), in ``FEATURES`` order:
 
 - ``object_ok``, ``hand_ok``: the cue exists for the pair;
-- ``icp_fitness``: share of source points ICP matched within its threshold; ``icp_residual``: the
-  inlier RMSE in units of the cloud's radius (a bad fit, a mask that leaks onto the hand or background);
+- ``icp_fitness``: share of source points the object cue matched (flow: with a consistent correspondence;
+  ICP: within its threshold); ``icp_residual``: its residual in units of the cloud's radius (flow: the
+  median after the robust fit; ICP: the inlier RMSE), high for a bad fit or a mask that leaks onto the
+  hand or background (the names are ICP's, from before the flow cue);
 - ``observability``: how well ICP can see the cloud turn about its least visible axis (low for a sphere,
   a can or a bottle, whose spin leaves the cloud unchanged), the lower of the two frames;
 - ``points``: log of the smaller cloud's point count over log 5000;
@@ -17,7 +19,7 @@ image), so it means the same at any resolution and scale. Per pair (i, j), in ``
   the hand does not move the object, so its rotation says nothing about it);
 - ``articulation``: RMS joint residual of the uniform-weight Procrustes fit, in hand sizes (fingers
   moving rather than the hand turning);
-- ``cue_angle``: angle between the ICP rotation and the uniform-weight hand rotation (radians);
+- ``cue_angle``: angle between the object cue's rotation and the uniform-weight hand rotation (radians);
   ``object_angle``, ``hand_angle``: how far each cue says the object turned;
 - ``relative_motion``: image motion of the object's centroid relative to the wrist's, in hand sizes
   (0: they move together, as when held rigidly; large: the hand moves over a still object, or the

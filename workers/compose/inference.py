@@ -29,9 +29,10 @@ from workers.geometry.anchoring import DirectEvidence
 
 @dataclass
 class VideoPrediction:
-    r_obj: np.ndarray  # (T-1, 3, 3) ICP's
-    r_obj_filled: np.ndarray  # (T-1, 3, 3) what is fused: ICP's, or with its blind turns filled (as trained)
+    r_obj: np.ndarray  # (T-1, 3, 3) the object cue's (flow's or ICP's)
+    r_obj_filled: np.ndarray  # (T-1, 3, 3) what is fused: the object cue, or with its blind turns filled (as trained)
     obj_ok: np.ndarray  # (T-1,)
+    obj_from_flow: np.ndarray  # (T-1,) the object cue is flow's
     r_hand: np.ndarray  # (T-1, 3, 3)
     hand_ok: np.ndarray  # (T-1,)
     alpha: np.ndarray  # (T-1,) the weight of the hand cue actually used
@@ -130,7 +131,7 @@ def predict_video(
     pairs_in_window = [(k, k + 1) for k in range(size - 1)]
     starts = np.arange(count - size + 1)
     consecutive = [(i, i + 1) for i in range(count - 1)]
-    cues = object_rotations(inputs.points, consecutive, object_cue)
+    cues = object_rotations(inputs.points, consecutive, object_cue, grey=inputs.grey)
     per_frame = frame_evidence(inputs, turns=fill_blind_turns)
     r_obj_filled = filled_object_rotations(inputs, per_frame, consecutive, cues, fill_blind_turns)
     evidence = pair_evidence(inputs, per_frame, consecutive, cues) if model.config.evidence_features else None
@@ -178,6 +179,7 @@ def predict_video(
         r_obj=r_obj,
         r_obj_filled=r_obj_filled,
         obj_ok=obj_pair_ok,
+        obj_from_flow=cues.from_flow,
         r_hand=r_hand,
         hand_ok=hand_pair_ok,
         alpha=used_alpha,
@@ -218,7 +220,7 @@ def direct_rotations(
     fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists. With each, its
     evidence (``workers.compose.evidence``; ``per_frame`` when already computed) for the anchor's gate."""
     frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
-    cues = object_rotations(inputs.points, spans, object_cue, init=init)
+    cues = object_rotations(inputs.points, spans, object_cue, init=init, grey=inputs.grey)
     r_obj, obj_ok = cues.rotations, cues.ok
     per_frame = per_frame if per_frame is not None else frame_evidence(inputs, turns=fill_blind_turns)
     features = pair_evidence(inputs, per_frame, spans, cues)

@@ -6,7 +6,7 @@ neither exists), the object mask in that crop, the 21 joints (crop-normalised pi
 [-1, 1] and camera-frame metres), the object point cloud's centroid and spread, a fixed-size
 sample of that cloud (centred on the centroid, in units of the spread: scale-free, as monocular
 point maps are metric only up to a per-video scale), and whether the hand and the object were
-observed at all. Crops follow the hand because the paper's
+observed at all, and the whole frames in grey for the flow object cue. Crops follow the hand because the paper's
 224 x 224 centre crop assumes curated, centred clips; internet video is not.
 """
 
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.compose.object_cue import GreyFrames
 from workers.geometry.camera import Intrinsics
 from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
@@ -42,6 +43,7 @@ class VideoInputs:
     intrinsics: Intrinsics
     width: int
     height: int
+    grey: GreyFrames  # the whole frames in grey, for the flow object cue
 
     def __len__(self) -> int:
         return len(self.frame_index)
@@ -153,4 +155,5 @@ def build_inputs(
         intrinsics=frames.intrinsics,
         width=width,
         height=height,
+        grey=GreyFrames(frames.image, frames.intrinsics),
     )

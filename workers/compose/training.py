@@ -71,7 +71,8 @@ def train_video(
         for j in range(i + 1, min(len(inputs), i + reach + 1))
         if usable[i] and usable[j]
     ]
-    cues = object_rotations(inputs.points, pairs, config.object_cue)
+    cues = object_rotations(inputs.points, pairs, config.object_cue, grey=inputs.grey)
+    inputs.grey.clear()
     per_frame = frame_evidence(inputs, turns=config.model.fill_blind_turns)
     evidence = pair_evidence(inputs, per_frame, pairs, cues)
     filled = filled_object_rotations(inputs, per_frame, pairs, cues, config.model.fill_blind_turns)
