@@ -209,6 +209,18 @@ def test_umeyama_recovers_a_similarity(seed, scale):
     assert s1 == 1.0
 
 
+def test_weighted_umeyama_ignores_what_has_no_weight():
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(40, 3))
+    rotation = random_rotation(3)
+    target = 2.0 * points @ rotation.T + 0.5
+    target[:10] = rng.normal(size=(10, 3))  # outliers
+    weights = np.r_[np.zeros(10), np.ones(30)]
+    s, r, t = umeyama(points, target, weights=weights)
+    assert s == pytest.approx(2.0) and np.allclose(r, rotation, atol=1e-9) and np.allclose(t, 0.5)
+    assert not np.allclose(umeyama(points, target)[1], rotation, atol=1e-3), "unweighted, the outliers count"
+
+
 def test_continuous_quaternions_keep_one_sign_through_a_half_turn():
     from workers.geometry.rotations import continuous_quaternions, matrix_to_quat
 

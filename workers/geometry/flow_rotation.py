@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workers.geometry.alignment import umeyama
 from workers.geometry.camera import Intrinsics, backproject_pixels, project
 
 REWEIGHTING_STEPS = 8
@@ -74,13 +75,8 @@ def robust_kabsch(source: np.ndarray, target: np.ndarray, kernel: float) -> tupl
     rotation = np.eye(3)
     residuals = np.zeros(len(source))
     for _ in range(REWEIGHTING_STEPS):
-        w = weights / weights.sum()
-        p = source - w @ source
-        q = target - w @ target
-        u, _, vt = np.linalg.svd((p * w[:, None]).T @ q)
-        d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-        rotation = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-        residuals = np.linalg.norm(p @ rotation.T - q, axis=1)
+        _, rotation, translation = umeyama(source, target, with_scale=False, weights=weights)
+        residuals = np.linalg.norm(source @ rotation.T + translation - target, axis=1)
         scale = 1.4826 * float(np.median(residuals)) + 1e-12
         weights = 1.0 / (1.0 + (residuals / (kernel * scale)) ** 2)
     return rotation, residuals

@@ -30,6 +30,7 @@ from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
 from workers.backends import BackendParams
 from workers.devices import DeviceParams
+from workers.geometry.alignment import umeyama
 from workers.pretrained import weights_identity
 from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
@@ -106,22 +107,6 @@ def transform_geometry(
     return ChunkGeometry(points.astype(np.float32), geometry.confidence, poses)
 
 
-def weighted_umeyama(
-    source: np.ndarray, target: np.ndarray, weights: np.ndarray
-) -> tuple[float, np.ndarray, np.ndarray]:
-    """(s, R, t) minimising sum w |s R source + t - target|^2."""
-    w = weights / weights.sum()
-    mu_s, mu_t = w @ source, w @ target
-    xs, xt = source - mu_s, target - mu_t
-    cov = (xt * w[:, None]).T @ xs
-    u, d, vt = np.linalg.svd(cov)
-    sign = np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))])
-    rotation = u @ sign @ vt
-    variance = float(w @ (xs**2).sum(axis=1))
-    scale = float(np.trace(np.diag(d) @ sign) / variance)
-    return scale, rotation, mu_t - scale * rotation @ mu_s
-
-
 def join_chunks(
     ranges: list[tuple[int, int]], chunks: list[ChunkGeometry], keep_fraction: float = 0.5
 ) -> ChunkGeometry:
@@ -143,7 +128,7 @@ def join_chunks(
         chosen = usable & (weight >= threshold)
         if chosen.sum() < 3:
             raise ValueError(f"chunk [{start}, {end}): fewer than 3 confident points shared with the previous frames")
-        aligned = transform_geometry(chunk, *weighted_umeyama(these[chosen], previous_points[chosen], weight[chosen]))
+        aligned = transform_geometry(chunk, *umeyama(these[chosen], previous_points[chosen], weights=weight[chosen]))
         points.append(aligned.points[shared:])
         conf.append(aligned.confidence[shared:])
         poses.append(aligned.cam_to_world[shared:])
