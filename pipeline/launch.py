@@ -90,7 +90,7 @@ def run_supervised(
     one, ``StoreError`` when the store failed, ``InvalidRun`` when the corpus or the stage graph is invalid,
     ``RayStartError`` when Ray could not be reached, or a local instance not started in ``LOCAL_RAY_STARTS``
     tries (each in a fresh child, whose end takes the half-started instance with it)."""
-    from pipeline.ray_executor import RayStartError, cluster_address
+    from pipeline.ray_executor import RayStartError, cluster_address, start_advice
 
     cluster = cluster_address(config, address)
     tries = 1 if cluster else LOCAL_RAY_STARTS
@@ -102,10 +102,7 @@ def run_supervised(
             log.warning("%s; starting it again (try %d of %d)", value, attempt + 1, tries)
             time.sleep(2.0 * attempt)  # an instance still shutting down gets time to finish
     if kind == "ray_start_error":
-        if cluster:
-            raise RayStartError(value, f"check that the cluster at {cluster} is up and that this is its address")
-        busy = "wait until the machine is less busy (`ray stop` ends Ray processes left behind)"
-        raise RayStartError(f"{value} ({tries} tries)", busy)
+        raise RayStartError(f"{value} ({tries} tries)" if tries > 1 else value, start_advice(cluster))
     if kind == "store_error":
         raise StoreError(value)
     if kind == "invalid":

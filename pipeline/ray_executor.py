@@ -35,9 +35,16 @@ class RayStartError(RuntimeError):
     """Ray could not be started (a local instance) or reached (a cluster's address): nothing of the run ran.
     ``advice`` says what to look at before running again."""
 
-    def __init__(self, message: str, advice: str = ""):
+    def __init__(self, message: str, advice: str):
         super().__init__(message)
         self.advice = advice
+
+
+def start_advice(cluster: str | None) -> str:
+    """What to look at when Ray did not start (a local instance) or could not be reached (``cluster``)."""
+    if cluster:
+        return f"check that the cluster at {cluster} is up and that this is its address"
+    return "wait until the machine is less busy (`ray stop` ends Ray processes left behind)"
 
 
 def cluster_address(config: LoadedConfig, address: str | None) -> str | None:
@@ -174,7 +181,7 @@ class RayExecutor(Executor):
                 )
         except Exception as exc:  # Ray raises a bare Exception when its node does not come up in time
             where = f"reach the Ray cluster at {self.address}" if self.address else "start a local Ray instance"
-            raise RayStartError(f"could not {where}: {type(exc).__name__}: {exc}") from exc
+            raise RayStartError(f"could not {where}: {type(exc).__name__}: {exc}", start_advice(self.address)) from exc
 
     def operators(self, cluster_cpus: float, videos: int | None = None) -> list[Operator]:
         """The Ray Data operators: consecutive stages with default scheduling and the same needs
