@@ -100,3 +100,16 @@ def test_a_checkpoint_says_which_object_cue_it_was_trained_on_and_the_shipped_on
     (tmp_path / "config.json").write_text(json.dumps({"train": {"object_cue": {"max_points": 1500}}}))
     assert trained_object_cue(str(tmp_path)) == "icp", "recorded before the flow cue existed"
     assert trained_object_cue(SHIPPED_CPU_CHECKPOINT) == ObjectCueParams().method
+
+
+def test_compose_warns_when_its_object_cue_is_not_the_one_its_checkpoint_was_trained_on(caplog):
+    import logging
+
+    from stages.compose import Compose, ComposeParams
+
+    with caplog.at_level(logging.WARNING):
+        Compose(ComposeParams()).setup()
+    assert "object cue" not in caplog.text, "the shipped checkpoint matches the default cue"
+    with caplog.at_level(logging.WARNING):
+        Compose(ComposeParams(object_cue=ObjectCueParams(method="icp"))).setup()
+    assert "trained on the flow object cue but object_cue.method is icp" in caplog.text
