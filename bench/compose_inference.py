@@ -2,7 +2,7 @@
 
 On a synthetic clip run through the perception stages: the whole compose inference per frame (ICP of
 consecutive frames, the evidence features, every frame encoded once, the heads over sliding windows,
-Procrustes, SLERP) against ICP alone (the object-only method's cost), with its parts, and the network
+Procrustes, SLERP, the rolling cue) against ICP alone (the object-only method's cost), with its parts, and the network
 as it ran before each frame was encoded once (every frame encoded in each window holding it). Prints a
 Markdown table and writes ``bench/results/compose_inference.json``.
 
@@ -37,8 +37,9 @@ def main() -> None:
     from stages.compose import NETWORK_INPUTS, read_video_inputs
     from workers.compose.checkpoint import SHIPPED_CPU_CHECKPOINT, load_model
     from workers.compose.evidence import frame_evidence, pair_evidence
-    from workers.compose.inference import encode_video, predict_video, window_tensors
+    from workers.compose.inference import encode_video, predict_video, rolls_of, window_tensors
     from workers.compose.object_cue import ObjectCueParams, object_rotations
+    from workers.geometry.rolling import RollingParams
     from workers.synth import SynthSpec, write_corpus
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -121,7 +122,9 @@ def main() -> None:
         encode_s = best(encode_once)
         per_window_s = best(network_per_window)
         once_s = best(network_once)
+        rolling_s = best(lambda: rolls_of(inputs, frame_evidence(inputs, turns=True), pairs, RollingParams()))
         total_s = best(lambda: predict_video(model, inputs))
+        unrolled_s = best(lambda: predict_video(model, inputs, rolling=RollingParams(enabled=False)))
 
     rows = {
         "input gathering (crops, masks, joints)": gather_s,
@@ -131,7 +134,9 @@ def main() -> None:
         "frame encoding, once per frame": encode_s,
         "network, each frame encoded once (encoding and heads)": once_s,
         "network with each frame encoded per window (before encode-once)": per_window_s,
-        "whole compose inference (object cue, evidence, encode once, heads, fusion)": total_s,
+        "rolling cue (the shape's turn information, the rolling test)": rolling_s,
+        "whole compose inference (object cue, evidence, encode once, heads, fusion, rolling cue)": total_s,
+        "whole compose inference without the rolling cue": unrolled_s,
     }
     print(
         f"ComPose inference on CPU ({args.threads} threads), {count} frames at 320x240, preset {model.config.preset}\n"

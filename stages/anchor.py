@@ -89,7 +89,7 @@ class AnchorParams(StageParams):
 
 class Anchor(Stage):
     name = "anchor"
-    version = "3"
+    version = "4"
     inputs = (TRAJECTORY, PAIRS, INFO, *NETWORK_INPUTS)
     outputs = (FINAL, ANCHORED, WORLD, ANCHOR_INFO)
     Params = AnchorParams
@@ -134,7 +134,7 @@ class Anchor(Stage):
         inputs = read_video_inputs(
             ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
         )
-        per_frame = frame_evidence(inputs, turns=info.fill_blind_turns)
+        per_frame = frame_evidence(inputs, turns=info.fill_blind_turns or info.rolling.enabled)
         variances = pair_variances_of(ctx.inputs.read_table(PAIRS), per_frame.observability, p.confidence)
 
         spans = segments(len(table), p.every)
@@ -143,7 +143,15 @@ class Anchor(Stage):
         if spans:
             init = np.stack([rotations[e] @ rotations[s].T for s, e in spans])
             direct = direct_rotations(
-                model, inputs, spans, init, p.object_cue, torch_device(p.device), per_frame, info.fill_blind_turns
+                model,
+                inputs,
+                spans,
+                init,
+                p.object_cue,
+                torch_device(p.device),
+                per_frame,
+                info.fill_blind_turns,
+                info.rolling,
             )
             for k, (s, e) in enumerate(spans):
                 if p.gate.enabled:

@@ -6,7 +6,9 @@ Outputs, one row per decoded frame or consecutive frame pair:
 - ``trajectory.parquet`` (``TRAJECTORY_SCHEMA``): ``T_cam_obj`` per frame, rotations chained from
   ``R_0 = I`` (no object template: the object frame is the first frame's camera-aligned one);
 - ``pairs.parquet`` (``PAIRS_SCHEMA``): per pair i -> i+1, R_obj (and whether flow gave it), R_hand, alpha,
-  the fused rotation and the 21 joint weights, from which the eval rebuilds the alpha = 0 / 1 / 0.5 variants;
+  the fused rotation, the 21 joint weights and the rolling cue (where the object rolls on the support plane,
+  the fused rotation's turn about the rolling axis is the one its travel gives), from which the eval rebuilds
+  the alpha = 0 / 1 / 0.5 variants;
 - ``translation.parquet`` (``TRANSLATION_SCHEMA``): per frame the point-cloud centroid, the learned
   residual and whether the frame had object points;
 - ``compose.json`` (``ComposeInfo``): the checkpoint used (directory and weights digest), so later
@@ -47,6 +49,7 @@ from workers.formats import (
     trajectory_table,
 )
 from workers.geometry.hand import NUM_JOINTS
+from workers.geometry.rolling import RollingParams
 
 TRAJECTORY = Artifact("compose", "trajectory.parquet", TRAJECTORY_SCHEMA)
 PAIRS = Artifact("compose", "pairs.parquet", PAIRS_SCHEMA)
@@ -75,6 +78,7 @@ class ComposeParams(StageParams):
         "the selection corpus; translation.parquet keeps it either way)",
     )
     object_cue: ObjectCueParams = ObjectCueParams()
+    rolling: RollingParams = RollingParams()
 
 
 _HASHES: dict[tuple[str, int, int], str] = {}
@@ -108,7 +112,7 @@ def read_video_inputs(
 
 class Compose(Stage):
     name = "compose"
-    version = "5"
+    version = "6"
     inputs = NETWORK_INPUTS
     outputs = (TRAJECTORY, PAIRS, TRANSLATION, INFO)
     Params = ComposeParams
@@ -170,7 +174,15 @@ class Compose(Stage):
                 "no_cues", "no frame has object points or a detected hand: check the mask, pointmap and hands outputs"
             )
         pred = predict_video(
-            self.model, inputs, p.window, p.batch_size, p.object_cue, self.device, p.residual, self.fill_blind_turns
+            self.model,
+            inputs,
+            p.window,
+            p.batch_size,
+            p.object_cue,
+            self.device,
+            p.residual,
+            self.fill_blind_turns,
+            p.rolling,
         )
         ctx.output.write_table(
             TRAJECTORY,
@@ -198,6 +210,9 @@ class Compose(Stage):
                     pa.array(pred.obj_from_flow),
                     pa.array(pred.hand_ok),
                     fixed_list(pred.weights, pa.list_(pa.float64(), NUM_JOINTS)),
+                    pa.array(pred.rolls.rolling),
+                    fixed_list(pred.rolls.axes, VEC3),
+                    fixed_list(matrix_to_quat(pred.rolls.rotations), QUAT),
                 ],
                 schema=PAIRS_SCHEMA,
             ),
@@ -223,6 +238,7 @@ class Compose(Stage):
                 window=p.window,
                 crop_margin=p.crop_margin,
                 fill_blind_turns=self.fill_blind_turns,
+                rolling=p.rolling,
             ),
         )
         ctx.frames = len(inputs)

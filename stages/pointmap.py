@@ -7,9 +7,10 @@ Reads the decoded frames, the object masks and the hand (what moves besides the 
 (N, 3) float32, camera frame, metres up to the backend's scale), ``num_points``, ``centroid_xyz_m``,
 ``spread_m`` (RMS distance to the centroid: the paper's scale proxy sigma_i), ``confidence``, and the
 camera pose ``T_cam0_cam`` (``cam_quat_xyzw``, ``cam_t_xyz_m``, relative to the first frame's camera)
-with ``cam_pose_valid`` when the backend estimates camera motion. The run's summary says per video
-whether the camera was tracked or taken as still (a backend without camera motion, or a clip whose
-motion it could not solve), so a fallback to a still camera is not silent.
+with ``cam_pose_valid`` when the backend estimates camera motion, and the support plane (the table:
+``support_plane``, NaN where the backend did not see one; compose tells a rolling object by it). The
+run's summary says per video whether the camera was tracked or taken as still (a backend without camera
+motion, or a clip whose motion it could not solve), so a fallback to a still camera is not silent.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from stages.hands import HANDS, read_hands
 from stages.mask import MASKS, read_masks
 from workers.backends import BackendParams
 from workers.backends.pointmap import POINTMAP_BACKENDS
-from workers.formats import POINTS_SCHEMA, QUAT, VEC3, column_array, fixed_list
+from workers.formats import PLANE, POINTS_SCHEMA, QUAT, VEC3, column_array, fixed_list
 from workers.seeding import video_rng
 from workers.tracks import PointTrack
 
@@ -50,7 +51,7 @@ def subsampled(track: PointTrack, max_points: int, rng: np.random.Generator) -> 
         for cloud in track.points
     ]
     return PointTrack.from_clouds(
-        clouds, track.confidence, track.cam_quat_xyzw, track.cam_t_xyz_m, track.cam_pose_valid
+        clouds, track.confidence, track.cam_quat_xyzw, track.cam_t_xyz_m, track.cam_pose_valid, track.support_plane
     )
 
 
@@ -66,6 +67,7 @@ def points_table(frame_index: np.ndarray, track: PointTrack) -> pa.Table:
             fixed_list(track.cam_quat_xyzw, QUAT),
             fixed_list(track.cam_t_xyz_m, VEC3),
             pa.array(np.asarray(track.cam_pose_valid, bool)),
+            fixed_list(track.support_plane, PLANE),
         ],
         schema=POINTS_SCHEMA,
     )
@@ -81,6 +83,7 @@ def read_points(inputs: Inputs) -> PointTrack:
         cam_quat_xyzw=column_array(table, "cam_quat_xyzw", (4,)),
         cam_t_xyz_m=column_array(table, "cam_t_xyz_m", (3,)),
         cam_pose_valid=table.column("cam_pose_valid").to_numpy(zero_copy_only=False).astype(bool),
+        support_plane=column_array(table, "support_plane", (4,)),
     )
 
 
@@ -95,7 +98,7 @@ def read_camera_motion(inputs: Inputs) -> tuple[np.ndarray, np.ndarray] | None:
 
 class Pointmap(BackendStage):
     name = "pointmap"
-    version = "1"
+    version = "2"
     inputs = (FRAMES, VIDEO, MASKS, HANDS)
     outputs = (POINTS,)
     Params = PointmapParams

@@ -187,6 +187,9 @@ def test_the_scene_is_object_centred_in_units_of_the_spread_and_flags_what_is_mi
         width=8,
         height=8,
         grey=GreyFrames(lambda k: np.zeros((8, 8, 3), np.uint8), (100.0, 100.0, 4.0, 4.0)),
+        support_plane=np.full((3, 4), np.nan),
+        camera_rotations=np.tile(np.eye(3), (3, 1, 1)),
+        camera_translations=np.zeros((3, 3)),
     )
     scene = scene_points(inputs, np.array([[0, 1, 2]]))[0]
     assert scene.shape == (3, 64 + 21, 5) and scene.dtype == np.float32

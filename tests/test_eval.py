@@ -11,7 +11,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from workers.datasets.gt_corpus import GTVideo, write_gt_corpus
-from workers.formats import PAIRS_SCHEMA, QUAT, fixed_list, trajectory_table
+from workers.formats import PAIRS_SCHEMA, QUAT, VEC3, fixed_list, trajectory_table
 from workers.geometry.hand import NUM_JOINTS
 from workers.geometry.rotations import matrix_to_quat
 
@@ -47,14 +47,22 @@ def write_gt(folder, video_ids):
     write_gt_corpus(str(folder), videos(), "toyset", "test")
 
 
-def write_prediction(folder, video_id, seed, hand_missing=()):
+def write_prediction(folder, video_id, seed, hand_missing=(), rolled=()):
     """Object cue exact, hand cue off by a constant 3 degrees a step, full output = object cue. Pairs in
-    ``hand_missing`` have no hand cue (identity rotation, ``hand_valid`` False, as compose writes them)."""
+    ``hand_missing`` have no hand cue (identity rotation, ``hand_valid`` False, as compose writes them); on
+    pairs in ``rolled`` neither cue saw the turn (the identity) and the rolling cue has it."""
     r, t = gt_motion(seed)
     relative = r[1:] @ np.swapaxes(r[:-1], -1, -2)
     bias = Rotation.from_euler("z", 3, degrees=True).as_matrix()
     q_obj = matrix_to_quat(relative)
     q_hand = matrix_to_quat(bias @ relative)
+    rolling = np.zeros(FRAMES - 1, bool)
+    rolling[list(rolled)] = True
+    turns = Rotation.from_matrix(relative).as_rotvec()
+    roll_axis = np.where(rolling[:, None], turns / np.linalg.norm(turns, axis=1, keepdims=True), 0.0)
+    q_roll = np.where(rolling[:, None], q_obj, [0.0, 0.0, 0.0, 1.0])
+    q_obj = np.where(rolling[:, None], [0.0, 0.0, 0.0, 1.0], q_obj)
+    q_hand = np.where(rolling[:, None], [0.0, 0.0, 0.0, 1.0], q_hand)
     hand_valid = np.ones(FRAMES - 1, bool)
     hand_valid[list(hand_missing)] = False
     q_hand[~hand_valid] = [0.0, 0.0, 0.0, 1.0]
@@ -83,6 +91,9 @@ def write_prediction(folder, video_id, seed, hand_missing=()):
             pa.array(np.ones(FRAMES - 1, bool)),
             pa.array(hand_valid),
             fixed_list(np.full((FRAMES - 1, NUM_JOINTS), 1 / NUM_JOINTS), PAIRS_SCHEMA.field("joint_weights").type),
+            pa.array(rolling),
+            fixed_list(roll_axis, VEC3),
+            fixed_list(q_roll, QUAT),
         ],
         schema=PAIRS_SCHEMA,
     )
@@ -114,6 +125,33 @@ def test_eval_builds_all_variants_and_writes_table_and_json(tmp_path):
     assert "full vs best other" in result.stdout
     assert "learned alpha vs best fixed (object only (alpha=0)): RRE" in result.stdout
     assert len(report["videos"]) == 10
+
+
+def test_every_rebuilt_variant_takes_the_rolling_turn_where_the_object_rolls(tmp_path):
+    write_gt(tmp_path / "gt", ["a"])
+    write_prediction(tmp_path / "pred", "a", 0, rolled=range(6, 13))
+    out = tmp_path / "eval.json"
+    run_cli("eval", "--pred", str(tmp_path / "pred"), "--gt", str(tmp_path / "gt"), "--out", str(out), check=True)
+    rows = json.loads(out.read_text())["datasets"]["toyset"]
+    assert rows["object_only"]["are_deg"] == pytest.approx(0.0, abs=1e-6), "the rolled turns are the rolling cue's"
+    assert rows["fixed_alpha_0.5"]["are_deg"] < rows["hand_only"]["are_deg"]
+    pairs = pq.read_table(tmp_path / "pred" / "a" / "pairs.parquet")
+    pq.write_table(
+        pairs.drop_columns(["rolling", "roll_axis", "q_roll_xyzw"]), tmp_path / "pred" / "a" / "pairs.parquet"
+    )
+    run_cli(
+        "eval",
+        "--pred",
+        str(tmp_path / "pred"),
+        "--gt",
+        str(tmp_path / "gt"),
+        "--out",
+        str(out),
+        "--overwrite",
+        check=True,
+    )
+    before = json.loads(out.read_text())["datasets"]["toyset"]
+    assert before["object_only"]["are_deg"] > 5.0, "a run from before the rolling cue: the cue's own turns"
 
 
 def test_eval_of_a_run_config_reads_the_store(tmp_path):

@@ -65,6 +65,9 @@ def video(clouds: list[np.ndarray], wrists: list[np.ndarray], hand_seen=None) ->
         width=320,
         height=240,
         grey=GreyFrames(lambda k: np.zeros((240, 320, 3), np.uint8), INTRINSICS),
+        support_plane=np.full((count, 4), np.nan),
+        camera_rotations=np.tile(np.eye(3), (count, 1, 1)),
+        camera_translations=np.zeros((count, 3)),
     )
 
 

@@ -207,6 +207,13 @@ def test_provided_and_rgbd_backends_reproduce_the_ground_truth(corpus, tmp_path)
         shift_error = np.linalg.norm(column_array(estimated, "cam_t_xyz_m", (3,)) - true_shift, axis=1).max()
         assert turn_error < max(0.5, 0.35 * np.degrees(true_turn.magnitude()).max()), (each, turn_error)
         assert shift_error < max(0.005, 0.35 * np.linalg.norm(true_shift, axis=1).max()), (each, shift_error)
+        plane = column_array(estimated, "support_plane", (4,))  # the table, z = 0 in the world, in camera axes
+        true_normal = world_cam.inv().apply([0.0, 0.0, 1.0])
+        true_offset = -truth[1][:, 2]
+        seen = np.isfinite(plane).all(axis=1)
+        assert seen.mean() > 0.9, each
+        tilt = np.degrees(np.arccos(np.clip((plane[seen, :3] * true_normal[seen]).sum(axis=1), -1, 1)))
+        assert tilt.max() < 2.0 and np.abs(plane[seen, 3] - true_offset[seen]).max() < 0.005, (each, tilt.max())
     points = pq.read_table(next((store / "pointmap" / video_id).glob("*/points.parquet")))
     gt = GroundTruth(str(corpus / "gt" / video_id)).poses()
     depth_z = column_array(points, "centroid_xyz_m", (3,))[:, 2]

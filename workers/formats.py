@@ -15,7 +15,8 @@ Per video, one row per decoded frame unless said otherwise:
 - ``POINTS_SCHEMA`` (pointmap): the object's points ``points_xyz_m`` (flattened (N, 3) float32, camera
   frame, metres up to the backend's scale), ``num_points``, ``centroid_xyz_m``, ``spread_m`` (RMS
   distance to the centroid: the paper's sigma_i), ``confidence`` and the camera pose ``T_cam0_cam``
-  (``cam_quat_xyzw``, ``cam_t_xyz_m``) with ``cam_pose_valid``;
+  (``cam_quat_xyzw``, ``cam_t_xyz_m``) with ``cam_pose_valid``, and the support plane ``support_plane``
+  (``n_x, n_y, n_z, d`` with ``n . x = d``, the normal facing the camera; NaN where none was seen);
 - ``HANDS_SCHEMA`` (hands): ``detected`` (False: joints are NaN), ``joints_px``, ``joints_cam_m`` (21
   joints, MediaPipe / OpenPose order), ``handedness``, ``score``;
 - ``TRAJECTORY_SCHEMA`` (compose): ``T_cam_obj`` as ``quat_xyzw`` and ``t_xyz_m`` (OpenCV
@@ -28,7 +29,9 @@ Per video, one row per decoded frame unless said otherwise:
   with the hand's turn about the axes the cloud does not show: what is fused), ``alpha`` (weight of the hand
   cue), ``q_fused_xyzw``, ``obj_valid`` (False when the clouds had too few points), ``obj_from_flow``
   (the object cue is the flow cue's, not ICP's), ``hand_valid`` (False when either frame has no hand),
-  ``joint_weights`` (21); relative rotations act in
+  ``joint_weights`` (21), and the rolling cue: ``rolling`` (the object rolls on the support plane: the
+  fused rotation's turn about ``roll_axis``, frame i's camera axes, is that of ``q_roll_xyzw``, the turn its
+  travel gives); relative rotations act in
   the camera frame, ``R_j = R_ij @ R_i``;
 - ``TRANSLATION_SCHEMA`` (compose): ``centroid_xyz_m``, the learned residual ``delta_xyz_m``, ``observed``;
 - ``ROBOT_SCHEMA`` (feasibility): the retargeted end effector, joints and per-frame checks;
@@ -48,9 +51,11 @@ import pyarrow as pa
 from pydantic import BaseModel, ConfigDict, Field
 
 from workers.geometry.hand import NUM_JOINTS
+from workers.geometry.rolling import RollingParams
 
 QUAT = pa.list_(pa.float64(), 4)
 VEC3 = pa.list_(pa.float64(), 3)
+PLANE = pa.list_(pa.float64(), 4)
 JOINTS7 = pa.list_(pa.float64(), 7)
 JOINTS_3D = pa.list_(pa.list_(pa.float64(), 3), NUM_JOINTS)
 JOINTS_2D = pa.list_(pa.list_(pa.float64(), 2), NUM_JOINTS)
@@ -105,6 +110,7 @@ POINTS_SCHEMA = pa.schema(
         ("cam_quat_xyzw", QUAT),
         ("cam_t_xyz_m", VEC3),
         ("cam_pose_valid", pa.bool_()),
+        ("support_plane", PLANE),
     ]
 )
 HANDS_SCHEMA = pa.schema(
@@ -148,6 +154,9 @@ PAIRS_SCHEMA = pa.schema(
         ("obj_from_flow", pa.bool_()),
         ("hand_valid", pa.bool_()),
         ("joint_weights", pa.list_(pa.float64(), NUM_JOINTS)),
+        ("rolling", pa.bool_()),
+        ("roll_axis", VEC3),
+        ("q_roll_xyzw", QUAT),
     ]
 )
 TRANSLATION_SCHEMA = pa.schema(
@@ -234,6 +243,7 @@ class ComposeInfo(SideFile):
     window: int
     crop_margin: float
     fill_blind_turns: bool = False  # whether the object cue took the hand's turn where ICP is blind (as trained)
+    rolling: RollingParams = RollingParams(enabled=False)  # the rolling cue as compose ran it (absent: off)
 
 
 class AnchorSegment(BaseModel):

@@ -140,8 +140,9 @@ class MaskTrack:
 
 @dataclass(frozen=True)
 class PointTrack:
-    """The object's 3D points per frame (camera frame) with their centroid and spread, and the camera's
-    pose relative to the first frame where the backend estimates camera motion."""
+    """The object's 3D points per frame (camera frame) with their centroid and spread, the camera's
+    pose relative to the first frame where the backend estimates camera motion, and the support plane
+    (the table) where the backend sees the whole frame's depth."""
 
     points: list[np.ndarray]  # (N_i, 3) each, metres up to the backend's scale
     centroid: np.ndarray  # (T, 3), NaN for an empty cloud
@@ -150,15 +151,23 @@ class PointTrack:
     cam_quat_xyzw: np.ndarray  # (T, 4) T_cam0_cam
     cam_t_xyz_m: np.ndarray  # (T, 3)
     cam_pose_valid: np.ndarray  # (T,) bool
+    support_plane: np.ndarray  # (T, 4) n_x, n_y, n_z, d: n . x = d, n facing the camera; NaN where none
 
     def __len__(self) -> int:
         return len(self.points)
 
     @classmethod
     def from_clouds(
-        cls, points: list[np.ndarray], confidence, cam_quat_xyzw=None, cam_t_xyz_m=None, cam_pose_valid=None
+        cls,
+        points: list[np.ndarray],
+        confidence,
+        cam_quat_xyzw=None,
+        cam_t_xyz_m=None,
+        cam_pose_valid=None,
+        support_plane=None,
     ) -> PointTrack:
-        """Centroids and spreads computed from the clouds (in float64); no camera poses: a static camera."""
+        """Centroids and spreads computed from the clouds (in float64); no camera poses: a static camera; no
+        ``support_plane`` (T, 4): none seen."""
         count = len(points)
         centroid = np.full((count, 3), np.nan)
         spread = np.full(count, np.nan)
@@ -175,4 +184,7 @@ class PointTrack:
             cam_quat_xyzw=np.tile(IDENTITY_XYZW, (count, 1)) if static else np.asarray(cam_quat_xyzw, np.float64),
             cam_t_xyz_m=np.zeros((count, 3)) if static else np.asarray(cam_t_xyz_m, np.float64),
             cam_pose_valid=np.zeros(count, bool) if static else np.asarray(cam_pose_valid, bool),
+            support_plane=(
+                np.full((count, 4), np.nan) if support_plane is None else np.asarray(support_plane, np.float64)
+            ),
         )

@@ -5,7 +5,9 @@ For each consecutive pair (i, i+1): R_obj by ICP (its turns about axes the cloud
 from the hand for a checkpoint trained so: ``workers.compose.blind_turns``), R_hand by weighted
 Procrustes with the averaged joint weights, R_fused = SLERP(R_obj, R_hand, alpha). Where a cue is
 missing the other is used alone (alpha is then recorded as 0 or 1); with neither the rotation is
-held. Absolute rotations chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``:
+held. Where the object rolls on the support plane, the fused rotation's turn about the rolling axis is
+the one its travel gives (``workers.geometry.rolling``), whatever the cues and alpha said. Absolute
+rotations chain from the first frame, ``R_(i+1) = R_fused_i R_i`` with ``R_0 = I``:
 without an object template the object frame is the first frame's camera-aligned one (the metrics align rotations at
 the first frame). Translations are ``c_i + delta_i``; frames without object points take the
 linear interpolation of their neighbours and are marked invalid.
@@ -25,6 +27,7 @@ from workers.compose.inputs import VideoInputs
 from workers.compose.network import ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
 from workers.geometry.anchoring import DirectEvidence
+from workers.geometry.rolling import RollingParams, Rolls, rolling_turns, with_rolled_turns
 
 
 @dataclass
@@ -37,7 +40,8 @@ class VideoPrediction:
     hand_ok: np.ndarray  # (T-1,)
     alpha: np.ndarray  # (T-1,) the weight of the hand cue actually used
     weights: np.ndarray  # (T-1, 21)
-    r_fused: np.ndarray  # (T-1, 3, 3)
+    r_fused: np.ndarray  # (T-1, 3, 3) with the rolling cue's turn where the object rolls
+    rolls: Rolls  # the rolling cue of each pair
     rotations: np.ndarray  # (T, 3, 3) absolute, R_0 = I
     centroid: np.ndarray  # (T, 3)
     delta: np.ndarray  # (T, 3)
@@ -98,6 +102,30 @@ def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(positions, positions[valid], values[valid, k]) for k in range(values.shape[1])], axis=1)
 
 
+def rolls_of(
+    inputs: VideoInputs, per_frame: FrameEvidence, pairs: list[tuple[int, int]], params: RollingParams
+) -> Rolls:
+    """The rolling cue (``workers.geometry.rolling``) for ``pairs`` of a video; ``per_frame`` computed with
+    ``turns`` (the shape's turn information) when ``params.enabled``."""
+    if not params.enabled:
+        return Rolls.none(len(pairs))
+    if not per_frame.has_turns:
+        raise ValueError("the rolling cue needs the per-frame turn information: frame_evidence(..., turns=True)")
+    axes = per_frame.turn_axes
+    information = np.einsum("tik,tk,tjk->tij", axes, per_frame.turn_values, axes)
+    information[~inputs.obj_ok] = np.nan
+    return rolling_turns(
+        inputs.points,
+        inputs.centroid,
+        inputs.support_plane,
+        information,
+        inputs.camera_rotations,
+        inputs.camera_translations,
+        pairs,
+        params,
+    )
+
+
 def encode_video(model: ComPoseNet, inputs: VideoInputs, batch_size: int = 32, device: str = "cpu") -> torch.Tensor:
     """(T, tokens, D) every frame's image tokens, each frame encoded once (``ComPoseNet.encode_frames``)."""
     parts = [
@@ -120,10 +148,11 @@ def predict_video(
     device: str = "cpu",
     residual: bool = True,
     fill_blind_turns: bool = False,
+    rolling: RollingParams = RollingParams(),
 ) -> VideoPrediction:
     """The video's ComPose trajectory; ``residual`` False leaves the translation at the cloud's centroid
     (the network's residual is still returned, as ``delta``); ``fill_blind_turns``: as the checkpoint was
-    trained (``workers.compose.blind_turns``)."""
+    trained (``workers.compose.blind_turns``); ``rolling``: the rolling cue's settings."""
     count = len(inputs)
     if count < 2:
         raise ValueError(f"ComPose needs at least 2 frames, got {count}")
@@ -132,9 +161,10 @@ def predict_video(
     starts = np.arange(count - size + 1)
     consecutive = [(i, i + 1) for i in range(count - 1)]
     cues = object_rotations(inputs.points, consecutive, object_cue, grey=inputs.grey)
-    per_frame = frame_evidence(inputs, turns=fill_blind_turns)
+    per_frame = frame_evidence(inputs, turns=fill_blind_turns or rolling.enabled)
     r_obj_filled = filled_object_rotations(inputs, per_frame, consecutive, cues, fill_blind_turns)
     evidence = pair_evidence(inputs, per_frame, consecutive, cues) if model.config.evidence_features else None
+    rolls = rolls_of(inputs, per_frame, consecutive, rolling)
     tokens = encode_video(model, inputs, batch_size, device)
     alpha_sum = np.zeros(count - 1)
     weight_sum = np.zeros((count - 1, inputs.joints_cam.shape[1]))
@@ -167,6 +197,7 @@ def predict_video(
     r_fused, used_alpha, r_hand = fuse_cues(
         r_obj_filled, obj_pair_ok, r_hand, hand_pair_ok, alpha, np.tile(np.eye(3), (count - 1, 1, 1))
     )
+    r_fused = with_rolled_turns(r_fused, rolls)
 
     rotations = [np.eye(3)]
     for step in r_fused:
@@ -185,6 +216,7 @@ def predict_video(
         alpha=used_alpha,
         weights=weights,
         r_fused=r_fused,
+        rolls=rolls,
         rotations=np.stack(rotations),
         centroid=inputs.centroid,
         delta=delta,
@@ -213,16 +245,21 @@ def direct_rotations(
     device: str = "cpu",
     per_frame: FrameEvidence | None = None,
     fill_blind_turns: bool = False,
+    rolling: RollingParams = RollingParams(),
 ) -> DirectEstimates:
     """Fused rotations from each span's first frame s to its last frame e, estimated directly (not chained):
     ICP between the two frames started from ``init`` (S, 3, 3) (with the hand's turn about the axes it cannot
     see where the checkpoint was trained so: ``fill_blind_turns``), weighted Procrustes between their joints,
-    fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists. With each, its
-    evidence (``workers.compose.evidence``; ``per_frame`` when already computed) for the anchor's gate."""
+    fused by the network on the window (s, (s + e) / 2, e); ``init`` where neither cue exists; the turn about
+    the rolling axis from the object's travel over the span where it rolls (``rolling``, as compose ran it).
+    With each, its evidence (``workers.compose.evidence``; ``per_frame`` when already computed) for the
+    anchor's gate."""
     frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
     cues = object_rotations(inputs.points, spans, object_cue, init=init, grey=inputs.grey)
     r_obj, obj_ok = cues.rotations, cues.ok
-    per_frame = per_frame if per_frame is not None else frame_evidence(inputs, turns=fill_blind_turns)
+    per_frame = (
+        per_frame if per_frame is not None else frame_evidence(inputs, turns=fill_blind_turns or rolling.enabled)
+    )
     features = pair_evidence(inputs, per_frame, spans, cues)
     r_obj_filled = filled_object_rotations(inputs, per_frame, spans, cues, fill_blind_turns)
     evidence = torch.from_numpy(features[:, None]).to(device) if model.config.evidence_features else None
@@ -231,6 +268,7 @@ def direct_rotations(
     r_hand = hand_rotations(joints, weights.double().cpu(), [(0, 2)])[:, 0].numpy()
     hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]
     fused, used, _ = fuse_cues(r_obj_filled, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
+    fused = with_rolled_turns(fused, rolls_of(inputs, per_frame, spans, rolling))
     column = {name: features[:, k] for k, name in enumerate(FEATURES)}
     evidence_of = []
     for k, (s, e) in enumerate(spans):

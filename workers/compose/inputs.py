@@ -6,7 +6,8 @@ neither exists), the object mask in that crop, the 21 joints (crop-normalised pi
 [-1, 1] and camera-frame metres), the object point cloud's centroid and spread, a fixed-size
 sample of that cloud (centred on the centroid, in units of the spread: scale-free, as monocular
 point maps are metric only up to a per-video scale), and whether the hand and the object were
-observed at all, and the whole frames in grey for the flow object cue. Crops follow the hand because the paper's
+observed at all, the whole frames in grey for the flow object cue, and the support plane with the camera's
+motion for the rolling cue (``workers.geometry.rolling``). Crops follow the hand because the paper's
 224 x 224 centre crop assumes curated, centred clips; internet video is not.
 """
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from workers.compose.object_cue import GreyFrames
 from workers.geometry.camera import Intrinsics
@@ -44,6 +46,9 @@ class VideoInputs:
     width: int
     height: int
     grey: GreyFrames  # the whole frames in grey, for the flow object cue
+    support_plane: np.ndarray  # (T, 4) n . x = d, n facing the camera; NaN where none
+    camera_rotations: np.ndarray  # (T, 3, 3) T_cam0_cam's rotation (the identity where the camera is taken as still)
+    camera_translations: np.ndarray  # (T, 3)
 
     def __len__(self) -> int:
         return len(self.frame_index)
@@ -134,6 +139,10 @@ def build_inputs(
             joints_uv[i] = uv / (crop_size / 2.0) - 1.0
 
     clouds = [np.asarray(c, np.float32).reshape(-1, 3) for c in points.points]
+    tracked = bool(points.cam_pose_valid.all())  # as the anchor's world trajectory: all poses or a still camera
+    camera_rotations = (
+        Rotation.from_quat(points.cam_quat_xyzw).as_matrix() if tracked else np.tile(np.eye(3), (count, 1, 1))
+    )
     num_points = np.array([len(c) for c in clouds])
     obj_ok = (num_points >= min_object_points) & np.isfinite(points.centroid).all(axis=1) & (points.spread > 0)
     return VideoInputs(
@@ -156,4 +165,7 @@ def build_inputs(
         width=width,
         height=height,
         grey=GreyFrames(frames.image, frames.intrinsics),
+        support_plane=points.support_plane,
+        camera_rotations=camera_rotations,
+        camera_translations=points.cam_t_xyz_m if tracked else np.zeros((count, 3)),
     )

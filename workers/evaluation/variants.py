@@ -16,6 +16,10 @@ a pair without any cue holds the rotation:
 - ``with_residual``: the learned rotations with the centroid plus the network's residual (what compose's
   ``residual`` switch adds), so the two translations are compared whatever the run chose;
 - ``full``: the pipeline's final output as written (learned alpha, re-anchoring, smoothing).
+
+Where the run's rolling cue found the object rolling on the support plane (``pairs.parquet``'s ``rolling``),
+every rebuilt variant takes its turn about the rolling axis, as the learned fusion did
+(``workers.geometry.rolling``): the rows compare fusions, not whether a row knew of the roll.
 """
 
 from __future__ import annotations
@@ -27,7 +31,8 @@ import numpy as np
 from workers.compose.fusion import cue_alpha
 from workers.evaluation.predictions import PredictedVideo
 from workers.formats import column_array
-from workers.geometry.rotations import quat_to_matrix, slerp
+from workers.geometry.rolling import Rolls, with_rolled_turns
+from workers.geometry.rotations import matrix_to_quat, quat_to_matrix, slerp
 
 VARIANTS = (
     "object_only",
@@ -85,6 +90,24 @@ def fused_steps(q_obj: np.ndarray, obj_ok: np.ndarray, q_hand: np.ndarray, hand_
     return np.where((obj_ok | hand_ok)[:, None], steps, IDENTITY_XYZW)
 
 
+def rolls_of(pairs) -> Rolls | None:
+    """The rolling cue as compose wrote it in ``pairs.parquet`` (None for a run from before it)."""
+    if "rolling" not in pairs.column_names:
+        return None
+    return Rolls(
+        rolling=pairs.column("rolling").to_numpy(zero_copy_only=False).astype(bool),
+        axes=column_array(pairs, "roll_axis", (3,)),
+        rotations=quat_to_matrix(column_array(pairs, "q_roll_xyzw", (4,))),
+    )
+
+
+def rolled(steps: np.ndarray, rolls: Rolls | None) -> np.ndarray:
+    """(P, 4) relative rotations with the rolling cue's turn about the rolling axis where the object rolls."""
+    if rolls is None or not rolls.rolling.any():
+        return steps
+    return matrix_to_quat(with_rolled_turns(quat_to_matrix(steps), rolls))
+
+
 def _interpolated(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     if valid.all() or not valid.any():
         return values
@@ -115,14 +138,15 @@ def build_variants(pred: PredictedVideo, constant_alpha: float | None = None) ->
         else np.ones(len(pairs), bool)
     )
     never = np.zeros(len(pairs), bool)
+    rolls = rolls_of(pairs)
     relative = {
-        "object_only": fused_steps(q_obj, obj_ok, q_hand, never, 0.0),
-        "hand_only": fused_steps(q_obj, never, q_hand, hand_ok, 1.0),
-        "fixed_alpha_0.5": fused_steps(q_fusable, obj_ok, q_hand, hand_ok, 0.5),
+        "object_only": rolled(fused_steps(q_obj, obj_ok, q_hand, never, 0.0), rolls),
+        "hand_only": rolled(fused_steps(q_obj, never, q_hand, hand_ok, 1.0), rolls),
+        "fixed_alpha_0.5": rolled(fused_steps(q_fusable, obj_ok, q_hand, hand_ok, 0.5), rolls),
         "learned_alpha": column_array(pairs, "q_fused_xyzw", (4,)),
     }
     if constant_alpha is not None:
-        relative["constant_alpha"] = fused_steps(q_fusable, obj_ok, q_hand, hand_ok, constant_alpha)
+        relative["constant_alpha"] = rolled(fused_steps(q_fusable, obj_ok, q_hand, hand_ok, constant_alpha), rolls)
     for name, steps in relative.items():
         out[name] = Trajectory(base.source_frame_index, _chain(base.rotations[0], steps), base.translations, base.valid)
     if pred.translation is not None:

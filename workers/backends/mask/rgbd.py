@@ -57,10 +57,9 @@ from workers.geometry.odometry import (
     moving_region,
     rgbd_odometry,
 )
+from workers.geometry.support_plane import MIN_SHARE, TOLERANCE_M, plane_pixels, points_of
 from workers.tracks import Frames, HandTrack, MaskTrack
 
-RANSAC_TRIES = 60
-"""Plane hypotheses (point triples) tried per frame by ``support_plane``."""
 SHIFT_M = 0.03
 """Joints whose median gap to the captured depth is larger than this are moved onto it (``joints_on_depth``)."""
 COLOUR_FRAMES = 6
@@ -97,10 +96,10 @@ class Params(BackendParams):
     name: Literal["rgbd"] = "rgbd"
     seed: int = Field(0, description="the plane fit's random sample")
     plane_tolerance_m: float = Field(
-        0.006, gt=0, description="points this close to the support plane (plus 1 % of their depth) are the plane"
+        TOLERANCE_M, gt=0, description="points this close to the support plane (plus 1 % of their depth) are the plane"
     )
     min_plane_share: float = Field(
-        0.2, ge=0, le=1, description="a plane holding less than this share of the frame's points is not removed"
+        MIN_SHARE, ge=0, le=1, description="a plane holding less than this share of the frame's points is not removed"
     )
     edge_jump_m: float = Field(
         0.012, gt=0, description="neighbouring pixels whose depths differ by more (plus 2 % of depth) are not connected"
@@ -223,45 +222,6 @@ class FrameRegions:
         """The held regions less those that stayed put (all of them without the still test), or None."""
         held = self.held if self.still is None else self.held & ~self.still
         return np.take(held, self.labels) if held.any() else None
-
-
-def points_of(depth: np.ndarray, intrinsics: tuple[float, float, float, float]) -> np.ndarray:
-    """(3, H, W) camera-frame points of every pixel (depth 0 gives the origin), as x, y and z planes: the
-    whole-frame tests read one coordinate at a time."""
-    fx, fy, cx, cy = intrinsics
-    height, width = depth.shape
-    xs = (np.arange(width, dtype=np.float32) - np.float32(cx)) / np.float32(fx)
-    ys = (np.arange(height, dtype=np.float32) - np.float32(cy)) / np.float32(fy)
-    return np.stack([xs[None, :] * depth, ys[:, None] * depth, depth])
-
-
-def support_plane(
-    points: np.ndarray, valid: np.ndarray, rng: np.random.Generator, tolerance: float, min_share: float
-) -> np.ndarray:
-    """(H, W) bool: the pixels on the frame's dominant plane (RANSAC on a random sample of up to 3000 pixels
-    with depth, refit on its inliers)."""
-    flat = rng.integers(0, valid.size, size=6000)
-    flat = flat[valid.ravel()[flat]][:3000]
-    if len(flat) < 50:
-        return np.zeros(valid.shape, bool)
-    sample = np.ascontiguousarray(points.reshape(3, -1)[:, flat].T)
-    a, b, c = sample[rng.integers(0, len(sample), size=(RANSAC_TRIES, 3))].transpose(1, 0, 2)  # 60 point triples
-    normals = np.cross(b - a, c - a)
-    norms = np.linalg.norm(normals, axis=1)
-    usable = norms >= 1e-9
-    normals[usable] /= norms[usable, None]
-    distances = np.abs(((sample[None] - a[:, None]) @ normals[:, :, None])[..., 0]).T  # (sample, hypothesis)
-    counts = np.where(usable, (distances < (tolerance + 0.01 * sample[:, 2])[:, None]).sum(axis=0), 0)
-    best = int(np.argmax(counts))  # the first of the largest counts, as a loop keeping strict improvements
-    if counts[best] == 0 or counts[best] < min_share * len(sample):
-        return np.zeros(valid.shape, bool)
-    normal, origin = normals[best], a[best]
-    inliers = sample[np.abs((sample - origin) @ normal) < tolerance + 0.01 * sample[:, 2]]
-    centre = inliers.mean(axis=0)
-    normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1].astype(np.float32)
-    offset = np.float32(normal @ centre)
-    distance = np.abs(points[0] * normal[0] + points[1] * normal[1] + points[2] * normal[2] - offset)
-    return valid & (distance < tolerance + 0.01 * points[2])
 
 
 def joints_on_depth(joints_cam: np.ndarray, joints_px: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -528,7 +488,7 @@ class Backend:
         p = self.params
         points = points_of(depth, intrinsics)
         valid = depth > 0
-        free = valid & ~support_plane(points, valid, rng, p.plane_tolerance_m, p.min_plane_share)
+        free = valid & ~plane_pixels(points, valid, rng, p.plane_tolerance_m, p.min_plane_share)
         near_finger = np.zeros(depth.shape, bool)
         near_hand = np.zeros(depth.shape, bool)
         grasp = None

@@ -6,7 +6,8 @@ other sizes) or Depth Pro (``apple/DepthPro-hf``), named by a local directory or
 (affine-invariant) checkpoints are refused, since their output is not a depth. Depth Pro also
 estimates the focal length; with ``use_predicted_focal`` it replaces the default intrinsics of
 videos whose manifest gave none. Frames go through the model in batches, depth is resized to the
-frame and the pixels under the mask stage's mask are back-projected; there is no camera motion
+frame and the pixels under the mask stage's mask are back-projected (the support plane is fitted to the
+rest, ``workers.geometry.support_plane``); there is no camera motion
 (poses marked invalid) and the confidence is the fraction of mask pixels with a valid depth.
 """
 
@@ -21,7 +22,9 @@ from pipeline import progress
 from pipeline.corpus import VideoItem
 from pipeline.stage import StageError
 from workers.geometry.camera import backproject
+from workers.geometry.support_plane import support_plane
 from workers.pretrained import PretrainedParams, load_backend_model
+from workers.seeding import video_rng
 from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
 MODEL_KEY = "stages.pointmap.backend.model"
@@ -78,8 +81,10 @@ class Backend:
         if self.params.use_predicted_focal and known and frames.intrinsics_source != "manifest":
             focal = float(np.median(known))
             intrinsics = (focal, focal, intrinsics[2], intrinsics[3])
-        points, confidence = [], []
+        rng = video_rng(0, video.video_id, "support-plane")
+        points, confidence, planes = [], [], []
         for depth, mask in zip(depths, masks.masks):
+            planes.append(support_plane(depth, intrinsics, mask, rng))
             if mask is None:
                 points.append(np.zeros((0, 3)))
                 confidence.append(0.0)
@@ -87,4 +92,4 @@ class Backend:
             valid = np.isfinite(depth) & (depth > 0)
             points.append(backproject(np.where(valid, depth, 0.0), mask, intrinsics))
             confidence.append(float((valid & mask).sum() / max(1, mask.sum())))
-        return PointTrack.from_clouds(points, confidence)
+        return PointTrack.from_clouds(points, confidence, support_plane=planes)

@@ -9,7 +9,8 @@ Defaults, and what they stand for:
 - ``hole_fraction = 0.05``: pixels without a depth estimate, in blobs, as at specular or thin parts.
 Points come from the mask stage's (noisy) mask, so mask errors leak background and hand points
 into the object cloud, as in the real pipeline. Camera poses are the ground truth relative to the
-first frame, with their translation scaled like the points.
+first frame, with their translation scaled like the points. The support plane is fitted to the same noisy,
+scaled depth away from the mask.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from workers.backends.pointmap import rgbd
 from workers.datasets.gt_corpus import GroundTruth
 from workers.formats import decode_depth, resize_nearest
 from workers.geometry.camera import backproject
+from workers.geometry.support_plane import support_plane
 from workers.seeding import video_rng
 from workers.tracks import IDENTITY_XYZW, Frames, HandTrack, MaskTrack, PointTrack
 
@@ -54,19 +56,22 @@ class Backend(rgbd.Backend):
         rng = video_rng(p.seed, video.video_id, "pointmap")
         low, high = p.scale_range
         scale = float(np.exp(rng.uniform(np.log(low), np.log(high))))
-        points, confidence = [], []
+        plane_rng = video_rng(p.seed, video.video_id, "support-plane")
+        points, confidence, planes = [], [], []
         for depth, mask in zip(self.depths(video, frames), masks.masks):
             if mask is None:
                 points.append(np.zeros((0, 3)))
                 confidence.append(0.0)
+                planes.append(support_plane(depth * scale, frames.intrinsics, None, plane_rng))
                 continue
             holes = rng.uniform(size=(max(1, frames.height // 8), max(1, frames.width // 8))) < p.hole_fraction
             holes = resize_nearest(holes.astype(np.uint8), frames.width, frames.height) > 0
-            noisy = depth * (1.0 + p.depth_noise * rng.standard_normal(depth.shape))
-            points.append(backproject(np.where(holes, 0.0, noisy), mask, frames.intrinsics) * scale)
+            noisy = np.where(holes, 0.0, depth * (1.0 + p.depth_noise * rng.standard_normal(depth.shape)))
+            points.append(backproject(noisy, mask, frames.intrinsics) * scale)
             confidence.append(float(np.clip(1.0 - p.hole_fraction - 10 * p.depth_noise, 0.0, 1.0)))
+            planes.append(support_plane(noisy * scale, frames.intrinsics, mask, plane_rng))
         cam_quat, cam_t, cam_valid = self.camera_poses(video, frames, scale)
-        return PointTrack.from_clouds(points, confidence, cam_quat, cam_t, cam_valid)
+        return PointTrack.from_clouds(points, confidence, cam_quat, cam_t, cam_valid, planes)
 
     def camera_poses(self, video: VideoItem, frames: Frames, scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """T_cam0_cam per frame from the ground truth's camera poses, translation scaled like the points."""
