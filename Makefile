@@ -38,9 +38,10 @@ check: setup
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
 
-# The evaluation protocol (docs/method.md): the selection corpora (seed 7, classic and diverse) make every
-# choice; the test corpora are only reported, each with paired bootstrap intervals: runs/protocol/eval_<corpus>.json.
-PROTOCOL_TESTS := test_9 test_11 test_13 diverse_9 diverse_11 diverse_13
+# The evaluation protocol (docs/method.md): the selection corpora (seed 7, classic and diverse; seeds 19, 21, 23
+# diverse for the rolling cue) make every choice, the first two the constant alpha; the test corpora are only reported,
+# each with paired bootstrap intervals: runs/protocol/eval_<corpus>.json.
+PROTOCOL_TESTS := test_9 test_11 test_13 test_15 test_17 diverse_9 diverse_11 diverse_13 diverse_15 diverse_17
 SELECT := --select-pred configs/protocol/selection.yaml --select-gt data/protocol/selection \
 	--select-pred configs/protocol/selection_diverse.yaml --select-gt data/protocol/selection_diverse
 protocol: setup
@@ -48,6 +49,10 @@ protocol: setup
 	$(VENV)/bin/compose synth --out data/protocol/selection_diverse --videos 16 --seed 7 --variety diverse --overwrite
 	$(VENV)/bin/compose run configs/protocol/selection.yaml --no-progress
 	$(VENV)/bin/compose run configs/protocol/selection_diverse.yaml --no-progress
+	for seed in 19 21 23; do \
+	  $(VENV)/bin/compose synth --out data/protocol/selection_diverse_$$seed --videos 16 --seed $$seed --variety diverse \
+	    --overwrite && $(VENV)/bin/compose run configs/protocol/selection_diverse_$$seed.yaml --no-progress || exit 1; \
+	done
 	for corpus in $(PROTOCOL_TESTS); do \
 	  variety=$$(case $$corpus in diverse_*) echo diverse;; *) echo classic;; esac) && \
 	  $(VENV)/bin/compose synth --out data/protocol/$$corpus --videos 16 --seed $${corpus##*_} --variety $$variety --overwrite && \
