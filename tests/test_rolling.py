@@ -10,7 +10,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from workers.compose.evidence import turn_information
-from workers.geometry.rolling import RollingParams, Rolls, rolling_turns, with_rolled_turns
+from workers.geometry.rolling import (
+    RollingParams,
+    Rolls,
+    frames_needing_information,
+    rolling_turns,
+    with_rolled_turns,
+)
 from workers.geometry.support_plane import points_of, support_plane
 
 from conftest import PERCEPTION_STAGES, run_cli, write_config
@@ -150,6 +156,9 @@ def test_no_roll_for_a_box_pushed_along_the_table_a_ball_carried_above_it_or_wit
     assert not rolls_for(boxes).rolling.any(), "a box shows its turn about every axis: it slides, it is not rolled"
     carried = [visible_sphere(on_table(k * 0.004) + 0.15 * UP, rng) for k in range(10)]
     assert not rolls_for(carried).rolling.any(), "a ball held above the table does not roll on it"
+    lifted_then_put_down = carried[:5] + [visible_sphere(on_table(0.02), rng) for _ in range(5)]
+    needed = frames_needing_information(lifted_then_put_down, np.tile(TABLE, (10, 1)))
+    assert needed.tolist() == [False] * 2 + [True] * 8, "the turn information is read near resting frames only"
     balls = [visible_sphere(on_table(k * 0.004), rng) for k in range(10)]
     assert not rolls_for(balls, np.full((10, 4), np.nan)).rolling.any(), "no support plane seen: no rolling cue"
     assert not rolls_for(balls, params=RollingParams(enabled=False)).rolling.any()

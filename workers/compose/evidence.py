@@ -68,7 +68,8 @@ class FrameEvidence:
     blind_axis: np.ndarray  # (T, 3) that axis, a unit vector in the camera frame (zero without object points)
     turn_values: np.ndarray  # (T, 3) ``turn_information``'s smooth-normal eigenvalues, ascending (0: not computed)
     turn_axes: np.ndarray  # (T, 3, 3) their axes as columns, camera frame (identity: not computed)
-    has_turns: bool  # whether turn_values / turn_axes were computed (``frame_evidence(..., turns=True)``)
+    turns_at: np.ndarray  # (T,) bool: the frames whose turn_values / turn_axes were computed (``turns``)
+    has_turns: bool  # whether they were computed for every frame with object points
     points: np.ndarray  # (T,) cloud sizes
     area: np.ndarray  # (T,) mask areas in pixels
     contact: np.ndarray  # (T,) share of fingertips on the mask
@@ -118,17 +119,20 @@ def turn_information(
     return information(12), information(SMOOTH_NEIGHBOURS) if smooth else None
 
 
-def frame_evidence(inputs: VideoInputs, turns: bool = False) -> FrameEvidence:
-    """The per-frame quantities; ``turns``: also ``turn_values`` / ``turn_axes`` (for filling blind turns)."""
+def frame_evidence(inputs: VideoInputs, turns: bool | np.ndarray = False) -> FrameEvidence:
+    """The per-frame quantities; ``turns``: also ``turn_values`` / ``turn_axes`` (for filling blind turns and
+    the rolling cue), on every frame or on the frames a (T,) bool array marks (the rest are the same either
+    way: the clouds are subsampled alike)."""
     count = len(inputs)
     rng = np.random.default_rng(0)
     observability = np.zeros(count)
     blind_axis = np.zeros((count, 3))
     turn_values = np.zeros((count, 3))
     turn_axes = np.tile(np.eye(3), (count, 1, 1))
+    wanted = np.broadcast_to(np.asarray(turns, bool), (count,)) & inputs.obj_ok
     for k in np.flatnonzero(inputs.obj_ok):
         (values, axes), smooth = turn_information(
-            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng, turns
+            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng, bool(wanted[k])
         )
         observability[k], blind_axis[k] = _observability(values), axes[:, 0]
         if smooth is not None:
@@ -149,7 +153,8 @@ def frame_evidence(inputs: VideoInputs, turns: bool = False) -> FrameEvidence:
         blind_axis,
         turn_values,
         turn_axes,
-        turns,
+        wanted,
+        bool(wanted[inputs.obj_ok].all()) and bool(np.any(turns)),
         np.array([len(p) for p in inputs.points], np.float64),
         inputs.mask_area.astype(np.float64),
         contact,

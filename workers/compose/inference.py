@@ -27,7 +27,14 @@ from workers.compose.inputs import VideoInputs
 from workers.compose.network import ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
 from workers.geometry.anchoring import DirectEvidence
-from workers.geometry.rolling import RollingParams, Rolls, rolling_turns, with_rolled_turns
+from workers.geometry.rolling import (
+    RollingParams,
+    Rolls,
+    frames_needing_information,
+    rolling_turns,
+    tops_and_widths,
+    with_rolled_turns,
+)
 
 
 @dataclass
@@ -102,18 +109,28 @@ def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(positions, positions[valid], values[valid, k]) for k in range(values.shape[1])], axis=1)
 
 
+def turn_frames(inputs: VideoInputs, fill_blind_turns: bool, rolling: RollingParams) -> bool | np.ndarray:
+    """The ``turns`` argument of ``frame_evidence``: every frame for filling blind turns, else the frames the
+    rolling cue reads (none when it is off)."""
+    if fill_blind_turns:
+        return True
+    return frames_needing_information(inputs.points, inputs.support_plane, rolling)
+
+
 def rolls_of(
     inputs: VideoInputs, per_frame: FrameEvidence, pairs: list[tuple[int, int]], params: RollingParams
 ) -> Rolls:
     """The rolling cue (``workers.geometry.rolling``) for ``pairs`` of a video; ``per_frame`` computed with
-    ``turns`` (the shape's turn information) when ``params.enabled``."""
+    ``turns=turn_frames(...)`` (the shape's turn information where the rolling cue reads it)."""
     if not params.enabled:
         return Rolls.none(len(pairs))
-    if not per_frame.has_turns:
-        raise ValueError("the rolling cue needs the per-frame turn information: frame_evidence(..., turns=True)")
+    tops = tops_and_widths(inputs.points, inputs.support_plane)
+    needed = frames_needing_information(inputs.points, inputs.support_plane, params, tops=tops)
+    if (needed & inputs.obj_ok & ~per_frame.turns_at).any():
+        raise ValueError("the rolling cue needs the turn information: frame_evidence(..., turns=turn_frames(...))")
     axes = per_frame.turn_axes
     information = np.einsum("tik,tk,tjk->tij", axes, per_frame.turn_values, axes)
-    information[~inputs.obj_ok] = np.nan
+    information[~per_frame.turns_at] = np.nan
     return rolling_turns(
         inputs.points,
         inputs.centroid,
@@ -123,6 +140,7 @@ def rolls_of(
         inputs.camera_translations,
         pairs,
         params,
+        tops=tops,
     )
 
 
@@ -161,7 +179,7 @@ def predict_video(
     starts = np.arange(count - size + 1)
     consecutive = [(i, i + 1) for i in range(count - 1)]
     cues = object_rotations(inputs.points, consecutive, object_cue, grey=inputs.grey)
-    per_frame = frame_evidence(inputs, turns=fill_blind_turns or rolling.enabled)
+    per_frame = frame_evidence(inputs, turns=turn_frames(inputs, fill_blind_turns, rolling))
     r_obj_filled = filled_object_rotations(inputs, per_frame, consecutive, cues, fill_blind_turns)
     evidence = pair_evidence(inputs, per_frame, consecutive, cues) if model.config.evidence_features else None
     rolls = rolls_of(inputs, per_frame, consecutive, rolling)
@@ -258,7 +276,9 @@ def direct_rotations(
     cues = object_rotations(inputs.points, spans, object_cue, init=init, grey=inputs.grey)
     r_obj, obj_ok = cues.rotations, cues.ok
     per_frame = (
-        per_frame if per_frame is not None else frame_evidence(inputs, turns=fill_blind_turns or rolling.enabled)
+        per_frame
+        if per_frame is not None
+        else frame_evidence(inputs, turns=turn_frames(inputs, fill_blind_turns, rolling))
     )
     features = pair_evidence(inputs, per_frame, spans, cues)
     r_obj_filled = filled_object_rotations(inputs, per_frame, spans, cues, fill_blind_turns)

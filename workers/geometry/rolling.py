@@ -6,7 +6,7 @@ of its centre above the plane (for a ball ``a`` is across the travel, ``n x d / 
 ``|d| / r``). These are the turns neither other cue sees: the cloud of a ball or of a can's side is the
 same at any turn about that axis (ICP is blind to it), a plain surface gives optical flow nothing to
 follow, and the hand that pushes it does not turn with it. On the selection corpora every rolled clip
-ended 50-84 degrees off with the learned fusion (docs/method.md, "Rolling").
+ended 54-84 degrees off with the learned fusion (docs/method.md, "Rolling").
 
 A pair rolls when, in its first frame,
 - there is a support plane (the point map's ``support_plane``), and the object rests on it: the cloud's
@@ -97,6 +97,39 @@ def _top_and_width(cloud: np.ndarray, plane: np.ndarray) -> tuple[float, float]:
     return top, float(np.percentile(across, 97) - np.percentile(across, 3)) / 2.0
 
 
+def tops_and_widths(
+    points: list[np.ndarray], support_plane: np.ndarray, min_points: int = 30
+) -> tuple[np.ndarray, np.ndarray]:
+    """(T,) each frame's cloud top above the support plane and its half-width across the view (NaN without
+    a plane or with fewer than ``min_points`` points)."""
+    frames = len(points)
+    top = np.full(frames, np.nan)
+    width = np.full(frames, np.nan)
+    for k in range(frames):
+        if len(points[k]) >= min_points and np.isfinite(support_plane[k]).all():
+            top[k], width[k] = _top_and_width(np.asarray(points[k], np.float64), support_plane[k])
+    return top, width
+
+
+def frames_needing_information(
+    points: list[np.ndarray],
+    support_plane: np.ndarray,
+    params: RollingParams = RollingParams(),
+    min_points: int = 30,
+    tops: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """(T,) bool: the frames whose turn information ``rolling_turns`` reads, those within
+    ``information_window`` of a frame resting on the plane (computing it elsewhere changes nothing);
+    ``tops``: ``tops_and_widths``' result when already computed."""
+    if not params.enabled:
+        return np.zeros(len(points), bool)
+    top, width = tops if tops is not None else tops_and_widths(points, support_plane, min_points)
+    needed = np.zeros(len(points), bool)
+    for k in np.flatnonzero(top <= params.rest_ratio * 2.0 * width):
+        needed[max(0, k - params.information_window) : k + params.information_window + 1] = True
+    return needed
+
+
 def rolling_axis(
     information: np.ndarray, normal: np.ndarray, along: np.ndarray, params: RollingParams
 ) -> np.ndarray | None:
@@ -132,24 +165,20 @@ def rolling_turns(
     pairs: list[tuple[int, int]],
     params: RollingParams = RollingParams(),
     min_points: int = 30,
+    tops: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Rolls:
     """The rolling cue for ``pairs`` (i, j) of a video.
 
     ``points`` per frame (N, 3) and ``centroid`` (T, 3) in the camera frame; ``support_plane`` (T, 4) (NaN
     where none); ``turn_information`` (T, 3, 3) the shape's turn information matrix per frame (NaN where
     not computed); ``camera_rotations`` (T, 3, 3) and ``camera_translations`` (T, 3): ``T_cam0_cam`` (the
-    identity for a still camera).
+    identity for a still camera); ``tops``: ``tops_and_widths``' result when already computed.
     """
     count = len(pairs)
     if not params.enabled or not count:
         return Rolls.none(count)
-    frames = len(points)
     centres = _smoothed(np.asarray(centroid, np.float64), params.centroid_window)
-    top = np.full(frames, np.nan)
-    width = np.full(frames, np.nan)
-    for k in range(frames):
-        if len(points[k]) >= min_points and np.isfinite(support_plane[k]).all():
-            top[k], width[k] = _top_and_width(np.asarray(points[k], np.float64), support_plane[k])
+    top, width = tops if tops is not None else tops_and_widths(points, support_plane, min_points)
     informed = np.isfinite(turn_information).all(axis=(1, 2))
     rolling = np.zeros(count, bool)
     axes = np.zeros((count, 3))
