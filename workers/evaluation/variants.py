@@ -90,7 +90,7 @@ def fused_steps(q_obj: np.ndarray, obj_ok: np.ndarray, q_hand: np.ndarray, hand_
     return np.where((obj_ok | hand_ok)[:, None], steps, IDENTITY_XYZW)
 
 
-def rolls_of(pairs) -> Rolls | None:
+def written_rolls(pairs) -> Rolls | None:
     """The rolling cue as compose wrote it in ``pairs.parquet`` (None for a run from before it)."""
     if "rolling" not in pairs.column_names:
         return None
@@ -138,7 +138,7 @@ def build_variants(pred: PredictedVideo, constant_alpha: float | None = None) ->
         else np.ones(len(pairs), bool)
     )
     never = np.zeros(len(pairs), bool)
-    rolls = rolls_of(pairs)
+    rolls = written_rolls(pairs)
     relative = {
         "object_only": rolled(fused_steps(q_obj, obj_ok, q_hand, never, 0.0), rolls),
         "hand_only": rolled(fused_steps(q_obj, never, q_hand, hand_ok, 1.0), rolls),
