@@ -197,3 +197,25 @@ def test_a_rendered_ball_rolled_by_the_hand_is_tracked_through_compose_anchor_an
     assert errors[True]["full"] < 0.25 * errors[False]["full"], (
         "the anchor keeps the roll: its direct estimates roll too"
     )
+
+
+def test_the_rolling_cue_refuses_evidence_without_the_turn_information_it_reads():
+    """Without the shape's turn information the cue would never fire, silently: it says what to pass."""
+    from dataclasses import replace
+
+    from test_evidence import video
+
+    from workers.compose.evidence import frame_evidence
+    from workers.compose.inference import rolls_of, turn_frames
+
+    rng = np.random.default_rng(6)
+    clouds = [visible_sphere(on_table(k * 0.004), rng) for k in range(8)]
+    inputs = replace(video(clouds, [c.mean(axis=0) for c in clouds]), support_plane=np.tile(TABLE, (8, 1)))
+    pairs = [(k, k + 1) for k in range(7)]
+    with pytest.raises(ValueError, match="turn_frames"):
+        rolls_of(inputs, frame_evidence(inputs), pairs, RollingParams())
+    rolls = rolls_of(
+        inputs, frame_evidence(inputs, turns=turn_frames(inputs, False, RollingParams())), pairs, RollingParams()
+    )
+    assert rolls.rolling[2:-2].all()
+    assert not rolls_of(inputs, frame_evidence(inputs), pairs, RollingParams(enabled=False)).rolling.any()

@@ -111,6 +111,12 @@ def tops_and_widths(
     return top, width
 
 
+def resting(top, width, params: RollingParams):
+    """Whether a cloud with this top above the plane and half-width across the view rests on the plane (a
+    ball's or a lying can's height is its diameter; False where either is NaN)."""
+    return top <= params.rest_ratio * 2.0 * width
+
+
 def frames_needing_information(
     points: list[np.ndarray],
     support_plane: np.ndarray,
@@ -125,7 +131,7 @@ def frames_needing_information(
         return np.zeros(len(points), bool)
     top, width = tops if tops is not None else tops_and_widths(points, support_plane, min_points)
     needed = np.zeros(len(points), bool)
-    for k in np.flatnonzero(top <= params.rest_ratio * 2.0 * width):
+    for k in np.flatnonzero(resting(top, width, params)):
         needed[max(0, k - params.information_window) : k + params.information_window + 1] = True
     return needed
 
@@ -186,7 +192,7 @@ def rolling_turns(
     for p, (i, j) in enumerate(pairs):
         if not (np.isfinite(top[i]) and np.isfinite(centres[i]).all() and np.isfinite(centres[j]).all()):
             continue
-        if top[i] > params.rest_ratio * 2.0 * width[i]:
+        if not resting(top[i], width[i], params):
             continue
         normal = support_plane[i, :3]
         r_i, r_j = camera_rotations[i], camera_rotations[j]
