@@ -32,7 +32,6 @@ from workers.geometry.rolling import (
     Rolls,
     frames_needing_information,
     rolling_turns,
-    tops_and_widths,
     with_rolled_turns,
 )
 
@@ -114,7 +113,9 @@ def turn_frames(inputs: VideoInputs, fill_blind_turns: bool, rolling: RollingPar
     rolling cue reads (none when it is off)."""
     if fill_blind_turns:
         return True
-    return frames_needing_information(inputs.points, inputs.support_plane, rolling)
+    if not rolling.enabled:
+        return np.zeros(len(inputs), bool)
+    return frames_needing_information(inputs.points, inputs.support_plane, rolling, tops=inputs.plane_tops)
 
 
 def rolls_of(
@@ -124,7 +125,7 @@ def rolls_of(
     ``turns=turn_frames(...)`` (the shape's turn information where the rolling cue reads it)."""
     if not params.enabled:
         return Rolls.none(len(pairs))
-    tops = tops_and_widths(inputs.points, inputs.support_plane)
+    tops = inputs.plane_tops
     needed = frames_needing_information(inputs.points, inputs.support_plane, params, tops=tops)
     if (needed & inputs.obj_ok & ~per_frame.turns_at).any():
         raise ValueError("the rolling cue needs the turn information: frame_evidence(..., turns=turn_frames(...))")

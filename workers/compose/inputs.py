@@ -14,12 +14,14 @@ motion for the rolling cue (``workers.geometry.rolling``). Crops follow the hand
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from workers.compose.object_cue import GreyFrames
 from workers.geometry.camera import Intrinsics
+from workers.geometry.rolling import tops_and_widths
 from workers.tracks import Frames, HandTrack, MaskTrack, PointTrack
 
 
@@ -52,6 +54,12 @@ class VideoInputs:
 
     def __len__(self) -> int:
         return len(self.frame_index)
+
+    @cached_property
+    def plane_tops(self) -> tuple[np.ndarray, np.ndarray]:
+        """(T,) each frame's cloud top above the support plane and its half-width across the view
+        (``workers.geometry.rolling.tops_and_widths``), computed once for every reader of the rolling cue."""
+        return tops_and_widths(self.points, self.support_plane)
 
 
 def crop_box(
