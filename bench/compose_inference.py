@@ -37,7 +37,7 @@ def main() -> None:
     from stages.compose import NETWORK_INPUTS, read_video_inputs
     from workers.compose.checkpoint import SHIPPED_CPU_CHECKPOINT, load_model
     from workers.compose.evidence import frame_evidence, pair_evidence
-    from workers.compose.inference import encode_video, predict_video, rolls_of, turn_frames, window_tensors
+    from workers.compose.inference import encode_video, predict_video, rolls_of, window_tensors
     from workers.compose.object_cue import ObjectCueParams, object_rotations
     from workers.geometry.rolling import RollingParams
     from workers.synth import SynthSpec, write_corpus
@@ -122,8 +122,7 @@ def main() -> None:
         encode_s = best(encode_once)
         per_window_s = best(network_per_window)
         once_s = best(network_once)
-        with_turns = frame_evidence(inputs, turns=turn_frames(inputs, False, RollingParams()))
-        rolling_s = best(lambda: rolls_of(inputs, with_turns, pairs, RollingParams()))
+        rolling_s = best(lambda: rolls_of(inputs, pairs, RollingParams()))
         total_s = best(lambda: predict_video(model, inputs))
         unrolled_s = best(lambda: predict_video(model, inputs, rolling=RollingParams(enabled=False)))
 
@@ -135,7 +134,7 @@ def main() -> None:
         "frame encoding, once per frame": encode_s,
         "network, each frame encoded once (encoding and heads)": once_s,
         "network with each frame encoded per window (before encode-once)": per_window_s,
-        "rolling test (support plane, travel, axis; given the turn information)": rolling_s,
+        "rolling test (the body's turn information near resting frames, travel, axis)": rolling_s,
         "whole compose inference (object cue, evidence, encode once, heads, fusion, rolling cue)": total_s,
         "whole compose inference without the rolling cue": unrolled_s,
     }

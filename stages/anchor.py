@@ -114,7 +114,7 @@ class Anchor(Stage):
     def process(self, ctx: VideoContext) -> None:
         from workers.compose.confidence import doubtful_causes, frame_confidence, summarise
         from workers.compose.evidence import frame_evidence
-        from workers.compose.inference import direct_rotations, turn_frames
+        from workers.compose.inference import direct_rotations
         from workers.devices import torch_device
         from workers.geometry.anchoring import apply_corrections, full_correction, gate, segments
         from workers.geometry.rotations import matrix_to_quat, quat_to_matrix, rotation_angle
@@ -134,7 +134,7 @@ class Anchor(Stage):
         inputs = read_video_inputs(
             ctx.inputs, model.config.crop_size, info.crop_margin, p.object_cue.min_points, model.config.cloud_points
         )
-        per_frame = frame_evidence(inputs, turns=turn_frames(inputs, info.fill_blind_turns, info.rolling))
+        per_frame = frame_evidence(inputs, turns=info.fill_blind_turns)
         variances = pair_variances_of(ctx.inputs.read_table(PAIRS), per_frame.observability, p.confidence)
 
         spans = segments(len(table), p.every)

@@ -199,23 +199,50 @@ def test_a_rendered_ball_rolled_by_the_hand_is_tracked_through_compose_anchor_an
     )
 
 
-def test_the_rolling_cue_refuses_evidence_without_the_turn_information_it_reads():
-    """Without the shape's turn information the cue would never fire, silently: it says what to pass."""
+def visible_lying_can(centre: np.ndarray, rng, count=600, length=0.10) -> np.ndarray:
+    """Points of the side of a can lying on the table (its axis along the table's y direction, across the
+    travel) that face the camera, with 1 mm noise."""
+    along = np.array([0.0, 1.0, 0.0]) - (np.array([0.0, 1.0, 0.0]) @ UP) * UP
+    along /= np.linalg.norm(along)
+    third = np.cross(UP, along)
+    angle = rng.uniform(0, 2 * np.pi, 4 * count)
+    radial = np.outer(np.cos(angle), UP) + np.outer(np.sin(angle), third)
+    points = centre + RADIUS * radial + np.outer(rng.uniform(-length / 2, length / 2, 4 * count), along)
+    facing = (radial * -points).sum(axis=1) > 0
+    points = points[facing][:count]
+    return points + rng.normal(0, 0.001, points.shape)
+
+
+def leaked(cloud: np.ndarray, rng, table=60, above=30) -> np.ndarray:
+    """The cloud with what a mask's boundary lets in: table points around the object's foot and a patch of
+    something (a fingertip) a can's width above its top."""
+    foot = cloud.mean(axis=0) - RADIUS * UP
+    spread = rng.normal(0, 0.02, (table, 3))
+    table_points = foot + spread - (spread @ UP)[:, None] * UP
+    finger = cloud.mean(axis=0) + 3.2 * RADIUS * UP + rng.normal(0, 0.005, (above, 3))
+    return np.concatenate([cloud, table_points, finger])
+
+
+def test_a_lying_can_rolls_though_its_mask_lets_in_the_table_and_a_fingertip():
+    """The shape test reads the object's own surface: the points on the table and those far above the
+    object's top (the mask's leaks) would show a turn about the can's axis that its side does not."""
     from dataclasses import replace
 
     from test_evidence import video
 
-    from workers.compose.evidence import frame_evidence
-    from workers.compose.inference import rolls_of, turn_frames
+    from workers.compose.inference import rolls_of
 
-    rng = np.random.default_rng(6)
-    clouds = [visible_sphere(on_table(k * 0.004), rng) for k in range(8)]
-    inputs = replace(video(clouds, [c.mean(axis=0) for c in clouds]), support_plane=np.tile(TABLE, (8, 1)))
-    pairs = [(k, k + 1) for k in range(7)]
-    with pytest.raises(ValueError, match="turn_frames"):
-        rolls_of(inputs, frame_evidence(inputs), pairs, RollingParams())
-    rolls = rolls_of(
-        inputs, frame_evidence(inputs, turns=turn_frames(inputs, False, RollingParams())), pairs, RollingParams()
-    )
+    rng = np.random.default_rng(7)
+    step = 0.003
+    clouds = [leaked(visible_lying_can(on_table(k * step), rng), rng) for k in range(12)]
+    inputs = replace(video(clouds, [c.mean(axis=0) for c in clouds]), support_plane=np.tile(TABLE, (12, 1)))
+    pairs = [(k, k + 1) for k in range(11)]
+    untrimmed = RollingParams(floor_m=0.0, ceiling_ratio=0.0)
+    assert not rolls_of(inputs, pairs, untrimmed).rolling[2:-2].any(), "the leaks show a turn about the axis"
+    rolls = rolls_of(inputs, pairs, RollingParams())
     assert rolls.rolling[2:-2].all()
-    assert not rolls_of(inputs, frame_evidence(inputs), pairs, RollingParams(enabled=False)).rolling.any()
+    axis = np.cross(UP, [1.0, 0.0, 0.0])
+    for k in range(2, 9):
+        truth = Rotation.from_rotvec(step / RADIUS * axis / np.linalg.norm(axis)).as_matrix()
+        error = np.degrees(Rotation.from_matrix(rolls.rotations[k] @ truth.T).magnitude())
+        assert error < 0.3 * np.degrees(step / RADIUS), f"pair {k}: {error:.2f} deg off"

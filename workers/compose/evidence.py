@@ -68,8 +68,7 @@ class FrameEvidence:
     blind_axis: np.ndarray  # (T, 3) that axis, a unit vector in the camera frame (zero without object points)
     turn_values: np.ndarray  # (T, 3) ``turn_information``'s smooth-normal eigenvalues, ascending (0: not computed)
     turn_axes: np.ndarray  # (T, 3, 3) their axes as columns, camera frame (identity: not computed)
-    turns_at: np.ndarray  # (T,) bool: the frames whose turn_values / turn_axes were computed (``turns``)
-    has_turns: bool  # whether they were computed for every frame with object points
+    has_turns: bool  # whether turn_values / turn_axes were computed (``frame_evidence(..., turns=True)``)
     points: np.ndarray  # (T,) cloud sizes
     area: np.ndarray  # (T,) mask areas in pixels
     contact: np.ndarray  # (T,) share of fingertips on the mask
@@ -100,12 +99,27 @@ def turn_information(
     from ``SMOOTH_NEIGHBOURS`` (less noisy normals: on a sphere or a can's side they stay radial, so its
     blind turns give clearly small eigenvalues; ``workers.compose.blind_turns`` uses these), from one
     neighbour search."""
+    found = _turn_information(cloud, centroid, spread, rng, (12, SMOOTH_NEIGHBOURS) if smooth else (12,))
+    return found[0], found[1] if smooth else None
+
+
+def smooth_turn_information(
+    cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """``turn_information``'s smooth-normal eigenvalues and axes alone (the rolling cue's shape test)."""
+    return _turn_information(cloud, centroid, spread, rng, (SMOOTH_NEIGHBOURS,))[0]
+
+
+def _turn_information(
+    cloud: np.ndarray, centroid: np.ndarray, spread: float, rng: np.random.Generator, counts: tuple[int, ...]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The turn information with normals from each of ``counts`` neighbours, from one neighbour search."""
     from scipy.spatial import cKDTree
 
     if len(cloud) > OBSERVABILITY_POINTS:
         cloud = cloud[rng.choice(len(cloud), OBSERVABILITY_POINTS, replace=False)]
     points = (np.asarray(cloud, np.float64) - centroid) / spread
-    _, neighbours = cKDTree(points).query(points, k=min(SMOOTH_NEIGHBOURS if smooth else 12, len(points)))
+    _, neighbours = cKDTree(points).query(points, k=min(max(counts), len(points)))
 
     def information(count: int) -> tuple[np.ndarray, np.ndarray]:
         near = points[neighbours[:, :count]]
@@ -116,23 +130,20 @@ def turn_information(
         rotation = h[:3, :3] - h[:3, 3:] @ np.linalg.pinv(h[3:, 3:], rcond=1e-6) @ h[3:, :3]
         return np.linalg.eigh(rotation)
 
-    return information(12), information(SMOOTH_NEIGHBOURS) if smooth else None
+    return [information(count) for count in counts]
 
 
-def frame_evidence(inputs: VideoInputs, turns: bool | np.ndarray = False) -> FrameEvidence:
-    """The per-frame quantities; ``turns``: also ``turn_values`` / ``turn_axes`` (for filling blind turns and
-    the rolling cue), on every frame or on the frames a (T,) bool array marks (the rest are the same either
-    way: the clouds are subsampled alike)."""
+def frame_evidence(inputs: VideoInputs, turns: bool = False) -> FrameEvidence:
+    """The per-frame quantities; ``turns``: also ``turn_values`` / ``turn_axes`` (for filling blind turns)."""
     count = len(inputs)
     rng = np.random.default_rng(0)
     observability = np.zeros(count)
     blind_axis = np.zeros((count, 3))
     turn_values = np.zeros((count, 3))
     turn_axes = np.tile(np.eye(3), (count, 1, 1))
-    wanted = np.broadcast_to(np.asarray(turns, bool), (count,)) & inputs.obj_ok
     for k in np.flatnonzero(inputs.obj_ok):
         (values, axes), smooth = turn_information(
-            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng, bool(wanted[k])
+            inputs.points[k], inputs.centroid[k], float(inputs.spread[k]), rng, turns
         )
         observability[k], blind_axis[k] = _observability(values), axes[:, 0]
         if smooth is not None:
@@ -153,8 +164,7 @@ def frame_evidence(inputs: VideoInputs, turns: bool | np.ndarray = False) -> Fra
         blind_axis,
         turn_values,
         turn_axes,
-        wanted,
-        bool(wanted[inputs.obj_ok].all()) and bool(np.any(turns)),
+        turns,
         np.array([len(p) for p in inputs.points], np.float64),
         inputs.mask_area.astype(np.float64),
         contact,

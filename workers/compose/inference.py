@@ -21,15 +21,17 @@ import numpy as np
 import torch
 
 from workers.compose.blind_turns import filled_object_rotations
-from workers.compose.evidence import FEATURES, FrameEvidence, frame_evidence, pair_evidence
+from workers.compose.evidence import FEATURES, FrameEvidence, frame_evidence, pair_evidence, smooth_turn_information
 from workers.compose.fusion import fuse_cues, hand_rotations
 from workers.compose.inputs import VideoInputs
 from workers.compose.network import ComPoseNet
 from workers.compose.object_cue import ObjectCueParams, object_rotations
 from workers.geometry.anchoring import DirectEvidence
 from workers.geometry.rolling import (
+    MIN_POINTS,
     RollingParams,
     Rolls,
+    body_points,
     frames_needing_information,
     rolling_turns,
     with_rolled_turns,
@@ -108,30 +110,21 @@ def _interpolate(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(positions, positions[valid], values[valid, k]) for k in range(values.shape[1])], axis=1)
 
 
-def turn_frames(inputs: VideoInputs, fill_blind_turns: bool, rolling: RollingParams) -> bool | np.ndarray:
-    """The ``turns`` argument of ``frame_evidence``: every frame for filling blind turns, else the frames the
-    rolling cue reads (none when it is off)."""
-    if fill_blind_turns:
-        return True
-    if not rolling.enabled:
-        return np.zeros(len(inputs), bool)
-    return frames_needing_information(inputs.points, inputs.support_plane, rolling, tops=inputs.plane_tops)
-
-
-def rolls_of(
-    inputs: VideoInputs, per_frame: FrameEvidence, pairs: list[tuple[int, int]], params: RollingParams
-) -> Rolls:
-    """The rolling cue (``workers.geometry.rolling``) for ``pairs`` of a video; ``per_frame`` computed with
-    ``turns=turn_frames(...)`` (the shape's turn information where the rolling cue reads it)."""
+def rolls_of(inputs: VideoInputs, pairs: list[tuple[int, int]], params: RollingParams) -> Rolls:
+    """The rolling cue (``workers.geometry.rolling``) for ``pairs`` of a video, with the shape's turn
+    information (``smooth_turn_information``) of each object's body (``body_points``) near the frames where it
+    rests on the plane, the only frames the cue reads."""
     if not params.enabled:
         return Rolls.none(len(pairs))
-    tops = inputs.plane_tops
-    needed = frames_needing_information(inputs.points, inputs.support_plane, params, tops=tops)
-    if (needed & inputs.obj_ok & ~per_frame.turns_at).any():
-        raise ValueError("the rolling cue needs the turn information: frame_evidence(..., turns=turn_frames(...))")
-    axes = per_frame.turn_axes
-    information = np.einsum("tik,tk,tjk->tij", axes, per_frame.turn_values, axes)
-    information[~per_frame.turns_at] = np.nan
+    top, width = inputs.plane_tops
+    needed = frames_needing_information(inputs.points, inputs.support_plane, params, tops=(top, width))
+    information = np.full((len(inputs), 3, 3), np.nan)
+    for k in np.flatnonzero(needed & inputs.obj_ok & np.isfinite(top)):
+        body = body_points(np.asarray(inputs.points[k], np.float64), inputs.support_plane[k], top[k], params)
+        if len(body) >= MIN_POINTS:
+            rng = np.random.default_rng(k)
+            values, axes = smooth_turn_information(body, body.mean(axis=0), float(inputs.spread[k]), rng)
+            information[k] = axes @ np.diag(values) @ axes.T
     return rolling_turns(
         inputs.points,
         inputs.centroid,
@@ -141,7 +134,7 @@ def rolls_of(
         inputs.camera_translations,
         pairs,
         params,
-        tops=tops,
+        tops=(top, width),
     )
 
 
@@ -180,10 +173,10 @@ def predict_video(
     starts = np.arange(count - size + 1)
     consecutive = [(i, i + 1) for i in range(count - 1)]
     cues = object_rotations(inputs.points, consecutive, object_cue, grey=inputs.grey)
-    per_frame = frame_evidence(inputs, turns=turn_frames(inputs, fill_blind_turns, rolling))
+    per_frame = frame_evidence(inputs, turns=fill_blind_turns)
     r_obj_filled = filled_object_rotations(inputs, per_frame, consecutive, cues, fill_blind_turns)
     evidence = pair_evidence(inputs, per_frame, consecutive, cues) if model.config.evidence_features else None
-    rolls = rolls_of(inputs, per_frame, consecutive, rolling)
+    rolls = rolls_of(inputs, consecutive, rolling)
     tokens = encode_video(model, inputs, batch_size, device)
     alpha_sum = np.zeros(count - 1)
     weight_sum = np.zeros((count - 1, inputs.joints_cam.shape[1]))
@@ -276,11 +269,7 @@ def direct_rotations(
     frames = np.array([[s, (s + e) // 2, e] for s, e in spans])
     cues = object_rotations(inputs.points, spans, object_cue, init=init, grey=inputs.grey)
     r_obj, obj_ok = cues.rotations, cues.ok
-    per_frame = (
-        per_frame
-        if per_frame is not None
-        else frame_evidence(inputs, turns=turn_frames(inputs, fill_blind_turns, rolling))
-    )
+    per_frame = per_frame if per_frame is not None else frame_evidence(inputs, turns=fill_blind_turns)
     features = pair_evidence(inputs, per_frame, spans, cues)
     r_obj_filled = filled_object_rotations(inputs, per_frame, spans, cues, fill_blind_turns)
     evidence = torch.from_numpy(features[:, None]).to(device) if model.config.evidence_features else None
@@ -289,7 +278,7 @@ def direct_rotations(
     r_hand = hand_rotations(joints, weights.double().cpu(), [(0, 2)])[:, 0].numpy()
     hand_ok = inputs.hand_ok[frames[:, 0]] & inputs.hand_ok[frames[:, 2]]
     fused, used, _ = fuse_cues(r_obj_filled, obj_ok, r_hand, hand_ok, alpha[:, 0].double().cpu().numpy(), init)
-    fused = with_rolled_turns(fused, rolls_of(inputs, per_frame, spans, rolling))
+    fused = with_rolled_turns(fused, rolls_of(inputs, spans, rolling))
     column = {name: features[:, k] for k, name in enumerate(FEATURES)}
     evidence_of = []
     for k, (s, e) in enumerate(spans):

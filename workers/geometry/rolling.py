@@ -15,7 +15,9 @@ A pair rolls when, in its first frame,
 - its centre moves along the plane rather than off it (``along_plane``);
 - the cloud's shape does not show a turn about an axis in the plane: the turn information about it
   (``workers.compose.evidence.turn_information``, averaged over ``information_window`` frames each way) is
-  at most ``10 ** blind_information``. About every such axis (a ball), the object rolls across its travel;
+  at most ``10 ** blind_information``. It is read from the object's body (``body_points``): a mask that
+  lets in a strip of the table or a fingertip above the object gives a lying can a shape that shows its
+  roll. About every such axis (a ball), the object rolls across its travel;
   about one only (a can on its side: at most ``10 ** one_axis_information`` about it, within
   ``axis_cone_deg`` of the axis across the travel), about that one, by the part of its travel across it.
 Centres are smoothed over ``centroid_window`` frames (the mask's boundary noise would otherwise read as
@@ -33,6 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.spatial.transform import Rotation
+
+MIN_POINTS = 30  # a cloud (or its body) with fewer points is not judged
 
 
 class RollingParams(BaseModel):
@@ -59,6 +63,12 @@ class RollingParams(BaseModel):
     information_window: int = Field(3, ge=0, description="frames each way the turn information is averaged over")
     centroid_window: int = Field(5, ge=1, description="frames in the centred window that smooths the centres")
     radius_window: int = Field(5, ge=0, description="frames each way over which the rolling radius is the median")
+    floor_m: float = Field(
+        0.005, ge=0, description="the shape test leaves out points this close to the plane (the mask's leaks onto it)"
+    )
+    ceiling_ratio: float = Field(
+        1.1, ge=0, description="and points above this times the cloud's top (leaks onto a finger or beyond); 0: keep"
+    )
 
 
 @dataclass(frozen=True)
@@ -98,7 +108,7 @@ def _top_and_width(cloud: np.ndarray, plane: np.ndarray) -> tuple[float, float]:
 
 
 def tops_and_widths(
-    points: list[np.ndarray], support_plane: np.ndarray, min_points: int = 30
+    points: list[np.ndarray], support_plane: np.ndarray, min_points: int = MIN_POINTS
 ) -> tuple[np.ndarray, np.ndarray]:
     """(T,) each frame's cloud top above the support plane and its half-width across the view (NaN without
     a plane or with fewer than ``min_points`` points)."""
@@ -117,11 +127,21 @@ def resting(top, width, params: RollingParams):
     return top <= params.rest_ratio * 2.0 * width
 
 
+def body_points(cloud: np.ndarray, plane: np.ndarray, top: float, params: RollingParams) -> np.ndarray:
+    """The points of a resting cloud that the shape test reads: higher than ``floor_m`` above the plane and
+    (``ceiling_ratio`` > 0) lower than ``ceiling_ratio`` times the cloud's ``top`` above it."""
+    height = cloud @ plane[:3] - plane[3]
+    keep = height > params.floor_m
+    if params.ceiling_ratio > 0:
+        keep &= height < params.ceiling_ratio * top
+    return cloud[keep]
+
+
 def frames_needing_information(
     points: list[np.ndarray],
     support_plane: np.ndarray,
     params: RollingParams = RollingParams(),
-    min_points: int = 30,
+    min_points: int = MIN_POINTS,
     tops: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """(T,) bool: the frames whose turn information ``rolling_turns`` reads, those within
@@ -170,7 +190,7 @@ def rolling_turns(
     camera_translations: np.ndarray,
     pairs: list[tuple[int, int]],
     params: RollingParams = RollingParams(),
-    min_points: int = 30,
+    min_points: int = MIN_POINTS,
     tops: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Rolls:
     """The rolling cue for ``pairs`` (i, j) of a video.
