@@ -41,7 +41,8 @@ check: setup
 # The evaluation protocol (docs/method.md): the selection corpora (seed 7, classic and diverse; seeds 19, 21, 23
 # diverse for the rolling cue) make every choice, the first two the constant alpha; the test corpora are only reported,
 # each with paired bootstrap intervals: runs/protocol/eval_<corpus>.json.
-PROTOCOL_TESTS := test_9 test_11 test_13 test_15 test_17 diverse_9 diverse_11 diverse_13 diverse_15 diverse_17
+PROTOCOL_TESTS := test_9 test_11 test_13 test_15 test_17 test_25 test_27 \
+	diverse_9 diverse_11 diverse_13 diverse_15 diverse_17 diverse_25 diverse_27
 SELECT := --select-pred configs/protocol/selection.yaml --select-gt data/protocol/selection \
 	--select-pred configs/protocol/selection_diverse.yaml --select-gt data/protocol/selection_diverse
 protocol: setup

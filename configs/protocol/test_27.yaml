@@ -1,0 +1,13 @@
+# The evaluation protocol (docs/method.md): a test corpus: looked at only to report, never for a choice.
+#   compose synth --out data/protocol/test_27 --videos 16 --seed 27
+#   compose run configs/protocol/test_27.yaml
+# make protocol runs the whole protocol and writes runs/protocol/eval_<corpus>.json.
+store: ../../runs/protocol/test_27
+corpus: ../../data/protocol/test_27/manifest.csv
+stages:
+  decode: {}
+  hands: {backend: {name: synthetic}}
+  mask: {backend: {name: synthetic}}
+  pointmap: {backend: {name: synthetic}}
+  compose: {}
+  anchor: {}
