@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy.spatial.transform import Rotation
 
-from workers.compose.evidence import turn_information
+from workers.compose.evidence import smooth_turn_information
 from workers.geometry.rolling import (
     RollingParams,
     Rolls,
@@ -58,6 +58,30 @@ def visible_box(centre: np.ndarray, rng, count=600) -> np.ndarray:
     return points[(normals * -points).sum(axis=1) > 0][:count] + rng.normal(0, 0.001, (count, 3))
 
 
+def visible_lying_can(centre: np.ndarray, rng, count=600, length=0.10) -> np.ndarray:
+    """Points of the side of a can lying on the table (its axis along the table's y direction, across the
+    travel) that face the camera, with 1 mm noise."""
+    along = np.array([0.0, 1.0, 0.0]) - (np.array([0.0, 1.0, 0.0]) @ UP) * UP
+    along /= np.linalg.norm(along)
+    third = np.cross(UP, along)
+    angle = rng.uniform(0, 2 * np.pi, 4 * count)
+    radial = np.outer(np.cos(angle), UP) + np.outer(np.sin(angle), third)
+    points = centre + RADIUS * radial + np.outer(rng.uniform(-length / 2, length / 2, 4 * count), along)
+    facing = (radial * -points).sum(axis=1) > 0
+    points = points[facing][:count]
+    return points + rng.normal(0, 0.001, points.shape)
+
+
+def leaked(cloud: np.ndarray, rng, table=60, above=30) -> np.ndarray:
+    """The cloud with what a mask's boundary lets in: table points around the object's foot and a patch of
+    something (a fingertip) a can's width above its top."""
+    foot = cloud.mean(axis=0) - RADIUS * UP
+    spread = rng.normal(0, 0.02, (table, 3))
+    table_points = foot + spread - (spread @ UP)[:, None] * UP
+    finger = cloud.mean(axis=0) + 3.2 * RADIUS * UP + rng.normal(0, 0.005, (above, 3))
+    return np.concatenate([cloud, table_points, finger])
+
+
 def on_table(along: float) -> np.ndarray:
     """A point resting ``RADIUS`` above the table, ``along`` metres along the table's x axis."""
     base = np.array([0.0, 0.0, 0.6])
@@ -71,7 +95,7 @@ def information(clouds: list[np.ndarray]) -> np.ndarray:
     for cloud in clouds:
         centre = cloud.mean(axis=0)
         spread = float(np.sqrt(((cloud - centre) ** 2).sum(axis=1).mean()))
-        _, (values, axes) = turn_information(cloud, centre, spread, rng, smooth=True)
+        values, axes = smooth_turn_information(cloud, centre, spread, rng)
         out.append(axes @ np.diag(values) @ axes.T)
     return np.stack(out)
 
@@ -199,30 +223,6 @@ def test_a_rendered_ball_rolled_by_the_hand_is_tracked_through_compose_anchor_an
     )
 
 
-def visible_lying_can(centre: np.ndarray, rng, count=600, length=0.10) -> np.ndarray:
-    """Points of the side of a can lying on the table (its axis along the table's y direction, across the
-    travel) that face the camera, with 1 mm noise."""
-    along = np.array([0.0, 1.0, 0.0]) - (np.array([0.0, 1.0, 0.0]) @ UP) * UP
-    along /= np.linalg.norm(along)
-    third = np.cross(UP, along)
-    angle = rng.uniform(0, 2 * np.pi, 4 * count)
-    radial = np.outer(np.cos(angle), UP) + np.outer(np.sin(angle), third)
-    points = centre + RADIUS * radial + np.outer(rng.uniform(-length / 2, length / 2, 4 * count), along)
-    facing = (radial * -points).sum(axis=1) > 0
-    points = points[facing][:count]
-    return points + rng.normal(0, 0.001, points.shape)
-
-
-def leaked(cloud: np.ndarray, rng, table=60, above=30) -> np.ndarray:
-    """The cloud with what a mask's boundary lets in: table points around the object's foot and a patch of
-    something (a fingertip) a can's width above its top."""
-    foot = cloud.mean(axis=0) - RADIUS * UP
-    spread = rng.normal(0, 0.02, (table, 3))
-    table_points = foot + spread - (spread @ UP)[:, None] * UP
-    finger = cloud.mean(axis=0) + 3.2 * RADIUS * UP + rng.normal(0, 0.005, (above, 3))
-    return np.concatenate([cloud, table_points, finger])
-
-
 def test_a_lying_can_rolls_though_its_mask_lets_in_the_table_and_a_fingertip():
     """The shape test reads the object's own surface: the points on the table and those far above the
     object's top (the mask's leaks) would show a turn about the can's axis that its side does not."""
@@ -241,8 +241,7 @@ def test_a_lying_can_rolls_though_its_mask_lets_in_the_table_and_a_fingertip():
     assert not rolls_of(inputs, pairs, untrimmed).rolling[2:-2].any(), "the leaks show a turn about the axis"
     rolls = rolls_of(inputs, pairs, RollingParams())
     assert rolls.rolling[2:-2].all()
-    axis = np.cross(UP, [1.0, 0.0, 0.0])
+    truth = Rotation.from_rotvec(step / RADIUS * np.cross(UP, [1.0, 0.0, 0.0])).as_matrix()
     for k in range(2, 9):
-        truth = Rotation.from_rotvec(step / RADIUS * axis / np.linalg.norm(axis)).as_matrix()
         error = np.degrees(Rotation.from_matrix(rolls.rotations[k] @ truth.T).magnitude())
         assert error < 0.3 * np.degrees(step / RADIUS), f"pair {k}: {error:.2f} deg off"

@@ -14,8 +14,8 @@ A pair rolls when, in its first frame,
   (a ball's or a lying can's height is its diameter; a held object is lifted above it);
 - its centre moves along the plane rather than off it (``along_plane``);
 - the cloud's shape does not show a turn about an axis in the plane: the turn information about it
-  (``workers.compose.evidence.turn_information``, averaged over ``information_window`` frames each way) is
-  at most ``10 ** blind_information``. It is read from the object's body (``body_points``): a mask that
+  (``workers.compose.evidence.smooth_turn_information``, averaged over ``information_window`` frames each
+  way) is at most ``10 ** blind_information``. It is read from the object's body (``body_points``): a mask that
   lets in a strip of the table or a fingertip above the object gives a lying can a shape that shows its
   roll. About every such axis (a ball), the object rolls across its travel;
   about one only (a can on its side: at most ``10 ** one_axis_information`` about it, within
